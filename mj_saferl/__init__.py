@@ -1,0 +1,28 @@
+"""mj_saferl: the distributed safe reinforcement-learning controller of "Distributed safe reinforcement
+learning for multi-robot motion planning", run on teams of planar robots simulated in MuJoCo.
+
+Script an episode::
+
+    import mj_saferl
+    cfg = mj_saferl.resolve(dynamics="integrator", robots=10, seed=0)
+    result = mj_saferl.run_episode(cfg, out="runs/int-s0")
+    print(result.summary["collision_free"])
+
+MuJoCo is imported only when an episode runs: the math modules (dynamics, basis, potential, critic,
+controller) are pure numpy.
+"""
+from .scenario import Config, ConfigError, PRESETS, resolve, load_toml, to_toml
+from .controller import SafeCriticController
+from .critic import CriticParams
+
+
+def run_episode(config, out=None, overwrite=False, progress=None):
+    """Run one episode; see :func:`mj_saferl.episode.run_episode`."""
+    from .episode import run_episode as _run
+
+    return _run(config, out=out, overwrite=overwrite, progress=progress)
+
+
+__all__ = ["Config", "ConfigError", "PRESETS", "resolve", "load_toml", "to_toml", "run_episode",
+           "SafeCriticController", "CriticParams"]
+__version__ = "0.1.0"

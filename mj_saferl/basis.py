@@ -1,0 +1,51 @@
+"""Activation functions phi_i of the critic (14): second-order polynomials of z~_i.
+
+``QuadraticBasis(n)`` holds the monomials z_a z_b, a <= b, in row-major order; for n = 2 that
+is [x~^2, x~ y~, y~^2] (3 terms), for the unicycle's n = 4 it is 10 terms.
+Because every term is quadratic, W^T phi(z) = z^T P(W) z with a symmetric P, and
+dphi(z)^T W = 2 P(W) z: that identity is what the fast path uses.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class QuadraticBasis:
+    """phi: (N, n) -> (N, eta) and its Jacobian dphi/dz: (N, eta, n)."""
+
+    def __init__(self, n: int):
+        if n < 1:
+            raise ValueError(f"basis state size n: got {n}, expected >= 1")
+        self.n = n
+        a, b = np.triu_indices(n)
+        self.a, self.b = a, b
+        self.eta = len(a)
+        # labels such as "x~^2", used by figures and logs
+        names = ["x", "y", "c", "s"] if n == 4 else (["x", "y"] if n == 2 else [f"z{k}" for k in range(n)])
+        self.labels = tuple(f"{names[i]}^2" if i == j else f"{names[i]}{names[j]}" for i, j in zip(a, b))
+
+    def phi(self, z: np.ndarray) -> np.ndarray:
+        return z[:, self.a] * z[:, self.b]
+
+    def dphi(self, z: np.ndarray) -> np.ndarray:
+        """d phi_k / d z_l, shape (N, eta, n)."""
+        N = z.shape[0]
+        J = np.zeros((N, self.eta, self.n))
+        k = np.arange(self.eta)
+        J[:, k, self.a] += z[:, self.b]
+        J[:, k, self.b] += z[:, self.a]
+        return J
+
+    def grad_value(self, z: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """dphi(z)^T W, shape (N, n): the gradient of V^ = W^T phi (19)."""
+        return 2.0 * np.einsum("nij,nj->ni", self.matrix(W), z)
+
+    def matrix(self, W: np.ndarray) -> np.ndarray:
+        """Symmetric P (N, n, n) with W^T phi(z) = z^T P z."""
+        P = np.zeros((W.shape[0], self.n, self.n))
+        diag = self.a == self.b
+        P[:, self.a[diag], self.b[diag]] = W[:, diag]
+        off = ~diag
+        P[:, self.a[off], self.b[off]] = 0.5 * W[:, off]
+        P[:, self.b[off], self.a[off]] = 0.5 * W[:, off]
+        return P

@@ -1,0 +1,202 @@
+"""The episode loop: scenario + MuJoCo + Algorithm 1 -> recorded trajectory, summary and run directory."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .critic import CriticParams
+from .controller import SafeCriticController
+from .dynamics import get_dynamics
+from .basis import QuadraticBasis
+from .metrics import error_norms, min_pair_distance
+from .scenario import Config, ConfigError, make_episode, to_toml
+
+
+@dataclass
+class EpisodeResult:
+    """summary: the summary.json dict; log: the log.npz arrays; out: the run directory (or None)."""
+
+    config: Config
+    summary: dict
+    log: dict
+    out: Path | None = None
+
+
+def _prepare_out(out: Path, overwrite: bool) -> Path:
+    """Check the output directory before anything runs; return the temporary directory to fill."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"out: {out} exists and is not a directory, expected a new or empty directory")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory (or --overwrite)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.incomplete-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    return tmp
+
+
+def _finish_out(tmp: Path, out: Path) -> None:
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
+
+
+def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
+                progress: bool | None = None) -> EpisodeResult:
+    """Run one episode of ``config``; if ``out`` is given, write the run directory there.
+
+    The directory is filled under a temporary name and renamed when complete, so it is either
+    complete or absent. progress: show a progress bar (default: when stderr is a terminal and the
+    run is long).
+    """
+    from .sim import ROBOT_MODELS, Sim
+
+    t_start = time.perf_counter()
+    tmp = _prepare_out(Path(out), overwrite) if out is not None else None
+    try:
+        result, sim = _simulate(config, progress, t_start, ROBOT_MODELS, Sim)
+        if tmp is not None:
+            _write(result, sim, tmp)
+            _finish_out(tmp, Path(out))
+            result.out = Path(out)
+        return result
+    except BaseException:
+        if tmp is not None and tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
+    dyn = get_dynamics(cfg.dynamics)
+    basis = QuadraticBasis(dyn.n)
+    ep = make_episode(cfg, basis.eta)
+    N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
+    extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
+    sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
+              robot_file=Path(cfg.robot_file) if cfg.robot_file else None)
+    sim.set_pose(ep.starts, ep.headings)
+    ctrl = SafeCriticController(dyn, ep.goals, ep.W0, R, r,
+                                CriticParams(alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
+                                           stabiliser_margin=cfg.stabiliser_margin),
+                                heading_mode=cfg.heading_mode, goal_headings=ep.goal_headings)
+    substeps = int(round(cfg.control_period / cfg.timestep))
+    dt = substeps * cfg.timestep
+    n_ctrl = int(round(cfg.duration / dt))
+    log_every = max(1, int(round(cfg.log_interval / dt)))
+    removes = cfg.dynamics == "unicycle"   # Section IV-B: arriving robots leave the scene
+    active = np.ones(N, dtype=bool)
+    arrival = np.full(N, np.nan)
+    logs: dict[str, list] = {k: [] for k in ("time", "positions", "headings", "weights", "controls",
+                                             "min_distance", "max_error", "errors", "active")}
+    min_dist = np.inf
+    contacts = 0
+    steps = 0
+    u = np.zeros((N, dyn.m))
+    startup = time.perf_counter() - t_start
+    bar = _progress_bar(progress, n_ctrl, cfg)
+    t_loop = time.perf_counter()
+    for k in range(n_ctrl + 1):
+        p = sim.positions()
+        z = dyn.state(p, sim.headings())
+        zt = z - ctrl.desired(z)
+        err = error_norms(zt)
+        if removes:
+            arrived = active & (np.linalg.norm(p - ep.goals, axis=1) <= cfg.goal_radius)
+            if arrived.any():
+                active &= ~arrived
+                arrival[arrived] = sim.time()
+                sim.deactivate(np.flatnonzero(arrived))
+        dmin = min_pair_distance(p, active)
+        min_dist = min(min_dist, dmin)
+        last = k == n_ctrl or not active.any()
+        if not last:
+            u = ctrl.step(z, active, dt)
+        if k % log_every == 0 or last:
+            logs["time"].append(sim.time())
+            logs["positions"].append(p.copy())
+            logs["headings"].append(sim.headings() if sim.has_heading else np.zeros(0))
+            logs["weights"].append(ctrl.W.copy())
+            logs["controls"].append(u.copy())
+            logs["min_distance"].append(dmin)
+            logs["max_error"].append(float(np.max(err[active])) if active.any() else 0.0)
+            logs["errors"].append(err)
+            logs["active"].append(active.copy())
+        if last:
+            break
+        sim.apply(u)
+        for _ in range(substeps):
+            sim.step()
+            steps += 1
+            contacts += sim.robot_contacts()
+        if substeps > 1:
+            min_dist = min(min_dist, min_pair_distance(sim.positions(), active))
+        if bar is not None and k % 200 == 0:
+            bar.update(min(200, n_ctrl - bar.n))
+    wall = time.perf_counter() - t_loop
+    if bar is not None:
+        bar.close()
+    log = {k: np.asarray(v) for k, v in logs.items()}
+    if not sim.has_heading:
+        del log["headings"]
+    if not np.all(np.isfinite(log["weights"])):
+        raise FloatingPointError("critic weights became non-finite")
+    p_final = sim.positions()
+    final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
+    if removes:
+        reached = int(np.count_nonzero(~np.isnan(arrival)))
+    else:
+        reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
+    warnings = sim.warnings()
+    summary = {
+        "dynamics": cfg.dynamics,
+        "robots": N,
+        "seed": cfg.seed,
+        "preset": cfg.preset,
+        "sim_seconds": sim.time(),
+        "steps": steps,
+        "control_steps": k,
+        "safety_distance": r,
+        "detection_radius": R,
+        "min_distance": float(min_dist),
+        "robot_contacts": int(contacts),
+        "collision_free": bool(contacts == 0 and min_dist > r),
+        "reached": reached,
+        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
+                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
+        "all_reached": reached == N,
+        "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
+        "final_max_error": float(np.max(error_norms(dyn.state(p_final, sim.headings()) - ctrl.desired(
+            dyn.state(p_final, sim.headings())))[active])) if active.any() else 0.0,
+        "final_max_goal_distance": float(np.max(final_dist)),
+        "wall_seconds": wall,
+        "startup_seconds": startup,
+        "mujoco_warnings": warnings,
+    }
+    return EpisodeResult(cfg, summary, log), sim
+
+
+def _write(result: EpisodeResult, sim, d: Path) -> None:
+    """summary.json, config.toml, model.xml and log.npz into directory d."""
+    sim.save_xml(d / "model.xml")
+    (d / "config.toml").write_text(to_toml(result.config))
+    np.savez_compressed(d / "log.npz", **result.log)
+    (d / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+
+
+def _progress_bar(progress, total: int, cfg: Config):
+    if progress is None:
+        progress = sys.stderr.isatty() and total > 5000
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=f"{cfg.dynamics} x{cfg.robots} seed {cfg.seed}", unit="ctrl", leave=False)

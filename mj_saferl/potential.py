@@ -1,0 +1,83 @@
+"""Repulsive potential (10), V_ii and its gradient, and the neighbour sets inside R; pure numpy.
+
+Arrays: ``positions (N, 2)`` metres; pairs are index arrays ``(i, j)`` with i < j.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+DENSE_LIMIT = 256  # below this many robots, all-pairs distances beat a KD-tree
+
+
+class PotentialUndefined(ValueError):
+    """A pair is at centre distance <= r, where (10) is not defined (it would silently return 0)."""
+
+
+def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None = None):
+    """Pairs (i, j), i < j, of active robots with ||p_i - p_j|| <= R, and their distances.
+
+    Returns ``(i, j, d)`` as arrays of equal length. O(N^2) dense for small N, a KD-tree above
+    ``DENSE_LIMIT``. Inactive robots (arrived, removed) are neither sensed nor sensing.
+    """
+    idx = np.arange(len(positions)) if active is None else np.flatnonzero(active)
+    p = positions[idx]
+    if len(idx) < 2:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    if len(idx) <= DENSE_LIMIT:
+        a, b = np.triu_indices(len(idx), 1)
+        d = np.linalg.norm(p[a] - p[b], axis=1)
+        keep = d <= R
+        a, b, d = a[keep], b[keep], d[keep]
+    else:
+        from scipy.spatial import cKDTree
+
+        ab = cKDTree(p).query_pairs(R, output_type="ndarray")
+        a, b = ab[:, 0], ab[:, 1]
+        d = np.linalg.norm(p[a] - p[b], axis=1)
+    return idx[a], idx[b], d
+
+
+def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
+    """V_ij of (10) at centre distances d (> r): (min{0, (d^2 - R^2)/(d^2 - r^2)})^2."""
+    d = np.asarray(d, dtype=float)
+    _check_defined(d, r)
+    s = np.minimum(0.0, (d**2 - R**2) / (d**2 - r**2))  # (10)
+    return s**2
+
+
+def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:
+    bad = d <= r
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        who = f"robots {int(i[k])} and {int(j[k])}" if i is not None else f"pair {k}"
+        raise PotentialUndefined(
+            f"repulsive potential (10) undefined: {who} at centre distance {float(d[k]):.6g} <= r = {r:g}"
+        )
+
+
+def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np.ndarray | None = None,
+                           pairs=None):
+    """V_ii(p) = sum_j V_ij and dV_ii/dp_i for every robot.
+
+    Returns ``(V (N,), grad (N, 2))``. Raises PotentialUndefined if any sensed pair is within r.
+    ``pairs`` may pass a precomputed ``neighbour_pairs`` result.
+    """
+    N = len(positions)
+    i, j, d = neighbour_pairs(positions, R, active) if pairs is None else pairs
+    V = np.zeros(N)
+    grad = np.zeros((N, 2))
+    if len(i) == 0:
+        return V, grad
+    _check_defined(d, r, i, j)
+    d2 = d**2
+    s = np.minimum(0.0, (d2 - R**2) / (d2 - r**2))  # (10), before squaring
+    v = s**2
+    # dV_ij/dp_i = 2 s (R^2 - r^2)/(d^2 - r^2)^2 * 2 (p_i - p_j); dV_ij/dp_j is its negative
+    coef = 4.0 * s * (R**2 - r**2) / (d2 - r**2) ** 2
+    gij = coef[:, None] * (positions[i] - positions[j])
+    np.add.at(V, i, v)
+    np.add.at(V, j, v)
+    np.add.at(grad, i, gij)
+    np.add.at(grad, j, -gij)
+    return V, grad

@@ -1,0 +1,324 @@
+"""Validated scenario configuration, presets, TOML I/O and the start/goal generators.
+
+A ``Config`` is resolved in layers: defaults -> per-dynamics defaults -> preset -> TOML file -> explicit
+overrides. Every error names the field, the value received and what was expected.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .dynamics import DYNAMICS
+from .controller import HEADING_MODES
+
+
+class ConfigError(ValueError):
+    """Bad scenario input, reported in one line before anything runs."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Every parameter of an episode (units: metres, seconds, radians)."""
+
+    dynamics: str = "integrator"          # "integrator" | "unicycle"
+    robots: int = 10                      # N
+    seed: int = 0                         # seeds starts, headings and W^(0)
+    duration: float = 20.0                # simulated seconds (an episode also ends when every robot has arrived)
+    timestep: float = 0.002               # MuJoCo physics step
+    control_period: float = 0.002         # Algorithm 1 period; a whole number of physics steps
+    detection_radius: float = 1.0         # R
+    safety_distance: float = 0.1          # r
+    alpha: float = 0.001                  # learning rate of (23)
+    F: float = 0.0                        # design parameter of (23)
+    stabiliser: bool = True               # Section IV term with K = z~^T z~
+    stabiliser_margin: float = 0.0        # c in the stabiliser switch (0 = the paper's)
+    weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
+    goal_circle_radius: float = 4.0       # goals equally spaced on this circle around the origin
+    start_box: float = 4.0                # starts uniform in [-start_box, start_box]^2
+    start_separation: float = 0.2         # minimum distance between generated starts (> r)
+    goal_radius: float = 1.0              # unicycle goal region: arriving robots leave the scene
+    reach_tolerance: float = 0.05         # integrator counts as reached within this distance of its goal
+    heading_mode: str = "bearing"         # unicycle q^d: "bearing" to the goal, or "fixed" goal_headings
+    log_interval: float = 0.01            # seconds between logged samples
+    starts: list | None = None            # explicit (N, 2) starts instead of the generator
+    goals: list | None = None             # explicit (N, 2) goals instead of the circle
+    headings: list | None = None          # explicit (N,) unicycle start headings (else uniform random)
+    goal_headings: list | None = None     # explicit (N,) theta^d for heading_mode "fixed" (else start->goal)
+    robot_file: str | None = None         # custom robot MJCF (default: the shipped one of the dynamics)
+    preset: str | None = None             # name of the preset this config started from (informational)
+
+
+FIELD_NAMES = tuple(f.name for f in fields(Config))
+
+# defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
+DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
+    "integrator": {},
+    "unicycle": {"F": 0.1, "weight_init_std": 0.1, "duration": 300.0, "timestep": 0.005, "control_period": 0.005,
+                 "log_interval": 0.1},
+}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
+    "paper-integrator": {"dynamics": "integrator", "detection_radius": 1.0, "safety_distance": 0.1,
+                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0},
+    "paper-unicycle": {"dynamics": "unicycle", "detection_radius": 1.0, "safety_distance": 0.1,
+                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0},
+}
+
+
+def _suggest(key: str, options) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _check_keys(d: dict, where: str) -> None:
+    for k in d:
+        if k not in FIELD_NAMES:
+            raise ConfigError(f"{where}: unknown key {k!r}{_suggest(k, FIELD_NAMES)}; expected one of the Config fields")
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Type-check one field; returns the value in its canonical type."""
+    f = Config.__dataclass_fields__[name]
+    t = str(f.type)
+    if value is None:
+        if "None" in t:
+            return None
+        raise ConfigError(f"{name}: got None, expected a value")
+    if t == "int":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) and not (
+                isinstance(value, float) and value.is_integer()):
+            raise ConfigError(f"{name}: got {value!r}, expected an integer")
+        return int(value)
+    if t == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            raise ConfigError(f"{name}: got {value!r}, expected a number")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(f"{name}: got {value!r}, expected a finite number")
+        return v
+    if t == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: got {value!r}, expected true or false")
+        return value
+    if t.startswith("str"):
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: got {value!r}, expected a string")
+        return value
+    if t.startswith("list"):
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name}: got {value!r}, expected a list of numbers") from None
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f"{name}: contains a non-finite number, expected finite numbers")
+        return arr.tolist()
+    return value
+
+
+def resolve(dynamics: str | None = None, preset: str | None = None, file: str | Path | None = None,
+            **overrides) -> Config:
+    """Build and validate a Config from the layers. ``overrides`` are Config fields (None = not given)."""
+    layers: list[tuple[str, dict]] = []
+    file_values: dict = {}
+    if file is not None:
+        file_values = load_toml(file)
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    _check_keys(overrides, "override")
+    if preset is None:
+        preset = overrides.pop("preset", None) or file_values.get("preset")
+    if preset is not None and preset not in PRESETS:
+        raise ConfigError(f"preset: got {preset!r}{_suggest(preset, PRESETS)}, expected one of {sorted(PRESETS)}")
+    dyn = dynamics or overrides.get("dynamics") or file_values.get("dynamics") or (
+        PRESETS[preset].get("dynamics") if preset else None) or "integrator"
+    if dyn not in DYNAMICS:
+        raise ConfigError(f"dynamics: got {dyn!r}{_suggest(str(dyn), DYNAMICS)}, expected one of {sorted(DYNAMICS)}")
+    layers.append(("dynamics defaults", DYNAMICS_DEFAULTS[dyn]))
+    if preset:
+        layers.append((f"preset {preset}", PRESETS[preset]))
+    layers.append((str(file), file_values))
+    layers.append(("override", overrides))
+    values: dict[str, Any] = {}
+    for _, layer in layers:
+        values.update(layer)
+    values["dynamics"] = dyn
+    values["preset"] = preset
+    for k in list(values):
+        values[k] = _coerce(k, values[k])
+    cfg = Config(**values)
+    validate(cfg)
+    return cfg
+
+
+def load_toml(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"config: cannot read {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config {path}: malformed TOML: {exc}") from None
+    _check_keys(data, f"config {path}")
+    return data
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def to_toml(cfg: Config) -> str:
+    """The fully resolved config; ``resolve(file=...)`` of this text gives back ``cfg``."""
+    lines = ["# mj_saferl resolved configuration: mj-saferl run --config THIS_FILE repeats the run"]
+    for k, v in dataclasses.asdict(cfg).items():
+        if v is not None:
+            lines.append(f"{k} = {_toml_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+# -- validation -------------------------------------------------------------------------------
+
+def _min_pair(points: np.ndarray):
+    """(distance, i, j) of the closest pair."""
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    k = int(np.argmin(d))
+    i, j = divmod(k, len(points))
+    return float(d[i, j]), min(i, j), max(i, j)
+
+
+def _check_points(name: str, value, n: int, width: int | None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    want = (n, width) if width else (n,)
+    if arr.shape != want:
+        raise ConfigError(f"{name}: got shape {arr.shape}, expected {want} for robots = {n}")
+    return arr
+
+
+def validate(cfg: Config) -> None:
+    """Checks that need no simulation: ranges, shapes, and the paper's Assumptions 2.1 and 2.4."""
+    if cfg.robots < 1:
+        raise ConfigError(f"robots: got {cfg.robots}, expected >= 1")
+    positive = ["duration", "timestep", "control_period", "safety_distance", "alpha", "goal_circle_radius",
+                "start_box", "goal_radius", "reach_tolerance", "log_interval"]
+    for k in positive:
+        if getattr(cfg, k) <= 0:
+            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
+    if cfg.weight_init_std < 0:
+        raise ConfigError(f"weight_init_std: got {cfg.weight_init_std!r}, expected >= 0")
+    R, r = cfg.detection_radius, cfg.safety_distance
+    if not R > r:
+        raise ConfigError(f"detection_radius: got R = {R!r} with safety_distance r = {r!r}, expected R > r > 0")
+    ratio = cfg.control_period / cfg.timestep
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        raise ConfigError(f"control_period: got {cfg.control_period!r} with timestep {cfg.timestep!r}, "
+                          "expected a whole multiple (>= 1) of the timestep")
+    if cfg.heading_mode not in HEADING_MODES:
+        raise ConfigError(f"heading_mode: got {cfg.heading_mode!r}, expected one of {HEADING_MODES}")
+    if cfg.start_separation <= r and cfg.starts is None:
+        raise ConfigError(f"start_separation: got {cfg.start_separation!r}, expected > safety_distance r = {r!r}")
+    n = cfg.robots
+    if cfg.starts is not None:
+        _check_points("starts", cfg.starts, n, 2)
+    if cfg.goals is not None:
+        _check_points("goals", cfg.goals, n, 2)
+    for name in ("headings", "goal_headings"):
+        if getattr(cfg, name) is not None:
+            if cfg.dynamics != "unicycle":
+                raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+            _check_points(name, getattr(cfg, name), n, None)
+    goals = goal_positions(cfg)
+    if n > 1:
+        d, i, j = _min_pair(goals)
+        if d <= R:  # Assumption 2.4: goals outside each other's detection disc
+            raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
+                              f"R = {R:g} (Assumption 2.4)")
+        if cfg.starts is None:
+            # the generator must be able to place N starts: rough packing bound
+            area = (2 * cfg.start_box) ** 2
+            if n * (cfg.start_separation ** 2) * 0.9 > area:
+                raise ConfigError(f"start_box: got {cfg.start_box!r}, too small to place {n} starts "
+                                  f"{cfg.start_separation:g} apart; expected >= {math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}")
+        else:
+            d, i, j = _min_pair(np.asarray(cfg.starts, dtype=float))
+            if d <= r:  # Assumption 2.1: p(0) in Theta
+                raise ConfigError(f"starts: robots {i} and {j} start {d:.4g} apart, expected > safety_distance "
+                                  f"r = {r:g} (Assumption 2.1)")
+
+
+# -- generators -------------------------------------------------------------------------------
+
+def goal_positions(cfg: Config) -> np.ndarray:
+    """Goals (N, 2): explicit, or equally spaced on the circle of radius goal_circle_radius."""
+    if cfg.goals is not None:
+        return np.asarray(cfg.goals, dtype=float)
+    k = np.arange(cfg.robots)
+    ang = 2 * np.pi * k / cfg.robots
+    return cfg.goal_circle_radius * np.column_stack([np.cos(ang), np.sin(ang)])
+
+
+def random_starts(n: int, half_box: float, separation: float, rng: np.random.Generator,
+                  max_tries: int = 200) -> np.ndarray:
+    """n points uniform in [-half_box, half_box]^2, pairwise > separation apart (sequential rejection)."""
+    pts = np.empty((n, 2))
+    for i in range(n):
+        for _ in range(max_tries):
+            c = rng.uniform(-half_box, half_box, size=2)
+            if i == 0 or np.min(np.linalg.norm(pts[:i] - c, axis=1)) > separation:
+                pts[i] = c
+                break
+        else:
+            raise ConfigError(f"start_box: could not place {n} starts {separation:g} apart in "
+                              f"[-{half_box:g}, {half_box:g}]^2; expected a larger start_box or fewer robots")
+    return pts
+
+
+@dataclass(frozen=True)
+class Episode:
+    """The concrete initial condition of one episode: arrays, one row per robot."""
+
+    starts: np.ndarray          # (N, 2)
+    goals: np.ndarray           # (N, 2)
+    headings: np.ndarray | None  # (N,) unicycle start headings
+    goal_headings: np.ndarray | None  # (N,) for heading_mode "fixed"
+    W0: np.ndarray              # (N, eta)
+
+
+def make_episode(cfg: Config, eta: int) -> Episode:
+    """Draw starts, headings and W^(0) from ``np.random.default_rng(cfg.seed)``."""
+    rng = np.random.default_rng(cfg.seed)
+    goals = goal_positions(cfg)
+    if cfg.starts is not None:
+        starts = np.asarray(cfg.starts, dtype=float)
+    else:
+        starts = random_starts(cfg.robots, cfg.start_box, cfg.start_separation, rng)
+    headings = goal_headings = None
+    if cfg.dynamics == "unicycle":
+        headings = (np.asarray(cfg.headings, dtype=float) if cfg.headings is not None
+                    else rng.uniform(-np.pi, np.pi, size=cfg.robots))
+        if cfg.goal_headings is not None:
+            goal_headings = np.asarray(cfg.goal_headings, dtype=float)
+        else:
+            dp = goals - starts
+            goal_headings = np.arctan2(dp[:, 1], dp[:, 0])
+    W0 = rng.normal(0.0, cfg.weight_init_std, size=(cfg.robots, eta)) if cfg.weight_init_std > 0 else np.zeros(
+        (cfg.robots, eta))
+    return Episode(starts, goals, headings, goal_headings, W0)

@@ -1,0 +1,203 @@
+"""The one module that touches MuJoCo: build the scene for N robots, read states, write controls,
+step, count contacts, read warnings.
+
+Scenes are generated from the shipped robot file (one robot) and the shared arena file: the robot's
+body and actuators are copied N times with the prefix ``robot{i}_`` (``robot3_base``,
+``robot3_vx``, ...). Everything is looked up by name.
+"""
+from __future__ import annotations
+
+import copy
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+MODELS_DIR = Path(str(resources.files("mj_saferl") / "models"))
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """How a robot MJCF file maps to the paper's (z, u).
+
+    joints: (x slide, y slide[, yaw hinge]); actuators: one per column of u, in order;
+    held: actuators commanded to 0 every step (the unicycle's no-slip lateral servo).
+    """
+
+    name: str
+    file: str
+    joints: tuple[str, ...]
+    actuators: tuple[str, ...]
+    held: tuple[str, ...] = ()
+    body: str = "base"
+    hull: str = "hull"
+
+
+ROBOT_MODELS = {
+    "integrator": RobotModel("integrator", "integrator.xml", ("x", "y"), ("vx", "vy")),
+    "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("forward", "turn"), ("lateral",)),
+}
+
+_WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
+_REF_ATTRS = ("joint", "site", "body", "tendon", "target", "refsite", "jointinparent")
+
+
+class ModelError(ValueError):
+    """A robot or arena MJCF file that cannot be used."""
+
+
+def _parse(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
+
+
+def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
+                    robot_file: Path | None = None, arena_file: Path | None = None) -> str:
+    """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres."""
+    robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
+    arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
+    rroot, aroot = _parse(robot_path), _parse(arena_path)
+    bodies = [b for b in rroot.iter("body") if b.get("name") == robot.body]
+    if not bodies:
+        raise ModelError(f"model file {robot_path}: no body named {robot.body!r}")
+    body = bodies[0]
+    names = {e.get("name") for e in body.iter() if e.get("name")}
+    for part in robot.joints + (robot.hull,):
+        if part not in names:
+            raise ModelError(f"model file {robot_path}: body {robot.body!r} has no element named {part!r}")
+    acts = {a.get("name"): a for a in (rroot.find("actuator") or [])}
+    for a in robot.actuators + robot.held:
+        if a not in acts:
+            raise ModelError(f"model file {robot_path}: no actuator named {a!r}")
+        if acts[a].tag != "velocity":
+            raise ModelError(f"model file {robot_path}: actuator {a!r} is <{acts[a].tag}>, expected <velocity>")
+    hull = next(e for e in body.iter("geom") if e.get("name") == robot.hull)
+    hull.set("size", f"{hull_radius:.17g}")
+
+    # merge the robot's defaults, then n bodies and their actuators
+    adef = aroot.find("default")
+    if adef is None:
+        adef = ET.SubElement(aroot, "default")
+    for d in rroot.findall("default"):
+        adef.extend(list(d))
+    opt = aroot.find("option")
+    if opt is None:
+        opt = ET.Element("option")
+        aroot.insert(0, opt)
+    opt.set("timestep", f"{timestep:.17g}")
+    world = aroot.find("worldbody")
+    floor = next((g for g in world.iter("geom") if g.get("name") == "floor"), None)
+    if floor is not None:
+        floor.set("size", f"{half_extent:.6g} {half_extent:.6g} 0.1")
+    for cam in world.iter("camera"):
+        if cam.get("name") == "top":
+            cam.set("fovy", f"{2.0 * half_extent:.6g}")
+    actuator = aroot.find("actuator")
+    if actuator is None:
+        actuator = ET.SubElement(aroot, "actuator")
+    for i in range(n):
+        pre = f"robot{i}_"
+        b = copy.deepcopy(body)
+        for e in b.iter():
+            if e.get("name"):
+                e.set("name", pre + e.get("name"))
+        world.append(b)
+        for a in acts.values():
+            a2 = copy.deepcopy(a)
+            a2.set("name", pre + a2.get("name"))
+            for k in _REF_ATTRS:
+                if a2.get(k):
+                    a2.set(k, pre + a2.get(k))
+            actuator.append(a2)
+    return ET.tostring(aroot, encoding="unicode")
+
+
+class Sim:
+    """A MuJoCo world of n robots of one RobotModel.
+
+    positions (N, 2) metres, headings (N,) radians (unicycle), ctrl commands u (N, m).
+    MuJoCo's silent reset of a diverged state is disabled: divergence shows in ``warnings()``.
+    """
+
+    def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
+                 robot_file: Path | None = None, arena_file: Path | None = None):
+        self.robot, self.n = robot, n
+        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as exc:
+            raise ModelError(f"model for {n} {robot.name} robots does not compile: {exc}") from None
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        jid = np.array([[m.joint(f"robot{i}_{j}").id for j in robot.joints] for i in range(n)])
+        self.qadr = m.jnt_qposadr[jid]                     # (N, k)
+        self.dadr = m.jnt_dofadr[jid]
+        self.act = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.actuators] for i in range(n)])
+        self.held = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.held] for i in range(n)], dtype=int)
+        self.hull_geoms = np.array([m.geom(f"robot{i}_{robot.hull}").id for i in range(n)])
+        self.body_ids = np.array([m.body(f"robot{i}_{robot.body}").id for i in range(n)])
+        self._is_hull = np.zeros(m.ngeom, dtype=bool)
+        self._is_hull[self.hull_geoms] = True
+        self.has_heading = len(robot.joints) == 3
+
+    # -- state -------------------------------------------------------------------------------
+    def positions(self) -> np.ndarray:
+        return self.data.qpos[self.qadr[:, :2]]
+
+    def headings(self) -> np.ndarray | None:
+        return self.data.qpos[self.qadr[:, 2]] if self.has_heading else None
+
+    def set_pose(self, positions: np.ndarray, headings: np.ndarray | None = None) -> None:
+        self.data.qpos[self.qadr[:, 0]] = positions[:, 0]
+        self.data.qpos[self.qadr[:, 1]] = positions[:, 1]
+        if self.has_heading:
+            self.data.qpos[self.qadr[:, 2]] = 0.0 if headings is None else headings
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def time(self) -> float:
+        return float(self.data.time)
+
+    # -- actuation ---------------------------------------------------------------------------
+    def apply(self, u: np.ndarray) -> None:
+        """Write u (N, m) to the command actuators; held actuators get 0."""
+        self.data.ctrl[self.act] = u
+        if self.held.size:
+            self.data.ctrl[self.held] = 0.0
+
+    def step(self, nsteps: int = 1) -> None:
+        mujoco.mj_step(self.model, self.data, nsteps)
+
+    def deactivate(self, robots: np.ndarray) -> None:
+        """Remove robots from the scene: no more contacts, commands 0 (they stop where they are)."""
+        g = self.hull_geoms[robots]
+        self.model.geom_contype[g] = 0
+        self.model.geom_conaffinity[g] = 0
+        self.data.ctrl[self.act[robots]] = 0.0
+
+    # -- ground truth ------------------------------------------------------------------------
+    def robot_contacts(self) -> int:
+        """Robot-robot contacts with penetration (dist < 0) in the current state."""
+        nc = self.data.ncon
+        if nc == 0:
+            return 0
+        c = self.data.contact
+        pen = c.dist[:nc] < 0
+        both = self._is_hull[c.geom1[:nc]] & self._is_hull[c.geom2[:nc]]
+        return int(np.count_nonzero(pen & both))
+
+    def warnings(self) -> dict[str, int]:
+        out = {}
+        for name in _WARNING_NAMES:
+            out[name] = int(self.data.warning[int(getattr(mujoco.mjtWarning, "mjWARN_" + name))].number)
+        return out
+
+    def save_xml(self, path: Path) -> None:
+        """The exact scene that ran, reopenable in MuJoCo's viewer."""
+        mujoco.mj_saveLastXML(str(path), self.model)
