@@ -22,10 +22,12 @@ class SafeCriticController:
     safety distance (metres). heading_mode (unicycle only; the paper leaves q_i^d open):
     ``"bearing"`` sets theta_i^d to the bearing from p_i to its goal at every step,
     ``"fixed"`` uses the constant ``goal_headings`` (N,) radians.
+    switch_on_applied: the stabiliser's Upsilon judges the applied control (21) (True) or the
+    critic's goal controller (20) (False); the paper writes u^_i and leaves which one open.
     """
 
     def __init__(self, dynamics: Dynamics, goals, W0, R: float, r: float, params: CriticParams,
-                 heading_mode: str = "bearing", goal_headings=None):
+                 heading_mode: str = "bearing", goal_headings=None, switch_on_applied: bool = True):
         self.dynamics = dynamics
         self.basis = QuadraticBasis(dynamics.n)
         self.goals = np.array(goals, dtype=float)
@@ -34,6 +36,7 @@ class SafeCriticController:
         if self.W.shape != (N, self.basis.eta):
             raise ValueError(f"W0: got shape {self.W.shape}, expected {(N, self.basis.eta)}")
         self.R, self.r, self.params = float(R), float(r), params
+        self.switch_on_applied = switch_on_applied
         if heading_mode not in HEADING_MODES:
             raise ValueError(f"heading_mode: got {heading_mode!r}, expected one of {HEADING_MODES}")
         self.heading_mode = heading_mode
@@ -63,12 +66,16 @@ class SafeCriticController:
         pairs = neighbour_pairs(p, self.R, active)               # Algorithm 1, line 2
         self.last_potential, gradV = potential_and_gradient(p, self.R, self.r, active, pairs)
         f, g = dyn.f(z), dyn.g(z)
-        terms = critic_terms(basis, self.params, zt, self.W, f, g)
+        u_switch = self._control(zt, g, gradV) if self.switch_on_applied else None
+        terms = critic_terms(basis, self.params, zt, self.W, f, g, u_switch)
         a = active.astype(float)[:, None]
         self.W = self.W + dt * a * terms.W_dot                    # line 3: Euler step of (23)
-        grad = basis.grad_value(zt, self.W)                      # dphi^T W^
-        grad[:, :2] += gradV                                     # + dV_ii/dz~_i (position part)
-        u = -0.5 * np.einsum("nim,ni->nm", g, grad)              # (21), line 4
-        u *= a
+        u = self._control(zt, g, gradV) * a                      # line 4
         self.last = terms
         return u
+
+    def _control(self, zt, g, gradV):
+        """(21): u = -1/2 g^T (dphi^T W^ + dV_ii/dz~)."""
+        grad = self.basis.grad_value(zt, self.W)
+        grad[:, :2] += gradV                                     # V_ii depends on the position part only
+        return -0.5 * np.einsum("nim,ni->nm", g, grad)

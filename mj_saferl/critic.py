@@ -37,7 +37,9 @@ class CriticTerms:
     W_dot: np.ndarray     # right-hand side of (23) + stabiliser, (N, eta)
 
 
-def critic_terms(basis: QuadraticBasis, params: CriticParams, zt, W, f, g) -> CriticTerms:
+def critic_terms(basis: QuadraticBasis, params: CriticParams, zt, W, f, g, u_switch=None) -> CriticTerms:
+    """Evaluate (22), (23) and the stabiliser. u_switch (N, m): the control that the Upsilon switch
+    judges; None means the critic's own goal controller (20)."""
     J = basis.dphi(zt)                                   # (N, eta, n)
     grad = np.einsum("nkj,nk->nj", J, W)                 # dphi^T W
     G = np.einsum("nim,njm->nij", g, g)                  # g g^T, (N, n, n)
@@ -52,7 +54,7 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, zt, W, f, g) -> Cr
     upsilon = np.zeros(len(zt))
     if params.stabiliser:
         dK = 2.0 * zt                                    # K = z~^T z~
-        u_hat = -0.5 * np.einsum("nim,ni->nm", g, grad)  # (20)
+        u_hat = -0.5 * np.einsum("nim,ni->nm", g, grad) if u_switch is None else u_switch  # (20) or applied
         zdot = f + np.einsum("nim,nm->ni", g, u_hat)
         decay = np.einsum("ni,ni->n", dK, zdot) + params.stabiliser_margin * np.einsum("ni,ni->n", dK, dK)
         upsilon = (decay >= 0).astype(float)             # Upsilon = 0 iff dK^T(f+g u^) < -c ||dK||^2

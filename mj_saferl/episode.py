@@ -87,7 +87,8 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     ctrl = SafeCriticController(dyn, ep.goals, ep.W0, R, r,
                                 CriticParams(alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
                                            stabiliser_margin=cfg.stabiliser_margin),
-                                heading_mode=cfg.heading_mode, goal_headings=ep.goal_headings)
+                                heading_mode=cfg.heading_mode, goal_headings=ep.goal_headings,
+                                switch_on_applied=cfg.stabiliser_switch == "applied")
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
     n_ctrl = int(round(cfg.duration / dt))

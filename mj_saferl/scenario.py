@@ -35,10 +35,11 @@ class Config:
     control_period: float = 0.002         # Algorithm 1 period; a whole number of physics steps
     detection_radius: float = 1.0         # R
     safety_distance: float = 0.1          # r
-    alpha: float = 0.001                  # learning rate of (23)
+    alpha: float = 10.0                   # learning rate of (23) (the paper's 0.001 is preset paper-*)
     F: float = 0.0                        # design parameter of (23)
     stabiliser: bool = True               # Section IV term with K = z~^T z~
-    stabiliser_margin: float = 0.0        # c in the stabiliser switch (0 = the paper's)
+    stabiliser_margin: float = 0.25       # c in the stabiliser switch (0 = the paper's)
+    stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     goal_circle_radius: float = 4.0       # goals equally spaced on this circle around the origin
     start_box: float = 4.0                # starts uniform in [-start_box, start_box]^2
@@ -55,21 +56,23 @@ class Config:
     preset: str | None = None             # name of the preset this config started from (informational)
 
 
+STABILISER_SWITCHES = ("applied", "goal")
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
 # defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
 DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
     "integrator": {},
-    "unicycle": {"F": 0.1, "weight_init_std": 0.1, "duration": 300.0, "timestep": 0.005, "control_period": 0.005,
-                 "log_interval": 0.1},
+    "unicycle": {"F": 0.1, "weight_init_std": 0.1, "stabiliser_margin": 0.0, "duration": 100.0,
+                 "timestep": 0.005, "control_period": 0.005, "log_interval": 0.02},
 }
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
     "paper-integrator": {"dynamics": "integrator", "detection_radius": 1.0, "safety_distance": 0.1,
-                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0},
+                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0, "stabiliser_margin": 0.0},
     "paper-unicycle": {"dynamics": "unicycle", "detection_radius": 1.0, "safety_distance": 0.1,
-                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0},
+                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0,
+                       "stabiliser_margin": 0.0, "duration": 3000.0},
 }
 
 
@@ -231,6 +234,10 @@ def validate(cfg: Config) -> None:
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         raise ConfigError(f"control_period: got {cfg.control_period!r} with timestep {cfg.timestep!r}, "
                           "expected a whole multiple (>= 1) of the timestep")
+    if cfg.stabiliser_switch not in STABILISER_SWITCHES:
+        raise ConfigError(f"stabiliser_switch: got {cfg.stabiliser_switch!r}, expected one of {STABILISER_SWITCHES}")
+    if cfg.stabiliser_margin < 0:
+        raise ConfigError(f"stabiliser_margin: got {cfg.stabiliser_margin!r}, expected >= 0")
     if cfg.heading_mode not in HEADING_MODES:
         raise ConfigError(f"heading_mode: got {cfg.heading_mode!r}, expected one of {HEADING_MODES}")
     if cfg.start_separation <= r and cfg.starts is None:
