@@ -22,6 +22,9 @@ class QuadraticBasis:
         self.eta = len(a)
         # labels such as "x~^2", used by figures and logs
         names = ["x", "y", "c", "s"] if n == 4 else (["x", "y"] if n == 2 else [f"z{k}" for k in range(n)])
+        # one-hot maps from term k to its two factors: dphi^T W = (W * z_b) E_a + (W * z_a) E_b
+        self._Ea = np.eye(n)[a]
+        self._Eb = np.eye(n)[b]
         self.labels = tuple(f"{names[i]}^2" if i == j else f"{names[i]}{names[j]}" for i, j in zip(a, b))
 
     def phi(self, z: np.ndarray) -> np.ndarray:
@@ -37,8 +40,12 @@ class QuadraticBasis:
         return J
 
     def grad_value(self, z: np.ndarray, W: np.ndarray) -> np.ndarray:
-        """dphi(z)^T W, shape (N, n): the gradient of V^ = W^T phi (19)."""
-        return 2.0 * np.einsum("nij,nj->ni", self.matrix(W), z)
+        """dphi(z)^T W, shape (N, n): the gradient of V^ = W^T phi (19), without forming dphi."""
+        return (W * z[:, self.b]) @ self._Ea + (W * z[:, self.a]) @ self._Eb
+
+    def jvp(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """dphi(z) v for v (N, n), shape (N, eta), without forming dphi."""
+        return z[:, self.a] * v[:, self.b] + z[:, self.b] * v[:, self.a]
 
     def matrix(self, W: np.ndarray) -> np.ndarray:
         """Symmetric P (N, n, n) with W^T phi(z) = z^T P z."""

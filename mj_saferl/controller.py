@@ -65,17 +65,16 @@ class SafeCriticController:
         zt = z - self.desired(z)                                # z~ = z - z^d
         pairs = neighbour_pairs(p, self.R, active)               # Algorithm 1, line 2
         self.last_potential, gradV = potential_and_gradient(p, self.R, self.r, active, pairs)
-        f, g = dyn.f(z), dyn.g(z)
-        u_switch = self._control(zt, g, gradV) if self.switch_on_applied else None
-        terms = critic_terms(basis, self.params, zt, self.W, f, g, u_switch)
+        u_switch = self._control(z, zt, gradV) if self.switch_on_applied else None
+        terms = critic_terms(basis, self.params, dyn, z, zt, self.W, u_switch)
         a = active.astype(float)[:, None]
         self.W = self.W + dt * a * terms.W_dot                    # line 3: Euler step of (23)
-        u = self._control(zt, g, gradV) * a                      # line 4
+        u = self._control(z, zt, gradV) * a                      # line 4
         self.last = terms
         return u
 
-    def _control(self, zt, g, gradV):
+    def _control(self, z, zt, gradV):
         """(21): u = -1/2 g^T (dphi^T W^ + dV_ii/dz~)."""
         grad = self.basis.grad_value(zt, self.W)
         grad[:, :2] += gradV                                     # V_ii depends on the position part only
-        return -0.5 * np.einsum("nim,ni->nm", g, grad)
+        return -0.5 * self.dynamics.gT_mul(z, grad)

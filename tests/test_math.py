@@ -33,6 +33,8 @@ def test_basis_size_and_jacobian(n, eta, rng):
         np.testing.assert_allclose(J[:, :, l], fd, atol=1e-8)
     W = rng.normal(size=(5, eta))
     np.testing.assert_allclose(b.grad_value(z, W), np.einsum("nkj,nk->nj", J, W), atol=1e-12)
+    v = rng.normal(size=(5, n))
+    np.testing.assert_allclose(b.jvp(z, v), np.einsum("nkj,nj->nk", J, v), atol=1e-12)
     np.testing.assert_allclose(np.einsum("ni,nij,nj->n", z, b.matrix(W), z), np.einsum("nk,nk->n", W, b.phi(z)))
 
 
@@ -91,7 +93,7 @@ def test_optimal_integrator_weights_zero_residual(rng):
     b = QuadraticBasis(2)
     z = rng.normal(size=(20, 2)) * 3
     W = np.tile([1.0, 0.0, 1.0], (20, 1))
-    e = bellman_residual(b, z, W, INTEGRATOR.f(z), INTEGRATOR.g(z))
+    e = bellman_residual(b, INTEGRATOR, z, z, W)
     np.testing.assert_allclose(e, 0.0, atol=1e-12)
     u = -0.5 * np.einsum("nim,ni->nm", INTEGRATOR.g(z), b.grad_value(z, W))  # (20)
     np.testing.assert_allclose(u, -z)
@@ -102,15 +104,14 @@ def test_learning_law_is_normalised_gradient_of_squared_residual(dyn, rng):
     b = QuadraticBasis(dyn.n)
     z = rng.normal(size=(6, dyn.n))
     W = rng.normal(size=(6, b.eta))
-    f, g = dyn.f(z), dyn.g(z)
     p = CriticParams(alpha=0.3, F=0.2, stabiliser=False)
-    t = critic_terms(b, p, z, W, f, g)
+    t = critic_terms(b, p, dyn, z, z, W)
     # sigma = de/dW, checked by finite differences of (22)
     h = 1e-6
     for k in range(b.eta):
         dW = np.zeros_like(W)
         dW[:, k] = h
-        fd = (bellman_residual(b, z, W + dW, f, g) - bellman_residual(b, z, W - dW, f, g)) / (2 * h)
+        fd = (bellman_residual(b, dyn, z, z, W + dW) - bellman_residual(b, dyn, z, z, W - dW)) / (2 * h)
         np.testing.assert_allclose(t.sigma[:, k], fd, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(t.m, np.sum(t.sigma**2, axis=1) + 1)
     # (23): -alpha sigma/m^2 e - alpha F W
@@ -121,20 +122,30 @@ def test_learning_law_is_normalised_gradient_of_squared_residual(dyn, rng):
 def test_stabiliser_term_and_switch(rng):
     b = QuadraticBasis(2)
     z = rng.normal(size=(4, 2))
-    f, g = INTEGRATOR.f(z), INTEGRATOR.g(z)
     W = np.zeros((4, 3))
     p = CriticParams(alpha=0.5, F=0.0, stabiliser=True, stabiliser_margin=0.0)
-    t = critic_terms(b, p, z, W, f, g)
+    t = critic_terms(b, p, INTEGRATOR, z, z, W)
     # W = 0: u^ = 0, dK^T(f + g u^) = 0 -> Upsilon = 1; term = alpha/2 dphi g g^T 2 z~ = 2 alpha phi
     assert np.all(t.upsilon == 1)
     np.testing.assert_allclose(t.W_dot, 2 * p.alpha * b.phi(z))
     # W* decreases K at rate 2||z~||^2 = ||dK||^2 / 2: off for c < 1/2, on for c > 1/2
     Ws = np.tile([1.0, 0.0, 1.0], (4, 1))
-    assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.25), z, Ws, f, g).upsilon == 0)
-    assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.75), z, Ws, f, g).upsilon == 1)
+    assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.25), INTEGRATOR, z, z, Ws).upsilon == 0)
+    assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.75), INTEGRATOR, z, z, Ws).upsilon == 1)
     # a control that pushes away from the goal switches it on
-    away = critic_terms(b, CriticParams(), z, Ws, f, g, u_switch=z.copy())
+    away = critic_terms(b, CriticParams(), INTEGRATOR, z, z, Ws, u_switch=z.copy())
     assert np.all(away.upsilon == 1)
+
+
+@pytest.mark.parametrize("dyn", [INTEGRATOR, UNICYCLE])
+def test_g_products_match_matrix(dyn, rng):
+    th = rng.uniform(-3, 3, 6)
+    z = dyn.state(rng.normal(size=(6, 2)), th if dyn.n == 4 else None)
+    g = dyn.g(z)
+    u, v = rng.normal(size=(6, dyn.m)), rng.normal(size=(6, dyn.n))
+    np.testing.assert_allclose(dyn.g_mul(z, u), np.einsum("nim,nm->ni", g, u))
+    np.testing.assert_allclose(dyn.gT_mul(z, v), np.einsum("nim,ni->nm", g, v))
+    np.testing.assert_allclose(dyn.gg_mul(z, v), np.einsum("nim,njm,nj->ni", g, g, v))
 
 
 def test_unicycle_g_matches_heading_kinematics():
