@@ -1,0 +1,377 @@
+"""Campaigns: many episodes (cells x seeds), run in parallel, one CSV row each, resumable.
+
+A task is ``{"id": ..., "cell": ..., <Config fields>}`` (or a :class:`Task`). ``run_campaign`` runs
+the tasks whose id is not yet in ``out_dir/results.csv``, appends one row per finished task (flushed
+at once, so an interrupted campaign keeps what it finished), then writes ``out_dir/summary.json``
+(every cell) and ``out_dir/cells/<cell>/summary.json``.
+
+Execution is behind a tiny backend interface, ``backend.map(fn, tasks)`` yielding ``fn(task)``
+results in completion order; :class:`LocalBackend` (processes on this machine, spawn-safe) and
+:class:`SerialBackend` (in-process) ship here, a Ray or cluster backend can plug in the same way.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+RESULTS = "results.csv"
+
+# row columns, in CSV order, with their types (for reading back)
+COLUMNS: dict[str, type] = {
+    "id": str, "cell": str, "seed": int, "robots": int, "dynamics": str,
+    "collision_free": bool, "min_distance": float, "robot_contacts": int, "reached": int, "all_reached": bool,
+    "violations": int, "min_swept_distance": float, "sim_seconds": float, "wall_seconds": float, "error": str,
+}
+_TASK_KEYS = ("id", "cell")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One episode of a campaign: a unique id, a cell label (what is averaged over) and Config overrides."""
+
+    id: str
+    cell: str = ""
+    config: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_any(cls, t) -> "Task":
+        """A Task from a Task, or a dict ``{"id", "cell", "config": {...}}`` or ``{"id", "cell", **fields}``."""
+        if isinstance(t, Task):
+            return t
+        if not isinstance(t, dict):
+            raise TypeError(f"task: got {type(t).__name__}, expected a Task or a dict with an 'id'")
+        if "id" not in t:
+            raise ValueError(f"task: got keys {sorted(t)}, expected an 'id'")
+        cfg = dict(t.get("config") or t.get("overrides") or {})
+        cfg.update({k: v for k, v in t.items() if k not in _TASK_KEYS + ("config", "overrides")})
+        return cls(str(t["id"]), str(t.get("cell", "")), cfg)
+
+
+# -- one task ---------------------------------------------------------------------------------
+
+def _num(v):
+    return "" if v is None else v
+
+
+def run_task(task) -> dict:
+    """Resolve the task's Config, run the episode (no run directory) and flatten its summary to a row.
+
+    Exceptions (a bad config, a SafetyViolation, a non-finite state...) are caught and recorded in
+    the row's ``error`` column as ``"<Type>: <message>"``.
+    """
+    import mj_saferl
+
+    task = Task.from_any(task)
+    row: dict[str, Any] = {k: "" for k in COLUMNS}
+    row.update(id=task.id, cell=task.cell)
+    row.update({k: task.config[k] for k in ("seed", "robots", "dynamics") if k in task.config})
+    t0 = time.perf_counter()
+    try:
+        cfg = mj_saferl.resolve(**task.config)
+        row.update(seed=cfg.seed, robots=cfg.robots, dynamics=cfg.dynamics)
+        _flatten(row, mj_saferl.run_episode(cfg, out=None, progress=False).summary)
+    except Exception as exc:  # noqa: BLE001 - recorded per task, the campaign goes on
+        row["error"] = _error_text(exc)
+        partial = getattr(getattr(exc, "result", None), "summary", None)  # e.g. SafetyViolation.result
+        if isinstance(partial, dict):
+            try:
+                _flatten(row, partial)
+            except (KeyError, TypeError, ValueError):
+                pass
+    row["wall_seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _flatten(row: dict, s: dict) -> None:
+    row.update(collision_free=bool(s["collision_free"]), min_distance=float(s["min_distance"]),
+               robot_contacts=int(s["robot_contacts"]), reached=int(s["reached"]),
+               all_reached=bool(s["all_reached"]), sim_seconds=float(s["sim_seconds"]),
+               violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")))
+
+
+def _error_text(exc: BaseException) -> str:
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
+class _Guarded:
+    """Wraps a runner so that an exception it raises becomes an error row (KeyboardInterrupt passes)."""
+
+    def __init__(self, fn: Callable[[Task], dict]):
+        self.fn = fn
+
+    def __call__(self, task: Task) -> dict:
+        t0 = time.perf_counter()
+        try:
+            row = self.fn(task)
+        except Exception as exc:  # noqa: BLE001
+            row = {"error": _error_text(exc), "wall_seconds": time.perf_counter() - t0}
+        out = {k: "" for k in COLUMNS}
+        out.update(id=task.id, cell=task.cell)
+        out.update({k: v for k, v in row.items() if k in COLUMNS})
+        out["id"], out["cell"] = task.id, task.cell
+        return out
+
+
+# -- backends ---------------------------------------------------------------------------------
+
+class SerialBackend:
+    """Runs tasks one after the other in this process (debugging, tests, a single core)."""
+
+    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+        for t in tasks:
+            yield fn(t)
+
+    def close(self) -> None:
+        pass
+
+
+class LocalBackend:
+    """Processes on this machine (``ProcessPoolExecutor``, spawn start method: no forked MuJoCo state).
+
+    workers: processes (default: all cores). ``map`` yields results in completion order and keeps at
+    most 2 x workers tasks in flight; on an exception or KeyboardInterrupt it cancels the rest.
+    fn must be importable (a module-level function or a picklable object).
+    """
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+
+    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+        import multiprocessing
+
+        ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        it = iter(tasks)
+        pending = set()
+        try:
+            for t in it:
+                pending.add(ex.submit(fn, t))
+                if len(pending) >= 2 * self.workers:
+                    break
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+                for t in it:
+                    pending.add(ex.submit(fn, t))
+                    if len(pending) >= 2 * self.workers:
+                        break
+        finally:
+            for f in pending:
+                f.cancel()
+            ex.shutdown(wait=True, cancel_futures=True)
+
+    def close(self) -> None:
+        pass
+
+
+def get_backend(backend=None, workers: int | None = None):
+    """A backend object from None (local processes, or serial for workers=1), "local", "serial" or itself."""
+    if backend is None:
+        return SerialBackend() if workers == 1 else LocalBackend(workers)
+    if backend == "local":
+        return LocalBackend(workers)
+    if backend == "serial":
+        return SerialBackend()
+    if hasattr(backend, "map"):
+        return backend
+    raise ValueError(f"backend: got {backend!r}, expected 'local', 'serial' or an object with map(fn, tasks)")
+
+
+# -- results file -----------------------------------------------------------------------------
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _parse(col: str, s: str):
+    if s == "":
+        return "" if COLUMNS[col] is str else None
+    t = COLUMNS[col]
+    if t is bool:
+        return s == "true"
+    if t is int:
+        return int(s)
+    if t is float:
+        return float(s)
+    return s
+
+
+def read_results(out_dir: str | Path) -> list[dict]:
+    """Rows of ``out_dir/results.csv`` (typed; a task id repeated keeps its last row; torn rows skipped)."""
+    path = Path(out_dir) / RESULTS
+    if not path.exists():
+        return []
+    rows: dict[str, dict] = {}
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            return []
+        if header != list(COLUMNS):
+            raise ValueError(f"{path}: header {header} differs from the expected columns {list(COLUMNS)}; "
+                             "use a new out_dir")
+        for rec in reader:
+            if len(rec) != len(header):
+                continue
+            try:
+                row = {c: _parse(c, v) for c, v in zip(header, rec)}
+            except ValueError:
+                continue
+            rows[row["id"]] = row
+    return list(rows.values())
+
+
+def _open_results(path: Path):
+    """Append handle on results.csv: header written if new; a torn last line (crash mid-write) removed."""
+    if path.exists() and path.stat().st_size > 0:
+        with path.open("rb+") as fh:
+            data = fh.read()
+            if not data.endswith(b"\n"):
+                fh.truncate(data.rfind(b"\n") + 1)
+        fh = path.open("a", newline="")
+        return fh, csv.writer(fh)
+    fh = path.open("w", newline="")
+    w = csv.writer(fh)
+    w.writerow(list(COLUMNS))
+    fh.flush()
+    return fh, w
+
+
+# -- summaries --------------------------------------------------------------------------------
+
+def summarise(rows: list[dict]) -> dict:
+    """Counts of one cell: episodes, errors, violations, contacts, collision-free and all-reached fractions."""
+    ok = [r for r in rows if not r["error"]]
+    n = len(ok)
+    mins = [r["min_distance"] for r in ok if r["min_distance"] is not None]
+    return {
+        "episodes": len(rows),
+        "completed": n,
+        "errors": len(rows) - n,
+        "error_messages": sorted({r["error"] for r in rows if r["error"]})[:10],
+        "collision_free": sum(bool(r["collision_free"]) for r in ok),
+        "unsafe_episodes": sum(not r["collision_free"] for r in ok),
+        "violations": sum(int(r["violations"] or 0) for r in ok),
+        "robot_contacts": sum(int(r["robot_contacts"] or 0) for r in ok),
+        "all_reached_fraction": (sum(bool(r["all_reached"]) for r in ok) / n) if n else None,
+        "min_distance": min(mins) if mins else None,
+        "mean_wall_seconds": (sum(r["wall_seconds"] or 0.0 for r in rows) / len(rows)) if rows else None,
+    }
+
+
+def _slug(cell: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._=-]+", "_", cell) or "_"
+
+
+def _json_safe(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def write_summaries(out_dir: str | Path, rows: list[dict]) -> dict:
+    """summary.json of every cell into ``out_dir/summary.json`` and ``out_dir/cells/<cell>/summary.json``."""
+    out_dir = Path(out_dir)
+    cells: dict[str, list[dict]] = {}
+    for r in rows:
+        cells.setdefault(r["cell"], []).append(r)
+    summaries = {c: summarise(rs) for c, rs in sorted(cells.items())}
+    for c, s in summaries.items():
+        d = out_dir / "cells" / _slug(c)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "summary.json").write_text(json.dumps(_json_safe({"cell": c, **s}), indent=2) + "\n")
+    (out_dir / "summary.json").write_text(json.dumps(_json_safe(summaries), indent=2) + "\n")
+    return summaries
+
+
+# -- the campaign -----------------------------------------------------------------------------
+
+@dataclass
+class CampaignResult:
+    """rows: the rows of the given tasks (results.csv order); ran / skipped: task ids; summaries per cell."""
+
+    rows: list[dict]
+    ran: list[str]
+    skipped: list[str]
+    summaries: dict
+    out_dir: Path
+
+
+def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
+                 runner: Callable | None = None, backend=None, retry_errors: bool = False) -> CampaignResult:
+    """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
+
+    tasks: Tasks or dicts (see :class:`Task`); ids must be unique. workers: processes of the default
+    local backend (None: all cores; 1: in-process). runner: ``fn(Task) -> row dict`` (default
+    :func:`run_task`; must be importable for process backends). backend: "local", "serial" or an
+    object with ``map(fn, tasks)``. retry_errors: rerun tasks whose recorded row has an error.
+    A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
+    """
+    tasks = [Task.from_any(t) for t in tasks]
+    seen: set[str] = set()
+    for t in tasks:
+        if t.id in seen:
+            raise ValueError(f"tasks: id {t.id!r} appears twice, expected unique ids")
+        seen.add(t.id)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done = {r["id"]: r for r in read_results(out_dir)}
+    todo = [t for t in tasks if t.id not in done or (retry_errors and done[t.id]["error"])]
+    todo_ids = {t.id for t in todo}
+    skipped = [t.id for t in tasks if t.id not in todo_ids]
+    ran: list[str] = []
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"campaign {out_dir.name}", unit="ep")
+    be = get_backend(backend, workers)
+    fh, writer = _open_results(out_dir / RESULTS)
+    errors = 0
+    try:
+        if todo:
+            for row in be.map(_Guarded(runner or run_task), todo):
+                writer.writerow([_fmt(row[c]) for c in COLUMNS])
+                fh.flush()
+                ran.append(row["id"])
+                errors += bool(row["error"])
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(errors=errors, refresh=False)
+    finally:
+        fh.close()
+        if bar is not None:
+            bar.close()
+        close = getattr(be, "close", None)
+        if close:
+            close()
+    all_rows = read_results(out_dir)
+    summaries = write_summaries(out_dir, all_rows)
+    want = {t.id for t in tasks}
+    return CampaignResult([r for r in all_rows if r["id"] in want], ran, skipped, summaries, out_dir)
+
+
+def grid(cells: dict[str, dict], seeds: Iterable[int], **common) -> list[Task]:
+    """Tasks for every cell x seed: id ``<cell>/s<seed>``, config = common | cell overrides | seed."""
+    out = []
+    for cell, over in cells.items():
+        for s in seeds:
+            out.append(Task(f"{cell}/s{s}", cell, {**common, **over, "seed": s}))
+    return out

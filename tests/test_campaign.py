@@ -1,0 +1,123 @@
+import csv
+import json
+
+import pytest
+
+from mj_saferl.campaign import COLUMNS, Task, grid, read_results, run_campaign, run_task
+
+TINY = {"dynamics": "integrator", "duration": 0.5, "alpha": 10.0, "stabiliser_margin": 0.25}
+
+
+def tiny_tasks():
+    return [
+        {"id": "a/s0", "cell": "a", "robots": 3, "seed": 0, **TINY},
+        {"id": "a/s1", "cell": "a", "robots": 3, "seed": 1, **TINY},
+        {"id": "b/s0", "cell": "b", "robots": 4, "seed": 0, **TINY},
+        {"id": "b/s1", "cell": "b", "robots": 4, "seed": 1, **TINY},
+    ]
+
+
+def strip_wall(rows):
+    return sorted(({k: v for k, v in r.items() if k != "wall_seconds"} for r in rows), key=lambda r: r["id"])
+
+
+def test_campaign_is_deterministic_and_writes_summaries(tmp_path):
+    r1 = run_campaign(tiny_tasks(), tmp_path / "one", workers=2, progress=False)
+    r2 = run_campaign(tiny_tasks(), tmp_path / "two", workers=1, progress=False)
+    assert len(r1.rows) == 4 and sorted(r1.ran) == sorted(t["id"] for t in tiny_tasks())
+    assert all(r["error"] == "" for r in r1.rows), [r["error"] for r in r1.rows]
+    assert strip_wall(r1.rows) == strip_wall(r2.rows)
+    assert {r["robots"] for r in r1.rows} == {3, 4}
+    with (tmp_path / "one" / "results.csv").open() as fh:
+        header = next(csv.reader(fh))
+    assert header == list(COLUMNS)
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert set(summary) == {"a", "b"} and summary["a"]["episodes"] == 2
+    cell = json.loads((tmp_path / "one" / "cells" / "b" / "summary.json").read_text())
+    assert cell["cell"] == "b" and cell["errors"] == 0 and cell["all_reached_fraction"] is not None
+
+
+CALLS = []
+
+
+def interrupting_runner(task):
+    CALLS.append(task.id)
+    if len(CALLS) == 3:
+        raise KeyboardInterrupt
+    return run_task(task)
+
+
+def counting_runner(task):
+    CALLS.append(task.id)
+    return run_task(task)
+
+
+def test_interrupted_campaign_resumes_with_the_rest(tmp_path):
+    CALLS.clear()
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(tiny_tasks(), tmp_path, workers=1, progress=False, runner=interrupting_runner)
+    assert [r["id"] for r in read_results(tmp_path)] == ["a/s0", "a/s1"]
+    CALLS.clear()
+    res = run_campaign(tiny_tasks(), tmp_path, workers=1, progress=False, runner=counting_runner)
+    assert CALLS == ["b/s0", "b/s1"]
+    assert res.skipped == ["a/s0", "a/s1"] and res.ran == ["b/s0", "b/s1"]
+    assert [r["id"] for r in res.rows] == ["a/s0", "a/s1", "b/s0", "b/s1"]
+    CALLS.clear()
+    run_campaign(tiny_tasks(), tmp_path, workers=1, progress=False, runner=counting_runner)
+    assert CALLS == []
+
+
+def test_errors_are_recorded_per_task(tmp_path):
+    tasks = [{"id": "bad", "cell": "x", "robots": 3, "alpha": -1.0, **{k: v for k, v in TINY.items() if k != "alpha"}},
+             {"id": "typo", "cell": "x", "robts": 3}]
+    res = run_campaign(tasks, tmp_path, workers=1, progress=False)
+    errs = {r["id"]: r["error"] for r in res.rows}
+    assert errs["bad"].startswith("ConfigError: alpha")
+    assert "did you mean 'robots'" in errs["typo"]
+    assert res.summaries["x"]["errors"] == 2
+
+
+def test_runner_exception_becomes_an_error_row(tmp_path):
+    def boom(task):
+        raise RuntimeError("kaput")
+
+    res = run_campaign([Task("t1", "c", {})], tmp_path, workers=1, progress=False, runner=boom)
+    assert res.rows[0]["error"] == "RuntimeError: kaput"
+
+
+def test_torn_last_line_is_dropped_on_resume(tmp_path):
+    CALLS.clear()
+    run_campaign(tiny_tasks()[:1], tmp_path, workers=1, progress=False, runner=counting_runner)
+    with (tmp_path / "results.csv").open("a") as fh:
+        fh.write("a/s1,a,1,3,integ")          # a crash mid-write
+    CALLS.clear()
+    res = run_campaign(tiny_tasks()[:2], tmp_path, workers=1, progress=False, runner=counting_runner)
+    assert CALLS == ["a/s1"] and [r["id"] for r in res.rows] == ["a/s0", "a/s1"]
+
+
+def test_grid_and_duplicate_ids():
+    g = grid({"n3": {"robots": 3}, "n4": {"robots": 4}}, seeds=range(2), **TINY)
+    assert [t.id for t in g] == ["n3/s0", "n3/s1", "n4/s0", "n4/s1"]
+    assert g[3].config["robots"] == 4 and g[3].config["seed"] == 1
+    with pytest.raises(ValueError, match="twice"):
+        run_campaign([g[0], g[0]], "/nonexistent-not-created", progress=False)
+
+
+def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
+    import types
+
+    import mj_saferl
+    from mj_saferl.audit import SafetyViolation
+
+    def fake_run_episode(cfg, out=None, progress=None, overwrite=False):
+        exc = SafetyViolation(0.25, (0, 1), 0.05, "swept", cfg.safety_distance)
+        exc.result = types.SimpleNamespace(summary={
+            "collision_free": False, "min_distance": 0.3, "robot_contacts": 0, "reached": 0,
+            "all_reached": False, "sim_seconds": 0.25, "violations": 1, "min_swept_distance": 0.05})
+        raise exc
+
+    monkeypatch.setattr(mj_saferl, "run_episode", fake_run_episode)
+    row = run_task({"id": "v", "cell": "v", "robots": 3, **TINY})
+    assert row["error"].startswith("SafetyViolation: safety violation at t = 0.25 s: robots 0 and 1")
+    assert row["collision_free"] is False and row["violations"] == 1 and row["min_swept_distance"] == 0.05
+    assert row["robots"] == 3 and row["sim_seconds"] == 0.25

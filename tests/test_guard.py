@@ -1,0 +1,169 @@
+import numpy as np
+import pytest
+
+from mj_saferl.audit import Auditor
+from mj_saferl.guard import SafetyGuard, check_step_size, solve_disc_qp, solve_speed_interval
+
+R_SAFE, R_DET = 0.1, 1.0
+T, TAU, DT = 0.05, 0.005, 0.001   # control period, servo lag, "physics" step of the test's own loop
+VMAX = 3.0
+
+
+def go_to_goal(p, goals, vmax):
+    d = goals - p
+    nrm = np.linalg.norm(d, axis=1, keepdims=True)
+    return vmax * d / np.maximum(nrm, 1e-9) * np.minimum(1.0, nrm / 0.05)
+
+
+def run_integrators(p0, goals, guard=None, measured=True, duration=1.5):
+    """Explicit-Euler single integrators behind a first-order velocity servo, commands held for T."""
+    p = np.array(p0, dtype=float)
+    v = np.zeros_like(p)
+    aud = Auditor(R_SAFE, R_DET)
+    sampled = []
+    for _ in range(int(round(duration / T))):
+        u = go_to_goal(p, goals, VMAX)
+        if guard is not None:
+            u, _ = guard.filter(p, u, velocities=v if measured else None)
+        sampled.append(np.linalg.norm(p[0] - p[1]))
+        for _ in range(int(round(T / DT))):
+            prev = p.copy()
+            v = v + DT * (u - v) / TAU
+            p = p + DT * v
+            aud.update(0.0, prev, p)
+    return aud.summary(), min(sampled)
+
+
+def make_guard(**kw):
+    return SafetyGuard(R_SAFE, R_DET, T, TAU, VMAX, timestep=DT, **kw)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.03])
+def test_fast_head_on_pair_tunnels_without_guard(offset):
+    p0 = np.array([[-0.5, 0.0], [0.5, offset]])
+    audit, sampled_min = run_integrators(p0, -3 * p0)
+    assert audit["min_swept_distance"] <= R_SAFE          # they pass through each other...
+    assert sampled_min > R_SAFE                           # ...and the control-rate samples never show it
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.03])
+@pytest.mark.parametrize("measured", [True, False])
+def test_fast_head_on_pair_stays_apart_with_guard(offset, measured):
+    p0 = np.array([[-0.5, 0.0], [0.5, offset]])
+    guard = make_guard()
+    audit, _ = run_integrators(p0, -3 * p0, guard, measured=measured)
+    assert audit["violations"] == 0
+    assert audit["min_swept_distance"] > R_SAFE
+    assert guard.summary()["infeasible"] == 0
+
+
+def test_guard_leaves_far_apart_robots_unchanged():
+    guard = make_guard()
+    p = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
+    u = np.array([[1.0, 0.5], [-2.0, 0.0], [0.0, -2.9]])   # closing, but far outside R
+    us, info = guard.filter(p, u)
+    assert np.array_equal(us, u)
+    assert info["modified"] == 0 and info["max_change"] == 0.0
+
+
+def test_guard_leaves_separating_neighbours_unchanged():
+    guard = make_guard()
+    p = np.array([[0.0, 0.0], [0.3, 0.0]])
+    u = np.array([[-1.0, 0.0], [1.0, 0.0]])
+    us, info = guard.filter(p, u)
+    assert np.array_equal(us, u) and info["modified"] == 0 and info["pairs"] == 1
+
+
+def test_guard_bounds_speed():
+    guard = make_guard()
+    p = np.array([[0.0, 0.0], [5.0, 0.0]])
+    u = np.array([[30.0, 40.0], [0.0, 1.0]])
+    us, info = guard.filter(p, u)
+    assert np.linalg.norm(us[0]) == pytest.approx(VMAX)
+    np.testing.assert_allclose(us[0] / VMAX, [0.6, 0.8])
+    assert info["clipped"] == 1 and info["constrained"] == 0
+
+
+def test_guard_is_decentralised():
+    """Robot 2 outside R of robot 0 never changes robot 0's output (it may change robot 1's)."""
+    p = np.array([[0.0, 0.0], [0.25, 0.0], [1.6, 0.0]])
+    u = np.array([[VMAX, 0.0], [-VMAX, 0.0], [-VMAX, 0.0]])
+    outs = []
+    for x2, y2, ux in [(1.6, 0.0, -VMAX), (1.2, 0.3, -1.0), (0.9, 0.9, 0.0), (-1.5, 0.0, 2.0)]:
+        q = p.copy()
+        q[2] = (x2, y2)
+        assert np.linalg.norm(q[2] - q[0]) > R_DET
+        uu = u.copy()
+        uu[2] = (ux, 0.0)
+        us, info = make_guard().filter(q, uu)
+        assert info["constrained"] >= 2
+        outs.append(us[0])
+    for o in outs[1:]:
+        np.testing.assert_array_equal(o, outs[0])
+
+
+def test_inactive_robots_pass_through():
+    p = np.array([[0.0, 0.0], [0.2, 0.0]])
+    u = np.array([[VMAX, 0.0], [0.0, 0.0]])
+    us, info = make_guard().filter(p, u, active=np.array([True, False]))
+    assert np.array_equal(us, u) and info["pairs"] == 0
+
+
+def test_disc_qp_matches_a_generic_solver():
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(60):
+        m = int(rng.integers(1, 5))
+        ang = rng.uniform(0, 2 * np.pi, m)
+        A = np.column_stack([np.cos(ang), np.sin(ang)])
+        c = rng.uniform(-2, 1.5, m)
+        u0 = rng.uniform(-4, 4, 2)
+        u, ok = solve_disc_qp(u0, A, c, VMAX)
+        cons = [{"type": "ineq", "fun": lambda x, A=A, c=c: A @ x - c},
+                {"type": "ineq", "fun": lambda x: VMAX**2 - x @ x}]
+        ref = minimize(lambda x: np.sum((x - u0) ** 2), np.zeros(2), constraints=cons, method="SLSQP",
+                       options={"ftol": 1e-12, "maxiter": 200})
+        if not ok:
+            assert np.linalg.norm(u) <= VMAX + 1e-9
+            continue
+        assert np.all(A @ u - c >= -1e-7) and np.linalg.norm(u) <= VMAX + 1e-7
+        if ref.success:
+            assert np.sum((u - u0) ** 2) <= ref.fun + 1e-6
+            checked += 1
+    assert checked > 30
+
+
+def test_speed_interval():
+    v, ok = solve_speed_interval(2.0, np.array([1.0, -1.0]), np.array([-0.5, -1.0]), 3.0)
+    assert ok and v == pytest.approx(1.0)        # v >= -0.5 and v <= 1
+    v, ok = solve_speed_interval(2.0, np.array([1.0, -1.0]), np.array([1.0, 1.0]), 3.0)
+    assert not ok and v == pytest.approx(0.0)    # v >= 1 and v <= -1: best slack at 0
+
+
+def test_unicycle_head_on_pair_stops_short():
+    guard = SafetyGuard(R_SAFE, R_DET, T, TAU, VMAX, dynamics="unicycle", turn_rate_max=2.0, timestep=DT)
+    p = np.array([[-0.5, 0.0], [0.5, 0.0]])
+    th = np.array([0.0, np.pi])
+    v = np.zeros(2)
+    aud = Auditor(R_SAFE, R_DET)
+    for _ in range(30):
+        u = np.array([[VMAX, 0.0], [VMAX, 0.0]])
+        u, _ = guard.filter(p, u, headings=th)
+        for _ in range(int(round(T / DT))):
+            prev = p.copy()
+            v = v + DT * (u[:, 0] - v) / TAU
+            p = p + DT * v[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+            aud.update(0.0, prev, p)
+    assert aud.summary()["violations"] == 0 and aud.summary()["min_swept_distance"] > R_SAFE
+
+
+def test_check_step_size():
+    assert check_step_size(0.1, 1.0, 0.002, 0.005, 2.0, timestep=0.002) is None
+    assert check_step_size(R_SAFE, R_DET, T, TAU, VMAX, timestep=DT) is None
+    why = check_step_size(0.1, 1.0, 0.05, 0.005, 10.0)
+    assert why is not None and "2*vmax*(control_period + servo_lag)" in why and "1.1 m" in why
+    assert "vmax" in check_step_size(0.1, 1.0, 0.05, 0.005, None)
+    assert "margin" in check_step_size(0.1, 1.0, 0.002, 0.005, 2.0, margin=0.001, timestep=0.002)
+    assert "turn_rate_max" in check_step_size(0.1, 1.0, 0.05, 0.005, 1.0, turn_rate_max=20.0)
