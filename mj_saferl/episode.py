@@ -15,6 +15,8 @@ from .critic import CriticParams
 from .controller import SafeCriticController
 from .dynamics import get_dynamics
 from .basis import QuadraticBasis
+from .audit import Auditor, NonFiniteError, SafetyViolation, check_finite
+from .guard import SafetyGuard, check_step_size
 from .metrics import error_norms, min_pair_distance
 from .scenario import Config, ConfigError, make_episode, to_toml
 
@@ -55,7 +57,11 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     """Run one episode of ``config``; if ``out`` is given, write the run directory there.
 
     The directory is filled under a temporary name and renamed when complete, so it is either
-    complete or absent. progress: show a progress bar (default: when stderr is a terminal and the
+    complete or absent. Every physics step is audited (centre and swept distance of every pair);
+    with ``config.stop_on_violation`` the first violation ends the episode, the run directory is
+    written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
+    ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
+    :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr is a terminal and the
     run is long).
     """
     from .sim import ROBOT_MODELS, Sim
@@ -63,11 +69,14 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
-        result, sim = _simulate(config, progress, t_start, ROBOT_MODELS, Sim)
+        result, sim, stopped = _simulate(config, progress, t_start, ROBOT_MODELS, Sim)
         if tmp is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out))
             result.out = Path(out)
+        if stopped is not None:
+            stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
+            raise stopped
         return result
     except BaseException:
         if tmp is not None and tmp.exists():
@@ -81,8 +90,9 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     ep = make_episode(cfg, basis.eta)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
+    limits = (cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
     sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
-              robot_file=Path(cfg.robot_file) if cfg.robot_file else None)
+              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
     sim.set_pose(ep.starts, ep.headings)
     ctrl = SafeCriticController(dyn, ep.goals, ep.W0, R, r,
                                 CriticParams(alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
@@ -91,6 +101,14 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
                                 switch_on_applied=cfg.stabiliser_switch == "applied")
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
+    guard = None
+    if cfg.guard:
+        reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
+                                 cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
+        if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
+            raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
+        guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
+                            dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
     removes = cfg.dynamics == "unicycle"   # Section IV-B: arriving robots leave the scene
@@ -98,36 +116,40 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     arrival = np.full(N, np.nan)
     logs: dict[str, list] = {k: [] for k in ("time", "positions", "headings", "weights", "controls",
                                              "min_distance", "max_error", "errors", "active")}
-    min_dist = np.inf
+    auditor = Auditor(r, R, stop_on_violation=cfg.stop_on_violation)
     contacts = 0
     steps = 0
+    stopped: SafetyViolation | None = None
     u = np.zeros((N, dyn.m))
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
+    p = sim.positions()
     for k in range(n_ctrl + 1):
-        p = sim.positions()
         z = dyn.state(p, sim.headings())
+        check_finite("state", z, sim.time())
         zt = z - ctrl.desired(z)
-        err = error_norms(zt)
         if removes:
             arrived = active & (np.linalg.norm(p - ep.goals, axis=1) <= cfg.goal_radius)
             if arrived.any():
                 active &= ~arrived
                 arrival[arrived] = sim.time()
                 sim.deactivate(np.flatnonzero(arrived))
-        dmin = min_pair_distance(p, active)
-        min_dist = min(min_dist, dmin)
-        last = k == n_ctrl or not active.any()
+        last = k == n_ctrl or not active.any() or stopped is not None
         if not last:
-            u = ctrl.step(z, active, dt)
+            u = ctrl.step(z, active, dt)                      # (21), W^ by (23)
+            check_finite("control", u, sim.time())
+            check_finite("weights", ctrl.W, sim.time())
+            if guard is not None:                            # beyond the paper: keep pairs apart between samples
+                u, _ = guard.filter(p, u, active, velocities=sim.velocities(), headings=sim.headings())
         if k % log_every == 0 or last:
+            err = error_norms(zt)
             logs["time"].append(sim.time())
-            logs["positions"].append(p.copy())
+            logs["positions"].append(p)
             logs["headings"].append(sim.headings() if sim.has_heading else np.zeros(0))
             logs["weights"].append(ctrl.W.copy())
             logs["controls"].append(u.copy())
-            logs["min_distance"].append(dmin)
+            logs["min_distance"].append(min_pair_distance(p, active))
             logs["max_error"].append(float(np.max(err[active])) if active.any() else 0.0)
             logs["errors"].append(err)
             logs["active"].append(active.copy())
@@ -138,8 +160,18 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
             sim.step()
             steps += 1
             contacts += sim.robot_contacts()
-        if substeps > 1:
-            min_dist = min(min_dist, min_pair_distance(sim.positions(), active))
+            p_new = sim.positions()
+            try:
+                auditor.update(sim.time(), p, p_new, active)   # centre and swept distance of every pair
+            except SafetyViolation as exc:
+                stopped = exc
+            p = p_new
+            if stopped is not None:
+                break
+        bad = sim.diverged()
+        if bad:
+            raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
+                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(u)):.4g})")
         if bar is not None and k % 200 == 0:
             bar.update(min(200, n_ctrl - bar.n))
     wall = time.perf_counter() - t_loop
@@ -148,8 +180,6 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     log = {k: np.asarray(v) for k, v in logs.items()}
     if not sim.has_heading:
         del log["headings"]
-    if not np.all(np.isfinite(log["weights"])):
-        raise FloatingPointError("critic weights became non-finite")
     p_final = sim.positions()
     final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
     if removes:
@@ -157,6 +187,7 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     else:
         reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
     warnings = sim.warnings()
+    audit = auditor.summary()
     summary = {
         "dynamics": cfg.dynamics,
         "robots": N,
@@ -167,9 +198,10 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
         "control_steps": k,
         "safety_distance": r,
         "detection_radius": R,
-        "min_distance": float(min_dist),
+        **{k: v for k, v in audit.items() if k != "audited_steps"},
         "robot_contacts": int(contacts),
-        "collision_free": bool(contacts == 0 and min_dist > r),
+        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
+        "status": "safety_violation" if stopped is not None else "completed",
         "reached": reached,
         "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
                        else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
@@ -181,8 +213,10 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
         "wall_seconds": wall,
         "startup_seconds": startup,
         "mujoco_warnings": warnings,
+        "speed_limit": cfg.vmax,
+        "guard": guard.summary() if guard is not None else None,
     }
-    return EpisodeResult(cfg, summary, log), sim
+    return EpisodeResult(cfg, summary, log), sim, stopped
 
 
 def _write(result: EpisodeResult, sim, d: Path) -> None:

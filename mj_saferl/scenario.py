@@ -17,6 +17,9 @@ import numpy as np
 
 from .dynamics import DYNAMICS
 from .controller import HEADING_MODES
+from .guard import check_step_size
+
+SERVO_LAG = 0.005  # s, m/kv of the shipped robot models; the episode re-checks with the loaded model's own
 
 
 class ConfigError(ValueError):
@@ -43,11 +46,17 @@ class Config:
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     goal_circle_radius: float = 4.0       # goals equally spaced on this circle around the origin
     start_box: float = 4.0                # starts uniform in [-start_box, start_box]^2
-    start_separation: float = 0.2         # minimum distance between generated starts (> r)
+    start_separation: float = 0.5         # minimum distance between generated starts (> r)
     goal_radius: float = 1.0              # unicycle goal region: arriving robots leave the scene
     reach_tolerance: float = 0.05         # integrator counts as reached within this distance of its goal
     heading_mode: str = "bearing"         # unicycle q^d: "bearing" to the goal, or "fixed" goal_headings
     log_interval: float = 0.01            # seconds between logged samples
+    stop_on_violation: bool = True        # end the episode at the first safety violation (else record it)
+    vmax: float | None = None             # speed limit m/s (actuator ctrlrange; the guard's ||u|| bound)
+    turn_rate_max: float | None = None    # unicycle turn-rate limit rad/s (actuator ctrlrange)
+    guard: bool = False                   # sampled-data safety layer between (21) and the actuators (needs vmax)
+    guard_margin: float | None = None     # extra distance the guard keeps beyond r (default: see guard.py)
+    guard_gamma: float = 0.5              # barrier decay of the guard, 0 < gamma <= 1
     starts: list | None = None            # explicit (N, 2) starts instead of the generator
     goals: list | None = None             # explicit (N, 2) goals instead of the circle
     headings: list | None = None          # explicit (N,) unicycle start headings (else uniform random)
@@ -225,6 +234,24 @@ def validate(cfg: Config) -> None:
     for k in positive:
         if getattr(cfg, k) <= 0:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
+    for k in ("vmax", "turn_rate_max"):
+        v = getattr(cfg, k)
+        if v is not None and v <= 0:
+            raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
+    if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":
+        raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+    if cfg.guard:
+        if cfg.vmax is None:
+            raise ConfigError("guard: true needs vmax (the guard bounds ||u|| <= vmax), got vmax = None")
+        if not 0 < cfg.guard_gamma <= 1:
+            raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
+        if cfg.guard_margin is not None and cfg.guard_margin < 0:
+            raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
+        reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period, SERVO_LAG, cfg.vmax,
+                                 cfg.guard_margin, cfg.timestep,
+                                 cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
+        if reason:
+            raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
     if cfg.weight_init_std < 0:
         raise ConfigError(f"weight_init_std: got {cfg.weight_init_std!r}, expected >= 0")
     R, r = cfg.detection_radius, cfg.safety_distance

@@ -57,8 +57,11 @@ def _parse(path: Path) -> ET.Element:
 
 
 def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
-                    robot_file: Path | None = None, arena_file: Path | None = None) -> str:
-    """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres."""
+                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None) -> str:
+    """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
+
+    ctrl_limits: per column of u, a bound b (or None) written as ctrlrange [-b, b] of that actuator:
+    the robot's own speed / turn-rate limit, enforced by MuJoCo."""
     robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
     arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
     rroot, aroot = _parse(robot_path), _parse(arena_path)
@@ -76,6 +79,10 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
             raise ModelError(f"model file {robot_path}: no actuator named {a!r}")
         if acts[a].tag != "velocity":
             raise ModelError(f"model file {robot_path}: actuator {a!r} is <{acts[a].tag}>, expected <velocity>")
+    for name, bound in zip(robot.actuators, ctrl_limits or ()):
+        if bound is not None:
+            acts[name].set("ctrllimited", "true")
+            acts[name].set("ctrlrange", f"{-bound:.17g} {bound:.17g}")
     hull = next(e for e in body.iter("geom") if e.get("name") == robot.hull)
     hull.set("size", f"{hull_radius:.17g}")
 
@@ -125,9 +132,9 @@ class Sim:
     """
 
     def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
-                 robot_file: Path | None = None, arena_file: Path | None = None):
+                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None):
         self.robot, self.n = robot, n
-        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file)
+        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:
@@ -160,6 +167,22 @@ class Sim:
             self.data.qpos[self.qadr[:, 2]] = 0.0 if headings is None else headings
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
+
+    def velocities(self) -> np.ndarray:
+        """World-frame planar velocities (N, 2) m/s."""
+        return self.data.qvel[self.dadr[:, :2]]
+
+    def servo_lag(self) -> float:
+        """Time constant m / kv (s) of the translational velocity servos (robot 0)."""
+        return float(self.model.body_mass[self.body_ids[0]] / self.model.actuator_gainprm[self.act[0, 0], 0])
+
+    def diverged(self) -> str | None:
+        """Name of a MuJoCo instability warning raised so far (non-finite or huge qpos/qvel/qacc/ctrl), or None."""
+        counts = self.data.warning.number
+        for name in ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL"):
+            if counts[int(getattr(mujoco.mjtWarning, "mjWARN_" + name))]:
+                return name
+        return None
 
     def time(self) -> float:
         return float(self.data.time)

@@ -1,0 +1,124 @@
+"""Discrete-time safety in full episodes: the swept audit, SafetyViolation, the guard, speed limits,
+divergence, and interrupt safety of the run directory."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+import mj_saferl
+from mj_saferl.audit import NonFiniteError, SafetyViolation
+from mj_saferl.scenario import ConfigError
+
+# two integrators head-on, 6 m apart, control held for 50 ms: the learned goal controller is fast
+# enough that the pair jumps through each other between two physics samples
+HEAD_ON = dict(robots=2, starts=[[-3.0, 0.0], [3.0, 0.02]], goals=[[3.0, 0.0], [-3.0, 0.0]], duration=10.0,
+               timestep=0.005, control_period=0.05)
+
+
+def test_swept_audit_catches_pass_through_that_samples_miss():
+    s = mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, stop_on_violation=False)).summary
+    assert s["violations"] >= 1 and not s["collision_free"]
+    assert s["first_violation"]["kind"] == "swept" and s["first_violation"]["pair"] == [0, 1]
+    assert s["min_distance"] > 0.1          # every sampled centre distance is fine ...
+    assert s["min_swept_distance"] < 0.1    # ... the segments between samples are not
+    assert s["status"] == "completed"
+
+
+def test_violation_stops_episode_by_default_and_is_written(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(SafetyViolation, match=r"robots 0 and 1 came .* between samples") as e:
+        mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON), out=out)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "safety_violation" and s["collision_free"] is False and s["violations"] == 1
+    assert e.value.result.summary["first_violation"]["time"] == pytest.approx(e.value.time)
+    assert s["sim_seconds"] < 1.0
+
+
+def test_guard_keeps_fast_head_on_pair_safe():
+    s = mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, vmax=3.0, guard=True)).summary
+    assert s["collision_free"] and s["violations"] == 0 and s["robot_contacts"] == 0
+    assert s["min_swept_distance"] > 0.1
+    assert s["reached"] == 2
+    assert s["guard"]["modified"] > 0 and s["guard"]["infeasible"] == 0
+
+
+def test_guard_leaves_far_apart_robots_alone():
+    cfg = mj_saferl.resolve(robots=2, starts=[[-3.0, 0.0], [3.0, 3.0]], goals=[[-3.0, 4.0], [3.0, -1.0]],
+                            duration=2.0, vmax=10.0, guard=True, control_period=0.002)
+    a = mj_saferl.run_episode(cfg)
+    b = mj_saferl.run_episode(mj_saferl.resolve(**{**cfg.__dict__, "guard": False}))
+    assert a.summary["guard"]["modified"] == 0
+    np.testing.assert_array_equal(a.log["positions"], b.log["positions"])
+
+
+def test_speed_limit_is_actuator_ctrlrange(tmp_path):
+    mj_saferl.run_episode(mj_saferl.resolve(dynamics="unicycle", robots=3, duration=0.2, vmax=1.5,
+                                            turn_rate_max=2.0), out=tmp_path / "u")
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "u" / "model.xml"))
+    np.testing.assert_allclose(m.actuator("robot1_forward").ctrlrange, [-1.5, 1.5])
+    np.testing.assert_allclose(m.actuator("robot1_turn").ctrlrange, [-2.0, 2.0])
+    assert m.actuator_ctrllimited[m.actuator("robot1_lateral").id] == 0
+    log = np.load(tmp_path / "u" / "log.npz")
+    assert log["positions"].shape[1] == 3
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(vmax=0.0), r"vmax: got 0.0, expected > 0"),
+    (dict(vmax=-2.0, guard=True), r"vmax: got -2.0"),
+    (dict(guard=True), r"guard: true needs vmax"),
+    (dict(turn_rate_max=1.0), r"turn_rate_max: given for dynamics 'integrator'"),
+    (dict(vmax=5.0, guard=True, control_period=0.05, timestep=0.005),
+     r"guard: this configuration cannot be made safe: step too large: .*2\*5\*\(0.05 \+ 0.005\) = 0.55 m exceeds"),
+])
+def test_unsafe_or_bad_limits_rejected(kw, msg):
+    with pytest.raises(ConfigError, match=msg):
+        mj_saferl.resolve(**kw)
+
+
+def test_non_finite_and_divergence_are_errors(monkeypatch):
+    import mj_saferl.controller as C
+
+    orig = C.SafeCriticController.step
+
+    def poisoned(self, z, active, dt):
+        u = orig(self, z, active, dt)
+        if z.shape and self.W is not None and getattr(self, "_calls", 0) == 3:
+            u[1, 0] = np.nan
+        self._calls = getattr(self, "_calls", 0) + 1
+        return u
+
+    monkeypatch.setattr(C.SafeCriticController, "step", poisoned)
+    with pytest.raises(NonFiniteError, match=r"control of robot 1 became non-finite at t = 0.006 s"):
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5))
+    monkeypatch.setattr(C.SafeCriticController, "step", lambda self, z, a, dt: np.full((len(z), 2), 1e12))
+    with pytest.raises(NonFiniteError, match=r"MuJoCo reported an unstable simulation"):
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5))
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "mj_saferl", "run", *args]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
+    out = tmp_path / "long"
+    p = subprocess.Popen(_cli("--robots", "10", "--duration", "600", "--no-progress", "--out", str(out)),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob(".long.incomplete-*")):
+        time.sleep(0.05)
+    time.sleep(1.0)
+    p.send_signal(sig)
+    p.wait(timeout=60)
+    assert not out.exists()                          # never a run directory that claims success
+    leftovers = list(tmp_path.glob(".long.incomplete-*"))
+    if sig == signal.SIGINT:
+        assert leftovers == []                       # cleaned up
+    else:
+        assert len(leftovers) == 1                   # killed: only a clearly marked incomplete directory
+        assert not (leftovers[0] / "summary.json").exists()
