@@ -44,8 +44,9 @@ class Config:
     stabiliser_margin: float = 0.25       # c in the stabiliser switch (0 = the paper's)
     stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
-    goal_circle_radius: float = 4.0       # goals equally spaced on this circle around the origin
-    start_box: float = 4.0                # starts uniform in [-start_box, start_box]^2
+    scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
+    goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
+    start_box: float | None = None        # "paper" starts uniform in [-start_box, start_box]^2 (None: = radius)
     start_separation: float = 0.5         # minimum distance between generated starts (> r)
     goal_radius: float = 1.0              # unicycle goal region: arriving robots leave the scene
     reach_tolerance: float = 0.05         # integrator counts as reached within this distance of its goal
@@ -66,13 +67,20 @@ class Config:
 
 
 STABILISER_SWITCHES = ("applied", "goal")
+SCENARIOS = {
+    "paper": "goals equally spaced on a circle, random starts in a square (Section IV)",
+    "antipodal": "starts on a circle, each goal diametrically opposite: the symmetric swap",
+    "head-on": "pairs on parallel lanes driving straight at each other",
+    "crossing": "two perpendicular streams crossing at the origin",
+}
+START_JITTER = 0.1  # m, seeded jitter of the deterministic layouts so seeds differ
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
 # defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
 DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
     "integrator": {},
     "unicycle": {"F": 0.1, "weight_init_std": 0.1, "stabiliser_margin": 0.0, "duration": 100.0,
-                 "timestep": 0.005, "control_period": 0.005, "log_interval": 0.02},
+                 "log_interval": 0.02},
 }
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -231,8 +239,11 @@ def validate(cfg: Config) -> None:
         raise ConfigError(f"robots: got {cfg.robots}, expected >= 1")
     positive = ["duration", "timestep", "control_period", "safety_distance", "alpha", "goal_circle_radius",
                 "start_box", "goal_radius", "reach_tolerance", "log_interval"]
+    if cfg.scenario not in SCENARIOS:
+        raise ConfigError(f"scenario: got {cfg.scenario!r}{_suggest(cfg.scenario, SCENARIOS)}, "
+                          f"expected one of {sorted(SCENARIOS)}")
     for k in positive:
-        if getattr(cfg, k) <= 0:
+        if getattr(cfg, k) is not None and getattr(cfg, k) <= 0:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
     for k in ("vmax", "turn_rate_max"):
         v = getattr(cfg, k)
@@ -285,13 +296,13 @@ def validate(cfg: Config) -> None:
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc
             raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
                               f"R = {R:g} (Assumption 2.4)")
-        if cfg.starts is None:
+        if cfg.starts is None and cfg.scenario == "paper":
             # the generator must be able to place N starts: rough packing bound
-            area = (2 * cfg.start_box) ** 2
-            if n * (cfg.start_separation ** 2) * 0.9 > area:
-                raise ConfigError(f"start_box: got {cfg.start_box!r}, too small to place {n} starts "
+            box = start_box(cfg)
+            if n * (cfg.start_separation ** 2) * 0.9 > (2 * box) ** 2:
+                raise ConfigError(f"start_box: got {box!r}, too small to place {n} starts "
                                   f"{cfg.start_separation:g} apart; expected >= {math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}")
-        else:
+        elif cfg.starts is not None:
             d, i, j = _min_pair(np.asarray(cfg.starts, dtype=float))
             if d <= r:  # Assumption 2.1: p(0) in Theta
                 raise ConfigError(f"starts: robots {i} and {j} start {d:.4g} apart, expected > safety_distance "
@@ -300,13 +311,62 @@ def validate(cfg: Config) -> None:
 
 # -- generators -------------------------------------------------------------------------------
 
+def layout_radius(cfg: Config) -> float:
+    """The layout's radius: goal_circle_radius, or 4 m grown with N so neighbouring goals stay 1.5 R apart."""
+    if cfg.goal_circle_radius is not None:
+        return cfg.goal_circle_radius
+    n = max(cfg.robots, 2)
+    return max(4.0, 1.5 * cfg.detection_radius / (2 * math.sin(math.pi / n)))
+
+
+def start_box(cfg: Config) -> float:
+    return cfg.start_box if cfg.start_box is not None else layout_radius(cfg)
+
+
+def _lanes(n: int, spacing: float) -> np.ndarray:
+    return (np.arange(n) - (n - 1) / 2) * spacing
+
+
+def _layout(cfg: Config):
+    """Deterministic (starts or None, goals) of the scenario, before seeded jitter."""
+    n, rho, R = cfg.robots, layout_radius(cfg), cfg.detection_radius
+    if cfg.scenario in ("paper", "antipodal"):
+        ang = 2 * np.pi * np.arange(n) / n
+        circle = rho * np.column_stack([np.cos(ang), np.sin(ang)])
+        if cfg.scenario == "paper":
+            return None, circle
+        return circle, -circle
+    lane = 1.5 * R
+    if cfg.scenario == "head-on":
+        y = _lanes((n + 1) // 2, lane)[np.arange(n) // 2]
+        side = np.where(np.arange(n) % 2 == 0, -1.0, 1.0)
+        starts = np.column_stack([side * rho, y + (side > 0) * 0.02])   # a 2 cm offset breaks the exact symmetry
+        goals = np.column_stack([-side * rho, y])
+        return starts, goals
+    # crossing: stream A along +x, stream B along +y
+    na = (n + 1) // 2
+    a, b = _lanes(na, lane), _lanes(n - na, lane)
+    L = max(rho, max(np.max(np.abs(a)), np.max(np.abs(b), initial=0.0)) + 2 * R)
+    starts = np.vstack([np.column_stack([np.full(na, -L), a]), np.column_stack([b, np.full(n - na, -L)])])
+    goals = np.vstack([np.column_stack([np.full(na, L), a]), np.column_stack([b, np.full(n - na, L)])])
+    return starts, goals
+
+
 def goal_positions(cfg: Config) -> np.ndarray:
-    """Goals (N, 2): explicit, or equally spaced on the circle of radius goal_circle_radius."""
+    """Goals (N, 2): explicit, or the scenario's layout (deterministic)."""
     if cfg.goals is not None:
         return np.asarray(cfg.goals, dtype=float)
-    k = np.arange(cfg.robots)
-    ang = 2 * np.pi * k / cfg.robots
-    return cfg.goal_circle_radius * np.column_stack([np.cos(ang), np.sin(ang)])
+    return _layout(cfg)[1]
+
+
+def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
+    """Starts (N, 2): explicit, random in the square ("paper"), or the layout with seeded jitter."""
+    if cfg.starts is not None:
+        return np.asarray(cfg.starts, dtype=float)
+    starts, _ = _layout(cfg)
+    if starts is None:
+        return random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
+    return starts + rng.uniform(-START_JITTER, START_JITTER, size=starts.shape)
 
 
 def random_starts(n: int, half_box: float, separation: float, rng: np.random.Generator,
@@ -340,10 +400,7 @@ def make_episode(cfg: Config, eta: int) -> Episode:
     """Draw starts, headings and W^(0) from ``np.random.default_rng(cfg.seed)``."""
     rng = np.random.default_rng(cfg.seed)
     goals = goal_positions(cfg)
-    if cfg.starts is not None:
-        starts = np.asarray(cfg.starts, dtype=float)
-    else:
-        starts = random_starts(cfg.robots, cfg.start_box, cfg.start_separation, rng)
+    starts = start_positions(cfg, rng)
     headings = goal_headings = None
     if cfg.dynamics == "unicycle":
         headings = (np.asarray(cfg.headings, dtype=float) if cfg.headings is not None

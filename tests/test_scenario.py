@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from mj_saferl.scenario import ConfigError, make_episode, resolve, to_toml
+from mj_saferl.scenario import SCENARIOS, ConfigError, layout_radius, make_episode, resolve, to_toml
 
 
 def test_defaults_and_presets():
@@ -31,7 +31,7 @@ def test_episode_generation_is_seeded():
     np.testing.assert_array_equal(a.W0, b.W0)
     d = np.linalg.norm(a.starts[:, None] - a.starts[None], axis=-1) + np.eye(10) * 9
     assert d.min() > c.start_separation
-    np.testing.assert_allclose(np.linalg.norm(a.goals, axis=1), c.goal_circle_radius)
+    np.testing.assert_allclose(np.linalg.norm(a.goals, axis=1), layout_radius(c))
     assert not np.array_equal(make_episode(resolve(dynamics="unicycle", seed=6), 10).starts, a.starts)
 
 
@@ -86,3 +86,23 @@ def test_malformed_toml_names_line(tmp_path):
         resolve(file=f)
     with pytest.raises(ConfigError, match=r"cannot read"):
         resolve(file=tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+@pytest.mark.parametrize("n", [2, 10, 51])
+def test_scenario_layouts_satisfy_assumptions(scenario, n):
+    c = resolve(scenario=scenario, robots=n, seed=1)
+    e = make_episode(c, 3)
+    assert e.starts.shape == e.goals.shape == (n, 2)
+    off = np.eye(n, dtype=bool)
+    ds = np.linalg.norm(e.starts[:, None] - e.starts[None], axis=-1)
+    dg = np.linalg.norm(e.goals[:, None] - e.goals[None], axis=-1)
+    assert ds[~off].min() > c.safety_distance            # Assumption 2.1
+    assert dg[~off].min() > c.detection_radius           # Assumption 2.4
+    if scenario == "antipodal":
+        np.testing.assert_allclose(np.linalg.norm(e.goals + e.starts, axis=1), 0, atol=0.3)
+
+
+def test_unknown_scenario():
+    with pytest.raises(ConfigError, match=r"scenario: got 'crosing' \(did you mean 'crossing'\?\)"):
+        resolve(scenario="crosing")
