@@ -28,7 +28,8 @@ RESULTS = "results.csv"
 COLUMNS: dict[str, type] = {
     "id": str, "cell": str, "seed": int, "robots": int, "dynamics": str,
     "collision_free": bool, "min_distance": float, "robot_contacts": int, "reached": int, "all_reached": bool,
-    "violations": int, "min_swept_distance": float, "sim_seconds": float, "wall_seconds": float, "error": str,
+    "violations": int, "min_swept_distance": float, "mujoco_warnings": int, "guard_modified": int,
+    "sim_seconds": float, "wall_seconds": float, "error": str,
 }
 _TASK_KEYS = ("id", "cell")
 
@@ -94,7 +95,9 @@ def _flatten(row: dict, s: dict) -> None:
     row.update(collision_free=bool(s["collision_free"]), min_distance=float(s["min_distance"]),
                robot_contacts=int(s["robot_contacts"]), reached=int(s["reached"]),
                all_reached=bool(s["all_reached"]), sim_seconds=float(s["sim_seconds"]),
-               violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")))
+               violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")),
+               mujoco_warnings=sum(s.get("mujoco_warnings", {}).values()),
+               guard_modified=_num((s.get("guard") or {}).get("modified")))
 
 
 def _error_text(exc: BaseException) -> str:
@@ -366,6 +369,25 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     summaries = write_summaries(out_dir, all_rows)
     want = {t.id for t in tasks}
     return CampaignResult([r for r in all_rows if r["id"] in want], ran, skipped, summaries, out_dir)
+
+
+# what "mode" means in campaigns and comparisons: the paper's controller alone, with a speed limit, and guarded
+MODES: dict[str, dict] = {
+    "paper": {},
+    "vmax": {"vmax": 2.0},
+    "guard": {"vmax": 2.0, "guard": True},
+}
+UNICYCLE_TURN_RATE_MAX = 4.0  # rad/s, with vmax for unicycles
+
+
+def mode_overrides(mode: str, dynamics: str) -> dict:
+    """Config overrides of a named mode for one dynamics."""
+    if mode not in MODES:
+        raise ValueError(f"mode: got {mode!r}, expected one of {sorted(MODES)}")
+    over = dict(MODES[mode])
+    if "vmax" in over and dynamics == "unicycle":
+        over["turn_rate_max"] = UNICYCLE_TURN_RATE_MAX
+    return over
 
 
 def grid(cells: dict[str, dict], seeds: Iterable[int], **common) -> list[Task]:

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from .scenario import FIELD_NAMES, PRESETS, ConfigError, resolve
+from .scenario import FIELD_NAMES, PRESETS, SCENARIOS, ConfigError, resolve, to_toml
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -18,74 +17,209 @@ def _parse_set(items: list[str]) -> dict:
         if "=" not in item:
             raise ConfigError(f"--set: got {item!r}, expected key=value")
         k, v = item.split("=", 1)
-        k = k.strip()
         try:
-            out[k] = tomllib.loads(f"v = {v}")["v"]
+            out[k.strip()] = tomllib.loads(f"v = {v}")["v"]
         except tomllib.TOMLDecodeError:
-            out[k] = v  # a bare string
+            out[k.strip()] = v  # a bare string
     return out
 
 
-def _add_run_args(p: argparse.ArgumentParser) -> None:
+def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
-    p.add_argument("--dynamics", choices=["integrator", "unicycle"])
-    p.add_argument("--robots", type=int, help="number of robots N")
-    p.add_argument("--seed", type=int)
+    if not many:
+        p.add_argument("--dynamics", choices=["integrator", "unicycle"])
+        p.add_argument("--robots", type=int, help="number of robots N")
+        p.add_argument("--seed", type=int)
+        p.add_argument("--scenario", choices=sorted(SCENARIOS), help="layout generator")
     p.add_argument("--duration", type=float, help="simulated seconds")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
 
 
-def _config(args):
+def _overrides(args) -> dict:
     over = _parse_set(args.set)
-    for k in ("robots", "seed", "duration"):
-        if getattr(args, k) is not None:
+    for k in ("robots", "seed", "duration", "scenario"):
+        if getattr(args, k, None) is not None:
             over[k] = getattr(args, k)
-    return resolve(dynamics=args.dynamics, preset=args.preset, file=args.config, **over)
+    if getattr(args, "continue_on_violation", False):
+        over["stop_on_violation"] = False
+    return over
+
+
+def _config(args):
+    return resolve(dynamics=getattr(args, "dynamics", None), preset=args.preset, file=args.config, **_overrides(args))
+
+
+def _add_video_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--width", type=int, default=1280)
+    p.add_argument("--height", type=int, default=720)
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--video-seconds", type=float, help="output length (default: real time up to 20 s, "
+                                                       "longer runs time-lapsed to 20 s)")
+    p.add_argument("--detection", action="store_true", help="draw the detection disc R around each robot")
+
+
+def _video(run_dir: Path, args, out: Path | None = None) -> Path:
+    from .render import render_video
+
+    _check_video_args(args)
+    path = render_video(run_dir, out or run_dir / "video.mp4", width=args.width, height=args.height, fps=args.fps,
+                        video_seconds=args.video_seconds, show_detection=args.detection,
+                        progress=False if getattr(args, "no_progress", False) else None)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return path
+
+
+def _check_video_args(args) -> None:
+    for k in ("width", "height"):
+        v = getattr(args, k)
+        if v < 16 or v > 4096:
+            raise ConfigError(f"--{k}: got {v}, expected 16 to 4096 pixels")
+    if not args.fps > 0:
+        raise ConfigError(f"--fps: got {args.fps}, expected > 0")
+    if args.video_seconds is not None and not args.video_seconds > 0:
+        raise ConfigError(f"--video-seconds: got {args.video_seconds}, expected > 0")
+
+
+def _figures(run_dir: Path) -> None:
+    from .figures import write_figures
+
+    paths = write_figures(run_dir)
+    print(f"wrote {len(paths)} figures: " + ", ".join(str(p) for p in paths))
 
 
 def cmd_run(args) -> int:
+    from .audit import SafetyViolation
     from .episode import run_episode
 
     cfg = _config(args)
-    res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None)
+    if args.video:
+        _check_video_args(args)
+    if args.out is None and (args.video or not args.no_figures):
+        args.no_figures, args.video = True, False   # nothing to write them into
+    code = 0
+    try:
+        res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None)
+    except SafetyViolation as exc:
+        res, code = exc.result, 4
+        print(f"mj-saferl: {exc}", file=sys.stderr)
     s = res.summary
     print(f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
-          f"{s['wall_seconds']:.2f} s; min distance {s['min_distance']:.4f} m (r = {s['safety_distance']:g}), "
-          f"robot contacts {s['robot_contacts']}, reached {s['reached']}/{s['robots']}, "
-          f"collision_free={s['collision_free']}")
+          f"{s['wall_seconds']:.2f} s; min distance {s['min_distance']:.4f} m, min swept {s['min_swept_distance']:.4f} m "
+          f"(r = {s['safety_distance']:g}), violations {s['violations']}, robot contacts {s['robot_contacts']}, "
+          f"reached {s['reached']}/{s['robots']}, collision_free={s['collision_free']}")
     if res.out is not None:
         print(f"wrote {res.out}/ (summary.json, log.npz, config.toml, model.xml)")
+        if not args.no_figures:
+            _figures(res.out)
+        if args.video:
+            _video(res.out, args)
+    return code
+
+
+def cmd_render(args) -> int:
+    _video(args.run_dir, args, args.out)
+    return 0
+
+
+def cmd_figures(args) -> int:
+    from .figures import write_figures
+
+    paths = write_figures(args.run_dir, out_dir=args.out)
+    print(f"wrote {len(paths)} figures: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def _csv(kind, values: str) -> list:
+    try:
+        return [kind(v.strip()) for v in values.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(f"got {values!r}, expected a comma-separated list of {kind.__name__}") from None
+
+
+def cmd_campaign(args) -> int:
+    from .campaign import grid, mode_overrides, run_campaign
+
+    common = _overrides(args)
+    if args.config is not None or args.preset is not None:
+        base = resolve(preset=args.preset, file=args.config)
+        common = {**{k: v for k, v in base.__dict__.items() if v is not None}, **common}
+    cells = {}
+    for dyn in _csv(str, args.dynamics):
+        for n in _csv(int, args.robots):
+            for sc in _csv(str, args.scenarios):
+                for mode in _csv(str, args.modes):
+                    try:
+                        over = mode_overrides(mode, dyn)
+                    except ValueError as exc:
+                        raise ConfigError(f"--modes: {exc}") from None
+                    cells[f"{dyn}-N{n}-{sc}-{mode}"] = {"dynamics": dyn, "robots": n, "scenario": sc, **over}
+    tasks = grid(cells, range(args.first_seed, args.first_seed + args.seeds), **common)
+    for t in tasks[:: max(1, args.seeds)]:      # validate every cell before anything runs
+        resolve(**t.config)
+    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress)
+    print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
+    for cell, s in res.summaries.items():
+        print(f"  {cell}: " + ", ".join(f"{k}={v}" for k, v in s.items() if not isinstance(v, dict)))
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.")
     sub = ap.add_subparsers(dest="cmd", required=True)
+
     p = sub.add_parser("run", help="run one episode and write a run directory")
-    _add_run_args(p)
+    _add_config_args(p)
     p.add_argument("--out", type=Path, help="run directory to create (must be new or empty)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    p.add_argument("--continue-on-violation", action="store_true",
+                   help="record safety violations and go on (default: stop at the first)")
+    p.add_argument("--video", action="store_true", help="also write video.mp4 (MuJoCo offscreen, H.264)")
+    p.add_argument("--no-figures", action="store_true", help="skip the four PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_video_args(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("render", help="make video.mp4 of a run directory again from its log.npz")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", type=Path, help="output file (default RUN_DIR/video.mp4)")
+    p.add_argument("--no-progress", action="store_true")
+    _add_video_args(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("figures", help="write the paper's four figures of a run directory")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", type=Path, help="output directory (default RUN_DIR)")
+    p.set_defaults(func=cmd_figures)
+
     p = sub.add_parser("config", help="print the fully resolved configuration as TOML")
-    _add_run_args(p)
-    p.set_defaults(func=lambda a: print(__import__("mj_saferl.scenario", fromlist=["to_toml"]).to_toml(_config(a)),
-                                        end="") or 0)
+    _add_config_args(p)
+    p.set_defaults(func=lambda a: print(to_toml(_config(a)), end="") or 0)
+
+    p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
+    _add_config_args(p, many=True)
+    p.add_argument("--dynamics", default="integrator", help="comma-separated, e.g. integrator,unicycle")
+    p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
+    p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(sorted(SCENARIOS))}")
+    p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
+                                                     "vmax (speed limit), guard (speed limit + safety layer)")
+    p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--out", type=Path, required=True, help="campaign directory (rerun to resume)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_campaign)
+
     args = ap.parse_args(argv)
+    from .render import RenderError
+    from .sim import ModelError
+
     try:
         return args.func(args)
-    except ConfigError as exc:
+    except (ConfigError, ModelError, RenderError) as exc:
         print(f"mj-saferl: error: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # model errors and other one-line failures
-        from .sim import ModelError
-
-        if isinstance(exc, ModelError):
-            print(f"mj-saferl: error: {exc}", file=sys.stderr)
-            return 2
-        raise
 
 
 if __name__ == "__main__":
