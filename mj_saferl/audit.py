@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-DENSE_LIMIT = 256  # below this many active robots, all-pairs distances beat a KD-tree
+from .potential import DENSE_LIMIT, triu_pairs
+
 
 
 class SafetyViolation(RuntimeError):
@@ -59,9 +60,9 @@ def check_finite(name: str, array, time: float) -> None:
 
     name: what it is ("state", "control", "weights", ...); array: (N, ...) one row per robot.
     """
-    a = np.atleast_1d(np.asarray(array, dtype=float))
-    if a.size == 0 or np.all(np.isfinite(a)):
+    if np.isfinite(array).all():   # the per-step fast path
         return
+    a = np.atleast_1d(np.asarray(array, dtype=float))
     rows2 = a.reshape(len(a), -1)
     rows = np.flatnonzero((~np.isfinite(rows2)).any(axis=1))
     i = int(rows[0])
@@ -99,18 +100,12 @@ class Auditor:
         self.violating_steps = 0
         self.steps = 0
         self.first_violation: dict | None = None
-        self._tri: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-    def _triu(self, n: int):
-        if n not in self._tri:
-            self._tri[n] = np.triu_indices(n, 1)
-        return self._tri[n]
 
     def _pairs(self, p0: np.ndarray, p1: np.ndarray, reach: float):
         """Candidate pairs (a, b) (indices into the active subset) and their centre distances at p1."""
         n = len(p1)
         if n <= self.dense_limit:
-            a, b = self._triu(n)
+            a, b = triu_pairs(n)
             d1 = p1[a] - p1[b]
             return a, b, np.sqrt(np.einsum("ij,ij->i", d1, d1))
         from scipy.spatial import cKDTree

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .potential import DENSE_LIMIT
+from .potential import DENSE_LIMIT, triu_pairs
 
 
 def min_pair_distance(positions: np.ndarray, active: np.ndarray | None = None) -> float:
@@ -13,7 +13,7 @@ def min_pair_distance(positions: np.ndarray, active: np.ndarray | None = None) -
     if n < 2:
         return float("inf")
     if n <= DENSE_LIMIT:
-        a, b = np.triu_indices(n, 1)
+        a, b = triu_pairs(n)
         dp = p[a] - p[b]
         return float(np.sqrt(np.min(np.einsum("ij,ij->i", dp, dp))))
     from scipy.spatial import cKDTree

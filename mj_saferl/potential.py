@@ -7,6 +7,16 @@ from __future__ import annotations
 import numpy as np
 
 DENSE_LIMIT = 256  # below this many robots, all-pairs distances beat a KD-tree
+_TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def triu_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs (a, b), a < b, of n items; cached (read-only arrays)."""
+    if n not in _TRIU:
+        a, b = np.triu_indices(n, 1)
+        a.flags.writeable = b.flags.writeable = False
+        _TRIU[n] = (a, b)
+    return _TRIU[n]
 
 
 class PotentialUndefined(ValueError):
@@ -25,8 +35,9 @@ def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None =
         e = np.zeros(0, dtype=int)
         return e, e, np.zeros(0)
     if len(idx) <= DENSE_LIMIT:
-        a, b = np.triu_indices(len(idx), 1)
-        d = np.linalg.norm(p[a] - p[b], axis=1)
+        a, b = triu_pairs(len(idx))
+        dp = p[a] - p[b]
+        d = np.sqrt(np.einsum("ij,ij->i", dp, dp))
         keep = d <= R
         a, b, d = a[keep], b[keep], d[keep]
     else:

@@ -48,6 +48,7 @@ class Config:
     goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
     start_box: float | None = None        # "paper" starts uniform in [-start_box, start_box]^2 (None: = radius)
     start_separation: float = 0.5         # minimum distance between generated starts (> r)
+    close_start: float | None = None      # "paper": place robot 1 this far from robot 0 (a forced close pair, > r)
     goal_radius: float = 1.0              # unicycle goal region: arriving robots leave the scene
     reach_tolerance: float = 0.05         # integrator counts as reached within this distance of its goal
     heading_mode: str = "bearing"         # unicycle q^d: "bearing" to the goal, or "fixed" goal_headings
@@ -278,6 +279,8 @@ def validate(cfg: Config) -> None:
         raise ConfigError(f"stabiliser_margin: got {cfg.stabiliser_margin!r}, expected >= 0")
     if cfg.heading_mode not in HEADING_MODES:
         raise ConfigError(f"heading_mode: got {cfg.heading_mode!r}, expected one of {HEADING_MODES}")
+    if cfg.close_start is not None and not r < cfg.close_start:
+        raise ConfigError(f"close_start: got {cfg.close_start!r}, expected > safety_distance r = {r!r} (Assumption 2.1)")
     if cfg.start_separation <= r and cfg.starts is None:
         raise ConfigError(f"start_separation: got {cfg.start_separation!r}, expected > safety_distance r = {r!r}")
     n = cfg.robots
@@ -365,7 +368,20 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
         return np.asarray(cfg.starts, dtype=float)
     starts, _ = _layout(cfg)
     if starts is None:
-        return random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
+        starts = random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
+        if cfg.close_start is not None and cfg.robots >= 2:
+            # robot 1 next to robot 0; keep it clear of the others (resample the direction if needed)
+            for _ in range(100):
+                ang = rng.uniform(-np.pi, np.pi)
+                c = starts[0] + cfg.close_start * np.array([np.cos(ang), np.sin(ang)])
+                others = np.delete(starts, [0, 1], axis=0)
+                if len(others) == 0 or np.min(np.linalg.norm(others - c, axis=1)) > cfg.start_separation:
+                    starts[1] = c
+                    break
+            else:
+                raise ConfigError(f"close_start: could not place robot 1 {cfg.close_start:g} m from robot 0 clear of "
+                                  f"the others; expected a larger start_box")
+        return starts
     return starts + rng.uniform(-START_JITTER, START_JITTER, size=starts.shape)
 
 
