@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test paper clean
+.PHONY: demo test paper campaign bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,17 @@ $(DEV_STAMP): $(STAMP)
 	touch $@
 
 demo: $(STAMP)
-	$(VENV)/bin/mj-saferl run --dynamics integrator --robots 10 --seed 0 --out runs/demo --overwrite
+	$(VENV)/bin/mj-saferl run --dynamics integrator --robots 10 --seed 0 --out runs/demo --overwrite --video
+	@echo "demo: runs/demo/ holds summary.json, log.npz, video.mp4 and fig_*.png"
+
+paper: $(STAMP)
+	$(PY) scripts/reproduce_paper.py --out runs/paper
+
+campaign: $(STAMP)
+	$(PY) scripts/campaign.py --out runs/campaign
+
+bench: $(STAMP)
+	$(PY) scripts/bench_render.py
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -q

@@ -122,3 +122,24 @@ def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
     else:
         assert len(leftovers) == 1                   # killed: only a clearly marked incomplete directory
         assert not (leftovers[0] / "summary.json").exists()
+
+
+def test_campaign_slice_guard_cells_are_safe(tmp_path):
+    """A fast slice of scripts/campaign.py: 20 guarded episodes per dynamics, close start pairs and
+    adversarial layouts included; every one violation-free (the full campaign is `make campaign`)."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "scripts"))
+    import campaign as script
+    from mj_saferl.campaign import Task, run_campaign
+
+    picked = []
+    for dyn in ("integrator", "unicycle"):
+        cell = [t for t in script.tasks() if t.cell == f"{dyn}-N10-guard"]
+        chosen = [t for t in cell if "/paper/" in t.id][:11] + [t for t in cell if "/paper/" not in t.id][::17][:9]
+        picked += [Task(t.id, t.cell, {**t.config, "duration": 5.0}) for t in chosen]
+    assert len(picked) == 40 and any(t.config.get("close_start") == pytest.approx(0.105) for t in picked)
+    res = run_campaign(picked, tmp_path / "slice", workers=2, progress=False)
+    assert len(res.rows) == 40
+    for row in res.rows:
+        assert row["error"] == "", row
+        assert row["violations"] == 0 and row["robot_contacts"] == 0 and row["collision_free"] is True, row
+        assert row["mujoco_warnings"] == 0
