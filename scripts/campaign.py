@@ -5,7 +5,7 @@ vmax (speed limit 2 m/s, unicycle turn rate 4 rad/s, as actuator ctrlrange), gua
 sampled-data safety layer)}. Each cell runs randomised "paper" episodes (random starts, goals on the circle, seeded W^(0) and headings) -- 1000 in the N = 10 guard cells, 200
 elsewhere, the closest start pair placed 1.05 r to 2 r apart -- plus 50 episodes of each adversarial layout (head-on pairs, antipodal swap, crossing
 streams). Episode length is capped (goal reaching is reported, but safety is the point): 20 s for
-N = 10 integrators, 40 s for N = 10 unicycles (they also end when all arrived), 10 s for N = 50.
+N = 10 integrators, 40 s for N = 10 unicycles (they also end when all arrived), 6 s for N = 50 (most N = 50 robots are still on their way).
 
     python scripts/campaign.py --out runs/campaign            # the full campaign (resumable)
     python scripts/campaign.py --out runs/slice --scale 0.02  # a quick slice
@@ -18,7 +18,7 @@ import time
 
 from mj_saferl.campaign import Task, mode_overrides, run_campaign
 
-DURATION = {("integrator", 10): 20.0, ("unicycle", 10): 40.0, ("integrator", 50): 10.0, ("unicycle", 50): 10.0}
+DURATION = {("integrator", 10): 20.0, ("unicycle", 10): 40.0, ("integrator", 50): 6.0, ("unicycle", 50): 6.0}
 ADVERSARIAL = ("head-on", "antipodal", "crossing")
 R_SAFE = 0.1  # r of every cell (the default)
 
