@@ -14,7 +14,8 @@ import mj_saferl
 
 def one(args):
     dyn, seed, preset = args
-    cfg = mj_saferl.resolve(dynamics=dyn, seed=seed, preset=f"paper-{dyn}" if preset == "paper" else None)
+    cfg = mj_saferl.resolve(dynamics=dyn, seed=seed, preset=f"paper-{dyn}" if preset == "paper" else None,
+                            stop_on_violation=False)
     s = mj_saferl.run_episode(cfg, progress=False).summary
     return dyn, seed, s
 
@@ -29,10 +30,12 @@ def main() -> None:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:
         rows = list(ex.map(one, jobs))
-    print(f"| dynamics | seed | sim s | min distance (m) | robot contacts | collision-free | reached | final max error | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| dynamics | seed | sim s | min distance (m) | min swept (m) | violations | robot contacts | collision-free "
+          "| reached | final max error | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for dyn, seed, s in rows:
-        print(f"| {dyn} | {seed} | {s['sim_seconds']:.1f} | {s['min_distance']:.3f} | {s['robot_contacts']} | "
+        print(f"| {dyn} | {seed} | {s['sim_seconds']:.1f} | {s['min_distance']:.3f} | {s['min_swept_distance']:.3f} | "
+              f"{s['violations']} | {s['robot_contacts']} | "
               f"{'yes' if s['collision_free'] else 'NO'} | {s['reached']}/{s['robots']} | {s['final_max_error']:.2e} | "
               f"{s['wall_seconds']:.2f} |")
     for dyn in ("integrator", "unicycle"):
