@@ -107,14 +107,21 @@ def _cli(*args):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
     out = tmp_path / "long"
+    # a shell that starts us in the background leaves SIGINT ignored, and Python keeps it so: restore the
+    # default disposition in the child, as an interactive terminal would have it
     p = subprocess.Popen(_cli("--robots", "10", "--duration", "600", "--no-progress", "--out", str(out)),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 60
-    while time.time() < deadline and not list(tmp_path.glob(".long.incomplete-*")):
-        time.sleep(0.05)
-    time.sleep(1.0)
-    p.send_signal(sig)
-    p.wait(timeout=60)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not list(tmp_path.glob(".long.incomplete-*")):
+            time.sleep(0.05)
+        time.sleep(1.0)
+        p.send_signal(sig)
+        p.wait(timeout=60)
+    finally:
+        p.kill()
+        p.communicate()
     assert not out.exists()                          # never a run directory that claims success
     leftovers = list(tmp_path.glob(".long.incomplete-*"))
     if sig == signal.SIGINT:
