@@ -42,6 +42,16 @@ def tasks(scale: float = 1.0) -> list[Task]:
     return out
 
 
+def interleaved(ts: list[Task]) -> list[Task]:
+    """Round-robin over the cells, so a campaign cut short still covers every cell evenly."""
+    rank: dict[str, int] = {}
+    keyed = []
+    for t in ts:
+        rank[t.cell] = rank.get(t.cell, -1) + 1
+        keyed.append((rank[t.cell], t))
+    return [t for _, t in sorted(keyed, key=lambda kt: kt[0])]
+
+
 def table(rows: list[dict]) -> str:
     cells: dict[str, list[dict]] = {}
     for r in rows:
@@ -73,7 +83,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None)
     a = ap.parse_args()
     t0 = time.perf_counter()
-    res = run_campaign(tasks(a.scale), a.out, workers=a.workers)
+    res = run_campaign(interleaved(tasks(a.scale)), a.out, workers=a.workers)
     print(table(res.rows))
     print(f"\n{len(res.rows)} episodes ({len(res.ran)} run now, {len(res.skipped)} resumed) in "
           f"{time.perf_counter() - t0:.0f} s wall")
