@@ -21,6 +21,7 @@ from mj_saferl.campaign import Task, mode_overrides, run_campaign
 DURATION = {("integrator", 10): 20.0, ("unicycle", 10): 40.0, ("integrator", 50): 6.0, ("unicycle", 50): 6.0}
 ADVERSARIAL = ("head-on", "antipodal", "crossing")
 R_SAFE = 0.1  # r of every cell (the default)
+CONTROL_PERIOD = 0.002  # s, the default, for the guard's share of robot-steps
 
 
 def tasks(scale: float = 1.0) -> list[Task]:
@@ -57,8 +58,9 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         cells.setdefault(r["cell"], []).append(r)
     lines = ["| cell | episodes | unsafe episodes | violations (pair-steps) | robot contacts | MuJoCo warnings | "
-             "diverged / non-finite | other errors | all reached | min swept distance (m) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "diverged / non-finite | other errors | all reached | min swept distance (m) | guard changed the command "
+             "(share of robot-steps, incl. the speed clip) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for cell, rs in cells.items():
         unsafe = sum(1 for r in rs if r["collision_free"] is False or "SafetyViolation" in r["error"]
                      or "PotentialUndefined" in r["error"])
@@ -70,9 +72,11 @@ def table(rows: list[dict]) -> str:
         warns = sum(int(r["mujoco_warnings"] or 0) for r in rs)
         reached = sum(1 for r in rs if r["all_reached"] is True)
         swept = [r["min_swept_distance"] for r in rs if r["min_swept_distance"] not in ("", None)]
+        acted = [int(r["guard_modified"]) / max(1.0, r["robots"] * r["sim_seconds"] / CONTROL_PERIOD)
+                 for r in rs if r["guard_modified"] not in ("", None) and r["sim_seconds"]]
         lines.append(f"| {cell} | {len(rs)} | {unsafe} | {viol} | {contacts} | {warns} | {nonfinite} | {other} | "
-                     f"{reached}/{len(rs)} | {min(swept):.3f} |" if swept else f"| {cell} | {len(rs)} | {unsafe} | "
-                     f"{viol} | {contacts} | {warns} | {nonfinite} | {other} | {reached}/{len(rs)} | - |")
+                     f"{reached}/{len(rs)} | {f'{min(swept):.3f}' if swept else '-'} | "
+                     f"{f'{100 * sum(acted) / len(acted):.1f} %' if acted else '-'} |")
     return "\n".join(lines)
 
 
