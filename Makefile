@@ -30,6 +30,7 @@ campaign: $(STAMP)
 	$(PY) scripts/campaign.py --out runs/campaign
 
 bench: $(STAMP)
+	$(PY) scripts/bench_speed.py
 	$(PY) scripts/bench_render.py
 
 test: $(DEV_STAMP)

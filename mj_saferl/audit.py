@@ -102,7 +102,13 @@ class Auditor:
         self.first_violation: dict | None = None
 
     def _pairs(self, p0: np.ndarray, p1: np.ndarray, reach: float):
-        """Candidate pairs (a, b) (indices into the active subset) and their centre distances at p1."""
+        """Candidate pairs (a, b) (indices into the active subset) and their centre distances at p1.
+
+        Above dense_limit, a KD-tree radius query returns only the pairs that can matter: closer than
+        max(r, running min distance) + reach (the running min swept distance is <= the running min
+        distance; the first step, with no running minimum yet, uses the smallest nearest-neighbour
+        distance). Pairs further apart change neither minimum nor the violation count, so the results
+        are those of the all-pairs check."""
         n = len(p1)
         if n <= self.dense_limit:
             a, b = triu_pairs(n)
@@ -111,9 +117,11 @@ class Auditor:
         from scipy.spatial import cKDTree
 
         tree = cKDTree(p1)
-        dnn, _ = tree.query(p1, k=2)
-        dnn = float(np.min(dnn[:, 1]))
-        ab = tree.query_pairs(max(self.r, dnn) + reach + 1e-12, output_type="ndarray")
+        bound = self.min_distance
+        if not np.isfinite(bound):
+            dnn, _ = tree.query(p1, k=2)
+            bound = float(np.min(dnn[:, 1]))
+        ab = tree.query_pairs(max(self.r, bound) + reach + 1e-12, output_type="ndarray")
         a, b = ab[:, 0], ab[:, 1]
         d1 = p1[a] - p1[b]
         return a, b, np.sqrt(np.einsum("ij,ij->i", d1, d1))
@@ -150,7 +158,7 @@ class Auditor:
                 self.min_distance = min(self.min_distance, float(np.min(dc0)))
         a, b, dc = self._pairs(q0, q1, reach)
         if len(a) == 0:
-            return 0
+            return 0   # (KD-tree path) no pair can lower the running minima or violate
         dcmin = float(np.min(dc))
         self.min_distance = min(self.min_distance, dcmin)
         # swept distance >= centre distance at the end - reach: skip pairs that cannot matter

@@ -114,8 +114,15 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     removes = cfg.dynamics == "unicycle"   # Section IV-B: arriving robots leave the scene
     active = np.ones(N, dtype=bool)
     arrival = np.full(N, np.nan)
-    logs: dict[str, list] = {k: [] for k in ("time", "positions", "headings", "weights", "controls",
-                                             "min_distance", "max_error", "errors", "active")}
+    # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
+    # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
+    S = n_ctrl // log_every + 2
+    logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
+            "headings": np.zeros((S, N) if sim.has_heading else (S, 0)),
+            "weights": np.zeros((S, N, basis.eta), np.float32), "controls": np.zeros((S, N, dyn.m), np.float32),
+            "min_distance": np.zeros(S), "max_error": np.zeros(S), "errors": np.zeros((S, N), np.float32),
+            "active": np.zeros((S, N), bool)}
+    n_log = 0
     auditor = Auditor(r, R, stop_on_violation=cfg.stop_on_violation)
     contacts = 0
     steps = 0
@@ -126,7 +133,8 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     t_loop = time.perf_counter()
     p = sim.positions()
     for k in range(n_ctrl + 1):
-        z = dyn.state(p, sim.headings())
+        th = sim.headings()
+        z = dyn.state(p, th)
         check_finite("state", z, sim.time())
         zt = z - ctrl.desired(z)
         if removes:
@@ -141,18 +149,20 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
             check_finite("control", u, sim.time())
             check_finite("weights", ctrl.W, sim.time())
             if guard is not None:                            # beyond the paper: keep pairs apart between samples
-                u, _ = guard.filter(p, u, active, velocities=sim.velocities(), headings=sim.headings())
+                u, _ = guard.filter(p, u, active, velocities=sim.velocities(), headings=th)
         if k % log_every == 0 or last:
             err = error_norms(zt)
-            logs["time"].append(sim.time())
-            logs["positions"].append(p)
-            logs["headings"].append(sim.headings() if sim.has_heading else np.zeros(0))
-            logs["weights"].append(ctrl.W.copy())
-            logs["controls"].append(u.copy())
-            logs["min_distance"].append(min_pair_distance(p, active))
-            logs["max_error"].append(float(np.max(err[active])) if active.any() else 0.0)
-            logs["errors"].append(err)
-            logs["active"].append(active.copy())
+            logs["time"][n_log] = sim.time()
+            logs["positions"][n_log] = p
+            if sim.has_heading:
+                logs["headings"][n_log] = th
+            logs["weights"][n_log] = ctrl.W
+            logs["controls"][n_log] = u
+            logs["min_distance"][n_log] = min_pair_distance(p, active)
+            logs["max_error"][n_log] = float(np.max(err[active])) if active.any() else 0.0
+            logs["errors"][n_log] = err
+            logs["active"][n_log] = active
+            n_log += 1
         if last:
             break
         sim.apply(u)
@@ -177,7 +187,8 @@ def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
-    log = {k: np.asarray(v) for k, v in logs.items()}
+    log = {k: v[:n_log] for k, v in logs.items()}   # views: no second copy of a large log
+    del logs
     if not sim.has_heading:
         del log["headings"]
     p_final = sim.positions()

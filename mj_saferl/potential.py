@@ -87,8 +87,10 @@ def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np
     # dV_ij/dp_i = 2 s (R^2 - r^2)/(d^2 - r^2)^2 * 2 (p_i - p_j); dV_ij/dp_j is its negative
     coef = 4.0 * s * (R**2 - r**2) / (d2 - r**2) ** 2
     gij = coef[:, None] * (positions[i] - positions[j])
-    np.add.at(V, i, v)
-    np.add.at(V, j, v)
-    np.add.at(grad, i, gij)
-    np.add.at(grad, j, -gij)
+    # scatter-add over pairs, i-side then j-side: bincount adds in input order (the order of np.add.at,
+    # so the sums are bit for bit the same) and is ~10x faster
+    ij = np.concatenate([i, j])
+    V = np.bincount(ij, np.concatenate([v, v]), N)
+    grad[:, 0] = np.bincount(ij, np.concatenate([gij[:, 0], -gij[:, 0]]), N)
+    grad[:, 1] = np.bincount(ij, np.concatenate([gij[:, 1], -gij[:, 1]]), N)
     return V, grad

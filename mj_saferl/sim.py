@@ -103,25 +103,32 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
         floor.set("size", f"{half_extent:.6g} {half_extent:.6g} 0.1")
     for cam in world.iter("camera"):
         if cam.get("name") == "top":
-            cam.set("fovy", f"{2.0 * half_extent:.6g}")
+            cam.set("fovy", f"{min(2.0 * half_extent, 179.0):.6g}")  # MuJoCo caps fovy; the renderer sets its own
     actuator = aroot.find("actuator")
     if actuator is None:
         actuator = ET.SubElement(aroot, "actuator")
-    for i in range(n):
-        pre = f"robot{i}_"
-        b = copy.deepcopy(body)
-        for e in b.iter():
-            if e.get("name"):
-                e.set("name", pre + e.get("name"))
-        world.append(b)
-        for a in acts.values():
-            a2 = copy.deepcopy(a)
-            a2.set("name", pre + a2.get("name"))
-            for k in _REF_ATTRS:
-                if a2.get(k):
-                    a2.set(k, pre + a2.get(k))
-            actuator.append(a2)
-    return ET.tostring(aroot, encoding="unicode")
+    # one robot (body + actuators) serialised once with a placeholder prefix, then repeated as text
+    pre = "\x00ROBOT\x00"
+    b = copy.deepcopy(body)
+    for e in b.iter():
+        if e.get("name"):
+            e.set("name", pre + e.get("name"))
+    body_xml = ET.tostring(b, encoding="unicode")
+    act_xml = []
+    for a in acts.values():
+        a2 = copy.deepcopy(a)
+        a2.set("name", pre + a2.get("name"))
+        for k in _REF_ATTRS:
+            if a2.get(k):
+                a2.set(k, pre + a2.get(k))
+        act_xml.append(ET.tostring(a2, encoding="unicode"))
+    act_xml = "".join(act_xml)
+    ET.SubElement(world, "robots_here")
+    ET.SubElement(actuator, "actuators_here")
+    text = ET.tostring(aroot, encoding="unicode")
+    bodies = "".join(body_xml.replace(pre, f"robot{i}_") for i in range(n))
+    actuators = "".join(act_xml.replace(pre, f"robot{i}_") for i in range(n))
+    return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
 
 
 class Sim:
@@ -152,13 +159,37 @@ class Sim:
         self._is_hull = np.zeros(m.ngeom, dtype=bool)
         self._is_hull[self.hull_geoms] = True
         self.has_heading = len(robot.joints) == 3
+        # array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)
+        self._qpos_xy = self._view(self.data.qpos, self.qadr[:, :2])
+        self._qvel_xy = self._view(self.data.qvel, self.dadr[:, :2])
+        self._qpos_yaw = self._view(self.data.qpos, self.qadr[:, 2:3]) if self.has_heading else None
+        if self._qpos_yaw is not None:
+            self._qpos_yaw = self._qpos_yaw[:, 0]
+
+    @staticmethod
+    def _view(buf: np.ndarray, adr: np.ndarray):
+        """A strided (N, k) view of buf at addresses adr (N, k) if they are regular, else the index array."""
+        n, k = adr.shape
+        if n == 0:
+            return adr
+        stride = int(adr[1, 0] - adr[0, 0]) if n > 1 else k
+        start = int(adr[0, 0])
+        expect = start + stride * np.arange(n)[:, None] + np.arange(k)[None, :]
+        if stride < k or not np.array_equal(adr, expect) or start + stride * (n - 1) + k > len(buf):
+            return adr
+        return np.lib.stride_tricks.as_strided(buf[start:], shape=(n, k), strides=(stride * buf.itemsize, buf.itemsize))
 
     # -- state -------------------------------------------------------------------------------
+    def _read(self, view, adr, buf):
+        return view.copy() if view is not adr else buf[adr]
+
     def positions(self) -> np.ndarray:
-        return self.data.qpos[self.qadr[:, :2]]
+        """(N, 2) metres, a copy."""
+        return self._read(self._qpos_xy, self.qadr[:, :2], self.data.qpos)
 
     def headings(self) -> np.ndarray | None:
-        return self.data.qpos[self.qadr[:, 2]] if self.has_heading else None
+        """(N,) radians, a copy (None without a yaw joint)."""
+        return self._read(self._qpos_yaw, self.qadr[:, 2], self.data.qpos) if self.has_heading else None
 
     def set_pose(self, positions: np.ndarray, headings: np.ndarray | None = None) -> None:
         self.data.qpos[self.qadr[:, 0]] = positions[:, 0]
@@ -170,7 +201,7 @@ class Sim:
 
     def velocities(self) -> np.ndarray:
         """World-frame planar velocities (N, 2) m/s."""
-        return self.data.qvel[self.dadr[:, :2]]
+        return self._read(self._qvel_xy, self.dadr[:, :2], self.data.qvel)
 
     def servo_lag(self) -> float:
         """Time constant m / kv (s) of the translational velocity servos (robot 0)."""
