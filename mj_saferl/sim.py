@@ -41,6 +41,7 @@ ROBOT_MODELS = {
     "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("forward", "turn"), ("lateral",)),
 }
 
+MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
 _WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
 _REF_ATTRS = ("joint", "site", "body", "tendon", "target", "refsite", "jointinparent")
 
@@ -159,12 +160,39 @@ class Sim:
         self._is_hull = np.zeros(m.ngeom, dtype=bool)
         self._is_hull[self.hull_geoms] = True
         self.has_heading = len(robot.joints) == 3
+        self._check_robot(robot_file or MODELS_DIR / robot.file)
         # array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)
         self._qpos_xy = self._view(self.data.qpos, self.qadr[:, :2])
         self._qvel_xy = self._view(self.data.qvel, self.dadr[:, :2])
         self._qpos_yaw = self._view(self.data.qpos, self.qadr[:, 2:3]) if self.has_heading else None
         if self._qpos_yaw is not None:
             self._qpos_yaw = self._qpos_yaw[:, 0]
+
+    def _check_robot(self, path) -> None:
+        """What the safety bookkeeping relies on, read off the compiled robot 0: only the hull collides,
+        with margin and gap 0; every servo's time constant (inertia / kv) is at most MAX_SERVO_LAG."""
+        m, b = self.model, self.body_ids[0]
+        for g in np.flatnonzero(m.geom_bodyid == b):
+            name = m.geom(g).name.removeprefix("robot0_")
+            if g == self.hull_geoms[0]:
+                for attr in ("margin", "gap"):
+                    v = float(getattr(m, f"geom_{attr}")[g])
+                    if v != 0:
+                        raise ModelError(f"model file {path}: hull geom {attr} = {v:g}, expected 0 "
+                                         "(a contact must mean centres within r)")
+            elif m.geom_contype[g] or m.geom_conaffinity[g]:
+                raise ModelError(f"model file {path}: geom {name!r} takes part in contacts, expected only the hull "
+                                 "(radius r/2) to collide; set contype=\"0\" conaffinity=\"0\"")
+        for a in np.concatenate([self.act[0], self.held[0]]):
+            kv = float(m.actuator_gainprm[a, 0])
+            hinge = (m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                     and m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_HINGE)
+            inertia = float(m.body_inertia[b, 2] if hinge else m.body_mass[b])
+            lag = inertia / kv if kv > 0 else float("inf")
+            if not lag <= MAX_SERVO_LAG:
+                raise ModelError(f"model file {path}: actuator {m.actuator(a).name.removeprefix('robot0_')!r} has servo "
+                                 f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
+                                 f"expected <= {MAX_SERVO_LAG:g} s")
 
     @staticmethod
     def _view(buf: np.ndarray, adr: np.ndarray):

@@ -93,3 +93,18 @@ def test_bad_model_files(tmp_path):
         '<velocity name="vx" joint="x" class="integrator"/>', '<motor name="vx" joint="x"/>'))
     with pytest.raises(ModelError, match="actuator 'vx' is <motor>, expected <velocity>"):
         Sim(ROBOT_MODELS["integrator"], 2, 0.05, 0.002, robot_file=motor)
+
+
+@pytest.mark.parametrize("edit,msg", [
+    (('name="nose" class="marker"', 'name="nose" class="marker" contype="1"'), "geom 'nose' takes part in contacts"),
+    (('<geom name="hull"/>', '<geom name="hull" margin="0.02"/>'), "hull geom margin = 0.02, expected 0"),
+    (('<geom name="hull"/>', '<geom name="hull" gap="0.01"/>'), "hull geom gap = 0.01, expected 0"),
+    (('kv="0.2"', 'kv="0.01"'), r"actuator 'turn' has servo time constant Izz/kv = 0.001/0.01 = 0.1 s, expected <= 0.01 s"),
+])
+def test_custom_robot_file_checked(tmp_path, edit, msg):
+    f = tmp_path / "robot.xml"
+    text = (MODELS_DIR / "unicycle.xml").read_text()
+    assert edit[0] in text
+    f.write_text(text.replace(edit[0], edit[1]))
+    with pytest.raises(ModelError, match=msg):
+        Sim(ROBOT_MODELS["unicycle"], 2, 0.05, 0.002, robot_file=f)
