@@ -101,7 +101,8 @@ def bench_orca(n: int, repeats: int):
         t = time.perf_counter()
         for _ in range(k):
             u = ctrl.step(z, active, cfg.timestep)
-            z = z + cfg.timestep * u
+            speed = np.linalg.norm(u, axis=1, keepdims=True)   # integrate at the agents' speed limit, as ORCA's
+            z = z + cfg.timestep * u * np.minimum(1.0, VMAX / np.maximum(speed, 1e-12))
         ours.append((time.perf_counter() - t) / k)
         t = time.perf_counter()
         for _ in range(k):
