@@ -231,7 +231,8 @@ every ratio compares two timings taken alternately in one process (median of {a.
 Command: `{cmd}` (`make bench` runs it, then the rendering benchmark).
 
 Full loop = what `mj_saferl.episode._simulate` does per physics step at the default configuration
-(control every physics step, audit every step, log every 0.01 s / 0.02 s): physics + controller +
+(control every physics step, audit every step, log every 0.01 s / 0.02 s), with a 1 m/s speed limit
+(`vmax = 1`) so that the large layouts stay physical: physics + controller +
 learning + audit + logging, from `wall_seconds / steps`. mj_step alone = `mujoco.mj_step` on the
 same Sim right after the episode. Startup (scene build + compile) is reported separately.
 
