@@ -61,15 +61,13 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     with ``config.stop_on_violation`` the first violation ends the episode, the run directory is
     written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
     ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
-    :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr is a terminal and the
-    run is long).
+    :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr
+    is a terminal and the run is long).
     """
-    from .sim import ROBOT_MODELS, Sim
-
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
-        result, sim, stopped = _simulate(config, progress, t_start, ROBOT_MODELS, Sim)
+        result, sim, stopped = _simulate(config, progress, t_start)
         if tmp is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out))
@@ -84,7 +82,10 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         raise
 
 
-def _simulate(cfg: Config, progress, t_start, ROBOT_MODELS, Sim):
+def _simulate(cfg: Config, progress, t_start: float):
+    """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
+    from .sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
+
     dyn = get_dynamics(cfg.dynamics)
     basis = QuadraticBasis(dyn.n)
     ep = make_episode(cfg, basis.eta)

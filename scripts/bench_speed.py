@@ -30,7 +30,6 @@ import numpy as np
 
 import mj_saferl
 from mj_saferl.episode import _simulate
-from mj_saferl.sim import ROBOT_MODELS, Sim
 
 ROOT = Path(__file__).resolve().parent.parent
 VMAX = 1.0
@@ -43,7 +42,7 @@ def episode(dyn: str, n: int, steps: int, **kw):
     cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False,
                             vmax=VMAX, **kw)
     t0 = time.perf_counter()
-    res, sim, _ = _simulate(cfg, False, t0, ROBOT_MODELS, Sim)
+    res, sim, _ = _simulate(cfg, False, t0)
     return res.summary, sim
 
 
