@@ -16,6 +16,7 @@ import json
 import math
 import os
 import re
+import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -167,6 +168,12 @@ class LocalBackend:
                     pending.add(ex.submit(fn, t))
                     if len(pending) >= 2 * self.workers:
                         break
+        except BaseException:
+            # interrupted (Ctrl-C, or SIGTERM turned into KeyboardInterrupt by run_campaign): the workers
+            # must not go on with queued episodes nobody will record
+            for proc in list(getattr(ex, "_processes", {}).values()):
+                proc.terminate()
+            raise
         finally:
             for f in pending:
                 f.cancel()
@@ -317,6 +324,20 @@ class CampaignResult:
     out_dir: Path
 
 
+def _sigterm_as_interrupt():
+    """In the main thread, make SIGTERM (kill, a batch scheduler) stop the campaign like Ctrl-C: rows
+    written so far are kept and the worker processes are ended. Returns the previous handler (or None)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
 def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
                  runner: Callable | None = None, backend=None, retry_errors: bool = False) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
@@ -347,6 +368,7 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"campaign {out_dir.name}", unit="ep")
     be = get_backend(backend, workers)
     fh, writer = _open_results(out_dir / RESULTS)
+    previous = _sigterm_as_interrupt()
     errors = 0
     try:
         if todo:
@@ -359,6 +381,8 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
                     bar.update(1)
                     bar.set_postfix(errors=errors, refresh=False)
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         fh.close()
         if bar is not None:
             bar.close()

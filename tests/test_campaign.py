@@ -121,3 +121,49 @@ def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
     assert row["error"].startswith("SafetyViolation: safety violation at t = 0.25 s: robots 0 and 1")
     assert row["collision_free"] is False and row["violations"] == 1 and row["min_swept_distance"] == 0.05
     assert row["robots"] == 3 and row["sim_seconds"] == 0.25
+
+
+def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
+    """A killed campaign (SIGTERM: kill, a batch scheduler) keeps its rows and leaves no worker running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "camp"
+    code = ("from mj_saferl.campaign import Task, run_campaign\n"
+            "ts = [Task(f's{s}', 'c', dict(robots=3, duration=3.0, seed=s)) for s in range(40)]\n"
+            f"run_campaign(ts, {str(out)!r}, workers=2, progress=False)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids = []
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            f = out / "results.csv"
+            if f.exists() and len(f.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.1)
+        kids = [int(k) for k in open(f"/proc/{p.pid}/task/{p.pid}/children").read().split()]
+        assert kids, "expected worker processes"
+        p.send_signal(signal.SIGTERM)
+        p.wait(timeout=60)
+        time.sleep(1.0)
+        alive = []
+        for k in kids:
+            try:
+                state = open(f"/proc/{k}/stat").read().split()[2]
+            except FileNotFoundError:
+                continue
+            if state != "Z":
+                alive.append(k)
+        assert alive == []
+    finally:
+        for k in [p.pid, *kids]:
+            try:
+                os.kill(k, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait()
+    rows = (out / "results.csv").read_text().splitlines()
+    assert 2 <= len(rows) < 41
