@@ -61,7 +61,13 @@ def table(rows: list[dict]) -> str:
              "diverged / non-finite | other errors | all reached | min swept distance (m) | guard changed the command "
              "(share of robot-steps, incl. the speed clip) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for cell, rs in cells.items():
+    order = {"paper": 0, "vmax": 1, "guard": 2}
+
+    def key(cell: str):
+        dyn, n, mode = cell.split("-")
+        return dyn, int(n[1:]), order.get(mode, 9), mode
+
+    for cell, rs in sorted(cells.items(), key=lambda kv: key(kv[0])):
         unsafe = sum(1 for r in rs if r["collision_free"] is False or "SafetyViolation" in r["error"]
                      or "PotentialUndefined" in r["error"])
         nonfinite = sum(1 for r in rs if "NonFiniteError" in r["error"])
