@@ -106,3 +106,11 @@ def test_scenario_layouts_satisfy_assumptions(scenario, n):
 def test_unknown_scenario():
     with pytest.raises(ConfigError, match=r"scenario: got 'crosing' \(did you mean 'crossing'\?\)"):
         resolve(scenario="crosing")
+
+
+def test_example_scenario_file_resolves():
+    from pathlib import Path
+
+    c = resolve(file=Path(__file__).parents[1] / "examples" / "scenario.toml")
+    assert (c.dynamics, c.robots, c.scenario, c.guard) == ("unicycle", 4, "paper", False)
+    assert np.asarray(c.starts).shape == (4, 2)
