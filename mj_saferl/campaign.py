@@ -263,19 +263,23 @@ def _open_results(path: Path):
 # -- summaries --------------------------------------------------------------------------------
 
 def summarise(rows: list[dict]) -> dict:
-    """Counts of one cell: episodes, errors, violations, contacts, collision-free and all-reached fractions."""
+    """Counts of one cell: episodes, errors, violations, contacts, collision-free and all-reached fractions.
+
+    Safety counts include the episodes that ended early with a recorded summary (a SafetyViolation
+    stops an episode and keeps its partial summary in the row); all_reached_fraction is over the
+    episodes that completed."""
     ok = [r for r in rows if not r["error"]]
     n = len(ok)
-    mins = [r["min_distance"] for r in ok if r["min_distance"] is not None]
+    mins = [r["min_distance"] for r in rows if r["min_distance"] is not None]
     return {
         "episodes": len(rows),
         "completed": n,
         "errors": len(rows) - n,
         "error_messages": sorted({r["error"] for r in rows if r["error"]})[:10],
-        "collision_free": sum(bool(r["collision_free"]) for r in ok),
-        "unsafe_episodes": sum(not r["collision_free"] for r in ok),
-        "violations": sum(int(r["violations"] or 0) for r in ok),
-        "robot_contacts": sum(int(r["robot_contacts"] or 0) for r in ok),
+        "collision_free": sum(r["collision_free"] is True for r in rows),
+        "unsafe_episodes": sum(r["collision_free"] is False for r in rows),
+        "violations": sum(int(r["violations"] or 0) for r in rows),
+        "robot_contacts": sum(int(r["robot_contacts"] or 0) for r in rows),
         "all_reached_fraction": (sum(bool(r["all_reached"]) for r in ok) / n) if n else None,
         "min_distance": min(mins) if mins else None,
         "mean_wall_seconds": (sum(r["wall_seconds"] or 0.0 for r in rows) / len(rows)) if rows else None,
