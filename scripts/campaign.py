@@ -63,9 +63,10 @@ def table(rows: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     order = {"paper": 0, "vmax": 1, "guard": 2}
 
-    def key(cell: str):
-        dyn, n, mode = cell.split("-")
-        return dyn, int(n[1:]), order.get(mode, 9), mode
+    def key(cell: str):   # "<dynamics>-N<n>[-<scenario>]-<mode>"
+        parts = cell.split("-")
+        n = parts[1][1:] if len(parts) > 1 else ""
+        return parts[0], int(n) if n.isdigit() else 0, "-".join(parts[2:-1]), order.get(parts[-1], 9), cell
 
     for cell, rs in sorted(cells.items(), key=lambda kv: key(kv[0])):
         unsafe = sum(1 for r in rs if r["collision_free"] is False or "SafetyViolation" in r["error"]
