@@ -86,14 +86,13 @@ class Auditor:
     """
 
     def __init__(self, r: float, R: float | None = None, stop_on_violation: bool = False,
-                 dense_limit: int = DENSE_LIMIT, active_mask_fn=None):
+                 dense_limit: int = DENSE_LIMIT):
         if not r > 0:
             raise ValueError(f"r: got {r!r}, expected > 0")
         self.r = float(r)
         self.R = None if R is None else float(R)
         self.stop_on_violation = bool(stop_on_violation)
         self.dense_limit = int(dense_limit)
-        self.active_mask_fn = active_mask_fn
         self.min_distance = float("inf")
         self.min_swept_distance = float("inf")
         self.violations = 0
@@ -135,8 +134,6 @@ class Auditor:
         p1 = np.asarray(positions, dtype=float)
         if p0.shape != p1.shape or p1.ndim != 2 or p1.shape[1] != 2:
             raise ValueError(f"positions: got shapes {p0.shape} and {p1.shape}, expected two equal (N, 2)")
-        if active is None and self.active_mask_fn is not None:
-            active = self.active_mask_fn()
         first = self.steps == 0
         self.steps += 1
         if active is None or np.all(active):
@@ -201,8 +198,6 @@ class Auditor:
             "audited_steps": self.steps,
             "first_violation": None if self.first_violation is None else dict(self.first_violation),
         }
-
-    check_finite = staticmethod(check_finite)
 
 
 def audit_trajectory(positions, r: float, active=None, time=None) -> dict:
