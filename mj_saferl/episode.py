@@ -137,7 +137,6 @@ def _simulate(cfg: Config, progress, t_start: float):
         th = sim.headings()
         z = dyn.state(p, th)
         check_finite("state", z, sim.time())
-        zt = z - ctrl.desired(z)
         if removes:
             arrived = active & (np.linalg.norm(p - ep.goals, axis=1) <= cfg.goal_radius)
             if arrived.any():
@@ -152,7 +151,7 @@ def _simulate(cfg: Config, progress, t_start: float):
             if guard is not None:                            # beyond the paper: keep pairs apart between samples
                 u, _ = guard.filter(p, u, active, velocities=sim.velocities(), headings=th)
         if k % log_every == 0 or last:
-            err = error_norms(zt)
+            err = error_norms(z - ctrl.desired(z))            # ||z~_i||
             logs["time"][n_log] = sim.time()
             logs["positions"][n_log] = p
             if sim.has_heading:
@@ -219,8 +218,7 @@ def _simulate(cfg: Config, progress, t_start: float):
                        else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
         "all_reached": reached == N,
         "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
-        "final_max_error": float(np.max(error_norms(dyn.state(p_final, sim.headings()) - ctrl.desired(
-            dyn.state(p_final, sim.headings())))[active])) if active.any() else 0.0,
+        "final_max_error": float(log["max_error"][-1]),   # the last iteration always logs
         "final_max_goal_distance": float(np.max(final_dist)),
         "wall_seconds": wall,
         "startup_seconds": startup,
