@@ -1,4 +1,4 @@
-"""Continuous-time safety audit of a sampled trajectory; pure numpy.
+"""Continuous-time safety audit of a sampled trajectory (the arithmetic: ``kernel.audit_step``).
 
 A per-sample distance check misses a pair that jumps across the unsafe disc between two samples
 (DESIGN.md: the potential (10) is 0 again inside r, so a tunnelling pair feels nothing). The audit
@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .potential import DENSE_LIMIT, triu_pairs
-
+from . import kernel
+from .potential import DENSE_LIMIT
 
 
 class SafetyViolation(RuntimeError):
@@ -75,14 +75,15 @@ def check_finite(name: str, array, time: float) -> None:
 class Auditor:
     """Checks every physics step that no pair of active robots came within r, at or between samples.
 
-    r, R: safety distance and detection radius (metres). stop_on_violation: raise SafetyViolation at
-    the first violation instead of recording it. dense_limit: above this many active robots, pairs
-    come from a KD-tree radius query instead of all pairs.
+    r, R: safety distance and detection radius (metres; R None = no cap). stop_on_violation: raise
+    SafetyViolation at the first violation instead of recording it. dense_limit: above this many
+    robots, candidate pairs come from a cell grid instead of all pairs.
 
-    Pair selection: a pair whose segments come within r must be within ``r + 2 * max displacement``
-    at the new sample (each robot moved at most max displacement). To keep min_swept_distance exact
-    too, the KD-tree query radius is ``max(r, d_nn) + 2 * max displacement`` where d_nn is the
-    smallest nearest-neighbour centre distance of the step (the query always contains the closest pair).
+    The arithmetic is ``kernel.audit_step``, what the episode loop runs every physics step. Pair
+    selection on the grid: a pair whose segments come within r must be within ``r + reach`` at the new
+    sample (reach = twice the largest displacement), and one that can lower the running minimum distance
+    within that minimum + reach; the query radius is ``max(r, min(running min distance, R)) + reach``, so
+    min_distance and min_swept_distance are exact whenever they are below R.
     """
 
     def __init__(self, r: float, R: float | None = None, stop_on_violation: bool = False,
@@ -93,110 +94,48 @@ class Auditor:
         self.R = None if R is None else float(R)
         self.stop_on_violation = bool(stop_on_violation)
         self.dense_limit = int(dense_limit)
-        self.min_distance = float("inf")
-        self.min_swept_distance = float("inf")
-        self.violations = 0
-        self.violating_steps = 0
-        self.steps = 0
-        self.first_violation: dict | None = None
-
-    def _pairs(self, p0: np.ndarray, p1: np.ndarray, reach: float):
-        """Candidate pairs (a, b) (indices into the active subset) and their centre distances at p1.
-
-        Above dense_limit, a KD-tree radius query returns only the pairs that can matter: closer than
-        max(r, running min distance) + reach (the running min swept distance is <= the running min
-        distance; the first step, with no running minimum yet, uses the smallest nearest-neighbour
-        distance). Pairs further apart change neither minimum nor the violation count, so the results
-        are those of the all-pairs check."""
-        n = len(p1)
-        if n <= self.dense_limit:
-            a, b = triu_pairs(n)
-            d1 = p1[a] - p1[b]
-            return a, b, np.sqrt(np.einsum("ij,ij->i", d1, d1))
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(p1)
-        bound = self.min_distance
-        if not np.isfinite(bound):
-            dnn, _ = tree.query(p1, k=2)
-            bound = float(np.min(dnn[:, 1]))
-        ab = tree.query_pairs(max(self.r, bound) + reach + 1e-12, output_type="ndarray")
-        a, b = ab[:, 0], ab[:, 1]
-        d1 = p1[a] - p1[b]
-        return a, b, np.sqrt(np.einsum("ij,ij->i", d1, d1))
+        self._ist, self._fst = kernel.state()
+        self._ws = None
 
     def update(self, time: float, prev_positions, positions, active=None) -> int:
         """Audit the step prev_positions -> positions ending at ``time``; returns its violation count.
 
         prev_positions, positions: (N, 2) metres; active: (N,) bool (inactive robots left the scene).
         """
-        p0 = np.asarray(prev_positions, dtype=float)
-        p1 = np.asarray(positions, dtype=float)
+        p0 = np.ascontiguousarray(prev_positions, dtype=float)
+        p1 = np.ascontiguousarray(positions, dtype=float)
         if p0.shape != p1.shape or p1.ndim != 2 or p1.shape[1] != 2:
             raise ValueError(f"positions: got shapes {p0.shape} and {p1.shape}, expected two equal (N, 2)")
-        first = self.steps == 0
-        self.steps += 1
-        if active is None or np.all(active):
-            idx = None
-            q0, q1 = p0, p1
-        else:
-            active = np.asarray(active, dtype=bool)
-            if active.shape != (len(p1),):
-                raise ValueError(f"active: got shape {active.shape}, expected ({len(p1)},)")
-            idx = np.flatnonzero(active)
-            q0, q1 = p0[idx], p1[idx]
-        if len(q1) < 2:
-            return 0
-        disp = q1 - q0
-        reach = 2.0 * float(np.sqrt(np.max(np.einsum("ij,ij->i", disp, disp))))  # bound on relative motion
-        if first:  # the step's start is a sample too
-            a0, b0, dc0 = self._pairs(q1, q0, reach)
-            if len(dc0):
-                self.min_distance = min(self.min_distance, float(np.min(dc0)))
-        a, b, dc = self._pairs(q0, q1, reach)
-        if len(a) == 0:
-            return 0   # (KD-tree path) no pair can lower the running minima or violate
-        dcmin = float(np.min(dc))
-        self.min_distance = min(self.min_distance, dcmin)
-        # swept distance >= centre distance at the end - reach: skip pairs that cannot matter
-        thresh = max(self.r, min(self.min_swept_distance, dcmin))
-        if dcmin - reach > thresh:
-            return 0
-        keep = dc - reach <= thresh
-        a, b, dc = a[keep], b[keep], dc[keep]
-        d1 = q1[a] - q1[b]
-        d0 = q0[a] - q0[b]
-        dv = d1 - d0
-        vv = np.einsum("ij,ij->i", dv, dv)
-        dd = np.einsum("ij,ij->i", d0, dv)
-        t = np.clip(np.divide(-dd, vv, out=np.zeros_like(vv), where=vv > 0), 0.0, 1.0)
-        c = d0 + t[:, None] * dv
-        ds = np.minimum(np.sqrt(np.einsum("ij,ij->i", c, c)), dc)  # the segment's end is the sample
-        self.min_swept_distance = min(self.min_swept_distance, float(np.min(ds)))
-        bad = ds <= self.r
-        nbad = int(np.count_nonzero(bad))
-        if nbad:
-            self.violations += nbad
-            self.violating_steps += 1
-            k = int(np.argmin(np.where(bad, ds, np.inf)))
-            i, j = (int(a[k]), int(b[k])) if idx is None else (int(idx[a[k]]), int(idx[b[k]]))
-            i, j = min(i, j), max(i, j)
-            kind = "centre" if dc[k] <= self.r else "swept"
-            if self.first_violation is None:
-                self.first_violation = {"time": float(time), "pair": [i, j], "distance": float(ds[k]), "kind": kind}
-            if self.stop_on_violation:
-                raise SafetyViolation(time, (i, j), float(ds[k]), kind, self.r)
-        return nbad
+        n = len(p1)
+        act = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if act.shape != (n,):
+            raise ValueError(f"active: got shape {act.shape}, expected ({n},)")
+        if self._ws is None or len(self._ws[0]) != n:
+            self._ws = kernel.workspace(n)
+        nbad = kernel.audit_step(p0, p1, act, self.r, np.inf if self.R is None else self.R, float(time),
+                                 self._ist, self._fst, self._ws, n <= self.dense_limit)
+        if nbad and self.stop_on_violation:   # then this is the first violation
+            fv = self._first()
+            raise SafetyViolation(time, fv["pair"], fv["distance"], fv["kind"], self.r)
+        return int(nbad)
+
+    def _first(self) -> dict | None:
+        ist, fst = self._ist, self._fst
+        if ist[kernel.FIRST_I] < 0:
+            return None
+        return {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
+                "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
 
     def summary(self) -> dict:
         """min_distance (sampled centres), min_swept_distance, violations (pair-steps), first_violation."""
+        ist, fst = self._ist, self._fst
         return {
-            "min_distance": self.min_distance,
-            "min_swept_distance": self.min_swept_distance,
-            "violations": self.violations,
-            "violating_steps": self.violating_steps,
-            "audited_steps": self.steps,
-            "first_violation": None if self.first_violation is None else dict(self.first_violation),
+            "min_distance": float(fst[kernel.MIN_DIST]),
+            "min_swept_distance": float(fst[kernel.MIN_SWEPT]),
+            "violations": int(ist[kernel.NVIOL]),
+            "violating_steps": int(ist[kernel.NVSTEPS]),
+            "audited_steps": int(ist[kernel.AUDITED]),
+            "first_violation": self._first(),
         }
 
 

@@ -1,16 +1,17 @@
 """Algorithm 1 for every robot at once: sense neighbours inside R, update W^_i by (23), apply (21).
 
-Pure numpy; no simulator. Robot i's update and control use only its own state z_i, its own
-weights W^_i and the positions of robots j with ||p_i - p_j|| <= R.
+No simulator: the NumPy-facing form of ``kernel.critic_step``. Robot i's update and control use only its
+own state z_i, its own weights W^_i and the positions of robots j with ||p_i - p_j|| <= R.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import kernel
 from .basis import QuadraticBasis
-from .critic import CriticParams, CriticTerms, critic_terms
+from .critic import CriticParams
 from .dynamics import Dynamics
-from .potential import neighbour_pairs, potential_and_gradient
+from .potential import undefined_error
 
 HEADING_MODES = ("bearing", "fixed")
 
@@ -44,37 +45,26 @@ class SafeCriticController:
             if goal_headings is None:
                 raise ValueError("goal_headings: required (N,) radians with heading_mode 'fixed'")
             self.goal_headings = np.asarray(goal_headings, dtype=float)
-        self.last: CriticTerms | None = None
         self.last_potential = np.zeros(N)
 
-    def desired(self, z: np.ndarray) -> np.ndarray:
-        """z_i^d, (N, n)."""
-        if self.dynamics.n == 2:
-            return self.goals
-        if self.heading_mode == "bearing":
-            dp = self.goals - z[:, :2]
-            th = np.arctan2(dp[:, 1], dp[:, 0])
-        else:
-            th = self.goal_headings
-        return np.column_stack([self.goals, np.cos(th), np.sin(th)])
-
     def step(self, z: np.ndarray, active: np.ndarray, dt: float) -> np.ndarray:
-        """One control period: returns u (N, m); inactive rows get 0 and keep their weights."""
-        dyn, basis = self.dynamics, self.basis
-        p = z[:, :2]
-        zt = z - self.desired(z)                                # z~ = z - z^d
-        pairs = neighbour_pairs(p, self.R, active)               # Algorithm 1, line 2
-        self.last_potential, gradV = potential_and_gradient(p, self.R, self.r, active, pairs)
-        u_switch = self._control(z, zt, gradV) if self.switch_on_applied else None
-        terms = critic_terms(basis, self.params, dyn, z, zt, self.W, u_switch)
-        a = active.astype(float)[:, None]
-        self.W = self.W + dt * a * terms.W_dot                    # line 3: Euler step of (23)
-        u = self._control(z, zt, gradV) * a                      # line 4
-        self.last = terms
-        return u
+        """One control period: returns u (N, m); inactive rows get 0 and keep their weights.
 
-    def _control(self, z, zt, gradV):
-        """(21): u = -1/2 g^T (dphi^T W^ + dV_ii/dz~)."""
-        grad = self.basis.grad_value(zt, self.W)
-        grad[:, :2] += gradV                                     # V_ii depends on the position part only
-        return -0.5 * self.dynamics.gT_mul(z, grad)
+        Runs ``kernel.critic_step``, the function the episode loop runs every control period."""
+        N, n = len(self.goals), self.dynamics.n
+        z = np.asarray(z, dtype=float)
+        p = np.ascontiguousarray(z[:, :2])
+        th = np.arctan2(z[:, 3], z[:, 2]) if n == 4 else np.zeros(N)
+        P = self.params
+        prm, fl = kernel.pack(n, self.R, self.r, P.alpha, P.F, P.stabiliser, P.stabiliser_margin, self.switch_on_applied,
+                              self.heading_mode == "fixed", True, dt)
+        ist, fst = kernel.state()
+        u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
+        gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)
+        ba, bb = kernel.basis_indices(n)
+        status = kernel.critic_step(p, th, np.asarray(active, dtype=bool), self.goals, np.asarray(gh, dtype=float),
+                                    self.W, u, ba, bb, prm, fl, gV, V, ist, fst, kernel.workspace(N))
+        if status == kernel.UNDEFINED:
+            raise undefined_error(ist, fst, self.r)
+        self.last_potential = V
+        return u

@@ -1,8 +1,8 @@
 """One critic per robot: Bellman residual (22), learning law (23) and the stabilising term of Section IV.
 
-Pure numpy, vectorised: row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
-z~ = z - z^d, ``W (N, eta)`` the weights W^_i. The Jacobian dphi (N, eta, n) and g (N, n, m) are
-never formed: ``basis.grad_value``/``basis.jvp`` and ``dyn.g_mul``/``dyn.gT_mul`` apply them.
+NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models: integrator
+and unicycle, both with f = 0); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
+z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
 from __future__ import annotations
 
@@ -41,37 +41,22 @@ class CriticTerms:
 
 def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W,
                  u_switch=None) -> CriticTerms:
-    """Evaluate (22), (23) and the stabiliser for every robot.
+    """Evaluate (22), (23) and the stabiliser for every robot (``kernel.critic_terms_all``, the
+    arithmetic of the episode loop's Algorithm 1).
 
     z: states (N, n) (g~(z~) = g(z)); zt: errors z~ = z - z^d; W: weights (N, eta).
     u_switch (N, m): the control that the Upsilon switch judges; None means the critic's goal controller (20).
     """
-    f = dyn.f(z)
-    grad = basis.grad_value(zt, W)                       # dphi^T W
-    gT_grad = dyn.gT_mul(z, grad)                        # g^T dphi^T W
-    G_grad = dyn.g_mul(z, gT_grad)                       # g g^T dphi^T W
-    # (22): e = ||z~||^2 - 1/4 W^T dphi g g^T dphi^T W + W^T dphi f
-    e = _dot(zt, zt) - 0.25 * _dot(gT_grad, gT_grad) + _dot(grad, f)
-    # sigma = dphi (f - 1/2 g g^T dphi^T W);  m = ||sigma||^2 + 1
-    sigma = basis.jvp(zt, f - 0.5 * G_grad)
-    m = _dot(sigma, sigma) + 1.0
-    # (23): W' = -alpha (sigma/m)/m e - alpha F W
-    W_dot = -params.alpha * sigma * (e / m**2)[:, None] - params.alpha * params.F * W
-    upsilon = np.zeros(len(zt))
-    if params.stabiliser:
-        dK = 2.0 * zt                                    # K = z~^T z~
-        u_hat = -0.5 * gT_grad if u_switch is None else u_switch  # (20), or the applied control
-        zdot = f + dyn.g_mul(z, u_hat)
-        decay = _dot(dK, zdot) + params.stabiliser_margin * _dot(dK, dK)
-        upsilon = (decay >= 0).astype(float)             # Upsilon = 0 iff dK^T(f+g u^) < -c ||dK||^2
-        # Section IV: + alpha/2 Upsilon dphi g g^T dK/dz
-        W_dot = W_dot + 0.5 * params.alpha * upsilon[:, None] * basis.jvp(zt, dyn.gg_mul(z, dK))
-    return CriticTerms(grad, e, sigma, m, upsilon, W_dot)
+    from . import kernel
 
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot product, (N,)."""
-    return np.einsum("ni,ni->n", a, b)
+    z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
+    use = u_switch is not None
+    us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
+    ba, bb = kernel.basis_indices(basis.n)
+    e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, ba, bb, z, zt, W, us, float(params.alpha),
+                                                      float(params.F), bool(params.stabiliser),
+                                                      float(params.stabiliser_margin), use)
+    return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
 
 
 def bellman_residual(basis: QuadraticBasis, dyn: Dynamics, z, zt, W) -> np.ndarray:

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .critic import CriticParams
-from .controller import SafeCriticController
-from .dynamics import get_dynamics
+from . import kernel
+from .audit import NonFiniteError, SafetyViolation, check_finite
 from .basis import QuadraticBasis
-from .audit import Auditor, NonFiniteError, SafetyViolation, check_finite
+from .dynamics import get_dynamics
 from .guard import SafetyGuard, check_step_size
-from .metrics import error_norms, min_pair_distance
+from .methods import KERNEL_METHODS, MethodSetup, make_method
+from .potential import undefined_error
 from .scenario import Config, ConfigError, make_episode, to_toml
 
 
@@ -82,6 +82,72 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         raise
 
 
+class _Run:
+    """The arrays of one episode that mj_saferl.kernel.run reads and writes (see its docstring)."""
+
+    def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
+                 external: bool):
+        N = cfg.robots
+        prm, fl = kernel.pack(n, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
+                              cfg.stabiliser_margin, cfg.stabiliser_switch == "applied", cfg.heading_mode == "fixed",
+                              cfg.method != "potential-optimal", substeps * cfg.timestep, cfg.timestep,
+                              cfg.goal_radius, cfg.vmax,
+                              removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
+                              stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
+                              n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle")
+        ba, bb = kernel.basis_indices(n)
+        if cfg.method == "potential-optimal":
+            W = (ba == bb).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
+        else:
+            W = np.array(ep.W0, dtype=float)
+        ist, fst = kernel.state(sim.time())
+        # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
+        # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
+        S = n_ctrl // log_every + 2
+        self.logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
+                     "headings": np.zeros((S, N) if n == 4 else (S, 0)),
+                     "weights": np.zeros((S, N, eta), np.float32), "controls": np.zeros((S, N, 2), np.float32),
+                     "min_distance": np.zeros(S), "max_error": np.zeros(S), "errors": np.zeros((S, N), np.float32),
+                     "active": np.zeros((S, N), bool)}
+        gh = ep.goal_headings if ep.goal_headings is not None else np.zeros(N)
+        self.active = np.ones(N, dtype=bool)
+        self.arrival = np.full(N, np.nan)
+        self.u = np.zeros((N, 2))
+        self.p, self.th, self.p_prev = np.zeros((N, 2)), np.zeros(N), np.zeros((N, 2))
+        self.W, self.ist, self.fst, self.fl, self.prm = W, ist, fst, fl, prm
+        self.goals = np.ascontiguousarray(ep.goals, dtype=float)
+        self.goal_th = np.asarray(gh, dtype=float)
+        self.gV, self.V = np.zeros((N, 2)), np.zeros(N)
+        ka = self.ka = sim.kernel_arrays()
+        L = self.logs
+        self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
+                     ka["contact_adr"], ka["qx"], ka["qy"], ka["qth"], ka["act"], ka["hull_geom"], ka["geom_contype"],
+                     ka["geom_conaffinity"], self.goals, self.goal_th, W, self.active, self.arrival, self.u, self.p,
+                     self.th, self.p_prev, ba, bb, prm, fl, ist, fst, self.gV, self.V, L["time"], L["positions"],
+                     L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
+                     L["active"])
+        self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, ba, bb, prm, fl,
+                            self.gV, self.V, ist, fst, kernel.workspace(N))
+
+    def run(self, k_end: int) -> int:
+        return kernel.run(k_end, *self.args)
+
+    def arrivals(self) -> bool:
+        """Read the state and let unicycles inside their goal region leave the scene (the kernel's own
+        step, run from Python); False if the state is not finite."""
+        ka = self.ka
+        return kernel.read_and_arrive(ka["qpos"], ka["qx"], ka["qy"], ka["qth"], ka["ctrl"], ka["act"], ka["hull_geom"],
+                                      ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.active, self.arrival,
+                                      self.u, self.p, self.th, self.fl, self.prm, self.fst)
+
+    @property
+    def k(self) -> int:
+        return int(self.ist[kernel.K])
+
+    def time(self) -> float:
+        return float(self.fst[kernel.TIME])
+
+
 def _simulate(cfg: Config, progress, t_start: float):
     """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
     from .sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
@@ -91,15 +157,10 @@ def _simulate(cfg: Config, progress, t_start: float):
     ep = make_episode(cfg, basis.eta)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
-    limits = (cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
+    limits = (cfg.vmax, cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
     sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
               robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
     sim.set_pose(ep.starts, ep.headings)
-    ctrl = SafeCriticController(dyn, ep.goals, ep.W0, R, r,
-                                CriticParams(alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
-                                           stabiliser_margin=cfg.stabiliser_margin),
-                                heading_mode=cfg.heading_mode, goal_headings=ep.goal_headings,
-                                switch_on_applied=cfg.stabiliser_switch == "applied")
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
     guard = None
@@ -110,80 +171,60 @@ def _simulate(cfg: Config, progress, t_start: float):
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
         guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
                             dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+    method = None
+    if cfg.method not in KERNEL_METHODS:
+        method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
+                                                     cfg.vmax, cfg.turn_rate_max))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    removes = cfg.dynamics == "unicycle"   # Section IV-B: arriving robots leave the scene
-    active = np.ones(N, dtype=bool)
-    arrival = np.full(N, np.nan)
-    # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
-    # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
-    S = n_ctrl // log_every + 2
-    logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
-            "headings": np.zeros((S, N) if sim.has_heading else (S, 0)),
-            "weights": np.zeros((S, N, basis.eta), np.float32), "controls": np.zeros((S, N, dyn.m), np.float32),
-            "min_distance": np.zeros(S), "max_error": np.zeros(S), "errors": np.zeros((S, N), np.float32),
-            "active": np.zeros((S, N), bool)}
-    n_log = 0
-    auditor = Auditor(r, R, stop_on_violation=cfg.stop_on_violation)
-    contacts = 0
-    steps = 0
-    stopped: SafetyViolation | None = None
-    u = np.zeros((N, dyn.m))
+    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every, external=guard is not None or method is not None)
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
-    p = sim.positions()
-    for k in range(n_ctrl + 1):
-        th = sim.headings()
-        z = dyn.state(p, th)
-        check_finite("state", z, sim.time())
-        if removes:
-            arrived = active & (np.linalg.norm(p - ep.goals, axis=1) <= cfg.goal_radius)
-            if arrived.any():
-                active &= ~arrived
-                arrival[arrived] = sim.time()
-                sim.deactivate(np.flatnonzero(arrived))
-        last = k == n_ctrl or not active.any() or stopped is not None
-        if not last:
-            u = ctrl.step(z, active, dt)                      # (21), W^ by (23)
-            check_finite("control", u, sim.time())
-            check_finite("weights", ctrl.W, sim.time())
-            if guard is not None:                            # beyond the paper: keep pairs apart between samples
-                u, _ = guard.filter(p, u, active, velocities=sim.velocities(), headings=th)
-        if k % log_every == 0 or last:
-            err = error_norms(z - ctrl.desired(z))            # ||z~_i||
-            logs["time"][n_log] = sim.time()
-            logs["positions"][n_log] = p
-            if sim.has_heading:
-                logs["headings"][n_log] = th
-            logs["weights"][n_log] = ctrl.W
-            logs["controls"][n_log] = u
-            logs["min_distance"][n_log] = min_pair_distance(p, active)
-            logs["max_error"][n_log] = float(np.max(err[active])) if active.any() else 0.0
-            logs["errors"][n_log] = err
-            logs["active"][n_log] = active
-            n_log += 1
-        if last:
-            break
-        sim.apply(u)
-        for _ in range(substeps):
-            sim.step()
-            steps += 1
-            contacts += sim.robot_contacts()
-            p_new = sim.positions()
-            try:
-                auditor.update(sim.time(), p, p_new, active)   # centre and swept distance of every pair
-            except SafetyViolation as exc:
-                stopped = exc
-            p = p_new
-            if stopped is not None:
+    status = kernel.RUNNING
+    while status == kernel.RUNNING:
+        if run.fl[kernel.EXTERNAL]:
+            # one control step: the controller in Python (a baseline, or the critic with the guard after it)
+            if not run.arrivals():
+                status = kernel.NONFINITE
                 break
+            if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
+                if method is None:
+                    if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
+                        status = kernel.UNDEFINED
+                        break
+                else:
+                    run.u[:] = method.control(run.time(), run.p.copy(), run.th.copy() if sim.has_heading else None,
+                                              sim.velocities(), run.active.copy())
+                    run.u[~run.active] = 0.0
+                check_finite("control", run.u, run.time())
+                check_finite("weights", run.W, run.time())
+                if guard is not None:   # beyond the paper: keep pairs apart between samples
+                    run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
+                                               headings=run.th if sim.has_heading else None)
+            status = run.run(run.k + 1)
+        else:
+            status = run.run(run.k + 2000)
         bad = sim.diverged()
         if bad:
             raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(u)):.4g})")
-        if bar is not None and k % 200 == 0:
-            bar.update(min(200, n_ctrl - bar.n))
+                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
+        if bar is not None:
+            bar.update(min(run.k, n_ctrl) - bar.n)
+    if status == kernel.NONFINITE:
+        _raise_nonfinite(run, dyn, sim)
+    if status == kernel.UNDEFINED:
+        raise undefined_error(run.ist, run.fst, r)
+    stopped = None
+    audit = _audit_summary(run)
+    if status == kernel.VIOLATION:
+        fv = audit["first_violation"]
+        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
+    k = run.k
+    logs, n_log = run.logs, int(run.ist[kernel.NLOG])
+    active, arrival = run.active, run.arrival
+    removes = bool(run.fl[kernel.REMOVES])
+    steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
@@ -198,7 +239,6 @@ def _simulate(cfg: Config, progress, t_start: float):
     else:
         reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
     warnings = sim.warnings()
-    audit = auditor.summary()
     summary = {
         "dynamics": cfg.dynamics,
         "robots": N,
@@ -209,8 +249,8 @@ def _simulate(cfg: Config, progress, t_start: float):
         "control_steps": k,
         "safety_distance": r,
         "detection_radius": R,
-        **{k: v for k, v in audit.items() if k != "audited_steps"},
-        "robot_contacts": int(contacts),
+        **audit,
+        "robot_contacts": contacts,
         "collision_free": bool(contacts == 0 and audit["violations"] == 0),
         "status": "safety_violation" if stopped is not None else "completed",
         "reached": reached,
@@ -225,8 +265,31 @@ def _simulate(cfg: Config, progress, t_start: float):
         "mujoco_warnings": warnings,
         "speed_limit": cfg.vmax,
         "guard": guard.summary() if guard is not None else None,
+        "method": cfg.method,
+        "method_info": method.summary() if hasattr(method, "summary") else None,
     }
     return EpisodeResult(cfg, summary, log), sim, stopped
+
+
+def _audit_summary(run: _Run) -> dict:
+    ist, fst = run.ist, run.fst
+    first = None
+    if ist[kernel.FIRST_I] >= 0:
+        first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
+                 "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+    return {"min_distance": float(fst[kernel.MIN_DIST]), "min_swept_distance": float(fst[kernel.MIN_SWEPT]),
+            "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+
+
+def _raise_nonfinite(run: _Run, dyn, sim) -> None:
+    """The kernel found a non-finite state, control or weight: raise NonFiniteError naming the robot."""
+    what = int(run.ist[kernel.BAD_WHAT])
+    t = run.time()
+    if what == kernel.BAD_STATE:
+        check_finite("state", dyn.state(sim.positions(), sim.headings()), t)
+    check_finite("control", run.u, t)
+    check_finite("weights", run.W, t)
+    raise NonFiniteError(f"a non-finite value appeared at t = {t:.6g} s")   # not reached: one of the above raises
 
 
 def _write(result: EpisodeResult, sim, d: Path) -> None:

@@ -1,52 +1,35 @@
-"""Repulsive potential (10), V_ii and its gradient, and the neighbour sets inside R; pure numpy.
+"""Repulsive potential (10), V_ii and its gradient, and the neighbour sets inside R.
 
+NumPy-facing API over the compiled kernel (``mj_saferl.kernel``), which the episode loop runs.
 Arrays: ``positions (N, 2)`` metres; pairs are index arrays ``(i, j)`` with i < j.
 """
 from __future__ import annotations
 
 import numpy as np
 
-DENSE_LIMIT = 256  # below this many robots, all-pairs distances beat a KD-tree
-_TRIU: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+from . import kernel
 
-
-def triu_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """All pairs (a, b), a < b, of n items; cached (read-only arrays)."""
-    if n not in _TRIU:
-        a, b = np.triu_indices(n, 1)
-        a.flags.writeable = b.flags.writeable = False
-        _TRIU[n] = (a, b)
-    return _TRIU[n]
+DENSE_LIMIT = kernel.DENSE_MAX  # up to this many robots all pairs, above it the cell grid
 
 
 class PotentialUndefined(ValueError):
     """A pair is at centre distance <= r, where (10) is not defined (it would silently return 0)."""
 
 
-def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None = None):
+def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None = None,
+                    dense: bool | None = None):
     """Pairs (i, j), i < j, of active robots with ||p_i - p_j|| <= R, and their distances.
 
-    Returns ``(i, j, d)`` as arrays of equal length. O(N^2) dense for small N, a KD-tree above
-    ``DENSE_LIMIT``. Inactive robots (arrived, removed) are neither sensed nor sensing.
+    Returns ``(i, j, d)`` as arrays of equal length. All pairs up to ``DENSE_LIMIT`` robots (or with
+    ``dense=True``), else a uniform cell grid (O(N)): ``kernel.pairs_within``, what the episode loop uses.
+    Inactive robots (arrived, removed) are neither sensed nor sensing.
     """
-    idx = np.arange(len(positions)) if active is None else np.flatnonzero(active)
-    p = positions[idx]
-    if len(idx) < 2:
-        e = np.zeros(0, dtype=int)
-        return e, e, np.zeros(0)
-    if len(idx) <= DENSE_LIMIT:
-        a, b = triu_pairs(len(idx))
-        dp = p[a] - p[b]
-        d = np.sqrt(np.einsum("ij,ij->i", dp, dp))
-        keep = d <= R
-        a, b, d = a[keep], b[keep], d[keep]
-    else:
-        from scipy.spatial import cKDTree
-
-        ab = cKDTree(p).query_pairs(R, output_type="ndarray")
-        a, b = ab[:, 0], ab[:, 1]
-        d = np.linalg.norm(p[a] - p[b], axis=1)
-    return idx[a], idx[b], d
+    p = np.ascontiguousarray(positions, dtype=float)
+    act = np.ones(len(p), dtype=bool) if active is None else np.asarray(active, dtype=bool)
+    if dense is None:
+        dense = len(p) <= DENSE_LIMIT
+    (_, i, j, d), cnt = kernel.pairs_within(p, act, float(R), bool(dense), kernel.workspace(len(p)))
+    return i[:cnt].copy(), j[:cnt].copy(), d[:cnt].copy()
 
 
 def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
@@ -55,6 +38,12 @@ def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
     _check_defined(d, r)
     s = np.minimum(0.0, (d**2 - R**2) / (d**2 - r**2))  # (10)
     return s**2
+
+
+def undefined_error(ist, fst, r: float) -> PotentialUndefined:
+    """The error for a kernel status UNDEFINED: the pair it left in ist / fst."""
+    return PotentialUndefined(f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
+                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} <= r = {r:g}")
 
 
 def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:
@@ -69,28 +58,16 @@ def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:
 
 def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np.ndarray | None = None,
                            pairs=None):
-    """V_ii(p) = sum_j V_ij and dV_ii/dp_i for every robot.
+    """V_ii(p) = sum_j V_ij and dV_ii/dp_i for every robot (``kernel.potential_gradient``).
 
     Returns ``(V (N,), grad (N, 2))``. Raises PotentialUndefined if any sensed pair is within r.
     ``pairs`` may pass a precomputed ``neighbour_pairs`` result.
     """
-    N = len(positions)
-    i, j, d = neighbour_pairs(positions, R, active) if pairs is None else pairs
-    V = np.zeros(N)
-    grad = np.zeros((N, 2))
-    if len(i) == 0:
-        return V, grad
-    _check_defined(d, r, i, j)
-    d2 = d**2
-    s = np.minimum(0.0, (d2 - R**2) / (d2 - r**2))  # (10), before squaring
-    v = s**2
-    # dV_ij/dp_i = 2 s (R^2 - r^2)/(d^2 - r^2)^2 * 2 (p_i - p_j); dV_ij/dp_j is its negative
-    coef = 4.0 * s * (R**2 - r**2) / (d2 - r**2) ** 2
-    gij = coef[:, None] * (positions[i] - positions[j])
-    # scatter-add over pairs, i-side then j-side: bincount adds in input order (the order of np.add.at,
-    # so the sums are bit for bit the same) and is ~10x faster
-    ij = np.concatenate([i, j])
-    V = np.bincount(ij, np.concatenate([v, v]), N)
-    grad[:, 0] = np.bincount(ij, np.concatenate([gij[:, 0], -gij[:, 0]]), N)
-    grad[:, 1] = np.bincount(ij, np.concatenate([gij[:, 1], -gij[:, 1]]), N)
+    p = np.ascontiguousarray(positions, dtype=float)
+    i, j, d = neighbour_pairs(p, R, active) if pairs is None else pairs
+    i, j, d = (np.ascontiguousarray(x, dtype=t) for x, t in ((i, np.int64), (j, np.int64), (d, float)))
+    V, grad = np.zeros(len(p)), np.zeros((len(p), 2))
+    k = kernel.potential_gradient(p, i, j, d, len(i), float(R), float(r), V, grad)
+    if k >= 0:
+        _check_defined(d[k:k + 1], r, i[k:k + 1], j[k:k + 1])
     return V, grad

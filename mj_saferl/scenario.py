@@ -65,6 +65,10 @@ class Config:
     goal_headings: list | None = None     # explicit (N,) theta^d for heading_mode "fixed" (else start->goal)
     robot_file: str | None = None         # custom robot MJCF (default: the shipped one of the dynamics)
     preset: str | None = None             # name of the preset this config started from (informational)
+    method: str = "critic"                # controller: see mj_saferl.methods.METHODS
+    orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
+    cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
+    si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
 
 
 STABILISER_SWITCHES = ("applied", "goal")
@@ -73,6 +77,7 @@ SCENARIOS = {
     "antipodal": "starts on a circle, each goal diametrically opposite: the symmetric swap",
     "head-on": "pairs on parallel lanes driving straight at each other",
     "crossing": "two perpendicular streams crossing at the origin",
+    "dense-random": "random starts and random goals, packed at the density limit of Assumptions 2.1 and 2.4",
 }
 START_JITTER = 0.1  # m, seeded jitter of the deterministic layouts so seeds differ
 FIELD_NAMES = tuple(f.name for f in fields(Config))
@@ -243,6 +248,15 @@ def validate(cfg: Config) -> None:
     if cfg.scenario not in SCENARIOS:
         raise ConfigError(f"scenario: got {cfg.scenario!r}{_suggest(cfg.scenario, SCENARIOS)}, "
                           f"expected one of {sorted(SCENARIOS)}")
+    from .methods import METHODS
+    if cfg.method not in METHODS:
+        raise ConfigError(f"method: got {cfg.method!r}{_suggest(cfg.method, METHODS)}, expected one of {sorted(METHODS)}")
+    if METHODS[cfg.method].needs_vmax and cfg.vmax is None:
+        raise ConfigError(f"vmax: got None with method {cfg.method!r}, expected a speed limit in m/s (the method plans "
+                          "velocities up to it)")
+    for k in ("orca_time_horizon", "cbf_gamma", "si_projection"):
+        if getattr(cfg, k) <= 0:
+            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
     for k in positive:
         if getattr(cfg, k) is not None and getattr(cfg, k) <= 0:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
@@ -333,6 +347,8 @@ def _lanes(n: int, spacing: float) -> np.ndarray:
 def _layout(cfg: Config):
     """Deterministic (starts or None, goals) of the scenario, before seeded jitter."""
     n, rho, R = cfg.robots, layout_radius(cfg), cfg.detection_radius
+    if cfg.scenario == "dense-random":
+        return None, None   # drawn in goal_positions / start_positions
     if cfg.scenario in ("paper", "antipodal"):
         ang = 2 * np.pi * np.arange(n) / n
         circle = rho * np.column_stack([np.cos(ang), np.sin(ang)])
@@ -355,10 +371,26 @@ def _layout(cfg: Config):
     return starts, goals
 
 
+DENSE_GOAL_SPACING = 1.05  # dense-random: goals > 1.05 R apart (Assumption 2.4 with 5 % slack)
+
+
+def dense_box(cfg: Config) -> float:
+    """dense-random: half-side of the square holding goals and starts, about the tightest random
+    sequential packing reaches for N goals 1.05 R apart (each goal owns ~1.6 (1.05 R)^2 of area)."""
+    if cfg.start_box is not None:
+        return cfg.start_box
+    return max(1.0, 0.5 * math.sqrt(1.6 * cfg.robots) * DENSE_GOAL_SPACING * cfg.detection_radius)
+
+
 def goal_positions(cfg: Config) -> np.ndarray:
-    """Goals (N, 2): explicit, or the scenario's layout (deterministic)."""
+    """Goals (N, 2): explicit, or the scenario's layout (deterministic in cfg; dense-random draws
+    them from its own stream of cfg.seed)."""
     if cfg.goals is not None:
         return np.asarray(cfg.goals, dtype=float)
+    if cfg.scenario == "dense-random":
+        rng = np.random.default_rng([cfg.seed, 1])
+        return random_starts(cfg.robots, dense_box(cfg), DENSE_GOAL_SPACING * cfg.detection_radius, rng,
+                             max_tries=2000, what="goals")
     return _layout(cfg)[1]
 
 
@@ -367,6 +399,8 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
     if cfg.starts is not None:
         return np.asarray(cfg.starts, dtype=float)
     starts, _ = _layout(cfg)
+    if cfg.scenario == "dense-random":
+        return random_starts(cfg.robots, dense_box(cfg), cfg.start_separation, rng, max_tries=2000)
     if starts is None:
         starts = random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
         if cfg.close_start is not None and cfg.robots >= 2:
@@ -386,7 +420,7 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
 
 
 def random_starts(n: int, half_box: float, separation: float, rng: np.random.Generator,
-                  max_tries: int = 200) -> np.ndarray:
+                  max_tries: int = 200, what: str = "starts") -> np.ndarray:
     """n points uniform in [-half_box, half_box]^2, pairwise > separation apart (sequential rejection)."""
     pts = np.empty((n, 2))
     for i in range(n):
@@ -396,7 +430,7 @@ def random_starts(n: int, half_box: float, separation: float, rng: np.random.Gen
                 pts[i] = c
                 break
         else:
-            raise ConfigError(f"start_box: could not place {n} starts {separation:g} apart in "
+            raise ConfigError(f"start_box: could not place {n} {what} {separation:g} apart in "
                               f"[-{half_box:g}, {half_box:g}]^2; expected a larger start_box or fewer robots")
     return pts
 

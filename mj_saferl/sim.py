@@ -23,23 +23,24 @@ MODELS_DIR = Path(str(resources.files("mj_saferl") / "models"))
 class RobotModel:
     """How a robot MJCF file maps to the paper's (z, u).
 
-    joints: (x slide, y slide[, yaw hinge]); actuators: one per column of u, in order;
-    held: actuators commanded to 0 every step (the unicycle's no-slip lateral servo).
+    joints: (x slide, y slide[, yaw hinge]); actuators: the velocity servos, in order: x, y (world frame)[, yaw];
+    drive: "direct" (u = the servo targets) or "unicycle" (u = (v, omega) -> (v cos th, v sin th, omega)).
     """
 
     name: str
     file: str
     joints: tuple[str, ...]
     actuators: tuple[str, ...]
-    held: tuple[str, ...] = ()
+    drive: str = "direct"
     body: str = "base"
     hull: str = "hull"
 
 
 ROBOT_MODELS = {
     "integrator": RobotModel("integrator", "integrator.xml", ("x", "y"), ("vx", "vy")),
-    "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("forward", "turn"), ("lateral",)),
+    "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("vx", "vy", "turn"), "unicycle"),
 }
+CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
 _WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
@@ -61,8 +62,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
                     robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
-    ctrl_limits: per column of u, a bound b (or None) written as ctrlrange [-b, b] of that actuator:
-    the robot's own speed / turn-rate limit, enforced by MuJoCo."""
+    ctrl_limits: per actuator, a bound b (or None) written as ctrlrange [-b, b]: the robot's own speed /
+    turn-rate limit, enforced by MuJoCo."""
     robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
     arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
     rroot, aroot = _parse(robot_path), _parse(arena_path)
@@ -75,11 +76,14 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
         if part not in names:
             raise ModelError(f"model file {robot_path}: body {robot.body!r} has no element named {part!r}")
     acts = {a.get("name"): a for a in (rroot.find("actuator") or [])}
-    for a in robot.actuators + robot.held:
+    for a in robot.actuators:
         if a not in acts:
             raise ModelError(f"model file {robot_path}: no actuator named {a!r}")
         if acts[a].tag != "velocity":
             raise ModelError(f"model file {robot_path}: actuator {a!r} is <{acts[a].tag}>, expected <velocity>")
+        if acts[a].get("joint") is None:
+            raise ModelError(f"model file {robot_path}: actuator {a!r} has no joint transmission, expected "
+                             "joint=\"...\" (site transmissions make MuJoCo's step O(N^2))")
     for name, bound in zip(robot.actuators, ctrl_limits or ()):
         if bound is not None:
             acts[name].set("ctrllimited", "true")
@@ -124,6 +128,10 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
                 a2.set(k, pre + a2.get(k))
         act_xml.append(ET.tostring(a2, encoding="unicode"))
     act_xml = "".join(act_xml)
+    sensor = aroot.find("sensor")
+    if sensor is None:
+        sensor = ET.SubElement(aroot, "sensor")
+    ET.SubElement(sensor, "contact", name=CONTACT_SENSOR, data="found", num="1")
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
@@ -154,11 +162,9 @@ class Sim:
         self.qadr = m.jnt_qposadr[jid]                     # (N, k)
         self.dadr = m.jnt_dofadr[jid]
         self.act = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.actuators] for i in range(n)])
-        self.held = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.held] for i in range(n)], dtype=int)
+        self.contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
         self.hull_geoms = np.array([m.geom(f"robot{i}_{robot.hull}").id for i in range(n)])
         self.body_ids = np.array([m.body(f"robot{i}_{robot.body}").id for i in range(n)])
-        self._is_hull = np.zeros(m.ngeom, dtype=bool)
-        self._is_hull[self.hull_geoms] = True
         self.has_heading = len(robot.joints) == 3
         self._check_robot(robot_file or MODELS_DIR / robot.file)
         # array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)
@@ -183,7 +189,7 @@ class Sim:
             elif m.geom_contype[g] or m.geom_conaffinity[g]:
                 raise ModelError(f"model file {path}: geom {name!r} takes part in contacts, expected only the hull "
                                  "(radius r/2) to collide; set contype=\"0\" conaffinity=\"0\"")
-        for a in np.concatenate([self.act[0], self.held[0]]):
+        for a in self.act[0]:
             kv = float(m.actuator_gainprm[a, 0])
             hinge = (m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
                      and m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_HINGE)
@@ -247,11 +253,13 @@ class Sim:
         return float(self.data.time)
 
     # -- actuation ---------------------------------------------------------------------------
-    def apply(self, u: np.ndarray) -> None:
-        """Write u (N, m) to the command actuators; held actuators get 0."""
-        self.data.ctrl[self.act] = u
-        if self.held.size:
-            self.data.ctrl[self.held] = 0.0
+    def apply(self, u: np.ndarray, vmax: float = np.inf) -> None:
+        """Write u (N, m) to the servos (unicycle: (v, omega) at the current heading, |v| <= vmax)."""
+        from .kernel import write_ctrl
+
+        th = self.headings() if self.has_heading else np.zeros(self.n)
+        write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), th,
+                   self.robot.drive == "unicycle", float(vmax))
 
     def step(self, nsteps: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, nsteps)
@@ -265,14 +273,19 @@ class Sim:
 
     # -- ground truth ------------------------------------------------------------------------
     def robot_contacts(self) -> int:
-        """Robot-robot contacts with penetration (dist < 0) in the current state."""
-        nc = self.data.ncon
-        if nc == 0:
-            return 0
-        c = self.data.contact
-        pen = c.dist[:nc] < 0
-        both = self._is_hull[c.geom1[:nc]] & self._is_hull[c.geom2[:nc]]
-        return int(np.count_nonzero(pen & both))
+        """MuJoCo's contacts found in the last step (only robot hulls collide, margin 0: touching or
+        overlapping hulls), read from the scene's contact sensor."""
+        return int(self.data.sensordata[self.contact_adr])
+
+    def kernel_arrays(self) -> dict:
+        """What mj_saferl.kernel.run reads and writes: addresses, views and index arrays."""
+        m, d = self.model, self.data
+        qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
+        return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
+                    contact_adr=self.contact_adr, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64), qth=np.ascontiguousarray(qth, dtype=np.int64),
+                    act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
+                    geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)
 
     def warnings(self) -> dict[str, int]:
         out = {}

@@ -32,7 +32,7 @@ def test_generated_scene_any_n(kind, n):
     assert np.all(m.geom_size[sim.hull_geoms, 0] == 0.05)
     assert np.all(m.geom_margin[sim.hull_geoms] == 0) and np.all(m.geom_gap[sim.hull_geoms] == 0)
     for i, b in enumerate(sim.body_ids):
-        for a in np.concatenate([sim.act[i], sim.held[i]]):
+        for a in sim.act[i]:
             kv = m.actuator_gainprm[a, 0]
             yaw = m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.jnt_type[m.actuator_trnid[a, 0]] == \
                 mujoco.mjtJoint.mjJNT_HINGE

@@ -57,14 +57,17 @@ def test_guard_leaves_far_apart_robots_alone():
 
 
 def test_speed_limit_is_actuator_ctrlrange(tmp_path):
-    mj_saferl.run_episode(mj_saferl.resolve(dynamics="unicycle", robots=3, duration=0.2, vmax=1.5,
+    mj_saferl.run_episode(mj_saferl.resolve(dynamics="unicycle", robots=3, duration=0.5, vmax=1.5,
                                             turn_rate_max=2.0), out=tmp_path / "u")
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "u" / "model.xml"))
-    np.testing.assert_allclose(m.actuator("robot1_forward").ctrlrange, [-1.5, 1.5])
+    for a in ("vx", "vy"):   # the world-frame servos of (v cos th, v sin th), |v| <= vmax
+        np.testing.assert_allclose(m.actuator(f"robot1_{a}").ctrlrange, [-1.5, 1.5])
     np.testing.assert_allclose(m.actuator("robot1_turn").ctrlrange, [-2.0, 2.0])
-    assert m.actuator_ctrllimited[m.actuator("robot1_lateral").id] == 0
     log = np.load(tmp_path / "u" / "log.npz")
     assert log["positions"].shape[1] == 3
+    speed = np.linalg.norm(np.diff(log["positions"], axis=0), axis=2) / np.diff(log["time"])[:, None]
+    assert np.max(np.abs(log["controls"][:, :, 0])) > 1.5   # the critic asks for more ...
+    assert np.max(speed) <= 1.5 * 1.001                      # ... and gets at most vmax
 
 
 @pytest.mark.parametrize("kw,msg", [
@@ -80,24 +83,32 @@ def test_unsafe_or_bad_limits_rejected(kw, msg):
         mj_saferl.resolve(**kw)
 
 
-def test_non_finite_and_divergence_are_errors(monkeypatch):
-    import mj_saferl.controller as C
+class _Poisoned:
+    """A method that drives nowhere, then NaN for robot 1 at its 4th call (or huge commands throughout)."""
 
-    orig = C.SafeCriticController.step
+    def __init__(self, setup, huge=False):
+        self.calls, self.huge = 0, huge
 
-    def poisoned(self, z, active, dt):
-        u = orig(self, z, active, dt)
-        if z.shape and self.W is not None and getattr(self, "_calls", 0) == 3:
+    def control(self, t, p, th, v, active):
+        self.calls += 1
+        u = np.full((len(p), 2), 1e12 if self.huge else 0.0)
+        if self.calls == 4 and not self.huge:
             u[1, 0] = np.nan
-        self._calls = getattr(self, "_calls", 0) + 1
         return u
 
-    monkeypatch.setattr(C.SafeCriticController, "step", poisoned)
+
+def test_non_finite_and_divergence_are_errors(monkeypatch):
+    from mj_saferl import methods
+
+    monkeypatch.setitem(methods.METHODS, "poisoned", methods.MethodInfo("test", _Poisoned))
+    monkeypatch.setitem(methods.METHODS, "huge", methods.MethodInfo("test", lambda s: _Poisoned(s, huge=True)))
     with pytest.raises(NonFiniteError, match=r"control of robot 1 became non-finite at t = 0.006 s"):
-        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5))
-    monkeypatch.setattr(C.SafeCriticController, "step", lambda self, z, a, dt: np.full((len(z), 2), 1e12))
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="poisoned"))
     with pytest.raises(NonFiniteError, match=r"MuJoCo reported an unstable simulation"):
-        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5))
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="huge"))
+    # inside the compiled loop: a learning rate that overflows the weights in the first Euler step
+    with pytest.raises(NonFiniteError, match=r"(control|weights) of robot \d+ became non-finite at t = 0 s"):
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, alpha=1.7e308, weight_init_std=1.0))
 
 
 def _cli(*args):

@@ -1,8 +1,10 @@
 <mujoco model="unicycle">
-  <!-- Unicycle: slide x, slide y, hinge yaw. ctrl = [forward speed, lateral speed (held at 0), turn rate].
-       "forward" and "lateral" are velocity servos on the body-frame site (site transmission), so they act
-       along the heading and across it; holding "lateral" at 0 is the no-slip wheel. Servo time constants:
-       m/kv = 1/200 = 5 ms, Izz/kv_yaw = 0.001/0.2 = 5 ms. The hull radius is set to r/2 by the simulator. -->
+  <!-- Unicycle: slide x, slide y, hinge yaw, each driven by a velocity servo. ctrl = [v_x, v_y, turn rate].
+       mj_saferl drives it as a unicycle: a command (v, omega) becomes the servo targets (v cos th, v sin th, omega)
+       at the current heading th before every physics step, so the velocity across the heading is servoed to
+       0 (the no-slip wheel). World-frame joint servos keep MuJoCo's step O(N); a body-frame site transmission
+       would make it O(N^2). Servo time constants: m/kv = 1/200 = 5 ms, Izz/kv_yaw = 0.001/0.2 = 5 ms.
+       The hull radius is set to r/2 by the simulator. -->
   <default>
     <default class="unicycle">
       <joint damping="0" armature="0"/>
@@ -21,12 +23,11 @@
       <joint name="yaw" type="hinge" axis="0 0 1"/>
       <geom name="hull"/>
       <geom name="nose" class="marker"/>
-      <site name="drive" pos="0 0 0" size="0.01"/>
     </body>
   </worldbody>
   <actuator>
-    <velocity name="forward" site="drive" gear="1 0 0 0 0 0" class="unicycle"/>
-    <velocity name="lateral" site="drive" gear="0 1 0 0 0 0" class="unicycle"/>
+    <velocity name="vx" joint="x" class="unicycle"/>
+    <velocity name="vy" joint="y" class="unicycle"/>
     <velocity name="turn" joint="yaw" kv="0.2" class="unicycle"/>
   </actuator>
 </mujoco>
