@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test paper campaign bench clean
+.PHONY: demo test paper campaign compare bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,13 @@ paper: $(STAMP)
 
 campaign: $(STAMP)
 	$(PY) scripts/campaign.py --out runs/campaign
+
+# every method on the same episodes (resumable: rerun to finish); report in runs/compare/report.md
+compare: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[baselines]'
+	$(VENV)/bin/mj-saferl compare --methods critic,potential-optimal,orca,cbf \
+		--scenarios paper,antipodal,crossing,dense-random --robots 10 --dynamics integrator,unicycle \
+		--seeds 5 --out runs/compare
 
 bench: $(STAMP)
 	$(PY) scripts/bench_speed.py

@@ -80,10 +80,9 @@ class Auditor:
     robots, candidate pairs come from a cell grid instead of all pairs.
 
     The arithmetic is ``kernel.audit_step``, what the episode loop runs every physics step. Pair
-    selection on the grid: a pair whose segments come within r must be within ``r + reach`` at the new
-    sample (reach = twice the largest displacement), and one that can lower the running minimum distance
-    within that minimum + reach; the query radius is ``max(r, min(running min distance, R)) + reach``, so
-    min_distance and min_swept_distance are exact whenever they are below R.
+    selection on the grid: a pair's swept distance is at least its centre distance at the new sample
+    minus the step's reach (twice the largest displacement), so the pairs within ``R + reach`` hold every
+    violation and min_distance and min_swept_distance are exact whenever they are below R.
     """
 
     def __init__(self, r: float, R: float | None = None, stop_on_violation: bool = False,
@@ -112,7 +111,7 @@ class Auditor:
             raise ValueError(f"active: got shape {act.shape}, expected ({n},)")
         if self._ws is None or len(self._ws[0]) != n:
             self._ws = kernel.workspace(n)
-        nbad = kernel.audit_step(p0, p1, act, self.r, np.inf if self.R is None else self.R, float(time),
+        nbad, _ = kernel.audit_step(p0, p1, act, self.r, np.inf if self.R is None else self.R, float(time),
                                  self._ist, self._fst, self._ws, n <= self.dense_limit)
         if nbad and self.stop_on_violation:   # then this is the first violation
             fv = self._first()

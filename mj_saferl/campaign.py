@@ -6,8 +6,11 @@ at once, so an interrupted campaign keeps what it finished), then writes ``out_d
 (every cell) and ``out_dir/cells/<cell>/summary.json``.
 
 Execution is behind a tiny backend interface, ``backend.map(fn, tasks)`` yielding ``fn(task)``
-results in completion order; :class:`LocalBackend` (processes on this machine, spawn-safe) and
-:class:`SerialBackend` (in-process) ship here, a Ray or cluster backend can plug in the same way.
+results in completion order; :class:`LocalBackend` (processes on this machine, spawn-safe),
+:class:`SerialBackend` (in-process) and :class:`RayBackend` (a local or remote Ray cluster) ship here.
+
+The results table's columns are :data:`COLUMNS` unless a ``columns`` dict (name -> type) is given, e.g.
+:mod:`mj_saferl.compare` adds the method, the scenario and the metrics of :mod:`mj_saferl.metrics`.
 """
 from __future__ import annotations
 
@@ -63,11 +66,12 @@ def _num(v):
     return "" if v is None else v
 
 
-def run_task(task) -> dict:
+def run_task(task, metrics: Callable | None = None) -> dict:
     """Resolve the task's Config, run the episode (no run directory) and flatten its summary to a row.
 
     Exceptions (a bad config, a SafetyViolation, a non-finite state...) are caught and recorded in
-    the row's ``error`` column as ``"<Type>: <message>"``.
+    the row's ``error`` column as ``"<Type>: <message>"``. metrics: ``fn(EpisodeResult) -> dict`` of
+    extra columns (also applied to the partial result a SafetyViolation carries).
     """
     import mj_saferl
 
@@ -79,13 +83,18 @@ def run_task(task) -> dict:
     try:
         cfg = mj_saferl.resolve(**task.config)
         row.update(seed=cfg.seed, robots=cfg.robots, dynamics=cfg.dynamics)
-        _flatten(row, mj_saferl.run_episode(cfg, out=None, progress=False).summary)
+        result = mj_saferl.run_episode(cfg, out=None, progress=False)
+        _flatten(row, result.summary)
+        if metrics is not None:
+            row.update(metrics(result))
     except Exception as exc:  # noqa: BLE001 - recorded per task, the campaign goes on
         row["error"] = _error_text(exc)
-        partial = getattr(getattr(exc, "result", None), "summary", None)  # e.g. SafetyViolation.result
-        if isinstance(partial, dict):
+        partial = getattr(exc, "result", None)  # e.g. SafetyViolation.result
+        if isinstance(getattr(partial, "summary", None), dict):
             try:
-                _flatten(row, partial)
+                _flatten(row, partial.summary)
+                if metrics is not None:
+                    row.update(metrics(partial))
             except (KeyError, TypeError, ValueError):
                 pass
     row["wall_seconds"] = time.perf_counter() - t0
@@ -109,8 +118,8 @@ def _error_text(exc: BaseException) -> str:
 class _Guarded:
     """Wraps a runner so that an exception it raises becomes an error row (KeyboardInterrupt passes)."""
 
-    def __init__(self, fn: Callable[[Task], dict]):
-        self.fn = fn
+    def __init__(self, fn: Callable[[Task], dict], columns: dict = COLUMNS):
+        self.fn, self.columns = fn, columns
 
     def __call__(self, task: Task) -> dict:
         t0 = time.perf_counter()
@@ -118,9 +127,9 @@ class _Guarded:
             row = self.fn(task)
         except Exception as exc:  # noqa: BLE001
             row = {"error": _error_text(exc), "wall_seconds": time.perf_counter() - t0}
-        out = {k: "" for k in COLUMNS}
+        out = {k: "" for k in self.columns}
         out.update(id=task.id, cell=task.cell)
-        out.update({k: v for k, v in row.items() if k in COLUMNS})
+        out.update({k: v for k, v in row.items() if k in self.columns})
         out["id"], out["cell"] = task.id, task.cell
         return out
 
@@ -183,22 +192,91 @@ class LocalBackend:
         pass
 
 
-def get_backend(backend=None, workers: int | None = None):
-    """A backend object from None (local processes, or serial for workers=1), "local", "serial" or itself."""
+_END = object()
+
+
+def _call(fn, task):
+    return fn(task)
+
+
+class RayBackend:
+    """Ray tasks, on a running cluster (``address``, e.g. "auto" or "ray://head:10001") or on a local
+    instance started here with ``workers`` CPUs (default: all). One CPU per task; ``map`` yields results
+    in completion order (``ray.wait``), keeps at most 2 x cluster CPUs in flight and cancels the rest on
+    an exception or KeyboardInterrupt (SIGTERM under run_campaign). ``close`` shuts down an instance
+    this backend started (one that was already initialised is left running). On a remote cluster every
+    node needs the same mj_saferl installed (the runner is pickled by reference).
+    """
+
+    def __init__(self, address: str | None = None, workers: int | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ImportError(RAY_MISSING) from None
+        self.ray = ray
+        self.owned = not ray.is_initialized()
+        if self.owned:
+            ray.init(address=address, num_cpus=None if address else workers,
+                     include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        self.workers = max(1, int(workers or ray.cluster_resources().get("CPU", 1)))
+
+    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+        ray = self.ray
+        remote = ray.remote(num_cpus=1, max_retries=0)(_call)
+        fn_ref = ray.put(fn)
+        it = iter(tasks)
+        pending: list = []
+
+        def fill():
+            while len(pending) < 2 * self.workers:
+                t = next(it, _END)
+                if t is _END:
+                    return
+                pending.append(remote.remote(fn_ref, t))
+
+        try:
+            fill()
+            while pending:
+                done, rest = ray.wait(pending, num_returns=1)
+                pending[:] = rest
+                for ref in done:
+                    yield ray.get(ref)
+                fill()
+        finally:
+            for ref in pending:       # interrupted: nobody will record these
+                ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        if self.owned and self.ray.is_initialized():
+            self.ray.shutdown()
+        self.owned = False
+
+
+BACKENDS = ("local", "serial", "ray")
+RAY_MISSING = "backend 'ray': ray is not installed; pip install 'mj-saferl[ray]'"
+
+
+def get_backend(backend=None, workers: int | None = None, address: str | None = None):
+    """A backend object from None (local processes, or serial for workers=1), "local", "serial", "ray"
+    (``address``: a running cluster, else a local instance) or itself."""
     if backend is None:
         return SerialBackend() if workers == 1 else LocalBackend(workers)
     if backend == "local":
         return LocalBackend(workers)
     if backend == "serial":
         return SerialBackend()
+    if backend == "ray":
+        return RayBackend(address, workers)
     if hasattr(backend, "map"):
         return backend
-    raise ValueError(f"backend: got {backend!r}, expected 'local', 'serial' or an object with map(fn, tasks)")
+    raise ValueError(f"backend: got {backend!r}, expected one of {list(BACKENDS)} or an object with map(fn, tasks)")
 
 
 # -- results file -----------------------------------------------------------------------------
 
 def _fmt(v) -> str:
+    if v is None:
+        return ""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -206,10 +284,10 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _parse(col: str, s: str):
+def _parse(col: str, s: str, columns: dict = COLUMNS):
+    t = columns[col]
     if s == "":
-        return "" if COLUMNS[col] is str else None
-    t = COLUMNS[col]
+        return "" if t is str else None
     if t is bool:
         return s == "true"
     if t is int:
@@ -219,7 +297,7 @@ def _parse(col: str, s: str):
     return s
 
 
-def read_results(out_dir: str | Path) -> list[dict]:
+def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
     """Rows of ``out_dir/results.csv`` (typed; a task id repeated keeps its last row; torn rows skipped)."""
     path = Path(out_dir) / RESULTS
     if not path.exists():
@@ -230,21 +308,21 @@ def read_results(out_dir: str | Path) -> list[dict]:
         header = next(reader, None)
         if header is None:
             return []
-        if header != list(COLUMNS):
-            raise ValueError(f"{path}: header {header} differs from the expected columns {list(COLUMNS)}; "
+        if header != list(columns):
+            raise ValueError(f"{path}: header {header} differs from the expected columns {list(columns)}; "
                              "use a new out_dir")
         for rec in reader:
             if len(rec) != len(header):
                 continue
             try:
-                row = {c: _parse(c, v) for c, v in zip(header, rec)}
+                row = {c: _parse(c, v, columns) for c, v in zip(header, rec)}
             except ValueError:
                 continue
             rows[row["id"]] = row
     return list(rows.values())
 
 
-def _open_results(path: Path):
+def _open_results(path: Path, columns: dict = COLUMNS):
     """Append handle on results.csv: header written if new; a torn last line (crash mid-write) removed."""
     if path.exists() and path.stat().st_size > 0:
         with path.open("rb+") as fh:
@@ -255,7 +333,7 @@ def _open_results(path: Path):
         return fh, csv.writer(fh)
     fh = path.open("w", newline="")
     w = csv.writer(fh)
-    w.writerow(list(COLUMNS))
+    w.writerow(list(columns))
     fh.flush()
     return fh, w
 
@@ -343,13 +421,16 @@ def _sigterm_as_interrupt():
 
 
 def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
-                 runner: Callable | None = None, backend=None, retry_errors: bool = False) -> CampaignResult:
+                 runner: Callable | None = None, backend=None, retry_errors: bool = False,
+                 columns: dict = COLUMNS, address: str | None = None) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
     tasks: Tasks or dicts (see :class:`Task`); ids must be unique. workers: processes of the default
     local backend (None: all cores; 1: in-process). runner: ``fn(Task) -> row dict`` (default
-    :func:`run_task`; must be importable for process backends). backend: "local", "serial" or an
-    object with ``map(fn, tasks)``. retry_errors: rerun tasks whose recorded row has an error.
+    :func:`run_task`; must be importable for process backends). backend: "local", "serial", "ray" or an
+    object with ``map(fn, tasks)`` (closed at the end). retry_errors: rerun tasks whose recorded row has an
+    error. columns: the results table's columns (name -> type; default :data:`COLUMNS`, a superset of it).
+    address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs).
     A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
     """
     tasks = [Task.from_any(t) for t in tasks]
@@ -360,7 +441,7 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         seen.add(t.id)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    done = {r["id"]: r for r in read_results(out_dir)}
+    done = {r["id"]: r for r in read_results(out_dir, columns)}
     todo = [t for t in tasks if t.id not in done or (retry_errors and done[t.id]["error"])]
     todo_ids = {t.id for t in todo}
     skipped = [t.id for t in tasks if t.id not in todo_ids]
@@ -370,14 +451,14 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"campaign {out_dir.name}", unit="ep")
-    be = get_backend(backend, workers)
-    fh, writer = _open_results(out_dir / RESULTS)
+    be = get_backend(backend, workers, address) if todo else None   # (a Ray instance is started only if needed)
+    fh, writer = _open_results(out_dir / RESULTS, columns)
     previous = _sigterm_as_interrupt()
     errors = 0
     try:
         if todo:
-            for row in be.map(_Guarded(runner or run_task), todo):
-                writer.writerow([_fmt(row[c]) for c in COLUMNS])
+            for row in be.map(_Guarded(runner or run_task, columns), todo):
+                writer.writerow([_fmt(row[c]) for c in columns])
                 fh.flush()
                 ran.append(row["id"])
                 errors += bool(row["error"])
@@ -390,10 +471,10 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         fh.close()
         if bar is not None:
             bar.close()
-        close = getattr(be, "close", None)
+        close = getattr(be if be is not None else backend, "close", None)
         if close:
             close()
-    all_rows = read_results(out_dir)
+    all_rows = read_results(out_dir, columns)
     summaries = write_summaries(out_dir, all_rows)
     want = {t.id for t in tasks}
     return CampaignResult([r for r in all_rows if r["id"] in want], ran, skipped, summaries, out_dir)

@@ -158,10 +158,59 @@ def cmd_campaign(args) -> int:
     tasks = grid(cells, range(args.first_seed, args.first_seed + args.seeds), **common)
     for t in tasks[:: max(1, args.seeds)]:      # validate every cell before anything runs
         resolve(**t.config)
-    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress)
+    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress, **_backend(args))
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={v}" for k, v in s.items() if not isinstance(v, dict)))
+    return 0
+
+
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes, or CPUs of a local Ray instance (default: all cores; 1 with local: in-process)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local processes, or Ray (pip install 'mj-saferl[ray]')")
+    p.add_argument("--address", help="--backend ray: address of a running cluster (e.g. auto, ray://head:10001); "
+                                     "default: start a local instance")
+
+
+def _backend(args) -> dict:
+    """run_campaign's backend arguments, checked before anything runs."""
+    import importlib.util
+
+    from .campaign import RAY_MISSING
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}, expected >= 1")
+    if args.backend != "ray":
+        if args.address is not None:
+            raise ConfigError(f"--address: got {args.address!r} with --backend {args.backend}, expected --backend ray")
+        return {"backend": None}   # local processes (in-process for --workers 1)
+    if importlib.util.find_spec("ray") is None:
+        raise ConfigError(RAY_MISSING)
+    return {"backend": "ray", "address": args.address}
+
+
+def cmd_compare(args) -> int:
+    import shlex
+
+    from .compare import run_compare
+
+    def flag(name, kind=str):
+        try:
+            return _csv(kind, getattr(args, name))
+        except ConfigError as exc:
+            raise ConfigError(f"--{name}: {exc}") from None
+
+    be = _backend(args)
+    res, report = run_compare(
+        flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
+        seeds=args.seeds, seed_start=args.seed_start, overrides=_parse_set(args.set), out=args.out,
+        workers=args.workers, **be, progress=not args.no_progress, command=shlex.join(["mj-saferl", *args.argv]),
+        retry_errors=args.retry_errors)
+    errors = sum(bool(r["error"]) for r in res.rows)
+    print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done, {errors} errors; "
+          f"results in {args.out}/results.csv, report in {report}")
     return 0
 
 
@@ -206,12 +255,32 @@ def main(argv: list[str] | None = None) -> int:
                                                      "vmax (speed limit), guard (speed limit + safety layer)")
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
     p.add_argument("--first-seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="campaign directory (rerun to resume)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_campaign)
 
+    from .methods import METHODS
+
+    p = sub.add_parser("compare", help="every method on the same episodes: results table, report.md and plots "
+                                       "(resumable)")
+    p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
+    p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(SCENARIOS)}")
+    p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
+    p.add_argument("--dynamics", default="integrator", help="comma-separated, of integrator, unicycle")
+    p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
+    p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a Config field for every episode (default vmax=1.0, and turn_rate_max=4.0 on unicycles, "
+                        "stop_on_violation=false)")
+    _add_backend_args(p)
+    p.add_argument("--out", type=Path, required=True, help="comparison directory (rerun to resume)")
+    p.add_argument("--retry-errors", action="store_true", help="on resume, also rerun the episodes that raised")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_compare)
+
     args = ap.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)   # the exact command, for reports
     from .render import RenderError
     from .sim import ModelError
 

@@ -61,9 +61,8 @@ class SafeCriticController:
         ist, fst = kernel.state()
         u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
         gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)
-        ba, bb = kernel.basis_indices(n)
         status = kernel.critic_step(p, th, np.asarray(active, dtype=bool), self.goals, np.asarray(gh, dtype=float),
-                                    self.W, u, ba, bb, prm, fl, gV, V, ist, fst, kernel.workspace(N))
+                                    self.W, u, prm, fl, gV, V, ist, fst, kernel.workspace(N))
         if status == kernel.UNDEFINED:
             raise undefined_error(ist, fst, self.r)
         self.last_potential = V

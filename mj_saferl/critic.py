@@ -52,8 +52,7 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
-    ba, bb = kernel.basis_indices(basis.n)
-    e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, ba, bb, z, zt, W, us, float(params.alpha),
+    e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, z, zt, W, us, float(params.alpha),
                                                       float(params.F), bool(params.stabiliser),
                                                       float(params.stabiliser_margin), use)
     return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)

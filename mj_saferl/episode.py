@@ -94,10 +94,11 @@ class _Run:
                               cfg.goal_radius, cfg.vmax,
                               removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
                               stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
-                              n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle")
-        ba, bb = kernel.basis_indices(n)
+                              n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
+                              end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance)
         if cfg.method == "potential-optimal":
-            W = (ba == bb).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
+            a, b = np.triu_indices(n)
+            W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
         ist, fst = kernel.state(sim.time())
@@ -123,10 +124,10 @@ class _Run:
         self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
                      ka["contact_adr"], ka["qx"], ka["qy"], ka["qth"], ka["act"], ka["hull_geom"], ka["geom_contype"],
                      ka["geom_conaffinity"], self.goals, self.goal_th, W, self.active, self.arrival, self.u, self.p,
-                     self.th, self.p_prev, ba, bb, prm, fl, ist, fst, self.gV, self.V, L["time"], L["positions"],
+                     self.th, self.p_prev, prm, fl, ist, fst, self.gV, self.V, L["time"], L["positions"],
                      L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
                      L["active"])
-        self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, ba, bb, prm, fl,
+        self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, prm, fl,
                             self.gV, self.V, ist, fst, kernel.workspace(N))
 
     def run(self, k_end: int) -> int:
@@ -164,7 +165,7 @@ def _simulate(cfg: Config, progress, t_start: float):
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
     guard = None
-    if cfg.guard:
+    if cfg.guard:   # (Config.method "critic+guard" implies it)
         reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
                                  cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)

@@ -1,8 +1,8 @@
 """The compiled episode kernel (numba): Algorithm 1, MuJoCo stepping and the safety audit in one loop.
 
-This is the only implementation of the controller's arithmetic; ``potential``, ``critic`` and
-``controller`` call into it. Robot i's work (lines 2-4 of Algorithm 1) is one pass of ``_critic_robot``
-over its own state z_i, weights W^_i and the neighbours j with ||p_i - p_j|| <= R.
+This is the only implementation of the controller's arithmetic; ``potential``, ``critic``, ``controller``
+and ``audit`` call into it. Robot i's work (lines 2-4 of Algorithm 1) is one call of ``_robot`` on its own
+state z_i, its weights W^_i and dV_ii/dp_i from the neighbours j with ||p_i - p_j|| <= R.
 
 Physics is stepped from inside the loop by calling MuJoCo's C function ``mj_step`` through ctypes on
 the same mjModel / mjData the Python bindings hold (their ``_address``), and state is read and
@@ -31,23 +31,25 @@ K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I,
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 # flags fl[...]
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
- N_CTRL, EXTERNAL, DRIVE_UNICYCLE) = range(12)
+ N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
 # parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX = range(9)
+R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL = range(10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS = 0, 1, 2
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
-         external=False, drive_unicycle=False):
+         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0):
     """The (prm, fl) arrays the kernel functions read (units: m, s)."""
-    fl = np.zeros(12, np.int64)
+    fl = np.zeros(13, np.int64)
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
     fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
     fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
                                                                                 external, drive_unicycle)
-    prm = np.zeros(9)
+    fl[END_WHEN_REACHED] = end_when_reached
+    prm = np.zeros(10)
     prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
+    prm[REACH_TOL] = reach_tolerance
     prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
     prm[VMAX] = np.inf if vmax is None else vmax
     return prm, fl
@@ -76,129 +78,152 @@ def mj_step_function():
     return fn
 
 
-def basis_indices(n: int):
-    """The quadratic basis (14): term k is z_a[k] z_b[k], a <= b, row-major."""
-    a, b = np.triu_indices(n)
-    return a.astype(np.int64), b.astype(np.int64)
+# -- one robot's critic, per model: the quadratic basis (14) written out -----------------------
+#
+# integrator: z~ = (x, y) = p - p^d, phi = [x^2, xy, y^2], g = I, f = 0.
+# unicycle (Section IV-B): z = (x, y, cos th, sin th), z~ = z - z^d = (x, y, c, s), phi = the 10 products
+# z~_a z~_b (a <= b, row-major: x^2, xy, xc, xs, y^2, yc, ys, c^2, cs, s^2), f = 0 and
+# g(z) = [[C, 0], [S, 0], [0, -S], [0, C]] with C, S = cos th, sin th of the robot's own heading.
+# Scalars and small tuples only: these run N times per control step.
+
+@nb.njit(cache=True, inline="always")
+def _grad2(W, i, x, y):
+    """dphi(z~)^T W^_i, the gradient of V^ = W^T phi (19)."""
+    return 2.0 * W[i, 0] * x + W[i, 1] * y, W[i, 1] * x + 2.0 * W[i, 2] * y
 
 
-# -- dynamics (1): g(z) for the integrator (n = 2) and the unicycle in (x, y, cos, sin) (n = 4) ------
+@nb.njit(cache=True, inline="always")
+def _dphi_v2(x, y, v0, v1):
+    """dphi(z~) v."""
+    return 2.0 * x * v0, x * v1 + y * v0, 2.0 * y * v1
+
+
+@nb.njit(cache=True, inline="always")
+def _grad4(W, i, x, y, c, s):
+    w = W[i]
+    return (2.0 * w[0] * x + w[1] * y + w[2] * c + w[3] * s,
+            w[1] * x + 2.0 * w[4] * y + w[5] * c + w[6] * s,
+            w[2] * x + w[5] * y + 2.0 * w[7] * c + w[8] * s,
+            w[3] * x + w[6] * y + w[8] * c + 2.0 * w[9] * s)
+
+
+@nb.njit(cache=True, inline="always")
+def _dphi_v4(x, y, c, s, v0, v1, v2, v3):
+    return (2.0 * x * v0, x * v1 + y * v0, x * v2 + c * v0, x * v3 + s * v0, 2.0 * y * v1,
+            y * v2 + c * v1, y * v3 + s * v1, 2.0 * c * v2, c * v3 + s * v2, 2.0 * s * v3)
+
+
+@nb.njit(cache=True, inline="always")
+def _learn(W, i, sig, e, m, alpha, F, wdot):
+    """(23): W' = -alpha (sigma / m^2) e - alpha F W;  m = ||sigma||^2 + 1 (given)."""
+    c = -alpha * e / (m * m)
+    for k in range(len(sig)):
+        wdot[k] = c * sig[k] - alpha * F * W[i, k]
+
 
 @nb.njit(cache=True)
-def _gT(n, z, v, out):
-    """out (2,) = g(z)^T v."""
-    if n == 2:
-        out[0] = v[0]
-        out[1] = v[1]
-    else:   # Section IV-B: g = [[c, s, 0, 0], [0, 0, -s, c]]^T
-        out[0] = z[2] * v[0] + z[3] * v[1]
-        out[1] = z[2] * v[3] - z[3] * v[2]
+def terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """Robot i's Bellman residual (22), learning law (23) and Section IV stabiliser; returns (e, m, Upsilon).
 
-
-@nb.njit(cache=True)
-def _g(n, z, u, out):
-    """out (n,) = g(z) u."""
-    if n == 2:
-        out[0] = u[0]
-        out[1] = u[1]
-    else:
-        out[0] = z[2] * u[0]
-        out[1] = z[3] * u[0]
-        out[2] = -z[3] * u[1]
-        out[3] = z[2] * u[1]
-
-
-@nb.njit(cache=True)
-def _dphiT_w(ba, bb, zt, W, i, out):
-    """out (n,) = dphi(z~)^T W^_i  (the gradient of V^ = W^T phi, (19)); W (N, eta), row i."""
-    for a in range(len(out)):
-        out[a] = 0.0
-    for k in range(len(ba)):
-        out[ba[k]] += W[i, k] * zt[bb[k]]
-        out[bb[k]] += W[i, k] * zt[ba[k]]
-
-
-@nb.njit(cache=True)
-def _dphi_v(ba, bb, zt, v, out):
-    """out (eta,) = dphi(z~) v."""
-    for k in range(len(ba)):
-        out[k] = zt[ba[k]] * v[bb[k]] + zt[bb[k]] * v[ba[k]]
-
-
-# -- one robot's critic: (20)-(23) and the Section IV stabiliser -----------------------------
-
-@nb.njit(cache=True)
-def _critic_terms(n, ba, bb, z, zt, W, i, uh, alpha, F, stabiliser, margin, sigma, wdot, tmp, grad, v, gTg):
-    """Robot i's Bellman residual (22), learning law (23) and stabiliser; returns (e, m, Upsilon).
-
-    z: state (n,); zt: z~ = z - z^d; W[i]: W^_i (eta,); uh: the control u^ the switch judges (2,).
-    Writes sigma (eta,) and the weights' time derivative wdot (eta,); scratch: tmp (eta,), grad, v (n,), gTg (2,).
-    """
-    eta = len(ba)
-    _dphiT_w(ba, bb, zt, W, i, grad)                       # dphi^T W
-    _gT(n, z, grad, gTg)                                   # g^T dphi^T W
-    # (22) with f = 0 (both models): e = ||z~||^2 - 1/4 W^T dphi g g^T dphi^T W + W^T dphi f
-    e = -0.25 * (gTg[0] * gTg[0] + gTg[1] * gTg[1])
-    for a in range(n):
-        e += zt[a] * zt[a]
-    # sigma = dphi (f - 1/2 g g^T dphi^T W);  m = ||sigma||^2 + 1
-    _g(n, z, gTg, v)
-    for a in range(n):
-        v[a] *= -0.5
-    _dphi_v(ba, bb, zt, v, sigma)
-    m = 1.0
-    for k in range(eta):
-        m += sigma[k] * sigma[k]
-    for k in range(eta):                                   # (23): W' = -alpha sigma/m^2 e - alpha F W
-        wdot[k] = -alpha * sigma[k] * (e / (m * m)) - alpha * F * W[i, k]
+    (x, y) = z~; (u0, u1) = u^, the control the switch judges. Writes sigma and W_dot (3,)."""
+    gx, gy = _grad2(W, i, x, y)                               # dphi^T W  (= g^T dphi^T W, g = I)
+    e = x * x + y * y - 0.25 * (gx * gx + gy * gy)            # (22) with f = 0
+    sg = _dphi_v2(x, y, -0.5 * gx, -0.5 * gy)                 # sigma = dphi (f - 1/2 g g^T dphi^T W)
+    m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
+    sigma[0], sigma[1], sigma[2] = sg
+    _learn(W, i, sigma, e, m, alpha, F, wdot)
     ups = 0.0
-    if stabiliser:
-        # Section IV: K = z~^T z~, dK = 2 z~; Upsilon = 0 iff dK^T (f + g u^) < -c ||dK||^2
-        _g(n, z, uh, v)
-        decay = 0.0
-        dkdk = 0.0
-        for a in range(n):
-            decay += 2.0 * zt[a] * v[a]
-            dkdk += 4.0 * zt[a] * zt[a]
-        if decay + margin * dkdk >= 0.0:
+    if stabiliser:   # K = z~^T z~, dK = 2 z~; Upsilon = 0 iff dK^T (f + g u^) < -c ||dK||^2
+        if 2.0 * (x * u0 + y * u1) + margin * 4.0 * (x * x + y * y) >= 0.0:
             ups = 1.0
-            for a in range(n):
-                v[a] = 2.0 * zt[a]
-            _gT(n, z, v, gTg)
-            _g(n, z, gTg, v)
-            _dphi_v(ba, bb, zt, v, tmp)                    # dphi g g^T dK
-            for k in range(eta):
-                wdot[k] += 0.5 * alpha * tmp[k]            # + alpha/2 Upsilon dphi g g^T dK
+            st = _dphi_v2(x, y, 2.0 * x, 2.0 * y)             # dphi g g^T dK
+            for k in range(3):
+                wdot[k] += 0.5 * alpha * st[k]                # + alpha/2 Upsilon dphi g g^T dK
     return e, m, ups
 
 
 @nb.njit(cache=True)
-def _control(n, ba, bb, z, zt, W, i, gx, gy, u_out, tmp):
-    """(21): u = -1/2 g^T (dphi^T W^_i + dV_ii/dz~), dV_ii/dp_i = (gx, gy) (V_ii depends on the position
-    part only; 0 gives the goal controller (20))."""
-    _dphiT_w(ba, bb, zt, W, i, tmp)
-    tmp[0] += gx
-    tmp[1] += gy
-    _gT(n, z, tmp, u_out)
-    u_out[0] *= -0.5
-    u_out[1] *= -0.5
+def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """As terms_integrator for the unicycle: z~ = (x, y, c, s), heading cos/sin (C, S); sigma, W_dot (10,)."""
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)                 # dphi^T W
+    a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
+    e = x * x + y * y + c * c + s * s - 0.25 * (a0 * a0 + a1 * a1)   # (22) with f = 0
+    sg = _dphi_v4(x, y, c, s, -0.5 * C * a0, -0.5 * S * a0, 0.5 * S * a1, -0.5 * C * a1)   # -1/2 dphi g g^T dphi^T W
+    m = 1.0
+    for k in range(10):
+        sigma[k] = sg[k]
+        m += sg[k] * sg[k]
+    _learn(W, i, sigma, e, m, alpha, F, wdot)
+    ups = 0.0
+    if stabiliser:   # dK = 2 z~; dK^T g u^ = 2 (x C u0 + y S u0 - c S u1 + s C u1)
+        decay = 2.0 * ((x * C + y * S) * u0 + (s * C - c * S) * u1)
+        if decay + margin * 4.0 * (x * x + y * y + c * c + s * s) >= 0.0:
+            ups = 1.0
+            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)   # g^T dK
+            st = _dphi_v4(x, y, c, s, C * b0, S * b0, -S * b1, C * b1)
+            for k in range(10):
+                wdot[k] += 0.5 * alpha * st[k]
+    return e, m, ups
+
+
+@nb.njit(cache=True, inline="always")
+def _control2(W, i, x, y, gvx, gvy):
+    """(21): u = -1/2 g^T (dphi^T W^ + dV_ii/dz~), dV_ii/dp = (gvx, gvy); 0 gives the goal controller (20)."""
+    gx, gy = _grad2(W, i, x, y)
+    return -0.5 * (gx + gvx), -0.5 * (gy + gvy)
+
+
+@nb.njit(cache=True, inline="always")
+def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
+    g0 += gvx                                                 # V_ii depends on the position part only
+    g1 += gvy
+    return -0.5 * (C * g0 + S * g1), -0.5 * (C * g3 - S * g2)
 
 
 @nb.njit(cache=True)
-def critic_terms_all(n, ba, bb, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_switch):
-    """(e, m, Upsilon, sigma, W_dot) for every row (no learning step); u_switch (N, 2) is judged when
-    use_switch, else the goal controller (20) -u^ = 1/2 g^T dphi^T W."""
+def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
+           margin, learn, dt, sigma, wdot):
+    """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
+    Returns (u0, u1, e, m, Upsilon)."""
+    x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
+    if n == 2:
+        u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
+        e, m, ups = terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+    else:
+        u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
+                  else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
+        e, m, ups = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+    if learn:
+        for k in range(W.shape[1]):
+            W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
+    if n == 2:                                                 # line 4: (21) with the updated W^
+        u0, u1 = _control2(W, i, x, y, gvx, gvy)
+    else:
+        u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+    return u0, u1, e, m, ups
+
+
+@nb.njit(cache=True)
+def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_switch):
+    """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
+
+    z (N, n) states, zt (N, n) errors, W (N, eta); u_switch (N, 2) is judged when use_switch, else the
+    goal controller (20)."""
     N, eta = W.shape
     e, m, ups = np.empty(N), np.empty(N), np.empty(N)
     sigma, wdot = np.empty((N, eta)), np.empty((N, eta))
-    tmp, grad, v, gTg, uh = np.empty(eta), np.empty(n), np.empty(n), np.empty(2), np.empty(2)
     for i in range(N):
-        if use_switch:
-            uh[:] = u_switch[i]
+        if n == 2:
+            x, y = zt[i, 0], zt[i, 1]
+            u0, u1 = (u_switch[i, 0], u_switch[i, 1]) if use_switch else _control2(W, i, x, y, 0.0, 0.0)
+            e[i], m[i], ups[i] = terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma[i], wdot[i])
         else:
-            _control(n, ba, bb, z[i], zt[i], W, i, 0.0, 0.0, uh, grad)   # (20) = (21) without V_ii
-        e[i], m[i], ups[i] = _critic_terms(n, ba, bb, z[i], zt[i], W, i, uh, alpha, F, stabiliser, margin,
-                                           sigma[i], wdot[i], tmp, grad, v, gTg)
+            x, y, c, s, C, S = zt[i, 0], zt[i, 1], zt[i, 2], zt[i, 3], z[i, 2], z[i, 3]
+            u0, u1 = ((u_switch[i, 0], u_switch[i, 1]) if use_switch
+                      else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
+            e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin,
+                                                sigma[i], wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -266,53 +291,71 @@ def pairs_within(p, active, radius, dense, ws):
         start[c + 1] += 1
     for c in range(gx * gy):
         start[c + 1] += start[c]
+    # counting sort: robots and their positions in cell order (contiguous per cell)
     fill = start[:-1].copy()
     order = np.empty(na, np.int64)
+    ps = np.empty((na, 2))
     for a in range(na):
-        order[fill[cell[a]]] = idx[a]
+        t = fill[cell[a]]
+        order[t] = idx[a]
+        ps[t, 0], ps[t, 1] = p[idx[a], 0], p[idx[a], 1]
         fill[cell[a]] += 1
-    cnt = _grid_scan(p, idx, na, cell, start, order, gy, gx, r2, pi, pj, pd)
+    cnt = _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd)
     if cnt > len(pi):   # full: the arrays never change inside the scan (cheaper loop), so grow and scan again
         pi, pj, pd = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64), np.empty(2 * cnt)
-        cnt = _grid_scan(p, idx, na, cell, start, order, gy, gx, r2, pi, pj, pd)
+        cnt = _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd)
     return (idx, pi, pj, pd), cnt
 
 
-@nb.njit(cache=True)
-def _grid_scan(p, idx, na, cell, start, order, gy, gx, r2, pi, pj, pd):
-    """Pairs within sqrt(r2) from the 3 x 3 cells around each robot; stores while there is room, returns the count."""
-    cnt = 0
-    cap = len(pi)
-    for a in range(na):
-        i = idx[a]
-        cx, cy = cell[a] // gy, cell[a] % gy
-        for ox in range(max(cx - 1, 0), min(cx + 2, gx)):
-            for oy in range(max(cy - 1, 0), min(cy + 2, gy)):
-                c = ox * gy + oy
-                for s in range(start[c], start[c + 1]):
-                    j = order[s]
-                    if j <= i:
-                        continue
-                    dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
-                    d2 = dx * dx + dy * dy
-                    if d2 <= r2:
-                        if cnt < cap:
-                            pi[cnt], pj[cnt], pd[cnt] = i, j, np.sqrt(d2)
-                        cnt += 1
+@nb.njit(cache=True, inline="always")
+def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
+    """Pairs of sorted robot s with sorted robots t0 .. t1 - 1 within sqrt(r2); stores while there is room."""
+    xi, yi = ps[s, 0], ps[s, 1]
+    for t in range(t0, t1):
+        dx, dy = xi - ps[t, 0], yi - ps[t, 1]
+        d2 = dx * dx + dy * dy
+        if d2 <= r2:
+            if cnt < len(pi):
+                i, j = order[s], order[t]
+                pi[cnt], pj[cnt], pd[cnt] = min(i, j), max(i, j), np.sqrt(d2)
+            cnt += 1
     return cnt
 
 
 @nb.njit(cache=True)
-def potential_gradient(p, pi, pj, pd, cnt, R, r, V, gV):
-    """V_ii = sum_j V_ij of (10) and dV_ii/dp_i over the pairs; returns the index of a pair with
-    d <= r (where (10) is undefined) or -1. V (N,), gV (N, 2) are overwritten."""
+def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
+    """Every pair once: each robot against the rest of its cell and the 4 cells ahead of it
+    ((x, y+1), (x+1, y-1..y+1)); returns the count."""
+    cnt = 0
+    for c in range(gx * gy):
+        c0, c1 = start[c], start[c + 1]
+        if c0 == c1:
+            continue
+        cx, cy = c // gy, c % gy
+        for s in range(c0, c1):
+            cnt = _scan_cell(ps, order, s, s + 1, c1, r2, pi, pj, pd, cnt)
+            if cy + 1 < gy:
+                cnt = _scan_cell(ps, order, s, start[c + 1], start[c + 2], r2, pi, pj, pd, cnt)
+            if cx + 1 < gx:
+                lo, hi = (cx + 1) * gy + max(cy - 1, 0), (cx + 1) * gy + min(cy + 1, gy - 1)
+                cnt = _scan_cell(ps, order, s, start[lo], start[hi + 1], r2, pi, pj, pd, cnt)
+    return cnt
+
+
+@nb.njit(cache=True)
+def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
+    """V_ii = sum_j V_ij of (10) and dV_ii/dp_i over the pairs of active robots within R (Algorithm 1,
+    line 2: robot i senses only those); returns the index of a pair with d <= r (where (10) is undefined)
+    or -1. V (N,), gV (N, 2) are overwritten."""
     V[:] = 0.0
     gV[:] = 0.0
     for k in range(cnt):
         d = pd[k]
+        i, j = pi[k], pj[k]
+        if d > R or not (active[i] and active[j]):
+            continue
         if d <= r:
             return k
-        i, j = pi[k], pj[k]
         d2 = d * d
         s = min(0.0, (d2 - R * R) / (d2 - r * r))           # (10), before squaring
         V[i] += s * s
@@ -327,56 +370,43 @@ def potential_gradient(p, pi, pj, pd, cnt, R, r, V, gV):
     return -1
 
 
-@nb.njit(cache=True)
-def _desired(n, px, py, gx, gy, goal_th, heading_fixed, zd):
-    """z^d: the goal (gx, gy), and for the unicycle the heading to it from (px, py) (bearing) or the
-    fixed goal heading."""
-    zd[0], zd[1] = gx, gy
-    if n == 4:
-        th = goal_th if heading_fixed else np.arctan2(gy - py, gx - px)
-        zd[2], zd[3] = np.cos(th), np.sin(th)
+@nb.njit(cache=True, inline="always")
+def _error(n, px, py, th, gx, gy, goal_th, heading_fixed):
+    """z~ = z - z^d of one robot as (x, y, c, s) (c = s = 0 for the integrator) and its heading's (C, S).
+    Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
+    if n == 2:
+        return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
+    thd = goal_th if heading_fixed else np.arctan2(gy - py, gx - px)
+    C, S = np.cos(th), np.sin(th)
+    return px - gx, py - gy, C - np.cos(thd), S - np.sin(thd), C, S
 
 
 @nb.njit(cache=True)
-def critic_step(p, th, active, goals, goal_th, W, u, ba, bb, prm, fl, gV, V, ist, fst, ws):
+def critic_step(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, ws):
     """Algorithm 1 for every active robot: sense neighbours inside R (line 2), update W^_i by (23)
     (line 3), compute (21) (line 4). Inactive rows get u = 0 and keep W. Returns a status code
     (UNDEFINED if a sensed pair is within r, with the pair in ist[FIRST_I/J] and distance in fst[BAD_D])."""
+    (_, pi, pj, pd), cnt = pairs_within(p, active, prm[R_], p.shape[0] <= DENSE_MAX, ws)
+    return _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt)
+
+
+@nb.njit(cache=True)
+def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt):
+    """critic_step on given candidate pairs (a superset of the active pairs within R)."""
     N = p.shape[0]
-    n = fl[DYN_N]
-    eta = len(ba)
-    (_, pi, pj, pd), cnt = pairs_within(p, active, prm[R_], N <= DENSE_MAX, ws)
-    k = potential_gradient(p, pi, pj, pd, cnt, prm[R_], prm[SMALL_R], V, gV)
+    k = potential_gradient(p, active, pi, pj, pd, cnt, prm[R_], prm[SMALL_R], V, gV)
     if k >= 0:
         ist[FIRST_I], ist[FIRST_J], fst[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
-    sc = np.empty(5 * n + 3 * eta + 6)     # one allocation for every per-robot scratch vector
-    z, zd, zt, grad, v = sc[:n], sc[n:2 * n], sc[2 * n:3 * n], sc[3 * n:4 * n], sc[4 * n:5 * n]
-    sig, wdot, tmp = sc[5 * n:5 * n + eta], sc[5 * n + eta:5 * n + 2 * eta], sc[5 * n + 2 * eta:5 * n + 3 * eta]
-    uh, gTg, ui = sc[-6:-4], sc[-4:-2], sc[-2:]
-    applied = fl[SWITCH_APPLIED] == 1
+    sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
             continue
-        z[0], z[1] = p[i, 0], p[i, 1]
-        if n == 4:
-            z[2], z[3] = np.cos(th[i]), np.sin(th[i])
-        _desired(n, p[i, 0], p[i, 1], goals[i, 0], goals[i, 1], goal_th[i], fl[HEADING_FIXED], zd)
-        for a in range(n):
-            zt[a] = z[a] - zd[a]                                         # z~ = z - z^d
-        gx, gy = gV[i, 0], gV[i, 1]
-        if applied:                                                         # u^: (21) ...
-            _control(n, ba, bb, z, zt, W, i, gx, gy, uh, grad)
-        else:                                                               # ... or (20)
-            _control(n, ba, bb, z, zt, W, i, 0.0, 0.0, uh, grad)
-        _critic_terms(n, ba, bb, z, zt, W, i, uh, prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], sig, wdot, tmp,
-                      grad, v, gTg)
-        if fl[LEARN]:
-            for c in range(eta):
-                W[i, c] += prm[DT] * wdot[c]                              # line 3: Euler step of (23)
-        _control(n, ba, bb, z, zt, W, i, gx, gy, ui, grad)                 # line 4: (21)
-        u[i, 0], u[i, 1] = ui[0], ui[1]
+        u[i, 0], u[i, 1], _, _, _ = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
+                                           fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
+                                           prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
+                                           sigma, wdot)
     return RUNNING
 
 
@@ -384,12 +414,14 @@ def critic_step(p, th, active, goals, goal_th, W, u, ba, bb, prm, fl, gV, V, ist
 
 @nb.njit(cache=True)
 def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
-    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t; returns its violation count.
+    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t.
 
+    Returns (violation count, (ws, count)): the candidate pairs at p1 it used, which are every active
+    pair within R (the next control step's neighbours at these positions) and more.
     Swept distance: closest approach of the two straight segments p_i(0)->p_i(1), p_j(0)->p_j(1).
     dense: all pairs (the loop uses it up to DENSE_MAX robots); else the pairs whose centres end within
-    max(r, min(running min distance, R)) + reach (reach = twice the largest displacement): no other pair
-    can violate or lower the running minima while they are below R.
+    R + reach (reach = twice the largest displacement): no other pair can violate or lower the running
+    minima while they are below R (a pair's swept distance is at least its end distance - reach).
     """
     N = p1.shape[0]
     first = ist[AUDITED] == 0
@@ -400,12 +432,13 @@ def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
             dx, dy = p1[i, 0] - p0[i, 0], p1[i, 1] - p0[i, 1]
             reach2 = max(reach2, dx * dx + dy * dy)
     reach = 2.0 * np.sqrt(reach2)
-    radius = np.inf if dense else max(r, min(fst[MIN_DIST], R)) + reach
+    radius = np.inf if dense else max(r, R) + reach
     if first:   # the step's start is a sample too
         (_, pi, pj, pd), cnt = pairs_within(p0, active, radius, dense, ws)
         for k in range(cnt):
             fst[MIN_DIST] = min(fst[MIN_DIST], pd[k])
-    (_, pi, pj, pd), cnt = pairs_within(p1, active, radius, dense, ws)
+    ws, cnt = pairs_within(p1, active, radius, dense, ws)
+    _, pi, pj, pd = ws
     nbad = 0
     worst = -1
     worst_d = np.inf
@@ -432,7 +465,7 @@ def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
             ist[FIRST_I], ist[FIRST_J] = pi[worst], pj[worst]
             ist[FIRST_KIND] = 0 if pd[worst] <= r else 1        # 0 centre, 1 swept
             fst[FIRST_T], fst[FIRST_D] = t, worst_d
-    return nbad
+    return nbad, (ws, cnt)
 
 
 # -- the loop ------------------------------------------------------------------------------
@@ -486,12 +519,12 @@ def write_ctrl(ctrl, act, u, th, drive_unicycle, vmax):
 
 @nb.njit(cache=True)
 def _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p, th, W, u, active, goals,
-         goal_th, n, heading_fixed, R, ws):
-    """One row of the decimated log: state, weights, commands, ||z~_i||, the closest active pair."""
+         goal_th, n, heading_fixed, pi, pj, pd, cnt):
+    """One row of the decimated log: state, weights, commands, ||z~_i||, the closest active pair among
+    the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
     s = ist[NLOG]
     N = p.shape[0]
     L_time[s] = t
-    zd = np.empty(n)
     worst = 0.0
     for i in range(N):
         L_pos[s, i, 0], L_pos[s, i, 1] = p[i, 0], p[i, 1]
@@ -501,26 +534,23 @@ def _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p
             L_W[s, i, c] = W[i, c]
         L_u[s, i, 0], L_u[s, i, 1] = u[i, 0], u[i, 1]
         L_act[s, i] = active[i]
-        _desired(n, p[i, 0], p[i, 1], goals[i, 0], goals[i, 1], goal_th[i], heading_fixed, zd)
-        e2 = (p[i, 0] - zd[0]) ** 2 + (p[i, 1] - zd[1]) ** 2
-        if n == 4:
-            e2 += (np.cos(th[i]) - zd[2]) ** 2 + (np.sin(th[i]) - zd[3]) ** 2
+        x, y, c, s_, _, _ = _error(n, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i], heading_fixed)
+        e2 = x * x + y * y + c * c + s_ * s_
         L_err[s, i] = np.sqrt(e2)
         if active[i]:
             worst = max(worst, np.sqrt(e2))
     L_maxerr[s] = worst
-    dense = N <= DENSE_MAX
-    (_, pi, pj, pd), cnt = pairs_within(p, active, np.inf if dense else R, dense, ws)
     dmin = np.inf
     for k in range(cnt):
-        dmin = min(dmin, pd[k])
+        if active[pi[k]] and active[pj[k]]:
+            dmin = min(dmin, pd[k])
     L_min[s] = dmin
     ist[NLOG] = s + 1
 
 
 @nb.njit(cache=True)
 def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx, qy, qth, act, hull_geom,
-        geom_contype, geom_conaffinity, goals, goal_th, W, active, arrival, u, p, th, p_prev, ba, bb, prm, fl,
+        geom_contype, geom_conaffinity, goals, goal_th, W, active, arrival, u, p, th, p_prev, prm, fl,
         ist, fst, gV, V, L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act):
     """Control steps ist[K] .. k_end - 1 of the episode (all of them with k_end > N_CTRL).
 
@@ -531,7 +561,10 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
     """
     n = fl[DYN_N]
     N = len(qx)
-    ws = workspace(N)
+    dense = N <= DENSE_MAX
+    _read(qpos, qx, qy, qth, n, p, th)
+    # candidate pairs at the current positions: here, then from each physics step's audit
+    ws, cnt = pairs_within(p, active, np.inf if dense else prm[R_], dense, workspace(N))
     while ist[K] < k_end:
         k = ist[K]
         if not read_and_arrive(qpos, qx, qy, qth, ctrl, act, hull_geom, geom_contype, geom_conaffinity, goals, active,
@@ -539,12 +572,17 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
             ist[BAD_WHAT] = BAD_STATE
             return NONFINITE
         t = fst[TIME]
-        any_active = False
+        any_active, all_reached = False, True
         for i in range(N):
-            any_active = any_active or active[i]
-        last = k == fl[N_CTRL] or not any_active or ist[STOPPED] == 1
+            if active[i]:
+                any_active = True
+                all_reached = all_reached and ((p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2
+                                               <= prm[REACH_TOL] ** 2)
+        last = (k == fl[N_CTRL] or not any_active or ist[STOPPED] == 1
+                or (fl[END_WHEN_REACHED] == 1 and all_reached))
         if not last and not fl[EXTERNAL]:
-            if critic_step(p, th, active, goals, goal_th, W, u, ba, bb, prm, fl, gV, V, ist, fst, ws) == UNDEFINED:
+            if _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, ws[1], ws[2], ws[3],
+                             cnt) == UNDEFINED:
                 return UNDEFINED
             for i in range(N):
                 for c in range(2):
@@ -557,7 +595,7 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
                         return NONFINITE
         if k % fl[LOG_EVERY] == 0 or last:
             _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p, th, W, u, active,
-                 goals, goal_th, n, fl[HEADING_FIXED], prm[R_], ws)
+                 goals, goal_th, n, fl[HEADING_FIXED], ws[1], ws[2], ws[3], cnt)
         if last:
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(fl[SUBSTEPS]):
@@ -571,7 +609,7 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
                 ist[K] += 1
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
-            nbad = audit_step(p_prev, p, active, prm[SMALL_R], prm[R_], fst[TIME], ist, fst, ws, N <= DENSE_MAX)
+            nbad, (ws, cnt) = audit_step(p_prev, p, active, prm[SMALL_R], prm[R_], fst[TIME], ist, fst, ws, dense)
             if nbad and fl[STOP_ON_VIOLATION]:
                 ist[STOPPED] = 1
                 break

@@ -13,14 +13,15 @@ u is what the actuators of the dynamics take: integrator (v_x, v_y) m/s; unicycl
 turn rate rad/s). Rows of inactive robots (arrived unicycles that left the scene) are ignored.
 Register a new one with :func:`register_method`; ``Config.method`` names it.
 
-``critic`` and ``potential-optimal`` are the paper's controller (21)/(23), run by the compiled episode
-kernel (``mj_saferl.kernel``) rather than through ``control``: ``potential-optimal`` is (21) with the
-weights fixed at the optimal value function of the unconstrained problem and learning off.
+``critic``, ``critic+guard`` and ``potential-optimal`` are the paper's controller (21)/(23), run by the
+compiled episode kernel (``mj_saferl.kernel``) rather than through ``control``: ``critic+guard`` adds the
+safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the weights fixed at the
+optimal value function of the unconstrained problem and learning off.
 """
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -47,10 +48,13 @@ class MethodInfo:
     factory: str | Callable | None     # "module:Class" (imported when used), a callable, or None (kernel)
     needs_vmax: bool = False
     extra: str | None = None           # the optional dependency group that provides it
+    implies: dict = field(default_factory=dict)   # Config fields the method sets
 
 
 METHODS: dict[str, MethodInfo] = {
     "critic": MethodInfo("the paper's safe critic: (21) with online learning (23) and the Section IV stabiliser", None),
+    "critic+guard": MethodInfo("the critic with the sampled-data safety guard between (21) and the actuators "
+                               "(beyond the paper; mj_saferl.guard)", None, needs_vmax=True, implies={"guard": True}),
     "potential-optimal": MethodInfo("(21) with the optimal unconstrained value ||z~||^2 and no learning "
                                     "(integrator: u = -z~ - dV_ii/dp / 2)", None),
     "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
@@ -58,7 +62,7 @@ METHODS: dict[str, MethodInfo] = {
     "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
                       "the goal controller", "mj_saferl.baselines:CbfMethod", needs_vmax=True, extra="baselines"),
 }
-KERNEL_METHODS = ("critic", "potential-optimal")
+KERNEL_METHODS = ("critic", "critic+guard", "potential-optimal")
 
 
 def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False) -> None:

@@ -67,7 +67,8 @@ def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np
     i, j, d = neighbour_pairs(p, R, active) if pairs is None else pairs
     i, j, d = (np.ascontiguousarray(x, dtype=t) for x, t in ((i, np.int64), (j, np.int64), (d, float)))
     V, grad = np.zeros(len(p)), np.zeros((len(p), 2))
-    k = kernel.potential_gradient(p, i, j, d, len(i), float(R), float(r), V, grad)
+    act = np.ones(len(p), dtype=bool) if active is None else np.asarray(active, dtype=bool)
+    k = kernel.potential_gradient(p, act, i, j, d, len(i), float(R), float(r), V, grad)
     if k >= 0:
         _check_defined(d[k:k + 1], r, i[k:k + 1], j[k:k + 1])
     return V, grad

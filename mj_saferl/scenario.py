@@ -51,6 +51,7 @@ class Config:
     close_start: float | None = None      # "paper": place robot 1 this far from robot 0 (a forced close pair, > r)
     goal_radius: float = 1.0              # unicycle goal region: arriving robots leave the scene
     reach_tolerance: float = 0.05         # integrator counts as reached within this distance of its goal
+    end_when_reached: bool = False        # end the episode once every robot is within reach_tolerance of its goal
     heading_mode: str = "bearing"         # unicycle q^d: "bearing" to the goal, or "fixed" goal_headings
     log_interval: float = 0.01            # seconds between logged samples
     stop_on_violation: bool = True        # end the episode at the first safety violation (else record it)
@@ -176,6 +177,9 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
         values.update(layer)
     values["dynamics"] = dyn
     values["preset"] = preset
+    from .methods import METHODS
+    if values.get("method") in METHODS:   # e.g. "critic+guard" implies guard = true
+        values.update(METHODS[values["method"]].implies)
     for k in list(values):
         values[k] = _coerce(k, values[k])
     cfg = Config(**values)
@@ -223,12 +227,13 @@ def to_toml(cfg: Config) -> str:
 # -- validation -------------------------------------------------------------------------------
 
 def _min_pair(points: np.ndarray):
-    """(distance, i, j) of the closest pair."""
-    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
-    np.fill_diagonal(d, np.inf)
-    k = int(np.argmin(d))
-    i, j = divmod(k, len(points))
-    return float(d[i, j]), min(i, j), max(i, j)
+    """(distance, i, j) of the closest pair (KD-tree nearest neighbours: O(N log N) time, O(N) memory)."""
+    from scipy.spatial import cKDTree
+
+    d, nn = cKDTree(points).query(points, k=2)
+    i = int(np.argmin(d[:, 1]))
+    j = int(nn[i, 1])
+    return float(d[i, 1]), min(i, j), max(i, j)
 
 
 def _check_points(name: str, value, n: int, width: int | None) -> np.ndarray:

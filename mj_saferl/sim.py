@@ -102,6 +102,14 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
         opt = ET.Element("option")
         aroot.insert(0, opt)
     opt.set("timestep", f"{timestep:.17g}")
+    # MuJoCo's default arena grows with nv^2 (4.5 GiB for 10,000 robots); what a step needs is the
+    # broad phase (~2 bytes per geom pair, at most half of the arena) plus room for contacts: size it with n
+    size = aroot.find("size")
+    if size is None:
+        size = ET.Element("size")
+        aroot.insert(0, size)
+    if size.get("memory") is None:
+        size.set("memory", f"{64 + (5 * (n + 2) ** 2) // 2**20}M")
     world = aroot.find("worldbody")
     floor = next((g for g in world.iter("geom") if g.get("name") == "floor"), None)
     if floor is not None:

@@ -167,3 +167,51 @@ def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
         p.wait()
     rows = (out / "results.csv").read_text().splitlines()
     assert 2 <= len(rows) < 41
+
+
+# -- Ray backend ------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    """One local Ray instance (2 CPUs) for the module's Ray tests; RayBackend leaves it running."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_backend_gives_the_rows_of_the_local_backend(tmp_path, ray_instance):
+    from mj_saferl.campaign import RayBackend, get_backend
+
+    be = get_backend("ray")
+    assert isinstance(be, RayBackend) and be.workers == 2
+    r_ray = run_campaign(tiny_tasks(), tmp_path / "ray", backend=be, progress=False)
+    r_local = run_campaign(tiny_tasks(), tmp_path / "local", backend="local", workers=2, progress=False)
+    assert all(r["error"] == "" for r in r_ray.rows), [r["error"] for r in r_ray.rows]
+    assert strip_wall(r_ray.rows) == strip_wall(r_local.rows)
+    assert ray_instance.is_initialized()          # not shut down: the backend did not start it
+    again = run_campaign(tiny_tasks(), tmp_path / "ray", backend="ray", progress=False)
+    assert again.ran == [] and len(again.skipped) == 4
+
+
+def test_ray_backend_stops_early_consumers_cleanly(ray_instance):
+    from mj_saferl.campaign import RayBackend
+
+    it = RayBackend().map(run_task, [Task(f"s{s}", "c", dict(robots=3, seed=s, **TINY)) for s in range(4)])
+    first = next(it)
+    it.close()                                    # like an interrupt: the rest is cancelled
+    assert first["error"] == "" and first["id"].startswith("s")
+
+
+def test_missing_ray_is_a_one_line_error(monkeypatch, tmp_path, capsys):
+    import sys
+
+    from mj_saferl import cli
+    from mj_saferl.campaign import RayBackend
+
+    monkeypatch.setitem(sys.modules, "ray", None)   # "import ray" fails
+    with pytest.raises(ImportError, match=r"pip install 'mj-saferl\[ray\]'"):
+        RayBackend()
+    assert cli.main(["campaign", "--backend", "ray", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'mj-saferl[ray]'" in err
