@@ -32,9 +32,9 @@ campaign: $(STAMP)
 # every method on the same episodes (resumable: rerun to finish); report in runs/compare/report.md
 compare: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[baselines]'
-	$(VENV)/bin/mj-saferl compare --methods critic,potential-optimal,orca,cbf \
+	$(VENV)/bin/mj-saferl compare --methods critic,critic+guard,potential-optimal,orca,cbf \
 		--scenarios paper,antipodal,crossing,dense-random --robots 10 --dynamics integrator,unicycle \
-		--seeds 5 --out runs/compare
+		--seeds 5 --set control_period=0.01 --out runs/compare
 
 bench: $(STAMP)
 	$(PY) scripts/bench_speed.py

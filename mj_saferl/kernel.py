@@ -33,13 +33,13 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
  N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
 # parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL = range(10)
+R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX = range(11)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS = 0, 1, 2
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
-         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0):
+         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None):
     """The (prm, fl) arrays the kernel functions read (units: m, s)."""
     fl = np.zeros(13, np.int64)
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
@@ -47,11 +47,12 @@ def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, l
     fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
                                                                                 external, drive_unicycle)
     fl[END_WHEN_REACHED] = end_when_reached
-    prm = np.zeros(10)
+    prm = np.zeros(11)
     prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
     prm[REACH_TOL] = reach_tolerance
     prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
     prm[VMAX] = np.inf if vmax is None else vmax
+    prm[WMAX] = np.inf if turn_rate_max is None else turn_rate_max
     return prm, fl
 
 
@@ -185,15 +186,15 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
 def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
            margin, learn, dt, sigma, wdot):
     """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
-    Returns (u0, u1, e, m, Upsilon)."""
+    Returns u_i = (u0, u1)."""
     x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
     if n == 2:
         u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
-        e, m, ups = terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     else:
         u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
                   else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-        e, m, ups = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
@@ -201,7 +202,7 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
         u0, u1 = _control2(W, i, x, y, gvx, gvy)
     else:
         u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
-    return u0, u1, e, m, ups
+    return u0, u1
 
 
 @nb.njit(cache=True)
@@ -403,7 +404,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
             continue
-        u[i, 0], u[i, 1], _, _, _ = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
+        u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
                                            fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
                                            prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
                                            sigma, wdot)
@@ -503,14 +504,28 @@ def read_and_arrive(qpos, qx, qy, qth, ctrl, act, hull_geom, geom_contype, geom_
 
 
 @nb.njit(cache=True)
-def write_ctrl(ctrl, act, u, th, drive_unicycle, vmax):
+def limit(u, n, vmax, wmax):
+    """The robots' own limits on the commands, in place: integrator ||u|| <= vmax (scaled onto the disc);
+    unicycle |v| <= vmax, |omega| <= wmax. The actuators' ctrlrange repeats them as a backstop."""
+    for i in range(u.shape[0]):
+        if n == 2:
+            s = np.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
+            if s > vmax:
+                u[i, 0] *= vmax / s
+                u[i, 1] *= vmax / s
+        else:
+            u[i, 0] = min(vmax, max(-vmax, u[i, 0]))
+            u[i, 1] = min(wmax, max(-wmax, u[i, 1]))
+
+
+@nb.njit(cache=True, inline="always")
+def write_ctrl(ctrl, act, u, th, drive_unicycle):
     """Commands to the actuators: integrator (v_x, v_y) servos; unicycle (v, omega) -> the x/y velocity
-    servos (v cos th, v sin th) with |v| <= vmax (no-slip: zero lateral velocity) and the yaw-rate servo."""
+    servos (v cos th, v sin th) (no-slip: zero velocity across the heading) and the yaw-rate servo."""
     for i in range(act.shape[0]):
         if drive_unicycle:
-            v = min(vmax, max(-vmax, u[i, 0]))
-            ctrl[act[i, 0]] = v * np.cos(th[i])
-            ctrl[act[i, 1]] = v * np.sin(th[i])
+            ctrl[act[i, 0]] = u[i, 0] * np.cos(th[i])
+            ctrl[act[i, 1]] = u[i, 0] * np.sin(th[i])
             ctrl[act[i, 2]] = u[i, 1]
         else:
             ctrl[act[i, 0]] = u[i, 0]
@@ -593,13 +608,15 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
                     if not np.isfinite(W[i, c]):
                         ist[BAD_WHAT], ist[BAD_ROBOT] = BAD_WEIGHTS, i
                         return NONFINITE
+        if not last:
+            limit(u, n, prm[VMAX], prm[WMAX])   # the log holds the commands the actuators get
         if k % fl[LOG_EVERY] == 0 or last:
             _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p, th, W, u, active,
                  goals, goal_th, n, fl[HEADING_FIXED], ws[1], ws[2], ws[3], cnt)
         if last:
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(fl[SUBSTEPS]):
-            write_ctrl(ctrl, act, u, th, fl[DRIVE_UNICYCLE], prm[VMAX])   # the held command, at the current heading
+            write_ctrl(ctrl, act, u, th, fl[DRIVE_UNICYCLE])   # the held command, at the current heading
             p_prev[:] = p
             mj_step(m_addr, d_addr)
             fst[TIME] = fst[TIME] + prm[TIMESTEP]

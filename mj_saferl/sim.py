@@ -261,13 +261,12 @@ class Sim:
         return float(self.data.time)
 
     # -- actuation ---------------------------------------------------------------------------
-    def apply(self, u: np.ndarray, vmax: float = np.inf) -> None:
-        """Write u (N, m) to the servos (unicycle: (v, omega) at the current heading, |v| <= vmax)."""
+    def apply(self, u: np.ndarray) -> None:
+        """Write u (N, m) to the servos (unicycle: (v, omega) at the current heading)."""
         from .kernel import write_ctrl
 
         th = self.headings() if self.has_heading else np.zeros(self.n)
-        write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), th,
-                   self.robot.drive == "unicycle", float(vmax))
+        write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), th, self.robot.drive == "unicycle")
 
     def step(self, nsteps: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, nsteps)

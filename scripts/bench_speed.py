@@ -1,39 +1,46 @@
 """Cost of the full episode loop per physics step against mj_step alone, same scene, same process.
 
-    .venv/bin/python scripts/bench_speed.py            # N in {10, 100, 1000, 10000}, both dynamics
-    .venv/bin/python scripts/bench_speed.py --quick    # N in {10, 1000}
+    .venv/bin/python scripts/bench_speed.py            # N in {10, 100, 1000, 10000}, both dynamics; writes docs
+    .venv/bin/python scripts/bench_speed.py --quick    # N in {10, 1000}, no 10,000-robot memory run
     .venv/bin/python scripts/bench_speed.py --robots 10 100 --repeats 5 --no-doc
 
 For every (dynamics, N): one episode is built through ``mj_saferl.episode._simulate`` (the loop of
-``mj-saferl run``: physics + controller + learning + audit + logging at the default rate); its
-``wall_seconds / steps`` is the full loop per physics step. On the same Sim (same scene, state and
-commands), ``mj_step`` alone is timed over as many steps. The two are measured alternately,
-``--repeats`` times after a warm-up, and the medians are compared: only the ratio is meaningful on a
-busy machine. With pyrvo installed, the controller step alone is compared with ORCA's ``do_step`` on
-the antipodal circle. Writes docs/performance.md unless ``--no-doc``.
+``mj-saferl run``: physics + controller + learning + audit + logging at the default rate, all in the
+compiled kernel); its ``wall_seconds / steps`` is the full loop per physics step. On the same Sim (same
+scene, state and commands) ``mj_step`` alone is timed over as many steps (``mujoco.mj_step(m, d, n)``,
+MuJoCo's own C loop). The two are measured alternately, ``--repeats`` times after a warm-up, and the
+medians compared: only the ratio is meaningful on a busy machine. Also: the controller step alone
+against ORCA's ``do_step`` (pyrvo) on the antipodal circle, where the kernel's time goes (each part
+timed in a compiled loop on the episode's final state), the whole ``mj-saferl run`` process (wall,
+startup, peak RSS) and a 10,000-robot 20 s episode's peak RSS. Writes docs/performance.md unless
+``--no-doc``.
 """
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
+import json
 import os
 import platform
-import pstats
+import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import mujoco
+import numba as nb
 import numpy as np
 
 import mj_saferl
+from mj_saferl import kernel
 from mj_saferl.episode import _simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 VMAX = 1.0
-STEPS = {10: 2000, 100: 500, 1000: 60, 10000: 8}   # physics steps per timed block
+STEPS = {10: 4000, 100: 1000, 1000: 200, 10000: 20}   # physics steps per timed block
+TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000): 1.5, ("unicycle", 1000): 1.5}
 
 
 def episode(dyn: str, n: int, steps: int, **kw):
@@ -41,15 +48,13 @@ def episode(dyn: str, n: int, steps: int, **kw):
     # without it the unbounded (21) drives robots tens of m/s and pairs tunnel within r at N >= 100
     cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False,
                             vmax=VMAX, **kw)
-    t0 = time.perf_counter()
-    res, sim, _ = _simulate(cfg, False, t0)
+    res, sim, _ = _simulate(cfg, False, time.perf_counter())
     return res.summary, sim
 
 
 def time_mj_step(sim, steps: int) -> float:
-    m, d = sim.model, sim.data
     t = time.perf_counter()
-    mujoco.mj_step(m, d, steps)
+    mujoco.mj_step(sim.model, sim.data, steps)
     return (time.perf_counter() - t) / steps
 
 
@@ -63,63 +68,189 @@ def bench(dyn: str, n: int, repeats: int) -> dict:
         time_mj_step(sim, max(2, steps // 10))                 # warm caches
         phys.append(time_mj_step(sim, steps))
     lm, pm = statistics.median(loop), statistics.median(phys)
-    return dict(dyn=dyn, n=n, loop=lm, phys=pm, ratio=lm / pm, startup=summary["startup_seconds"],
-                per_robot=lm / n)
+    return dict(dyn=dyn, n=n, loop=lm, phys=pm, ratio=lm / pm, startup=summary["startup_seconds"], per_robot=lm / n,
+                sim=sim)
+
+
+# -- where the time goes: each part of one physics step, in a compiled loop --------------------
+
+@nb.njit
+def _t_scan(reps, p, active, radius, dense, ws):
+    c = 0
+    for _ in range(reps):
+        w, cnt = kernel.pairs_within(p, active, radius, dense, ws)
+        c += cnt
+    return c
+
+
+@nb.njit
+def _t_audit(reps, p0, p1, active, r, R, ist, fst, ws, dense):
+    c = 0
+    for _ in range(reps):
+        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, r, R, 0.0, ist, fst, ws, dense)
+        c += cnt
+    return c
+
+
+@nb.njit
+def _t_critic(reps, p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt):
+    W0 = W.copy()
+    for _ in range(reps):
+        W[:] = W0
+        kernel._critic_pairs(p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt)
+    return u[0, 0]
+
+
+@nb.njit
+def _t_io(reps, qpos, qx, qy, qth, n, p, th, ctrl, act, u, drive, vmax):
+    for _ in range(reps):
+        kernel._read(qpos, qx, qy, qth, n, p, th)
+        kernel.limit(u, n, vmax, 4.0)
+        kernel.write_ctrl(ctrl, act, u, th, drive)
+    return p[0, 0]
+
+
+def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
+    """µs per physics step of each part, on the state at the end of a short episode."""
+    _, sim = episode(dyn, n, STEPS[n])
+    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX)
+    ka = sim.kernel_arrays()
+    nn = 4 if dyn == "unicycle" else 2
+    p, th = np.zeros((n, 2)), np.zeros(n)
+    kernel._read(ka["qpos"], ka["qx"], ka["qy"], ka["qth"], nn, p, th)
+    active = np.ones(n, dtype=bool)
+    dense = n <= kernel.DENSE_MAX
+    reach = 2 * VMAX * cfg.timestep
+    p0 = p + np.random.default_rng(0).normal(0, VMAX * cfg.timestep / 2, p.shape)
+    ws = kernel.workspace(n)
+    reps = max(20, 20000 // n)
+    radius = np.inf if dense else cfg.detection_radius + reach
+
+    def per(fn, *a):
+        fn(1, *a)
+        t = time.perf_counter()
+        fn(reps, *a)
+        return (time.perf_counter() - t) / reps * 1e6
+
+    ist, fst = kernel.state()
+    scan = per(_t_scan, p, active, radius, dense, ws)
+    audit = per(_t_audit, p0, p, active, cfg.safety_distance, cfg.detection_radius, ist, fst, ws, dense)
+    (_, pi, pj, pd), cnt = kernel.pairs_within(p, active, radius, dense, ws)
+    prm, fl = kernel.pack(nn, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, True, cfg.stabiliser_margin,
+                          True, False, True, cfg.control_period)
+    W = np.random.default_rng(1).normal(0, 0.1, (n, 3 if nn == 2 else 10))
+    goals = mj_saferl.scenario.goal_positions(cfg)
+    u = np.zeros((n, 2))
+    critic = per(_t_critic, p, th, active, goals, np.zeros(n), W, u, prm, fl, np.zeros((n, 2)), np.zeros(n),
+                 ist, fst, pi, pj, pd, cnt)
+    io = per(_t_io, ka["qpos"], ka["qx"], ka["qy"], ka["qth"], nn, p.copy(), th.copy(), ka["ctrl"], ka["act"], u,
+             dyn == "unicycle", VMAX)
+    phys = time_mj_step(sim, STEPS[n]) * 1e6
+    return [("mj_step", phys), ("pair scan (cell grid / all pairs)", scan), ("audit: swept distances (scan included)",
+            audit - scan), ("Algorithm 1: potential (10), (22)-(23), (21)", critic), ("state read, limits, actuator write", io)]
+
+
+# -- controller step against ORCA ----------------------------------------------------------
+
+@nb.njit
+def _advance(p, u, dt, vmax):
+    """Integrate the commands at the agents' speed limit, as RVO2 does for its agents."""
+    for i in range(p.shape[0]):
+        s = np.sqrt(u[i, 0] ** 2 + u[i, 1] ** 2)
+        f = min(1.0, vmax / max(s, 1e-12))
+        p[i, 0] += dt * f * u[i, 0]
+        p[i, 1] += dt * f * u[i, 1]
 
 
 def bench_orca(n: int, repeats: int):
-    """Controller step alone vs pyrvo do_step, antipodal circle, n agents; None without pyrvo."""
+    """Controller step alone (kernel.critic_step called from Python, as do_step is) vs pyrvo do_step,
+    antipodal circle, n agents; None without pyrvo."""
     try:
         import pyrvo
     except ImportError:
         return None
-    from mj_saferl.basis import QuadraticBasis
-    from mj_saferl.controller import SafeCriticController
-    from mj_saferl.critic import CriticParams
-    from mj_saferl.dynamics import INTEGRATOR
     from mj_saferl.scenario import make_episode
 
     cfg = mj_saferl.resolve(robots=n, scenario="antipodal")
-    ep = make_episode(cfg, QuadraticBasis(2).eta)
-    ctrl = SafeCriticController(INTEGRATOR, ep.goals, ep.W0, cfg.detection_radius, cfg.safety_distance,
-                                CriticParams(alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
-                                             stabiliser_margin=cfg.stabiliser_margin))
-    z = ep.starts.copy()
+    ep = make_episode(cfg, 3)
+    p = np.ascontiguousarray(ep.starts, dtype=float)
     active = np.ones(n, dtype=bool)
+    prm, fl = kernel.pack(2, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
+                          cfg.stabiliser_margin, True, False, True, cfg.timestep)
+    W, u, gV, V = ep.W0.copy(), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n)
+    th, gth = np.zeros(n), np.zeros(n)
+    ist, fst = kernel.state()
+    ws = kernel.workspace(n)
+    goals = np.ascontiguousarray(ep.goals)
     # RVO2(timeStep, neighborDist, maxNeighbors, timeHorizon, timeHorizonObst, radius, maxSpeed)
-    sim = pyrvo.RVOSimulator(cfg.timestep, cfg.detection_radius, 10, 1.0, 1.0, cfg.safety_distance / 2, 1.0)
-    for p in ep.starts:
-        sim.add_agent((float(p[0]), float(p[1])))
+    sim = pyrvo.RVOSimulator(cfg.timestep, cfg.detection_radius, 10, 1.0, 1.0, cfg.safety_distance / 2, VMAX)
+    for q in ep.starts:
+        sim.add_agent((float(q[0]), float(q[1])))
     for i, g in enumerate(ep.goals):
         v = g - ep.starts[i]
-        v = v / max(1.0, float(np.linalg.norm(v)))
+        v = VMAX * v / max(1e-9, float(np.linalg.norm(v)))
         sim.set_agent_pref_velocity(i, (float(v[0]), float(v[1])))
-    k = 200 if n <= 100 else 30
+    k = 400 if n <= 100 else 100
     ours, orca = [], []
-    for _ in range(repeats):
+    for _ in range(repeats + 1):
         t = time.perf_counter()
         for _ in range(k):
-            u = ctrl.step(z, active, cfg.timestep)
-            speed = np.linalg.norm(u, axis=1, keepdims=True)   # integrate at the agents' speed limit, as ORCA's
-            z = z + cfg.timestep * u * np.minimum(1.0, VMAX / np.maximum(speed, 1e-12))
+            kernel.critic_step(p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, ws)
+            _advance(p, u, cfg.timestep, VMAX)
         ours.append((time.perf_counter() - t) / k)
         t = time.perf_counter()
         for _ in range(k):
             sim.do_step()
         orca.append((time.perf_counter() - t) / k)
-    return statistics.median(ours), statistics.median(orca)
+    return statistics.median(ours[1:]), statistics.median(orca[1:])
 
 
-def profile(dyn: str, n: int, steps: int) -> str:
-    pr = cProfile.Profile()
-    pr.enable()
-    episode(dyn, n, steps)
-    pr.disable()
-    out = io.StringIO()
-    pstats.Stats(pr, stream=out).sort_stats("tottime").print_stats(14)
-    lines = [ln for ln in out.getvalue().splitlines() if ln.strip()]
-    start = next(i for i, ln in enumerate(lines) if ln.lstrip().startswith("ncalls"))
-    return "\n".join(lines[start:]).replace(str(ROOT) + "/", "").replace(sys.prefix + "/", "")
+# -- whole processes -----------------------------------------------------------------------
+
+def _child(args: list[str]) -> tuple[float, float]:
+    """(wall s, peak RSS MiB of the children so far) of one child process."""
+    t = time.perf_counter()
+    out = subprocess.run(args, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr.strip() else f"exit {out.returncode}")
+    return time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
+def whole_run() -> str:
+    exe = str(Path(sys.executable).with_name("mj-saferl"))
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import mj_saferl.episode, mj_saferl.sim"], check=True)
+        imp = time.perf_counter() - t0
+        wall, rss = _child([exe, "run", "--out", f"{d}/a", "--no-figures", "--no-progress"])
+        s = json.loads(Path(f"{d}/a/summary.json").read_text())
+    return (f"`mj-saferl run --no-figures` (default integrator, 20 s simulated, no video): {wall:.2f} s wall, of which "
+            f"the stepping loop {s['wall_seconds']:.2f} s and the model build {s['startup_seconds']:.3f} s; importing "
+            f"the package (numba's compiled cache included) {imp:.2f} s in a fresh interpreter; the rest is writing "
+            f"the run directory. Peak RSS {rss:.0f} MiB.")
+
+
+RSS10K = """
+import json, resource, sys, mj_saferl
+cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, scenario="head-on")
+s = mj_saferl.run_episode(cfg, progress=False).summary
+print(json.dumps({k: s[k] for k in ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance")}))
+"""
+
+
+def rss_10k(dyn: str) -> str:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", RSS10K, dyn], capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    if out.returncode != 0:
+        return f"- {dyn}: failed: {out.stderr.strip().splitlines()[-1]}"
+    s = json.loads(out.stdout.strip().splitlines()[-1])
+    note = "" if rss * 1024 > before else " (peak of an earlier child; this one was smaller)"
+    return (f"- {dyn}: peak RSS {rss:.0f} MiB{note} (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
+            f"{wall:.0f} s wall, of which model build {s['startup_seconds']:.1f} s and {s['steps']} physics steps "
+            f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']}")
 
 
 def machine() -> str:
@@ -132,44 +263,12 @@ def machine() -> str:
     except OSError:
         pass
     return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python "
-            f"{platform.python_version()}, numpy {np.__version__}, MuJoCo {mujoco.__version__}")
-
-
-NOTES = """## What the fast path is
-
-- State reads through strided views of qpos/qvel (one copy instead of a fancy-index gather).
-- Potential (10) scatter-add by np.bincount in np.add.at's order (bit for bit the same sums).
-- Audit above 256 robots: one KD-tree radius query bounded by the running minimum distance + the step's
-  reach, instead of a nearest-neighbour query plus a radius query every physics step (same minima and
-  violation counts as the all-pairs check).
-- Logs preallocated at their final size; weights, controls and errors stored as float32.
-- Scene text generated by repeating one serialised robot (0.35 s for 10,000 robots); the remaining
-  startup is MuJoCo's XML parser, which grows faster than linearly in the number of bodies (0.3 s at 2500,
-  1.7 s at 5000, 7 s at 10,000 robots; compile itself < 1 s).
-
-## What stands in the way
-
-- Unicycles at large N: the body-frame drive is a pair of `<velocity>` actuators with a site
-  transmission, and MuJoCo builds a dense 3 x nv site Jacobian per such actuator: mj_step itself
-  grows as O(N^2) (about 20 ms for 1000 unicycles) and the 10,000-unicycle scene does not allocate.
-  Driving world-frame x/y servos aimed along the heading from Python before every physics step gives
-  the same force (h h^T + l l^T = I) at the integrator's cost; it was tried and measured (~0.4 ms at
-  N = 1000) but not adopted, since the model file would then no longer be a unicycle on its own.
-- MuJoCo's default memory arena for 10,000 robots (~16 GiB virtual) dominates peak RSS; an explicit
-  `<size memory=...>` scaled with N is the next step.
-
-At N=10 the physics step costs a few µs, while every numpy call costs ~1 µs of dispatch; Algorithm 1 in
-numpy is ~60 small array operations per control step (critic (22)-(23), stabiliser, (10), (21), audit,
-finite checks), so the loop stays tens of times dearer than mj_step. Reaching the 2x target needs the
-per-step work fused into one compiled kernel (e.g. numba), not yet done.
-"""
-
-TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000): 1.5, ("unicycle", 1000): 1.5}
+            f"{platform.python_version()}, numpy {np.__version__}, numba {nb.__version__}, MuJoCo {mujoco.__version__}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="N in {10, 1000} only")
+    ap.add_argument("--quick", action="store_true", help="N in {10, 1000} only, no 10,000-robot memory run")
     ap.add_argument("--robots", type=int, nargs="+", choices=sorted(STEPS))
     ap.add_argument("--dynamics", nargs="+", default=["integrator", "unicycle"])
     ap.add_argument("--repeats", type=int, default=5)
@@ -181,21 +280,15 @@ def main() -> None:
     rows = []
     hdr = "| dynamics | N | mj_step alone | full loop / physics step | ratio | target | per robot | startup s |"
     table = [hdr, "|---|---|---|---|---|---|---|---|"]
-    print(hdr)
+    print(hdr, flush=True)
     for dyn in a.dynamics:
         for n in ns:
-            try:
-                r = bench(dyn, n, a.repeats if n < 10000 else min(a.repeats, 3))
-            except Exception as exc:  # e.g. MuJoCo cannot allocate the scene: report it as a row
-                line = f"| {dyn} | {n} | - | - | - | fails: {' '.join(str(exc).split())[:120]} | - | - |"
-                table.append(line)
-                print(line, flush=True)
-                continue
+            r = bench(dyn, n, a.repeats if n < 10000 else min(a.repeats, 2))
             rows.append(r)
             tgt = TARGETS.get((dyn, n))
             line = (f"| {dyn} | {n} | {r['phys'] * 1e6:.1f} µs | {r['loop'] * 1e6:.1f} µs | {r['ratio']:.2f} | "
                     f"{'≤ %.1f' % tgt if tgt else ''}{(' met' if r['ratio'] <= tgt else ' NOT met') if tgt else ''} | "
-                    f"{r['per_robot'] * 1e6:.2f} µs | {r['startup']:.2f} |")
+                    f"{r['per_robot'] * 1e6:.3f} µs | {r['startup']:.2f} |")
             table.append(line)
             print(line, flush=True)
     scale = []
@@ -204,60 +297,100 @@ def main() -> None:
         if 1000 in by and 10000 in by:
             q = by[10000]["per_robot"] / by[1000]["per_robot"]
             scale.append(f"- {dyn}: full-loop cost per robot at N=10,000 ÷ N=1000 = {q:.2f} (target ≤ 1.3: "
-                         f"{'met' if q <= 1.3 else 'NOT met'})")
-    print("\n".join(scale))
+                         f"{'met' if q <= 1.3 else 'NOT met'}); mj_step alone per robot "
+                         f"{by[10000]['phys'] / 10000 * 1e9:.0f} ns vs {by[1000]['phys'] / 1000 * 1e9:.0f} ns")
+    print("\n".join(scale), flush=True)
     orca = []
     if not a.no_orca:
         for n in (100, 1000):
             res = bench_orca(n, a.repeats)
             if res is None:
-                orca.append("- pyrvo is not installed (`pip install pyrvo`): ORCA comparison skipped")
+                orca.append("- pyrvo is not installed (`pip install 'mj-saferl[baselines]'`): ORCA comparison skipped")
                 break
             ours, theirs = res
             orca.append(f"- N={n} antipodal: controller step {ours * 1e6:.1f} µs, ORCA do_step {theirs * 1e6:.1f} µs, "
                         f"ratio {ours / theirs:.2f} (target ≤ 1: {'met' if ours <= theirs else 'NOT met'})")
-    print("\n".join(orca))
+    print("\n".join(orca), flush=True)
+    prof = []
+    for dyn, n in (("integrator", 10), ("integrator", 1000), ("unicycle", 1000)):
+        if n in ns and dyn in a.dynamics:
+            parts = breakdown(dyn, n)
+            full = next(r["loop"] for r in rows if r["dyn"] == dyn and r["n"] == n) * 1e6
+            prof.append(f"{dyn}, N={n} (µs per physics step; full loop {full:.1f} µs in the table above):\n")
+            prof.append("| part | µs |\n|---|---|")
+            prof += [f"| {name} | {v:.2f} |" for name, v in parts]
+            prof.append(f"| rest (log rows every 5th step, finite checks, contact sensor, loop) | "
+                        f"{full - sum(v for _, v in parts):.2f} |\n")
+    print("\n".join(prof), flush=True)
     if a.no_doc:
         return
-    prof = profile("integrator", 1000 if 1000 in ns else ns[-1], 60)
-    prof10 = profile("integrator", 10, 2000)
+    process = whole_run()
+    print(process, flush=True)
+    big = [] if a.quick else [rss_10k(d) for d in a.dynamics]
+    print("\n".join(big), flush=True)
     doc = ROOT / "docs" / "performance.md"
     doc.write_text(f"""# Performance
 
-Machine: {machine()}. Measured while other jobs ran on the machine, so absolute times are noisy;
-every ratio compares two timings taken alternately in one process (median of {a.repeats} repeats).
+Machine: {machine()}. Absolute times are noisy on this shared machine; every ratio compares two timings
+taken alternately in one process (median of {a.repeats} repeats; 2 at N = 10,000).
 
 Command: `{cmd}` (`make bench` runs it, then the rendering benchmark).
 
 Full loop = what `mj_saferl.episode._simulate` does per physics step at the default configuration
 (control every physics step, audit every step, log every 0.01 s / 0.02 s), with a 1 m/s speed limit
-(`vmax = 1`) so that the large layouts stay physical: physics + controller +
-learning + audit + logging, from `wall_seconds / steps`. mj_step alone = `mujoco.mj_step` on the
-same Sim right after the episode. Startup (scene build + compile) is reported separately.
+(`vmax = 1`) so that the large layouts stay physical: physics + Algorithm 1 (neighbours, (10), (22)-(23),
+(21)) + audit + logging, from `wall_seconds / steps`. mj_step alone = `mujoco.mj_step(m, d, n)` (MuJoCo's
+own C loop) on the same Sim right after the episode. Startup (scene build + compile) is reported separately.
 
 {chr(10).join(table)}
 
 {chr(10).join(scale)}
 
-Controller step alone against ORCA (pyrvo, C++ RVO2):
+Controller step alone against ORCA (pyrvo 0.4, C++ RVO2; both called once per step from Python; ours =
+`kernel.critic_step` — neighbours inside R, (10), (23), (21) for every robot — plus integrating the commands
+at the agents' speed limit, as `do_step` does):
 
 {chr(10).join(orca) if orca else '- skipped'}
 
+Whole process: {process}
+
+10,000 robots, 20 s simulated (head-on lanes, so that the uncapped controller's known discrete-time
+violations at this density — see docs/safety.md — do not end the episode early; logs at the default rate):
+
+{chr(10).join(big) if big else '- skipped (--quick)'}
+
 ## Where the time goes
 
-Integrator, N=10, {2000} physics steps (cProfile, sorted by own time):
+Each part of one physics step timed in its own compiled loop on the state at the end of a short episode
+(`breakdown()` in the script); "rest" is the full loop minus the parts.
 
-```
-{prof10}
-```
+{chr(10).join(prof)}
 
-Integrator, N={1000 if 1000 in ns else ns[-1]}, 60 physics steps:
+## How
 
-```
-{prof}
-```
+- One compiled loop (`mj_saferl/kernel.py`, numba): state read from the `qpos` view, Algorithm 1 for every
+  robot, the actuator writes, MuJoCo's C `mj_step` called through ctypes on the bindings' own
+  mjModel/mjData, the contact sensor, the audit and the log rows; Python sees the episode only every
+  2000 control steps (progress bar) or, for Python controllers (ORCA, CBF, the guard), once per control step.
+- The critic per robot is a handful of scalar expressions of the quadratic basis (14) written out per model
+  (`terms_integrator`, `terms_unicycle`): a generic version over index arrays cost ~175 ns per robot, the
+  scalar one ~15 ns.
+- One pair scan per physics step: a cell grid (counting sort, each robot against its own cell and the
+  four cells ahead) at radius R + reach serves the audit of that step and the next control step's
+  neighbour sets; all pairs up to 64 robots.
+- The unicycle drives world-frame x/y velocity servos aimed along its heading before every physics step
+  (MuJoCo's site transmission made mj_step O(N²): 20 ms for 1000 unicycles, no allocation at 10,000).
+- MuJoCo's arena is sized with N (`<size memory>`: 64 MiB + 5 bytes per geom pair, the broad phase's
+  need); its default grows with nv² and reached 4.7 GB at 10,000 robots. The Assumption-2.4 check uses a
+  KD-tree (it was an N×N matrix).
 
-{NOTES}""")
+## What stands in the way
+
+- Startup at N = 10,000 is MuJoCo's XML parser, which grows faster than linearly in the number of bodies
+  (the generated text itself takes 0.3 s). Building the scene through `MjSpec` was measured and is no
+  better (17 s for 10,000 bodies added one by one), nor is `<replicate>` (40 s for 2,500).
+- mj_step itself costs more per robot at 10,000 than at 1000 (cache), which the per-robot ratio includes.
+""")
     print(f"wrote {doc}")
 
 

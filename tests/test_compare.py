@@ -140,11 +140,12 @@ def test_every_method_runs_on_both_dynamics(tmp_path):
     pytest.importorskip("pyrvo")
     pytest.importorskip("clarabel")
     methods = ["critic", "potential-optimal", "orca", "cbf"]
-    res, report = run_compare(methods, ["crossing"], [3], ["integrator", "unicycle"], seeds=1,
-                              overrides={"duration": 2.0}, out=tmp_path, workers=2, progress=False)
+    # the antipodal swap: every method has to deal with the others (alone, they all drive straight at vmax)
+    res, report = run_compare(methods, ["antipodal"], [3], ["integrator", "unicycle"], seeds=1,
+                              overrides={"duration": 6.0}, out=tmp_path, workers=2, progress=False)
     assert len(res.rows) == 8 and all(r["error"] == "" for r in res.rows), [r["error"] for r in res.rows]
     for d in ("integrator", "unicycle"):    # four different controllers, not one under four names
-        assert len({r["path_length"] for r in res.rows if r["dynamics"] == d}) == 4
+        assert len({(r["path_length"], r["min_distance"]) for r in res.rows if r["dynamics"] == d}) == 4
     assert "| | critic | potential-optimal | orca | cbf |" in report.read_text()
 
 

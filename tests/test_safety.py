@@ -65,9 +65,19 @@ def test_speed_limit_is_actuator_ctrlrange(tmp_path):
     np.testing.assert_allclose(m.actuator("robot1_turn").ctrlrange, [-2.0, 2.0])
     log = np.load(tmp_path / "u" / "log.npz")
     assert log["positions"].shape[1] == 3
-    speed = np.linalg.norm(np.diff(log["positions"], axis=0), axis=2) / np.diff(log["time"])[:, None]
-    assert np.max(np.abs(log["controls"][:, :, 0])) > 1.5   # the critic asks for more ...
-    assert np.max(speed) <= 1.5 * 1.001                      # ... and gets at most vmax
+    assert np.max(np.abs(log["controls"][:, :, 0])) <= 1.5 and np.max(np.abs(log["controls"][:, :, 1])) <= 2.0
+
+
+@pytest.mark.parametrize("dyn", ["integrator", "unicycle"])
+def test_speed_limit_binds_and_is_a_disc(dyn):
+    kw = dict(dynamics=dyn, robots=3, duration=1.0)
+    free = mj_saferl.run_episode(mj_saferl.resolve(**kw)).log
+    lim = mj_saferl.run_episode(mj_saferl.resolve(**kw, vmax=0.5)).log
+    norm = lambda u: np.linalg.norm(u, axis=2) if dyn == "integrator" else np.abs(u[:, :, 0])  # noqa: E731
+    assert np.max(norm(free["controls"])) > 0.5                      # the controller asks for more ...
+    assert np.max(norm(lim["controls"])) <= 0.5 * (1 + 1e-6)         # ... the log holds what the actuators got
+    speed = np.linalg.norm(np.diff(lim["positions"], axis=0), axis=2) / np.diff(lim["time"])[:, None]
+    assert np.max(speed) <= 0.5 * 1.001                              # the speed, not each axis, is limited
 
 
 @pytest.mark.parametrize("kw,msg", [
