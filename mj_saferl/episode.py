@@ -123,8 +123,8 @@ class _Run:
         ka = self.ka = sim.kernel_arrays()
         L = self.logs
         self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
-                     ka["contact_adr"], ka["qx"], ka["qy"], ka["qth"], ka["act"], ka["hull_geom"], ka["geom_contype"],
-                     ka["geom_conaffinity"], self.goals, self.goal_th, W, self.active, self.arrival, self.u, self.p,
+                     ka["contact_adr"], ka["warnings"], ka["bad_warnings"], ka["qx"], ka["qy"], ka["qth"], ka["act"],
+                     ka["hull_geom"], ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.goal_th, W, self.active, self.arrival, self.u, self.p,
                      self.th, self.p_prev, prm, fl, ist, fst, self.gV, self.V, L["time"], L["positions"],
                      L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
                      L["active"])

@@ -34,7 +34,7 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
  N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
 # parameters prm[...]
 R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX = range(11)
-BAD_STATE, BAD_CONTROL, BAD_WEIGHTS = 0, 1, 2
+BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
@@ -564,7 +564,8 @@ def _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p
 
 
 @nb.njit(cache=True)
-def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx, qy, qth, act, hull_geom,
+def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, warnings, bad_warnings, qx, qy, qth, act,
+        hull_geom,
         geom_contype, geom_conaffinity, goals, goal_th, W, active, arrival, u, p, th, p_prev, prm, fl,
         ist, fst, gV, V, L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act):
     """Control steps ist[K] .. k_end - 1 of the episode (all of them with k_end > N_CTRL).
@@ -572,7 +573,8 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
     Per control step: arrivals (unicycles leave the scene), Algorithm 1 (unless fl[EXTERNAL]: then u is
     given and exactly one control step runs), a log row every LOG_EVERY steps and at the end, the commands,
     SUBSTEPS physics steps each audited. Returns the status: RUNNING (k_end reached), FINISHED, VIOLATION
-    (stop_on_violation), NONFINITE (ist[BAD_WHAT], ist[BAD_ROBOT]) or UNDEFINED (a sensed pair within r).
+    (stop_on_violation), NONFINITE (ist[BAD_WHAT], ist[BAD_ROBOT]; BAD_MUJOCO: one of MuJoCo's instability
+    warning counters ``warnings[bad_warnings]`` went up) or UNDEFINED (a sensed pair within r).
     """
     n = fl[DYN_N]
     N = len(qx)
@@ -622,6 +624,11 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, qx,
             fst[TIME] = fst[TIME] + prm[TIMESTEP]
             ist[STEPS] += 1
             ist[CONTACTS] += int(sensordata[contact_adr])
+            for w in bad_warnings:
+                if warnings[w] > 0:
+                    ist[K] += 1
+                    ist[BAD_WHAT] = BAD_MUJOCO
+                    return NONFINITE
             if not _read(qpos, qx, qy, qth, n, p, th):
                 ist[K] += 1
                 ist[BAD_WHAT] = BAD_STATE

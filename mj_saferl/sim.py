@@ -43,6 +43,7 @@ ROBOT_MODELS = {
 CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
+_DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")   # the warnings of an unstable simulation
 _WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
 _REF_ATTRS = ("joint", "site", "body", "tendon", "target", "refsite", "jointinparent")
 
@@ -252,7 +253,7 @@ class Sim:
     def diverged(self) -> str | None:
         """Name of a MuJoCo instability warning raised so far (non-finite or huge qpos/qvel/qacc/ctrl), or None."""
         counts = self.data.warning.number
-        for name in ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL"):
+        for name in _DIVERGED:
             if counts[int(getattr(mujoco.mjtWarning, "mjWARN_" + name))]:
                 return name
         return None
@@ -288,8 +289,9 @@ class Sim:
         """What mj_saferl.kernel.run reads and writes: addresses, views and index arrays."""
         m, d = self.model, self.data
         qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
+        bad = np.array([int(getattr(mujoco.mjtWarning, "mjWARN_" + w)) for w in _DIVERGED], dtype=np.int64)
         return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
-                    contact_adr=self.contact_adr, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+                    contact_adr=self.contact_adr, warnings=d.warning.number, bad_warnings=bad, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
                     qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64), qth=np.ascontiguousarray(qth, dtype=np.int64),
                     act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
                     geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)
