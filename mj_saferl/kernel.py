@@ -377,9 +377,14 @@ def _error(n, px, py, th, gx, gy, goal_th, heading_fixed):
     Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
     if n == 2:
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
-    thd = goal_th if heading_fixed else np.arctan2(gy - py, gx - px)
+    if heading_fixed:
+        cd, sd = np.cos(goal_th), np.sin(goal_th)
+    else:   # the unit vector to the goal (= cos, sin of its bearing; (1, 0) at the goal, as atan2(0, 0) = 0)
+        dx, dy = gx - px, gy - py
+        d = np.sqrt(dx * dx + dy * dy)
+        cd, sd = (dx / d, dy / d) if d > 0.0 else (1.0, 0.0)
     C, S = np.cos(th), np.sin(th)
-    return px - gx, py - gy, C - np.cos(thd), S - np.sin(thd), C, S
+    return px - gx, py - gy, C - cd, S - sd, C, S
 
 
 @nb.njit(cache=True)
