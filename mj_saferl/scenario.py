@@ -119,6 +119,7 @@ def _coerce(name: str, value: Any) -> Any:
         if "None" in t:
             return None
         raise ConfigError(f"{name}: got None, expected a value")
+    t = t.replace(" | None", "")   # a given value of an optional field is checked as the field's type
     if t == "int":
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) and not (
                 isinstance(value, float) and value.is_integer()):

@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,7 @@ from mj_saferl.episode import _simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 VMAX = 1.0
-STEPS = {10: 4000, 100: 1000, 1000: 200, 10000: 20}   # physics steps per timed block
+STEPS = {10: 4000, 100: 2000, 1000: 1000, 10000: 100}   # physics steps per timed block (amortises first touches)
 TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000): 1.5, ("unicycle", 1000): 1.5}
 
 
@@ -111,7 +110,7 @@ def _t_io(reps, qpos, qx, qy, qth, n, p, th, ctrl, act, u, drive, vmax):
 
 
 def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
-    """µs per physics step of each part, on the state at the end of a short episode."""
+    """µs per physics step of each part of the kernel (mj_step aside), on the state at the end of a short episode."""
     _, sim = episode(dyn, n, STEPS[n])
     cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX)
     ka = sim.kernel_arrays()
@@ -145,9 +144,8 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
                  ist, fst, pi, pj, pd, cnt)
     io = per(_t_io, ka["qpos"], ka["qx"], ka["qy"], ka["qth"], nn, p.copy(), th.copy(), ka["ctrl"], ka["act"], u,
              dyn == "unicycle", VMAX)
-    phys = time_mj_step(sim, STEPS[n]) * 1e6
-    return [("mj_step", phys), ("pair scan (cell grid / all pairs)", scan), ("audit: swept distances (scan included)",
-            audit - scan), ("Algorithm 1: potential (10), (22)-(23), (21)", critic), ("state read, limits, actuator write", io)]
+    return [("pair scan (cell grid / all pairs)", scan), ("audit: swept distances (scan included)", audit - scan),
+            ("Algorithm 1: potential (10), (22)-(23), (21)", critic), ("state read, limits, actuator write", io)]
 
 
 # -- controller step against ORCA ----------------------------------------------------------
@@ -207,48 +205,52 @@ def bench_orca(n: int, repeats: int):
 
 # -- whole processes -----------------------------------------------------------------------
 
-def _child(args: list[str]) -> tuple[float, float]:
-    """(wall s, peak RSS MiB of the children so far) of one child process."""
-    t = time.perf_counter()
-    out = subprocess.run(args, capture_output=True, text=True)
-    if out.returncode != 0:
-        raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr.strip() else f"exit {out.returncode}")
-    return time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+HWM = """
+import sys
+def hwm():   # peak RSS of this process image (VmHWM; ru_maxrss would count the forked parent's pages)
+    for ln in open("/proc/self/status"):
+        if ln.startswith("VmHWM:"):
+            return int(ln.split()[1]) / 1024
+"""
 
 
 def whole_run() -> str:
-    exe = str(Path(sys.executable).with_name("mj-saferl"))
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import mj_saferl.episode, mj_saferl.sim"], check=True)
         imp = time.perf_counter() - t0
-        wall, rss = _child([exe, "run", "--out", f"{d}/a", "--no-figures", "--no-progress"])
+        code = HWM + f"from mj_saferl.cli import main\nrc = main(['run', '--out', {d + '/a'!r}, '--no-figures', " \
+                     "'--no-progress'])\nprint('HWM', hwm())"
+        t = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        wall = time.perf_counter() - t
+        rss = float(out.stdout.split("HWM")[-1])
         s = json.loads(Path(f"{d}/a/summary.json").read_text())
     return (f"`mj-saferl run --no-figures` (default integrator, 20 s simulated, no video): {wall:.2f} s wall, of which "
             f"the stepping loop {s['wall_seconds']:.2f} s and the model build {s['startup_seconds']:.3f} s; importing "
-            f"the package (numba's compiled cache included) {imp:.2f} s in a fresh interpreter; the rest is writing "
-            f"the run directory. Peak RSS {rss:.0f} MiB.")
+            f"the package (numba's compiled cache included) {imp:.2f} s in a fresh interpreter; the rest is "
+            f"interpreter start, imports and writing the run directory. Peak RSS {rss:.0f} MiB.")
 
 
-RSS10K = """
-import json, resource, sys, mj_saferl
-cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, scenario="head-on")
+RSS10K = HWM + """
+import json, mj_saferl
+cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, start_separation=5.0,
+                        turn_rate_max=4.0 if sys.argv[1] == "unicycle" else None)
 s = mj_saferl.run_episode(cfg, progress=False).summary
-print(json.dumps({k: s[k] for k in ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance")}))
+out = {k: s[k] for k in ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance")}
+print(json.dumps({**out, "hwm": hwm()}))
 """
 
 
 def rss_10k(dyn: str) -> str:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", RSS10K, dyn], capture_output=True, text=True)
     wall = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     if out.returncode != 0:
         return f"- {dyn}: failed: {out.stderr.strip().splitlines()[-1]}"
     s = json.loads(out.stdout.strip().splitlines()[-1])
-    note = "" if rss * 1024 > before else " (peak of an earlier child; this one was smaller)"
-    return (f"- {dyn}: peak RSS {rss:.0f} MiB{note} (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
+    rss = s["hwm"]
+    return (f"- {dyn}: peak RSS {rss:.0f} MiB (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
             f"{wall:.0f} s wall, of which model build {s['startup_seconds']:.1f} s and {s['steps']} physics steps "
             f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']}")
 
@@ -314,8 +316,9 @@ def main() -> None:
     prof = []
     for dyn, n in (("integrator", 10), ("integrator", 1000), ("unicycle", 1000)):
         if n in ns and dyn in a.dynamics:
-            parts = breakdown(dyn, n)
-            full = next(r["loop"] for r in rows if r["dyn"] == dyn and r["n"] == n) * 1e6
+            row = next(r for r in rows if r["dyn"] == dyn and r["n"] == n)
+            full = row["loop"] * 1e6
+            parts = [("mj_step (the table's, timed alongside the loop)", row["phys"] * 1e6)] + breakdown(dyn, n)
             prof.append(f"{dyn}, N={n} (µs per physics step; full loop {full:.1f} µs in the table above):\n")
             prof.append("| part | µs |\n|---|---|")
             prof += [f"| {name} | {v:.2f} |" for name, v in parts]
@@ -354,8 +357,9 @@ at the agents' speed limit, as `do_step` does):
 
 Whole process: {process}
 
-10,000 robots, 20 s simulated (head-on lanes, so that the uncapped controller's known discrete-time
-violations at this density — see docs/safety.md — do not end the episode early; logs at the default rate):
+10,000 robots, 20 s simulated (the paper layout with starts ≥ 5 m apart, vmax = 1 m/s: with the default
+0.5 m the controller alone's known discrete-time violations at this size — docs/safety.md — end the episode
+after ~13 s; logs at the default rate; peak RSS = the child's VmHWM):
 
 {chr(10).join(big) if big else '- skipped (--quick)'}
 

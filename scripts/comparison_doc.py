@@ -24,6 +24,7 @@ from pathlib import Path
 
 from mj_saferl.campaign import read_results
 from mj_saferl.compare import columns
+from mj_saferl.methods import METHODS
 
 ROOT = Path(__file__).resolve().parent.parent
 READING = (ROOT / "scripts" / "comparison_reading.md")
@@ -41,8 +42,9 @@ def summary_table(rows) -> list[str]:
     out = ["| dynamics | N | scenario | method | success | violating episodes | deadlocks | errors | "
            "worst min distance (m) | worst min swept (m) | mean makespan (s) | mean J | wall / sim s |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    order = list(METHODS)
     for (d, n, sc), by in groups.items():
-        for m, rs in by.items():
+        for m, rs in sorted(by.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)):
             k = len(rs)
             md = min((r["min_distance"] for r in rs if isinstance(r["min_distance"], float)), default=float("nan"))
             ms = min((r["min_swept_distance"] for r in rs if isinstance(r["min_swept_distance"], float)),

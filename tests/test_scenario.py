@@ -114,3 +114,8 @@ def test_example_scenario_file_resolves():
     c = resolve(file=Path(__file__).parents[1] / "examples" / "scenario.toml")
     assert (c.dynamics, c.robots, c.scenario, c.guard) == ("unicycle", 4, "paper", False)
     assert np.asarray(c.starts).shape == (4, 2)
+
+
+def test_optional_number_rejects_a_string():
+    with pytest.raises(ConfigError, match=r"vmax: got 'none', expected a number"):
+        resolve(vmax="none")
