@@ -124,8 +124,9 @@ class _Run:
         L = self.logs
         self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
                      ka["contact_adr"], ka["warnings"], ka["bad_warnings"], ka["qx"], ka["qy"], ka["qth"], ka["act"],
-                     ka["hull_geom"], ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.goal_th, W, self.active, self.arrival, self.u, self.p,
-                     self.th, self.p_prev, prm, fl, ist, fst, self.gV, self.V, L["time"], L["positions"],
+                     ka["hull_geom"], ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.goal_th, W,
+                     self.active, self.arrival, self.u, self.p, self.th, self.p_prev, prm, fl, ist, fst, self.gV,
+                     self.V, L["time"], L["positions"],
                      L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
                      L["active"])
         self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, prm, fl,
@@ -179,7 +180,8 @@ def _simulate(cfg: Config, progress, t_start: float):
                                                      cfg.vmax, cfg.turn_rate_max))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every, external=guard is not None or method is not None)
+    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every,
+               external=guard is not None or method is not None)   # Python controls once per control step
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
