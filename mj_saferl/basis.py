@@ -2,8 +2,8 @@
 
 ``QuadraticBasis(n)`` holds the monomials z_a z_b, a <= b, in row-major order; for n = 2 that
 is [x~^2, x~ y~, y~^2] (3 terms), for the unicycle's n = 4 it is 10 terms.
-Because every term is quadratic, W^T phi(z) = z^T P(W) z with a symmetric P, and
-dphi(z)^T W = 2 P(W) z: that identity is what the fast path uses.
+The compiled kernel writes these terms out per model (mj_saferl.kernel); this class is the
+NumPy form the tests check it against.
 """
 from __future__ import annotations
 
@@ -42,17 +42,3 @@ class QuadraticBasis:
     def grad_value(self, z: np.ndarray, W: np.ndarray) -> np.ndarray:
         """dphi(z)^T W, shape (N, n): the gradient of V^ = W^T phi (19), without forming dphi."""
         return (W * z[:, self.b]) @ self._Ea + (W * z[:, self.a]) @ self._Eb
-
-    def jvp(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """dphi(z) v for v (N, n), shape (N, eta), without forming dphi."""
-        return z[:, self.a] * v[:, self.b] + z[:, self.b] * v[:, self.a]
-
-    def matrix(self, W: np.ndarray) -> np.ndarray:
-        """Symmetric P (N, n, n) with W^T phi(z) = z^T P z."""
-        P = np.zeros((W.shape[0], self.n, self.n))
-        diag = self.a == self.b
-        P[:, self.a[diag], self.b[diag]] = W[:, diag]
-        off = ~diag
-        P[:, self.a[off], self.b[off]] = 0.5 * W[:, off]
-        P[:, self.b[off], self.a[off]] = 0.5 * W[:, off]
-        return P

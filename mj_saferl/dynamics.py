@@ -23,12 +23,6 @@ class Dynamics:
     input_names: tuple[str, ...]
     f: Callable[[np.ndarray], np.ndarray]
     g: Callable[[np.ndarray], np.ndarray]
-    g_mul: Callable[[np.ndarray, np.ndarray], np.ndarray]    # (z, u (N, m)) -> g(z) u, (N, n)
-    gT_mul: Callable[[np.ndarray, np.ndarray], np.ndarray]   # (z, v (N, n)) -> g(z)^T v, (N, m)
-
-    def gg_mul(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """g g^T v, (N, n)."""
-        return self.g_mul(z, self.gT_mul(z, v))
 
     def state(self, positions: np.ndarray, headings: np.ndarray | None = None) -> np.ndarray:
         """Paper state z from positions (N, 2) metres and headings (N,) radians."""
@@ -64,23 +58,8 @@ def _unicycle_g(z: np.ndarray) -> np.ndarray:
     return g
 
 
-def _identity_mul(z: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return v
-
-
-def _unicycle_g_mul(z: np.ndarray, u: np.ndarray) -> np.ndarray:
-    c, s = z[:, 2:3], z[:, 3:4]
-    return np.concatenate([c * u[:, :1], s * u[:, :1], -s * u[:, 1:], c * u[:, 1:]], axis=1)
-
-
-def _unicycle_gT_mul(z: np.ndarray, v: np.ndarray) -> np.ndarray:
-    c, s = z[:, 2], z[:, 3]
-    return np.column_stack([c * v[:, 0] + s * v[:, 1], c * v[:, 3] - s * v[:, 2]])
-
-
-INTEGRATOR = Dynamics("integrator", 2, 2, ("v_x", "v_y"), _integrator_f, _integrator_g, _identity_mul, _identity_mul)
-UNICYCLE = Dynamics("unicycle", 4, 2, ("forward_speed", "turn_rate"), _unicycle_f, _unicycle_g,
-                    _unicycle_g_mul, _unicycle_gT_mul)
+INTEGRATOR = Dynamics("integrator", 2, 2, ("v_x", "v_y"), _integrator_f, _integrator_g)
+UNICYCLE = Dynamics("unicycle", 4, 2, ("forward_speed", "turn_rate"), _unicycle_f, _unicycle_g)
 
 DYNAMICS: dict[str, Dynamics] = {d.name: d for d in (INTEGRATOR, UNICYCLE)}
 

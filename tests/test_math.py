@@ -33,9 +33,6 @@ def test_basis_size_and_jacobian(n, eta, rng):
         np.testing.assert_allclose(J[:, :, l], fd, atol=1e-8)
     W = rng.normal(size=(5, eta))
     np.testing.assert_allclose(b.grad_value(z, W), np.einsum("nkj,nk->nj", J, W), atol=1e-12)
-    v = rng.normal(size=(5, n))
-    np.testing.assert_allclose(b.jvp(z, v), np.einsum("nkj,nj->nk", J, v), atol=1e-12)
-    np.testing.assert_allclose(np.einsum("ni,nij,nj->n", z, b.matrix(W), z), np.einsum("nk,nk->n", W, b.phi(z)))
 
 
 def test_integrator_basis_order():
@@ -138,14 +135,22 @@ def test_stabiliser_term_and_switch(rng):
 
 
 @pytest.mark.parametrize("dyn", [INTEGRATOR, UNICYCLE])
-def test_g_products_match_matrix(dyn, rng):
+def test_kernel_terms_match_the_matrix_forms(dyn, rng):
+    # the kernel writes the basis out per model; check it against dphi (N, eta, n) and g (N, n, m) as matrices
+    b = QuadraticBasis(dyn.n)
     th = rng.uniform(-3, 3, 6)
     z = dyn.state(rng.normal(size=(6, 2)), th if dyn.n == 4 else None)
-    g = dyn.g(z)
-    u, v = rng.normal(size=(6, dyn.m)), rng.normal(size=(6, dyn.n))
-    np.testing.assert_allclose(dyn.g_mul(z, u), np.einsum("nim,nm->ni", g, u))
-    np.testing.assert_allclose(dyn.gT_mul(z, v), np.einsum("nim,ni->nm", g, v))
-    np.testing.assert_allclose(dyn.gg_mul(z, v), np.einsum("nim,njm,nj->ni", g, g, v))
+    zt = z - dyn.state(rng.normal(size=(6, 2)), rng.uniform(-3, 3, 6) if dyn.n == 4 else None)
+    W = rng.normal(size=(6, b.eta))
+    J, g = b.dphi(zt), dyn.g(z)
+    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)                          # g^T dphi^T W
+    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)      # (22), f = 0
+    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)              # dphi (-1/2 g g^T dphi^T W)
+    t = critic_terms(b, CriticParams(alpha=1.0, stabiliser=False), dyn, z, zt, W)
+    np.testing.assert_allclose(t.e, e, atol=1e-12)
+    np.testing.assert_allclose(t.sigma, sigma, atol=1e-12)
+    m = 1 + np.einsum("nk,nk->n", sigma, sigma)
+    np.testing.assert_allclose(t.W_dot, -sigma * (e / m**2)[:, None], atol=1e-12)    # (23), F = 0
 
 
 def test_unicycle_g_matches_heading_kinematics():
