@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .scenario import FIELD_NAMES, PRESETS, SCENARIOS, ConfigError, resolve, to_toml
+from .config import FIELD_NAMES, PRESETS, ConfigError, resolve, to_toml
+from .scenarios import SCENARIOS
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -61,7 +62,7 @@ def _add_video_args(p: argparse.ArgumentParser) -> None:
 
 
 def _video(run_dir: Path, args, out: Path | None = None) -> Path:
-    from .render import render_video
+    from .viz.render import render_video
 
     _check_video_args(args)
     path = render_video(run_dir, out or run_dir / "video.mp4", width=args.width, height=args.height, fps=args.fps,
@@ -83,15 +84,15 @@ def _check_video_args(args) -> None:
 
 
 def _figures(run_dir: Path) -> None:
-    from .figures import write_figures
+    from .viz.figures import write_figures
 
     paths = write_figures(run_dir)
     print(f"wrote {len(paths)} figures: " + ", ".join(str(p) for p in paths))
 
 
 def cmd_run(args) -> int:
-    from .audit import SafetyViolation
-    from .episode import run_episode
+    from .safety.audit import SafetyViolation
+    from .experiments.episode import run_episode
 
     cfg = _config(args)
     if args.video:
@@ -124,7 +125,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_figures(args) -> int:
-    from .figures import write_figures
+    from .viz.figures import write_figures
 
     paths = write_figures(args.run_dir, out_dir=args.out)
     print(f"wrote {len(paths)} figures: " + ", ".join(str(p) for p in paths))
@@ -139,7 +140,7 @@ def _csv(kind, values: str) -> list:
 
 
 def cmd_campaign(args) -> int:
-    from .campaign import grid, mode_overrides, run_campaign
+    from .experiments.campaign import grid, mode_overrides, run_campaign
 
     common = _overrides(args)
     if args.config is not None or args.preset is not None:
@@ -178,7 +179,7 @@ def _backend(args) -> dict:
     """run_campaign's backend arguments, checked before anything runs."""
     import importlib.util
 
-    from .campaign import RAY_MISSING
+    from .experiments.campaign import RAY_MISSING
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: got {args.workers}, expected >= 1")
@@ -194,7 +195,7 @@ def _backend(args) -> dict:
 def cmd_compare(args) -> int:
     import shlex
 
-    from .compare import run_compare
+    from .experiments.compare import run_compare
 
     def flag(name, kind=str):
         try:
@@ -281,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = ap.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)   # the exact command, for reports
-    from .render import RenderError
+    from .viz.render import RenderError
     from .sim import ModelError
 
     try:

@@ -264,7 +264,7 @@ class Sim:
     # -- actuation ---------------------------------------------------------------------------
     def apply(self, u: np.ndarray) -> None:
         """Write u (N, m) to the servos (unicycle: (v, omega) at the current heading)."""
-        from .kernel import write_ctrl
+        from .core.kernel import write_ctrl
 
         th = self.headings() if self.has_heading else np.zeros(self.n)
         write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), th, self.robot.drive == "unicycle")

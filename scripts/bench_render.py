@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import mj_saferl
-from mj_saferl.render import ReplayRenderer, gl_backend, render_video
+from mj_saferl.viz.render import ReplayRenderer, gl_backend, render_video
 
 
 def bench(run: Path, width: int, height: int, frames: int, repeats: int, out_dir: Path, **kw) -> list[float]:

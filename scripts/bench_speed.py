@@ -4,7 +4,7 @@
     .venv/bin/python scripts/bench_speed.py --quick    # N in {10, 1000}, no 10,000-robot memory run
     .venv/bin/python scripts/bench_speed.py --robots 10 100 --repeats 5 --no-doc
 
-For every (dynamics, N): one episode is built through ``mj_saferl.episode._simulate`` (the loop of
+For every (dynamics, N): one episode is built through ``mj_saferl.experiments.episode._simulate`` (the loop of
 ``mj-saferl run``: physics + controller + learning + audit + logging at the default rate, all in the
 compiled kernel); its ``wall_seconds / steps`` is the full loop per physics step. On the same Sim (same
 scene, state and commands) ``mj_step`` alone is timed over as many steps (``mujoco.mj_step(m, d, n)``,
@@ -33,8 +33,9 @@ import numba as nb
 import numpy as np
 
 import mj_saferl
-from mj_saferl import kernel
-from mj_saferl.episode import _simulate
+import mj_saferl.scenarios
+from mj_saferl.core import kernel
+from mj_saferl.experiments.episode import _simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 VMAX = 1.0
@@ -138,7 +139,7 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
     prm, fl = kernel.pack(nn, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, True, cfg.stabiliser_margin,
                           True, False, True, cfg.control_period)
     W = np.random.default_rng(1).normal(0, 0.1, (n, 3 if nn == 2 else 10))
-    goals = mj_saferl.scenario.goal_positions(cfg)
+    goals = mj_saferl.scenarios.goal_positions(cfg)
     u = np.zeros((n, 2))
     critic = per(_t_critic, p, th, active, goals, np.zeros(n), W, u, prm, fl, np.zeros((n, 2)), np.zeros(n),
                  ist, fst, pi, pj, pd, cnt)
@@ -167,7 +168,7 @@ def bench_orca(n: int, repeats: int):
         import pyrvo
     except ImportError:
         return None
-    from mj_saferl.scenario import make_episode
+    from mj_saferl.scenarios import make_episode
 
     cfg = mj_saferl.resolve(robots=n, scenario="antipodal")
     ep = make_episode(cfg, 3)
@@ -217,7 +218,7 @@ def hwm():   # peak RSS of this process image (VmHWM; ru_maxrss would count the 
 def whole_run() -> str:
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import mj_saferl.episode, mj_saferl.sim"], check=True)
+        subprocess.run([sys.executable, "-c", "import mj_saferl.experiments.episode, mj_saferl.sim"], check=True)
         imp = time.perf_counter() - t0
         code = HWM + f"from mj_saferl.cli import main\nrc = main(['run', '--out', {d + '/a'!r}, '--no-figures', " \
                      "'--no-progress'])\nprint('HWM', hwm())"
@@ -339,7 +340,7 @@ taken alternately in one process (median of {a.repeats} repeats; 2 at N = 10,000
 
 Command: `{cmd}` (`make bench` runs it, then the rendering benchmark).
 
-Full loop = what `mj_saferl.episode._simulate` does per physics step at the default configuration
+Full loop = what `mj_saferl.experiments.episode._simulate` does per physics step at the default configuration
 (control every physics step, audit every step, log every 0.01 s / 0.02 s), with a 1 m/s speed limit
 (`vmax = 1`) so that the large layouts stay physical: physics + Algorithm 1 (neighbours, (10), (22)-(23),
 (21)) + audit + logging, from `wall_seconds / steps`. mj_step alone = `mujoco.mj_step(m, d, n)` (MuJoCo's

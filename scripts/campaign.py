@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from mj_saferl.campaign import Task, mode_overrides, run_campaign
+from mj_saferl.experiments.campaign import Task, mode_overrides, run_campaign
 
 DURATION = {("integrator", 10): 20.0, ("unicycle", 10): 40.0, ("integrator", 50): 6.0, ("unicycle", 50): 6.0}
 ADVERSARIAL = ("head-on", "antipodal", "crossing")

@@ -22,8 +22,8 @@ import shutil
 from collections import defaultdict
 from pathlib import Path
 
-from mj_saferl.campaign import read_results
-from mj_saferl.compare import columns
+from mj_saferl.experiments.campaign import read_results
+from mj_saferl.experiments.compare import columns
 from mj_saferl.methods import METHODS
 
 ROOT = Path(__file__).resolve().parent.parent

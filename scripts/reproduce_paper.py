@@ -14,8 +14,8 @@ import shutil
 from pathlib import Path
 
 import mj_saferl
-from mj_saferl.figures import FIGURE_FILES, write_figures
-from mj_saferl.render import RenderError, render_video
+from mj_saferl.viz.figures import FIGURE_FILES, write_figures
+from mj_saferl.viz.render import RenderError, render_video
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mj_saferl.audit import Auditor, NonFiniteError, SafetyViolation, audit_trajectory, check_finite, \
+from mj_saferl.safety.audit import Auditor, NonFiniteError, SafetyViolation, audit_trajectory, check_finite, \
     swept_min_distance
 
 

@@ -9,8 +9,8 @@ import pytest
 pytest.importorskip("pyrvo")
 pytest.importorskip("clarabel")
 
-from mj_saferl.audit import swept_min_distance
-from mj_saferl.baselines import CbfMethod, OrcaMethod, goal_velocity, si_to_unicycle
+from mj_saferl.safety.audit import swept_min_distance
+from mj_saferl.methods.baselines import CbfMethod, OrcaMethod, goal_velocity, si_to_unicycle
 from mj_saferl.methods import MethodSetup, make_method
 
 R, r, DT, VMAX = 1.0, 0.1, 0.002, 1.0
@@ -150,7 +150,8 @@ def test_goal_velocity_saturates_and_stops():
 @pytest.mark.parametrize("method", ["orca", "cbf"])
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
 def test_episode_head_on(method, dynamics):
-    from mj_saferl import resolve, run_episode
+    from mj_saferl import resolve
+    from mj_saferl import run_episode
 
     extra = {"turn_rate_max": 4.0} if dynamics == "unicycle" else {}
     res = run_episode(resolve(dynamics=dynamics, robots=2, scenario="head-on", method=method, vmax=1.0,
@@ -163,7 +164,8 @@ def test_episode_head_on(method, dynamics):
 
 @pytest.mark.parametrize("method", ["orca", "cbf"])
 def test_episode_antipodal_10(method):
-    from mj_saferl import resolve, run_episode
+    from mj_saferl import resolve
+    from mj_saferl import run_episode
 
     res = run_episode(resolve(dynamics="integrator", robots=10, scenario="antipodal", method=method, vmax=1.0,
                               duration=20, seed=0))

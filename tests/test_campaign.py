@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from mj_saferl.campaign import COLUMNS, Task, grid, read_results, run_campaign, run_task
+from mj_saferl.experiments.campaign import COLUMNS, Task, grid, read_results, run_campaign, run_task
 
 TINY = {"dynamics": "integrator", "duration": 0.5, "alpha": 10.0, "stabiliser_margin": 0.25}
 
@@ -107,7 +107,7 @@ def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
     import types
 
     import mj_saferl
-    from mj_saferl.audit import SafetyViolation
+    from mj_saferl.safety.audit import SafetyViolation
 
     def fake_run_episode(cfg, out=None, progress=None, overwrite=False):
         exc = SafetyViolation(0.25, (0, 1), 0.05, "swept", cfg.safety_distance)
@@ -132,7 +132,7 @@ def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
     import time
 
     out = tmp_path / "camp"
-    code = ("from mj_saferl.campaign import Task, run_campaign\n"
+    code = ("from mj_saferl.experiments.campaign import Task, run_campaign\n"
             "ts = [Task(f's{s}', 'c', dict(robots=3, duration=3.0, seed=s)) for s in range(40)]\n"
             f"run_campaign(ts, {str(out)!r}, workers=2, progress=False)\n")
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -181,7 +181,7 @@ def ray_instance():
 
 
 def test_ray_backend_gives_the_rows_of_the_local_backend(tmp_path, ray_instance):
-    from mj_saferl.campaign import RayBackend, get_backend
+    from mj_saferl.experiments.campaign import RayBackend, get_backend
 
     be = get_backend("ray")
     assert isinstance(be, RayBackend) and be.workers == 2
@@ -195,7 +195,7 @@ def test_ray_backend_gives_the_rows_of_the_local_backend(tmp_path, ray_instance)
 
 
 def test_ray_backend_stops_early_consumers_cleanly(ray_instance):
-    from mj_saferl.campaign import RayBackend
+    from mj_saferl.experiments.campaign import RayBackend
 
     it = RayBackend().map(run_task, [Task(f"s{s}", "c", dict(robots=3, seed=s, **TINY)) for s in range(4)])
     first = next(it)
@@ -207,7 +207,7 @@ def test_missing_ray_is_a_one_line_error(monkeypatch, tmp_path, capsys):
     import sys
 
     from mj_saferl import cli
-    from mj_saferl.campaign import RayBackend
+    from mj_saferl.experiments.campaign import RayBackend
 
     monkeypatch.setitem(sys.modules, "ray", None)   # "import ray" fails
     with pytest.raises(ImportError, match=r"pip install 'mj-saferl\[ray\]'"):

@@ -4,9 +4,9 @@ import math
 import pytest
 
 from mj_saferl import cli
-from mj_saferl.campaign import read_results
-from mj_saferl.compare import MANIFEST, PLOTS, REPORT, WALL_COLUMNS, columns, run_compare, run_compare_task
-from mj_saferl.metrics import METRIC_COLUMNS
+from mj_saferl.experiments.campaign import read_results
+from mj_saferl.experiments.compare import MANIFEST, PLOTS, REPORT, WALL_COLUMNS, columns, run_compare, run_compare_task
+from mj_saferl.experiments.metrics import METRIC_COLUMNS
 
 METHODS = ["critic", "potential-optimal"]
 ARGV = ["compare", "--methods", ",".join(METHODS), "--scenarios", "paper", "--robots", "3", "--dynamics",
@@ -122,7 +122,7 @@ def test_incompatible_out_dir_is_refused(tmp_path, reference, capsys):
 
 
 def test_tasks_ids_and_common_settings():
-    from mj_saferl.compare import compare_tasks
+    from mj_saferl.experiments.compare import compare_tasks
 
     ts = compare_tasks(["critic", "orca"], ["paper"], [3, 10], ["integrator", "unicycle"], [0, 1],
                        overrides={"duration": 2.0})

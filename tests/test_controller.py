@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from mj_saferl.controller import SafeCriticController
-from mj_saferl.critic import CriticParams
-from mj_saferl.dynamics import INTEGRATOR, UNICYCLE
+from mj_saferl.core.controller import SafeCriticController
+from mj_saferl.core.critic import CriticParams
+from mj_saferl.core.dynamics import INTEGRATOR, UNICYCLE
 
 
 def _ctrl(dyn, goals, rng):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.scenario import ConfigError
+from mj_saferl.config import ConfigError
 
 KEYS = ["dynamics", "robots", "seed", "sim_seconds", "steps", "safety_distance", "detection_radius", "min_distance",
         "robot_contacts", "collision_free", "reached", "final_max_error", "wall_seconds", "startup_seconds",

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.figures import FIGURE_FILES, write_figures
+from mj_saferl.viz.figures import FIGURE_FILES, write_figures
 
 
 @pytest.fixture(scope="module", params=["integrator", "unicycle"])

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from mj_saferl.audit import Auditor
-from mj_saferl.guard import SafetyGuard, check_step_size, solve_disc_qp, solve_speed_interval
+from mj_saferl.safety.audit import Auditor
+from mj_saferl.safety.guard import SafetyGuard, check_step_size, solve_disc_qp, solve_speed_interval
 
 R_SAFE, R_DET = 0.1, 1.0
 T, TAU, DT = 0.05, 0.005, 0.001   # control period, servo lag, "physics" step of the test's own loop

@@ -4,17 +4,17 @@ import sys
 import numpy as np
 import pytest
 
-from mj_saferl.basis import QuadraticBasis
-from mj_saferl.critic import CriticParams, bellman_residual, critic_terms
-from mj_saferl.dynamics import INTEGRATOR, UNICYCLE
-from mj_saferl.potential import PotentialUndefined, neighbour_pairs, pair_potential, potential_and_gradient
+from mj_saferl.core.basis import QuadraticBasis
+from mj_saferl.core.critic import CriticParams, bellman_residual, critic_terms
+from mj_saferl.core.dynamics import INTEGRATOR, UNICYCLE
+from mj_saferl.core.potential import PotentialUndefined, neighbour_pairs, pair_potential, potential_and_gradient
 
 
 def test_math_modules_do_not_import_mujoco():
     import subprocess
 
-    code = ("import sys; import mj_saferl.dynamics, mj_saferl.basis, mj_saferl.potential, mj_saferl.critic, "
-            "mj_saferl.controller, mj_saferl.scenario, mj_saferl.metrics; print('mujoco' in sys.modules)")
+    code = ("import sys; import mj_saferl.core.dynamics, mj_saferl.core.basis, mj_saferl.core.potential, mj_saferl.core.critic, "
+            "mj_saferl.core.controller, mj_saferl.config, mj_saferl.scenarios, mj_saferl.experiments.metrics; print('mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
@@ -68,7 +68,7 @@ def test_potential_undefined_inside_r():
 
 
 def test_neighbour_pairs_dense_and_tree_agree(rng):
-    import mj_saferl.potential as pot
+    import mj_saferl.core.potential as pot
 
     p = rng.uniform(-10, 10, size=(400, 2))
     i1, j1, d1 = neighbour_pairs(p, 1.0)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.scenario import ConfigError
+from mj_saferl.config import ConfigError
 
 
 def test_critic_guard_implies_the_guard_and_needs_vmax():

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from mj_saferl.metrics import (METRIC_COLUMNS, at_goal, control_effort, cost_J, cost_ratio, deadlock,
+from mj_saferl.experiments.metrics import (METRIC_COLUMNS, at_goal, control_effort, cost_J, cost_ratio, deadlock,
                                episode_metrics, path_length, path_ratio, per_robot_metrics, time_to_goal,
                                wall_per_sim_second)
-from mj_saferl.scenario import Config
+from mj_saferl.config import Config
 
 DT = 0.01
 INTEGRATOR = Config(dynamics="integrator", robots=3, reach_tolerance=0.055)
@@ -178,8 +178,9 @@ def test_bad_goals_summary_config():
 
 
 def test_real_episode():
-    from mj_saferl import resolve, run_episode
-    from mj_saferl.scenario import goal_positions
+    from mj_saferl import resolve
+    from mj_saferl import run_episode
+    from mj_saferl.scenarios import goal_positions
 
     res = run_episode(resolve(dynamics="integrator", robots=3, duration=5.0, seed=0))
     goals = goal_positions(res.config)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl import render
-from mj_saferl.render import RenderError, ReplayRenderer, frame_times, render_video, robot_colors
+from mj_saferl.viz import render
+from mj_saferl.viz.render import RenderError, ReplayRenderer, frame_times, render_video, robot_colors
 
 
 def _gl_or_skip():

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.audit import NonFiniteError, SafetyViolation
-from mj_saferl.scenario import ConfigError
+from mj_saferl.safety.audit import NonFiniteError, SafetyViolation
+from mj_saferl.config import ConfigError
 
 # two integrators head-on, 6 m apart, control held for 50 ms: the learned goal controller is fast
 # enough that the pair jumps through each other between two physics samples
@@ -157,7 +157,7 @@ def test_campaign_slice_guard_cells_are_safe(tmp_path):
     adversarial layouts included; every one violation-free (the full campaign is `make campaign`)."""
     sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "scripts"))
     import campaign as script
-    from mj_saferl.campaign import Task, run_campaign
+    from mj_saferl.experiments.campaign import Task, run_campaign
 
     picked = []
     for dyn in ("integrator", "unicycle"):

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from mj_saferl.scenario import SCENARIOS, ConfigError, layout_radius, make_episode, resolve, to_toml
+from mj_saferl.scenarios import SCENARIOS, layout_radius, make_episode
+from mj_saferl.config import ConfigError, resolve, to_toml
 
 
 def test_defaults_and_presets():

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from mj_saferl.audit import Auditor
-from mj_saferl.potential import neighbour_pairs, potential_and_gradient
+from mj_saferl.safety.audit import Auditor
+from mj_saferl.core.potential import neighbour_pairs, potential_and_gradient
 from mj_saferl.sim import ROBOT_MODELS, Sim
 
 

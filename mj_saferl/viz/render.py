@@ -157,7 +157,8 @@ class _Run:
     """What a replay needs from a run: config, summary, log arrays, goals, and the scene (path or XML)."""
 
     def __init__(self, source):
-        from .scenario import make_episode, resolve
+        from ..scenarios import make_episode
+        from ..config import resolve
 
         if isinstance(source, (str, os.PathLike)):
             d = Path(source)
@@ -201,7 +202,7 @@ class _Run:
 
         if self.model_path is not None:
             return mujoco.MjSpec.from_file(str(self.model_path))
-        from .sim import ROBOT_MODELS, build_scene_xml
+        from ..sim import ROBOT_MODELS, build_scene_xml
 
         xml = build_scene_xml(ROBOT_MODELS[self.cfg.dynamics], self.n, self.r / 2, self.cfg.timestep, 8.0,
                               Path(self.cfg.robot_file) if self.cfg.robot_file else None)

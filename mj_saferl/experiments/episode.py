@@ -11,14 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kernel
-from .audit import NonFiniteError, SafetyViolation, check_finite
-from .basis import QuadraticBasis
-from .dynamics import get_dynamics
-from .guard import SafetyGuard, check_step_size
-from .methods import KERNEL_METHODS, MethodSetup, make_method
-from .potential import undefined_error
-from .scenario import Config, ConfigError, make_episode, to_toml
+from ..core import kernel
+from ..safety.audit import NonFiniteError, SafetyViolation, check_finite
+from ..core.basis import QuadraticBasis
+from ..core.dynamics import get_dynamics
+from ..safety.guard import SafetyGuard, check_step_size
+from ..methods import KERNEL_METHODS, MethodSetup, make_method
+from ..core.potential import undefined_error
+from ..config import Config, ConfigError, to_toml
+from ..scenarios import make_episode
 
 
 @dataclass
@@ -153,7 +154,7 @@ class _Run:
 
 def _simulate(cfg: Config, progress, t_start: float):
     """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
-    from .sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
+    from ..sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
 
     dyn = get_dynamics(cfg.dynamics)
     basis = QuadraticBasis(dyn.n)

@@ -49,9 +49,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .methods import MethodSetup
-from .potential import neighbour_pairs
-from .scenario import SERVO_LAG
+from . import MethodSetup
+from ..core.potential import neighbour_pairs
+from ..config import SERVO_LAG
 
 ORCA_STOP_TIME = 0.05  # s: the preferred velocity is proportional to the goal error within vmax * this
 CBF_GAIN = 1.0         # 1/s: u_nom = -k (p - goal), the paper's u* = -z~ for the integrator

@@ -21,7 +21,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .campaign import COLUMNS, RESULTS, UNICYCLE_TURN_RATE_MAX, Task, run_campaign, run_task
-from .scenario import Config, ConfigError, SCENARIOS, resolve
+from ..config import Config, ConfigError, resolve
+from ..scenarios import SCENARIOS
 
 # common to every method (--set overrides): the same speed limit; record violations and go on; up to 60 s,
 # ending early once every robot is at its goal (integrators within reach_tolerance; unicycles leave on arrival)
@@ -71,7 +72,7 @@ def _cast(t: type, v):
 
 def _metrics(result) -> dict:
     from .metrics import METRIC_COLUMNS, episode_metrics
-    from .scenario import goal_positions
+    from ..scenarios import goal_positions
 
     m = episode_metrics(result.log, result.summary, result.config, goal_positions(result.config))
     return {k: _cast(t, m.get(k)) for k, t in METRIC_COLUMNS.items()}
@@ -102,7 +103,7 @@ def _check_method_available(name: str) -> None:
     """A method's optional package must import now, not fail in every episode later."""
     import importlib
 
-    from .methods import METHODS
+    from ..methods import METHODS
 
     info = METHODS[name]
     if isinstance(info.factory, str):
@@ -141,8 +142,8 @@ def check_out_dir(out: Path, settings_: dict, cols: dict) -> None:
 
 def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> list[Task]:
     """Every argument, before anything runs (ConfigError naming the value); returns the tasks."""
-    from .dynamics import DYNAMICS
-    from .methods import METHODS
+    from ..core.dynamics import DYNAMICS
+    from ..methods import METHODS
 
     _check_names("--methods", methods, METHODS)
     _check_names("--scenarios", scenarios, SCENARIOS)

@@ -56,7 +56,7 @@ import math
 
 import numpy as np
 
-from .potential import neighbour_pairs
+from ..core.potential import neighbour_pairs
 
 GUARD_DYNAMICS = ("integrator", "unicycle")
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernel
-from .potential import DENSE_LIMIT
+from ..core import kernel
+from ..core.potential import DENSE_LIMIT
 
 
 class SafetyViolation(RuntimeError):

@@ -1,0 +1,1 @@
+"""Experiments: one episode, campaigns, method comparisons and per-episode metrics."""

@@ -1,0 +1,1 @@
+"""Visualisation: offscreen MP4s and the paper's figures."""
