@@ -1,0 +1,146 @@
+"""Obstacles: geometry against finite differences and dense sampling, the static grid, parsing errors."""
+import numpy as np
+import pytest
+
+from mj_saferl.core import obstacles as ob
+
+SHAPES = [
+    ob.Obstacle("disc", centre=(0.3, -0.2), radius=0.5),
+    ob.Obstacle("box", centre=(-0.4, 0.7), half_sizes=(0.6, 0.25), yaw=0.7),
+    ob.Obstacle("box", centre=(1.0, 1.0), half_sizes=(0.2, 0.9), yaw=0.0),
+    ob.Obstacle("segment", a=(-1.0, -1.0), b=(1.5, 0.5), thickness=0.1),
+]
+
+
+def _packed(o):
+    P = ob.pack((o,), 0.1, 1.0)
+    return P.kind[0], P.geo[0]
+
+
+@pytest.mark.parametrize("o", SHAPES, ids=lambda o: o.kind)
+def test_distance_gradient_matches_finite_differences(o):
+    kind, g = _packed(o)
+    rng = np.random.default_rng(0)
+    h = 1e-6
+    checked = 0
+    for p in rng.uniform(-2.5, 2.5, size=(400, 2)):
+        d, nx, ny = ob.surface_distance(kind, g, p[0], p[1])
+        dxp = ob.surface_distance(kind, g, p[0] + h, p[1])[0]
+        dxm = ob.surface_distance(kind, g, p[0] - h, p[1])[0]
+        dyp = ob.surface_distance(kind, g, p[0], p[1] + h)[0]
+        dym = ob.surface_distance(kind, g, p[0], p[1] - h)[0]
+        fd = np.array([dxp - dxm, dyp - dym]) / (2 * h)
+        if abs(np.linalg.norm(fd) - 1.0) > 1e-3:   # on a ridge of the distance (medial axis): no gradient
+            continue
+        np.testing.assert_allclose([nx, ny], fd, atol=1e-5)
+        assert abs(np.hypot(nx, ny) - 1.0) < 1e-12
+        checked += 1
+    assert checked > 350
+
+
+@pytest.mark.parametrize("o", SHAPES, ids=lambda o: o.kind)
+def test_distance_is_the_exact_surface_distance(o):
+    # sample the surface densely; outside points: d = min distance to the samples; inside: d < 0
+    kind, g = _packed(o)
+    t = np.linspace(0, 1, 4001)
+    if o.kind == "disc":
+        ang = 2 * np.pi * t
+        surf = np.column_stack([o.centre[0] + o.radius * np.cos(ang), o.centre[1] + o.radius * np.sin(ang)])
+    elif o.kind == "box":
+        hx, hy = o.half_sizes
+        per = np.concatenate([np.column_stack([-hx + 2 * hx * t, -hy + 0 * t]), np.column_stack([hx + 0 * t, -hy + 2 * hy * t]),
+                              np.column_stack([hx - 2 * hx * t, hy + 0 * t]), np.column_stack([-hx + 0 * t, hy - 2 * hy * t])])
+        c, s = np.cos(o.yaw), np.sin(o.yaw)
+        surf = per @ np.array([[c, s], [-s, c]]) + o.centre
+    else:   # a capsule: |distance to the axis - half thickness|, the axis sampled densely
+        a, b = np.array(o.a), np.array(o.b)
+        surf = None
+        axis = a + np.outer(t, b - a)
+    rng = np.random.default_rng(1)
+    for p in rng.uniform(-2.5, 2.5, size=(200, 2)):
+        d = ob.surface_distance(kind, g, p[0], p[1])[0]
+        if surf is None:
+            ref = abs(np.min(np.linalg.norm(axis - p, axis=1)) - o.thickness / 2)
+        else:
+            ref = np.min(np.linalg.norm(surf - p, axis=1))
+        assert abs(abs(d) - ref) < 2e-3, (p, d, ref)
+
+
+@pytest.mark.parametrize("o", SHAPES, ids=lambda o: o.kind)
+def test_swept_distance_is_the_minimum_along_the_step(o):
+    kind, g = _packed(o)
+    rng = np.random.default_rng(2)
+    s = np.linspace(0, 1, 2001)
+    for _ in range(300):
+        p0 = rng.uniform(-2.5, 2.5, 2)
+        p1 = p0 + rng.normal(0, 0.8, 2)
+        dense = min(ob.surface_distance(kind, g, *(p0 + si * (p1 - p0)))[0] for si in s)
+        sw = ob.swept_distance(kind, g, p0[0], p0[1], p1[0], p1[1])
+        if dense > 0:
+            assert abs(sw - dense) < 2e-3, (p0, p1, sw, dense)
+        else:
+            assert sw <= 1e-9   # the step enters the obstacle: reported as <= 0
+
+
+def test_grid_lists_every_obstacle_within_reach():
+    rng = np.random.default_rng(3)
+    obs = tuple(ob.Obstacle("box", centre=tuple(rng.uniform(-10, 10, 2)), half_sizes=(0.3, 0.5),
+                            yaw=float(rng.uniform(0, 3))) for _ in range(60))
+    P = ob.pack(obs, 0.1, 1.0)
+    for p in rng.uniform(-12, 12, size=(2000, 2)):
+        a, b = ob.cell_range(p[0], p[1], P.origin, P.h, P.gx, P.gy, P.start)
+        listed = set(P.items[a:b].tolist())
+        near = {k for k in range(len(obs)) if ob.surface_distance(P.kind[k], P.geo[k], p[0], p[1])[0] <= 1.0}
+        assert near <= listed
+    assert P.items.size < 60 * P.gx * P.gy / 4   # the lists are local, not every obstacle everywhere
+
+
+def test_obstacle_potential_is_10_on_the_surface_distance_and_its_gradient():
+    o = ob.Obstacle("box", centre=(0.0, 0.0), half_sizes=(0.5, 0.2), yaw=0.3)
+    P = ob.pack((o,), 0.1, 1.0)
+    R = 1.0
+
+    def V(p):
+        Vv, gV = np.zeros(1), np.zeros((1, 2))
+        k = ob.obstacle_potential(np.array([p]), np.ones(1, bool), R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx,
+                                  P.gy, P.start, P.items, Vv, gV, np.zeros(2))
+        assert k == -1
+        return Vv[0], gV[0]
+
+    p = np.array([0.3, 0.55])
+    d = ob.distance(o, p)[0]
+    v, g = V(p)
+    assert v == pytest.approx(((d * d - R * R) / (d * d - 0.01)) ** 2)
+    h = 1e-6
+    fd = [(V(p + e)[0] - V(p - e)[0]) / (2 * h) for e in (np.array([h, 0]), np.array([0, h]))]
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
+    assert V(np.array([0.0, 1.5]))[0] == 0.0   # d = 1.3 > R: not sensed
+    bad = np.zeros(2)
+    k = ob.obstacle_potential(np.array([[0.0, 0.25]]), np.ones(1, bool), R, P.kind, P.geo, P.safe, P.origin, P.h,
+                              P.gx, P.gy, P.start, P.items, np.zeros(1), np.zeros((1, 2)), bad)
+    assert k == 0 and bad[0] == 0 and bad[1] == pytest.approx(ob.distance(o, [0.0, 0.25])[0]) and bad[1] < 0.1
+
+
+def test_audit_catches_a_tunnel_through_a_thin_wall():
+    wall = ob.Obstacle("segment", a=(0.0, -1.0), b=(0.0, 1.0), thickness=0.02)
+    P = ob.pack((wall,), 0.1, 1.0)
+    ost, ofs = ob.counters()
+    p0, p1 = np.array([[-0.5, 0.0]]), np.array([[0.5, 0.0]])   # both samples 0.49 m from the surface
+    n = ob.audit_obstacles(p0, p1, np.ones(1, bool), P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start,
+                           P.items, P.reach, ost, ofs, 0.002)
+    assert n == 1 and ost[2] == 0 and ost[4] == 1   # a swept violation, robot 0
+    assert ofs[0] == pytest.approx(0.49) and ofs[1] < 0
+
+
+@pytest.mark.parametrize("bad,msg", [
+    ([{"kind": "circle"}], r"obstacles\[0\]\.kind: got 'circle'"),
+    ([{"kind": "disc", "centre": [0, 0]}], r"obstacles\[0\]: missing 'radius'"),
+    ([{"kind": "disc", "centre": [0, 0], "radius": -1}], r"obstacles\[0\]\.radius: got -1, expected > 0"),
+    ([{"kind": "box", "centre": [0, 0], "half_sizes": [1, 0]}], r"half_sizes: got \[1\.0, 0\.0\], expected both > 0"),
+    ([{"kind": "segment", "a": [0, 0], "b": [0, 0]}], r"a = b"),
+    ([{"kind": "disc", "centre": [0, 0], "radius": 1, "size": 2}], r"unknown key 'size'"),
+    ("wall", r"expected a list of tables"),
+])
+def test_parse_errors_name_the_field(bad, msg):
+    with pytest.raises(ob.ObstacleError, match=msg):
+        ob.parse(bad)
