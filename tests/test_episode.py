@@ -52,8 +52,10 @@ def test_existing_nonempty_out_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="exists and is not empty"):
         mj_saferl.run_episode(mj_saferl.resolve(robots=2, duration=0.1), out=out)
     assert (out / "keep.txt").exists() and len(list(out.iterdir())) == 1
-    mj_saferl.run_episode(mj_saferl.resolve(robots=2, duration=0.1), out=out, overwrite=True)
-    assert (out / "summary.json").exists() and not (out / "keep.txt").exists()
+    # --overwrite replaces only a run directory mj-saferl wrote (tests/test_outdir.py): a foreign one is kept
+    with pytest.raises(ConfigError, match="no .mj_saferl-run marker"):
+        mj_saferl.run_episode(mj_saferl.resolve(robots=2, duration=0.1), out=out, overwrite=True)
+    assert (out / "keep.txt").exists() and len(list(out.iterdir())) == 1
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -20,6 +20,7 @@ from ..methods import KERNEL_METHODS, MethodSetup, make_method
 from ..core.potential import undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
+from .outdir import finish_out, prepare_out
 
 
 @dataclass
@@ -33,24 +34,13 @@ class EpisodeResult:
 
 
 def _prepare_out(out: Path, overwrite: bool) -> Path:
-    """Check the output directory before anything runs; return the temporary directory to fill."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"out: {out} exists and is not a directory, expected a new or empty directory")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory (or --overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.incomplete-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    return tmp
+    """Check the output directory before anything runs; return the temporary directory to fill
+    (beside ``out``, never ``out`` itself; see :mod:`mj_saferl.experiments.outdir`)."""
+    return prepare_out(out, overwrite)
 
 
-def _finish_out(tmp: Path, out: Path) -> None:
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
+    finish_out(tmp, out, overwrite)
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
@@ -71,7 +61,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         result, sim, stopped = _simulate(config, progress, t_start)
         if tmp is not None:
             _write(result, sim, tmp)
-            _finish_out(tmp, Path(out))
+            _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
             stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
