@@ -76,6 +76,7 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     for part in robot.joints + (robot.hull,):
         if part not in names:
             raise ModelError(f"model file {robot_path}: body {robot.body!r} has no element named {part!r}")
+    _check_robot_xml(rroot, body, robot, robot_path)
     acts = {a.get("name"): a for a in (rroot.find("actuator") or [])}
     for a in robot.actuators:
         if a not in acts:
@@ -175,6 +176,7 @@ class Sim:
         self.hull_geoms = np.array([m.geom(f"robot{i}_{robot.hull}").id for i in range(n)])
         self.body_ids = np.array([m.body(f"robot{i}_{robot.body}").id for i in range(n)])
         self.has_heading = len(robot.joints) == 3
+        check_world_frame(self, robot_file or MODELS_DIR / robot.file)
         self._check_robot(robot_file or MODELS_DIR / robot.file)
         # array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)
         self._qpos_xy = self._view(self.data.qpos, self.qadr[:, :2])
@@ -305,3 +307,148 @@ class Sim:
     def save_xml(self, path: Path) -> None:
         """The exact scene that ran, reopenable in MuJoCo's viewer."""
         mujoco.mj_saveLastXML(str(path), self.model)
+
+
+# -- robot files whose joint coordinates are not world positions (issue 10, defect 2) ---------------
+# The kernel, the audit and the controllers read (x, y[, yaw]) straight from qpos. That is the hull's world
+# position (and heading) only if the joints are world-aligned slides (and a vertical hinge) on a body with no
+# offset; the checks below refuse every other file, first by structure (a clear message), then numerically.
+
+_FRAME_TRIALS = 3          # random qpos draws of the numerical proof
+_FRAME_TOL = 1e-9          # m (and rad), relative to the coordinates' size
+
+
+def _check_robot_xml(rroot: ET.Element, body: ET.Element, robot: RobotModel, path: Path) -> None:
+    """What the MJCF text must satisfy before it is copied N times: the hull is a <geom> of the robot body
+    itself (not a site, not in a child body); actuator names are unique and present."""
+    for part, tag in [(j, "joint") for j in robot.joints] + [(robot.hull, "geom")]:
+        found = [e for e in body.iter() if e.get("name") == part]
+        if not any(e.tag == tag for e in found):
+            what = "the collision hull" if tag == "geom" else "a joint of the robot body"
+            raise ModelError(f"model file {path}: {part!r} is a <{found[0].tag}>, expected a <{tag}> ({what})")
+    if not any(e.get("name") == robot.hull for e in body.findall("geom")):
+        raise ModelError(f"model file {path}: hull geom {robot.hull!r} is in a child body of {robot.body!r}, "
+                         f"expected it directly in body {robot.body!r}")
+    seen: set[str] = set()
+    for a in rroot.iter("actuator"):
+        for e in a:
+            name = e.get("name")
+            if name is None:
+                raise ModelError(f"model file {path}: an actuator <{e.tag}> has no name, expected every actuator "
+                                 "named")
+            if name in seen:
+                raise ModelError(f"model file {path}: actuator name {name!r} appears twice, expected unique names")
+            seen.add(name)
+    extra = sorted(seen - set(robot.actuators))
+    if extra:
+        raise ModelError(f"model file {path}: actuator {extra[0]!r} is not one of {list(robot.actuators)}, "
+                         "expected only the robot's velocity servos")
+
+
+def _subtree(m, root: int) -> np.ndarray:
+    """Body ids of the subtree rooted at body ``root`` (itself included)."""
+    inside = np.zeros(m.nbody, dtype=bool)
+    inside[root] = True
+    for b in range(root + 1, m.nbody):      # MuJoCo orders bodies depth-first: a parent before its children
+        inside[b] = inside[m.body_parentid[b]]
+    return np.flatnonzero(inside)
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{x:.4g}" for x in v) + ")"
+
+
+def check_world_frame(sim: "Sim", path) -> None:
+    """Refuse a robot file for which the joint coordinates the kernel reads are not the hull's world
+    position (x, y) and, for unicycles, the body's world yaw. Structure first (one clear reason), then a
+    numerical proof on every robot: for random qpos, ``mj_kinematics`` must put each hull's centre at the
+    (x, y) read from qpos, and the heading hinge must be the body's world yaw with the z axis vertical."""
+    m, d, robot = sim.model, sim.data, sim.robot
+    b0, pre = int(sim.body_ids[0]), "robot0_"
+    want_type = [mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE]
+    kinds = {int(k): v for k, v in {mujoco.mjtJoint.mjJNT_SLIDE: "slide", mujoco.mjtJoint.mjJNT_HINGE: "hinge",
+             mujoco.mjtJoint.mjJNT_BALL: "ball", mujoco.mjtJoint.mjJNT_FREE: "free"}.items()}
+    jids = [m.joint(pre + j).id for j in robot.joints]
+    # degrees of freedom: exactly the listed joints, in the robot's subtree, none elsewhere
+    bodies = _subtree(m, b0)
+    own = [j for j in range(m.njnt) if m.jnt_bodyid[j] in bodies]
+    extra = [m.joint(j).name.removeprefix(pre) for j in own if j not in jids]
+    if extra:
+        raise ModelError(f"model file {path}: joint {extra[0]!r} adds a degree of freedom, expected only the joints "
+                         f"{list(robot.joints)}")
+    for name, j, t in zip(robot.joints, jids, want_type):
+        if int(m.jnt_type[j]) != int(t):
+            raise ModelError(f"model file {path}: joint {name!r} is a {kinds.get(int(m.jnt_type[j]), '?')} joint, "
+                             f"expected a {kinds[int(t)]}")
+        if m.jnt_bodyid[j] != b0:
+            raise ModelError(f"model file {path}: joint {name!r} is in a child body, expected it in body "
+                             f"{robot.body!r}")
+    # actuators: the i-th drives the i-th joint
+    for name, a, j, jname in zip(robot.actuators, sim.act[0], jids, robot.joints):
+        if int(m.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT) or m.actuator_trnid[a, 0] != j:
+            got = m.joint(int(m.actuator_trnid[a, 0])).name.removeprefix(pre) \
+                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT else "no joint"
+            raise ModelError(f"model file {path}: actuator {name!r} drives {got!r}, expected joint {jname!r}")
+        if not np.allclose(m.actuator_gear[a], [1, 0, 0, 0, 0, 0]):
+            raise ModelError(f"model file {path}: actuator {name!r} has gear {_vec(m.actuator_gear[a])}, expected "
+                             "(1, 0, 0, 0, 0, 0) (the command is the joint velocity)")
+    # the hull: a sphere or a cylinder at the body origin that collides with the other hulls
+    h = int(sim.hull_geoms[0])
+    if int(m.geom_type[h]) not in (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+        raise ModelError(f"model file {path}: hull geom type is {mujoco.mjtGeom(m.geom_type[h]).name}, expected a "
+                         "sphere or cylinder (contact must mean centres within r)")
+    if not (m.geom_contype[h] & m.geom_conaffinity[h]):
+        raise ModelError(f"model file {path}: hull geom has contype = {m.geom_contype[h]}, conaffinity = "
+                         f"{m.geom_conaffinity[h]}, expected hulls to collide with each other (contype & "
+                         "conaffinity != 0)")
+    if np.any(m.geom_pos[h, :2] != 0):
+        raise ModelError(f"model file {path}: hull geom is offset {_vec(m.geom_pos[h])} from the body origin, "
+                         "expected (0, 0, z)")
+    for g in np.flatnonzero(np.isin(m.geom_bodyid, bodies)):
+        if g != h and (m.geom_contype[g] or m.geom_conaffinity[g]):
+            gname = m.geom(g).name.removeprefix(pre) or f"#{g - m.body_geomadr[b0]}"
+            where = "" if m.geom_bodyid[g] == b0 else \
+                f" (in child body {m.body(int(m.geom_bodyid[g])).name.removeprefix(pre)!r})"
+            raise ModelError(f"model file {path}: geom {gname!r}{where} takes part in contacts, expected only the "
+                             "hull (radius r/2) to collide; set contype=\"0\" conaffinity=\"0\"")
+    # joint axes in the world frame (at qpos = 0): x, y world-aligned, yaw vertical
+    q0 = d.qpos.copy()
+    d.qpos[:] = m.qpos0
+    mujoco.mj_kinematics(m, d)
+    for name, j, ax in zip(robot.joints, jids, ((1, 0, 0), (0, 1, 0), (0, 0, 1))):
+        if not np.allclose(d.xaxis[j], ax, atol=1e-9):
+            raise ModelError(f"model file {path}: joint {name!r} moves along world axis {_vec(d.xaxis[j])}, expected "
+                             f"{_vec(ax)} (the kernel reads joint coordinates as world positions)")
+    # the numerical proof, every robot: hull centre == (qx, qy); body yaw == qth, z axis vertical
+    rng = np.random.default_rng(0)
+    qa = sim.qadr
+    hulls, bids = sim.hull_geoms, sim.body_ids
+    try:
+        for _ in range(_FRAME_TRIALS):
+            q = d.qpos
+            q[:] = m.qpos0
+            xy = rng.uniform(-50.0, 50.0, (sim.n, 2))
+            q[qa[:, 0]], q[qa[:, 1]] = xy[:, 0], xy[:, 1]
+            if sim.has_heading:
+                th = rng.uniform(-np.pi, np.pi, sim.n)
+                q[qa[:, 2]] = th
+            mujoco.mj_kinematics(m, d)
+            err = np.abs(d.geom_xpos[hulls, :2] - xy).max(axis=1)
+            i = int(np.argmax(err))
+            if not err[i] <= _FRAME_TOL * (1.0 + np.abs(xy[i]).max()):
+                raise ModelError(f"model file {path}: robot {i}'s hull is at world {_vec(d.geom_xpos[hulls[i], :2])} "
+                                 f"for joint coordinates {_vec(xy[i])}, expected the same (joint coordinates must be "
+                                 "world positions)")
+            if sim.has_heading:
+                R = d.xmat[bids].reshape(-1, 3, 3)
+                yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+                dth = np.abs(np.angle(np.exp(1j * (yaw - th))))
+                tilt = np.abs(R[:, 2, 2] - 1.0)
+                i = int(np.argmax(np.maximum(dth, tilt)))
+                if not (dth[i] <= 1e-9 and tilt[i] <= 1e-9):
+                    raise ModelError(f"model file {path}: robot {i}'s body has world yaw {yaw[i]:.6g} rad (z axis "
+                                     f"{_vec(R[i, :, 2])}) for heading joint {th[i]:.6g} rad, expected the heading "
+                                     "to be the world yaw about a vertical axis")
+    finally:
+        d.qpos[:] = q0
+        mujoco.mj_kinematics(m, d)
