@@ -90,6 +90,10 @@ def _figures(run_dir: Path) -> None:
     print(f"wrote {len(paths)} figures: " + ", ".join(str(p) for p in paths))
 
 
+def _metres(v) -> str:
+    return "none (no pair)" if v is None else f"{v:.4f} m"
+
+
 def cmd_run(args) -> int:
     from .safety.audit import SafetyViolation
     from .experiments.episode import run_episode
@@ -107,7 +111,8 @@ def cmd_run(args) -> int:
         print(f"mj-saferl: {exc}", file=sys.stderr)
     s = res.summary
     print(f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
-          f"{s['wall_seconds']:.2f} s; min distance {s['min_distance']:.4f} m, min swept {s['min_swept_distance']:.4f} m "
+          f"{s['wall_seconds']:.2f} s; min distance {_metres(s['min_distance'])}, "
+          f"min swept {_metres(s['min_swept_distance'])} "
           f"(r = {s['safety_distance']:g}), violations {s['violations']}, robot contacts {s['robot_contacts']}, "
           f"reached {s['reached']}/{s['robots']}, collision_free={s['collision_free']}")
     if res.out is not None:

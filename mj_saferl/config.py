@@ -287,6 +287,9 @@ def validate(cfg: Config) -> None:
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         raise ConfigError(f"control_period: got {cfg.control_period!r} with timestep {cfg.timestep!r}, "
                           "expected a whole multiple (>= 1) of the timestep")
+    if not cfg.duration >= cfg.control_period:
+        raise ConfigError(f"duration: got {cfg.duration!r} with control_period {cfg.control_period!r}, expected "
+                          ">= control_period (at least one control step)")
     if cfg.stabiliser_switch not in STABILISER_SWITCHES:
         raise ConfigError(f"stabiliser_switch: got {cfg.stabiliser_switch!r}, expected one of {STABILISER_SWITCHES}")
     if cfg.stabiliser_margin < 0:

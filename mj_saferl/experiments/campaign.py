@@ -102,7 +102,7 @@ def run_task(task, metrics: Callable | None = None) -> dict:
 
 
 def _flatten(row: dict, s: dict) -> None:
-    row.update(collision_free=bool(s["collision_free"]), min_distance=float(s["min_distance"]),
+    row.update(collision_free=bool(s["collision_free"]), min_distance=_num(s["min_distance"]),
                robot_contacts=int(s["robot_contacts"]), reached=int(s["reached"]),
                all_reached=bool(s["all_reached"]), sim_seconds=float(s["sim_seconds"]),
                violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")),

@@ -1,7 +1,6 @@
 """The episode loop: scenario + MuJoCo + Algorithm 1 -> recorded trajectory, summary and run directory."""
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 import time
@@ -19,6 +18,7 @@ from ..methods import KERNEL_METHODS, MethodSetup, make_method
 from ..core.potential import undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
+from ..artefacts import dumps
 from .outdir import finish_out, prepare_out
 
 
@@ -271,8 +271,15 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
-    return {"min_distance": float(fst[kernel.MIN_DIST]), "min_swept_distance": float(fst[kernel.MIN_SWEPT]),
+    # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
+    return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
+            "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
             "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+
+
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def _raise_nonfinite(run: _Run, dyn, sim) -> None:
@@ -291,7 +298,7 @@ def _write(result: EpisodeResult, sim, d: Path) -> None:
     sim.save_xml(d / "model.xml")
     (d / "config.toml").write_text(to_toml(result.config))
     np.savez_compressed(d / "log.npz", **result.log)
-    (d / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    (d / "summary.json").write_text(dumps(result.summary))   # strict JSON: null, never NaN / Infinity
 
 
 def _progress_bar(progress, total: int, cfg: Config):

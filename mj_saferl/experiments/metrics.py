@@ -227,6 +227,10 @@ def per_robot_metrics(log, config, goals) -> dict[str, np.ndarray]:
             "cost_ratio": cost_ratio(tr, config)}
 
 
+def _opt_float(v):
+    return None if v is None else float(v)
+
+
 def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 2.0,
                     deadlock_speed: float = 0.01) -> dict:
     """One flat row with the keys and types of METRIC_COLUMNS.
@@ -246,8 +250,8 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
         "success": bool(r["at_goal"].all()),
         "fraction_at_goal": float(r["at_goal"].mean()),
         "violations": int(_summary(summary, "violations")),
-        "min_distance": float(_summary(summary, "min_distance")),
-        "min_swept_distance": float(_summary(summary, "min_swept_distance")),
+        "min_distance": _opt_float(_summary(summary, "min_distance")),   # None: no pair (robots = 1)
+        "min_swept_distance": _opt_float(_summary(summary, "min_swept_distance")),
         "robot_contacts": int(_summary(summary, "robot_contacts")),
         "makespan": float(np.max(r["time_to_goal"])),
         "mean_time_to_goal": _mean(r["time_to_goal"]),
