@@ -65,6 +65,10 @@ class Config:
     headings: list | None = None          # explicit (N,) unicycle start headings (else uniform random)
     goal_headings: list | None = None     # explicit (N,) theta^d for heading_mode "fixed" (else start->goal)
     robot_file: str | None = None         # custom robot MJCF (default: the shipped one of the dynamics)
+    obstacles: list | None = None         # static geometry: tables {kind = "disc" | "box" | "segment", ...}
+                                          # (see mj_saferl.core.obstacles), added to the scenario's own
+    arena: list | None = None             # [half_x, half_y]: four walls around [-half_x, half_x] x [-half_y, half_y]
+    obstacle_safety_distance: float | None = None  # r_o, robot centre to obstacle surface (None: = r)
     preset: str | None = None             # name of the preset this config started from (informational)
     method: str = "critic"                # controller: see mj_saferl.methods.METHODS
     orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
@@ -112,6 +116,12 @@ def _coerce(name: str, value: Any) -> Any:
             return None
         raise ConfigError(f"{name}: got None, expected a value")
     t = t.replace(" | None", "")   # a given value of an optional field is checked as the field's type
+    if name == "obstacles":   # a list of tables, each checked by its kind
+        from .core.obstacles import ObstacleError, parse
+        try:
+            return [o.as_dict() for o in parse(value)]
+        except ObstacleError as exc:
+            raise ConfigError(str(exc)) from None
     if t == "int":
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) and not (
                 isinstance(value, float) and value.is_integer()):
@@ -205,6 +215,8 @@ def _toml_value(v: Any) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):   # an inline table (obstacles)
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
@@ -311,6 +323,17 @@ def validate(cfg: Config) -> None:
                 raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
             _check_points(name, getattr(cfg, name), n, None)
     goals = goal_positions(cfg)
+    if cfg.arena is not None:
+        _check_points("arena", cfg.arena, 2, None)
+        if min(cfg.arena) <= 0:
+            raise ConfigError(f"arena: got {cfg.arena!r}, expected [half_x, half_y] both > 0")
+    if cfg.obstacle_safety_distance is not None and cfg.obstacle_safety_distance <= 0:
+        raise ConfigError(f"obstacle_safety_distance: got {cfg.obstacle_safety_distance!r}, expected > 0")
+    from .scenarios import check_clear_of_obstacles, episode_obstacles
+    obstacles = episode_obstacles(cfg)
+    check_clear_of_obstacles(cfg, goals, "goal", obstacles)
+    if cfg.starts is not None:
+        check_clear_of_obstacles(cfg, np.asarray(cfg.starts, dtype=float), "start", obstacles)
     if n > 1:
         d, i, j = _min_pair(goals)
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc

@@ -41,6 +41,9 @@ ROBOT_MODELS = {
     "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("vx", "vy", "turn"), "unicycle"),
 }
 CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
+OBSTACLE_BODY = "obstacles"         # the static body holding every obstacle geom
+OBSTACLE_SENSOR = "obstacle_contacts"   # <contact body1="obstacles">: robot-obstacle contacts
+OBSTACLE_HALF_HEIGHT = 0.25         # m: obstacles are extruded prisms around the hulls' plane
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
 _DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")   # the warnings of an unstable simulation
@@ -59,12 +62,45 @@ def _parse(path: Path) -> ET.Element:
         raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
 
 
+def _add_obstacles(world: ET.Element, sensor: ET.Element, obstacles, z: float) -> None:
+    """Each obstacle as colliding geoms (margin 0) of one static body, extruded vertically around the
+    hulls' plane z: a disc is a cylinder, a box a box, a segment wall a box with a cylinder at each end
+    (exactly the planar capsule the controller and the audit measure). A second contact sensor counts
+    the robot-obstacle contacts."""
+    import math
+
+    if not obstacles:
+        return
+    body = ET.SubElement(world, "body", name=OBSTACLE_BODY, pos=f"0 0 {z:.17g}")
+    H = OBSTACLE_HALF_HEIGHT
+    common = dict(contype="1", conaffinity="1", margin="0", gap="0", condim="1", rgba="0.45 0.45 0.5 1")
+    for k, o in enumerate(obstacles):
+        if o.kind == "disc":
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="cylinder", size=f"{o.radius:.17g} {H}",
+                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", **common)
+        elif o.kind == "box":
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box",
+                          size=f"{o.half_sizes[0]:.17g} {o.half_sizes[1]:.17g} {H}",
+                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", euler=f"0 0 {o.yaw:.17g}", **common)
+        else:
+            (ax, ay), (bx, by), t = o.a, o.b, o.thickness / 2
+            L = math.hypot(bx - ax, by - ay)
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box", size=f"{L / 2:.17g} {t:.17g} {H}",
+                          pos=f"{(ax + bx) / 2:.17g} {(ay + by) / 2:.17g} 0",
+                          euler=f"0 0 {math.atan2(by - ay, bx - ax):.17g}", **common)
+            for e, (x, y) in enumerate(((ax, ay), (bx, by))):
+                ET.SubElement(body, "geom", name=f"obstacle{k}_end{e}", type="cylinder", size=f"{t:.17g} {H}",
+                              pos=f"{x:.17g} {y:.17g} 0", **common)
+    ET.SubElement(sensor, "contact", name=OBSTACLE_SENSOR, body1=OBSTACLE_BODY, data="found", num="1")
+
+
 def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
-                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None) -> str:
+                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
+                    obstacles=()) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
     ctrl_limits: per actuator, a bound b (or None) written as ctrlrange [-b, b]: the robot's own speed /
-    turn-rate limit, enforced by MuJoCo."""
+    turn-rate limit, enforced by MuJoCo. obstacles: mj_saferl.core.obstacles.Obstacle's, as static geoms."""
     robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
     arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
     rroot, aroot = _parse(robot_path), _parse(arena_path)
@@ -142,6 +178,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     if sensor is None:
         sensor = ET.SubElement(aroot, "sensor")
     ET.SubElement(sensor, "contact", name=CONTACT_SENSOR, data="found", num="1")
+    pos = (body.get("pos") or "0 0 0").split()
+    _add_obstacles(world, sensor, obstacles, float(pos[2]) if len(pos) == 3 else 0.0)   # at the hulls' height
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
@@ -158,9 +196,10 @@ class Sim:
     """
 
     def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
-                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None):
+                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None, obstacles=()):
         self.robot, self.n = robot, n
-        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits)
+        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
+                                   obstacles)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:
@@ -173,6 +212,8 @@ class Sim:
         self.dadr = m.jnt_dofadr[jid]
         self.act = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.actuators] for i in range(n)])
         self.contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
+        # robot-obstacle contacts (-1: no obstacles); robot-robot contacts are the rest
+        self.obstacle_contact_adr = int(m.sensor_adr[m.sensor(OBSTACLE_SENSOR).id]) if obstacles else -1
         self.hull_geoms = np.array([m.geom(f"robot{i}_{robot.hull}").id for i in range(n)])
         self.body_ids = np.array([m.body(f"robot{i}_{robot.body}").id for i in range(n)])
         self.has_heading = len(robot.joints) == 3

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config, ConfigError
+from ..core.obstacles import Obstacle, arena_walls, parse, pack, surface_distance
+from .obstacle_scenes import CLEARANCE, OBSTACLE_SCENES, sample_free, warehouse_shelves
 
 SCENARIOS = {
     "paper": "goals equally spaced on a circle, random starts in a square (Section IV)",
@@ -14,6 +16,7 @@ SCENARIOS = {
     "head-on": "pairs on parallel lanes driving straight at each other",
     "crossing": "two perpendicular streams crossing at the origin",
     "dense-random": "random starts and random goals, packed at the density limit of Assumptions 2.1 and 2.4",
+    **{k: d for k, (_, d) in OBSTACLE_SCENES.items()},
 }
 
 START_JITTER = 0.1  # m, seeded jitter of the deterministic layouts so seeds differ
@@ -42,6 +45,9 @@ def _layout(cfg: Config):
     n, rho, R = cfg.robots, layout_radius(cfg), cfg.detection_radius
     if cfg.scenario == "dense-random":
         return None, None   # drawn in goal_positions / start_positions
+    if cfg.scenario in OBSTACLE_SCENES:
+        starts, goals, _ = OBSTACLE_SCENES[cfg.scenario][0](cfg)
+        return starts, goals
     if cfg.scenario in ("paper", "antipodal"):
         ang = 2 * np.pi * np.arange(n) / n
         circle = rho * np.column_stack([np.cos(ang), np.sin(ang)])
@@ -84,6 +90,10 @@ def goal_positions(cfg: Config) -> np.ndarray:
         rng = np.random.default_rng([cfg.seed, 1])
         return random_starts(cfg.robots, dense_box(cfg), DENSE_GOAL_SPACING * cfg.detection_radius, rng,
                              max_tries=2000, what="goals")
+    if cfg.scenario == "warehouse":
+        shelves, half = warehouse_shelves(cfg)
+        return sample_free(cfg.robots, half, DENSE_GOAL_SPACING * cfg.detection_radius, episode_obstacles(cfg),
+                           _obstacle_safety(cfg) + CLEARANCE, np.random.default_rng([cfg.seed, 1]), "goals")
     return _layout(cfg)[1]
 
 
@@ -94,6 +104,10 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
     starts, _ = _layout(cfg)
     if cfg.scenario == "dense-random":
         return random_starts(cfg.robots, dense_box(cfg), cfg.start_separation, rng, max_tries=2000)
+    if cfg.scenario == "warehouse":
+        shelves, half = warehouse_shelves(cfg)
+        return sample_free(cfg.robots, half, cfg.start_separation, episode_obstacles(cfg),
+                           _obstacle_safety(cfg) + CLEARANCE, rng, "starts")
     if starts is None:
         starts = random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
         if cfg.close_start is not None and cfg.robots >= 2:
@@ -137,6 +151,7 @@ class Episode:
     headings: np.ndarray | None  # (N,) unicycle start headings
     goal_headings: np.ndarray | None  # (N,) for heading_mode "fixed"
     W0: np.ndarray              # (N, eta)
+    obstacles: tuple[Obstacle, ...] = ()   # the scenario's, the config's and the arena's walls
 
 
 def make_episode(cfg: Config, eta: int) -> Episode:
@@ -155,4 +170,39 @@ def make_episode(cfg: Config, eta: int) -> Episode:
             goal_headings = np.arctan2(dp[:, 1], dp[:, 0])
     W0 = rng.normal(0.0, cfg.weight_init_std, size=(cfg.robots, eta)) if cfg.weight_init_std > 0 else np.zeros(
         (cfg.robots, eta))
-    return Episode(starts, goals, headings, goal_headings, W0)
+    obstacles = episode_obstacles(cfg)
+    check_clear_of_obstacles(cfg, starts, "start", obstacles)
+    return Episode(starts, goals, headings, goal_headings, W0, obstacles)
+
+
+# -- obstacles --------------------------------------------------------------------------------
+
+def _obstacle_safety(cfg: Config) -> float:
+    """r_o of obstacles that do not state their own: obstacle_safety_distance, else r."""
+    return cfg.safety_distance if cfg.obstacle_safety_distance is None else cfg.obstacle_safety_distance
+
+
+def episode_obstacles(cfg: Config) -> tuple[Obstacle, ...]:
+    """Every static obstacle of the episode: the scenario's own, then the config's, then the arena's walls."""
+    out: tuple[Obstacle, ...] = ()
+    if cfg.scenario in OBSTACLE_SCENES:
+        out += tuple(OBSTACLE_SCENES[cfg.scenario][0](cfg)[2])
+    out += parse(cfg.obstacles)
+    if cfg.arena is not None:
+        out += arena_walls(float(cfg.arena[0]), float(cfg.arena[1]))
+    return out
+
+
+def check_clear_of_obstacles(cfg: Config, points: np.ndarray, what: str, obstacles) -> None:
+    """Assumptions 2.1 / 2.4 extended to obstacles: every start (and goal) strictly farther than r_o from
+    every obstacle surface; else a ConfigError naming the robot, the obstacle and the distance."""
+    if not obstacles:
+        return
+    P = pack(tuple(obstacles), _obstacle_safety(cfg), 1.0)
+    for k in range(len(P.kind)):
+        for i, (x, y) in enumerate(np.asarray(points, dtype=float)):
+            d = surface_distance(P.kind[k], P.geo[k], x, y)[0]
+            if d <= P.safe[k]:
+                raise ConfigError(f"obstacles: the {obstacles[k].kind} #{k} comes {d:.4g} m from the {what} of robot "
+                                  f"{i} at ({x:.4g}, {y:.4g}), expected > its safety distance r_o = {P.safe[k]:g} "
+                                  f"(Assumption {'2.1' if what == 'start' else '2.4'} extended to obstacles)")
