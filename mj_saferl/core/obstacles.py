@@ -429,3 +429,30 @@ def distance(o: Obstacle, points: np.ndarray, default_safety: float = 0.0) -> np
     P = pack((o,), default_safety, 1.0)
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     return np.array([surface_distance(P.kind[0], P.geo[0], x, y)[0] for x, y in pts])
+
+
+@nb.njit(cache=True)
+def sensed(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items):
+    """Every (robot, obstacle) pair with the obstacle's surface within R of the active robot, as arrays:
+    (robot (P,), obstacle (P,), signed distance d (P,), outward normal (P, 2)) — what the guard and the
+    baselines see of the obstacles (the same sensing rule as the critic's)."""
+    N = p.shape[0]
+    cap = 0
+    for i in range(N):
+        if active[i]:
+            a, b = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+            cap += b - a
+    rob, obs = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    dist, nrm = np.empty(cap), np.empty((cap, 2))
+    m = 0
+    for i in range(N):
+        if not active[i]:
+            continue
+        a, b = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+        for t in range(a, b):
+            k = items[t]
+            d, nx, ny = surface_distance(kind[k], geo[k], p[i, 0], p[i, 1])
+            if d <= R:
+                rob[m], obs[m], dist[m], nrm[m, 0], nrm[m, 1] = i, k, d, nx, ny
+                m += 1
+    return rob[:m], obs[:m], dist[:m], nrm[:m]

@@ -46,6 +46,12 @@ becomes (n_ij.h_i) u_fwd >= L_ij / 2: an interval of forward speed, intersected 
 The unicycle does not satisfy Assumption 3.2 (a robot facing across n cannot help), so for it the
 filter is best effort.
 
+Obstacles (static, convex): for robot i and a sensed obstacle with signed surface distance x, outward
+normal n at the closest surface point and w = n.v_i, the supporting line at that point keeps the whole
+obstacle on its far side, so the distance to the obstacle is at least n.(p_i(t) - q) = x + n.(p_i(t) - p_i(0)):
+the same bounds (A) and (B) hold with D = r_o + margin and s = n.u_i. The obstacle does not move, so
+robot i takes the whole constraint n.u_i >= L_io (no halving).
+
 Margin: covers what the model leaves out: MuJoCo's discrete integration of the servo (a transient
 of at most about vmax * timestep per robot), the rotation of n between samples, and the heading
 drift of unicycles. Default: 0.1 r + 2 vmax timestep (+ the unicycle term).
@@ -214,7 +220,7 @@ class SafetyGuard:
 
     def __init__(self, r: float, R: float, control_period: float, servo_lag: float, vmax: float,
                  margin: float | None = None, gamma: float = 0.5, dynamics: str = "integrator",
-                 turn_rate_max: float | None = None, timestep: float | None = None):
+                 turn_rate_max: float | None = None, timestep: float | None = None, obstacles=None):
         if dynamics not in GUARD_DYNAMICS:
             raise ValueError(f"dynamics: got {dynamics!r}, expected one of {GUARD_DYNAMICS}")
         if not 0 < gamma <= 1:
@@ -235,6 +241,7 @@ class SafetyGuard:
         self.a = math.exp(-self.T / self.tau) if self.tau > 0 else 0.0
         self.b = self.tau * (1.0 - self.a)
         self._v: np.ndarray | None = None
+        self.obstacles = obstacles if obstacles is not None and len(obstacles.kind) else None   # obstacles.Packed
         self.stats = {"calls": 0, "modified_steps": 0, "modified": 0, "infeasible": 0, "max_change": 0.0}
 
     def reset(self, velocities=None) -> None:
@@ -256,6 +263,24 @@ class SafetyGuard:
         LB = self.gamma * (D - x - tau * w) / T                                # (B)
         L = np.minimum(np.maximum(LA, LB), 2.0 * self.vmax)
         return i, j, n, L
+
+    def obstacle_bounds(self, positions: np.ndarray, velocities: np.ndarray, active):
+        """Sensed (robot, obstacle) pairs: robot rows, outward normals (P, 2) and lower bounds L_io on n.u_i
+        (the robot's whole constraint: the obstacle does not move)."""
+        if self.obstacles is None:
+            return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0)
+        from ..core.obstacles import sensed
+
+        P = self.obstacles
+        act = np.ones(len(positions), bool) if active is None else np.asarray(active, bool)
+        rob, obs, x, n = sensed(positions, act, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy,
+                                P.start, P.items)
+        w = np.einsum("ij,ij->i", n, velocities[rob])
+        D, T, b, tau = P.safe[obs] + self.margin, self.T, self.b, self.tau
+        cA = D - x - b * np.minimum(0.0, w)                                     # (A)
+        LA = np.where(cA <= 0, cA / (T - b), np.inf)
+        LB = self.gamma * (D - x - tau * w) / T                                # (B)
+        return rob, n, np.minimum(np.maximum(LA, LB), self.vmax)
 
     def filter(self, positions, u_nominal, active=None, velocities=None, headings=None):
         """Safe controls and a report.
@@ -303,10 +328,11 @@ class SafetyGuard:
             u[over] *= (vm / sp[over])[:, None]
             planar = u
         u[~act] = u0[~act]
-        # half of every pair constraint: robot i: n.u_i >= L/2, robot j: (-n).u_j >= L/2
-        rows = np.concatenate([i, j])
-        normals = np.concatenate([n, -n])
-        need = 0.5 * np.concatenate([L, L])
+        # half of every pair constraint: robot i: n.u_i >= L/2, robot j: (-n).u_j >= L/2; obstacles whole
+        orows, onormals, oL = self.obstacle_bounds(p, v, act)
+        rows = np.concatenate([i, j, orows])
+        normals = np.concatenate([n, -n, onormals])
+        need = np.concatenate([0.5 * L, 0.5 * L, oL])
         slack = np.einsum("ij,ij->i", normals, planar[rows]) - need
         tol = 1e-12 * max(1.0, vm)
         violated = np.unique(rows[slack < -tol])
@@ -334,6 +360,7 @@ class SafetyGuard:
             "clipped": int(np.count_nonzero(changed & ~constrained)),
             "infeasible": int(infeasible),
             "pairs": int(len(i)),
+            "obstacles": int(len(orows)),
             "max_change": float(np.max(change)) if N else 0.0,
         }
         # predicted velocities for the next call (exact servo model, heading frozen over the period)
