@@ -456,3 +456,24 @@ def sensed(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items):
                 rob[m], obs[m], dist[m], nrm[m, 0], nrm[m, 1] = i, k, d, nx, ny
                 m += 1
     return rob[:m], obs[:m], dist[:m], nrm[:m]
+
+
+def polygon(o: Obstacle, inflate: float = 0.0, sides: int = 16) -> list[tuple[float, float]]:
+    """Counter-clockwise vertices of a convex polygon that contains the obstacle grown by ``inflate`` m
+    (RVO2's obstacle form): a disc's circumscribed polygon, a box's grown rectangle, a wall's grown
+    rectangle along the segment (which contains the capsule)."""
+    if o.kind == "disc":
+        rad = (o.radius + inflate) / math.cos(math.pi / sides)
+        return [(o.centre[0] + rad * math.cos(2 * math.pi * k / sides), o.centre[1] + rad * math.sin(2 * math.pi * k / sides))
+                for k in range(sides)]
+    if o.kind == "box":
+        c, s = math.cos(o.yaw), math.sin(o.yaw)
+        hx, hy = o.half_sizes[0] + inflate, o.half_sizes[1] + inflate
+        return [(o.centre[0] + c * x - s * y, o.centre[1] + s * x + c * y)
+                for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
+    (ax, ay), (bx, by) = o.a, o.b
+    L = math.hypot(bx - ax, by - ay)
+    ux, uy = (bx - ax) / L, (by - ay) / L
+    w = o.thickness / 2 + inflate
+    return [(ax - w * ux + w * uy, ay - w * uy - w * ux), (bx + w * ux + w * uy, by + w * uy - w * ux),
+            (bx + w * ux - w * uy, by + w * uy + w * ux), (ax - w * ux - w * uy, ay - w * uy + w * ux)]

@@ -40,6 +40,7 @@ class MethodSetup:
     dt: float                         # control period
     vmax: float | None                # speed limit (also the actuators' ctrlrange)
     turn_rate_max: float | None       # unicycle turn-rate limit
+    obstacles: tuple = ()             # mj_saferl.core.obstacles.Obstacle's of the episode (static)
 
 
 @dataclass(frozen=True)

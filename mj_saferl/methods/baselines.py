@@ -27,7 +27,9 @@ horizon ``cfg.orca_time_horizon``, max speed vmax, time step dt. Preferred veloc
 :func:`goal_velocity` with gain 1 / max(ORCA_STOP_TIME, 2 dt): full speed vmax outside
 vmax * 0.05 s of the goal (25 control periods at 2 ms), proportional inside, so it stops on the goal
 without overshoot (gain * tau = 0.1: the servo loop is overdamped). Inactive robots are parked far
-away, one 3 R apart from the next, with zero velocity.
+away, one 3 R apart from the next, with zero velocity. Obstacles go to RVO2's own obstacle API
+(``add_obstacle`` polygons, ``process_obstacles``): each obstacle's containing polygon grown by
+r_o - r/2, so that a planned disc kept off the polygon keeps its centre r_o + l + buffer off the surface.
 
 CBF (:class:`CbfMethod`): decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017;
 the Robotarium's ``si_barrier_cert``). For each pair within R, h_ij = ||p_i - p_j||^2 - D_s^2 with
@@ -43,7 +45,9 @@ goal_i) saturated to vmax, k = 1 (the paper's optimal u* = -z~ of the integrator
 stacked into one block-diagonal conic program per call, solved by Clarabel; robots without
 neighbours skip it (their solution is u_nom). Half-constraints with h >= 0 admit u = 0, so the QP
 is feasible unless a pair is already inside D_s; a robot whose block is then infeasible is stopped
-(u = 0) and counted in ``summary()["infeasible_stops"]``.
+(u = 0) and counted in ``summary()["infeasible_stops"]``. Obstacles within R: one row each with
+h_io = d_o(p_i) - D_o (the signed surface distance, D_o = r_o + l + buffer) and its gradient n (the
+outward normal): -n^T u_i <= gamma h_io, the robot's whole condition (the obstacle does not move).
 """
 from __future__ import annotations
 
@@ -91,6 +95,12 @@ class _PointPlanner:
         self.R, self.dt = float(setup.R), float(setup.dt)
         self.buffer = self.vmax * (2 * SERVO_LAG + self.dt)
         self.radius = setup.r / 2 + self.l + self.buffer   # per robot, around the planned point
+        self.obstacles = tuple(setup.obstacles)
+        if self.obstacles:
+            from ..core.obstacles import pack
+            r_o = setup.config.safety_distance if setup.config.obstacle_safety_distance is None else \
+                setup.config.obstacle_safety_distance
+            self.packed = pack(self.obstacles, r_o, self.R)
         self.calls = 0
         self._last = None   # (t, headings) of the previous call: the unicycle's turn rate
 
@@ -132,6 +142,11 @@ class OrcaMethod(_PointPlanner):
         self.park = np.column_stack([PARK + 3 * self.R * np.arange(n), np.full(n, PARK)])
         for i in range(n):
             self.sim.add_agent(tuple(self.park[i]))
+        if self.obstacles:
+            from ..core.obstacles import polygon
+            for o, r_o in zip(self.obstacles, self.packed.safe):
+                self.sim.add_obstacle(polygon(o, inflate=max(0.0, r_o - setup.r / 2)))
+            self.sim.process_obstacles()
 
     def _plan(self, points, velocities, active):
         pref = goal_velocity(points, self.goals, self.gain, self.vmax)
@@ -178,22 +193,29 @@ class CbfMethod(_PointPlanner):
         u = np.zeros_like(points)
         u[active] = goal_velocity(points[active], self.goals[active], CBF_GAIN, self.vmax)
         a, b, d = neighbour_pairs(points, self.R, active)
-        if len(a) == 0:
-            return u
         # one row per (robot, neighbour): -2 (p_i - p_j)^T u_i <= gamma h_ij / 2, rows grouped by robot
-        own, other = np.concatenate([a, b]), np.concatenate([b, a])
+        own = np.concatenate([a, b])
+        G = -2.0 * (points[own] - points[np.concatenate([b, a])])
+        rhs = 0.5 * self.gamma * (np.concatenate([d, d]) ** 2 - self.Ds ** 2)
+        if self.obstacles:   # and per sensed obstacle: -n^T u_i <= gamma (d_o - D_o)
+            from ..core.obstacles import sensed
+            P = self.packed
+            rob, obs, do, n = sensed(points, active, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy,
+                                     P.start, P.items)
+            own, G = np.concatenate([own, rob]), np.vstack([G, -n])
+            rhs = np.concatenate([rhs, self.gamma * (do - (P.safe[obs] + self.l + self.buffer))])
+        if len(own) == 0:
+            return u
         order = np.argsort(own, kind="stable")
-        own, other = own[order], other[order]
-        h = np.concatenate([d, d])[order] ** 2 - self.Ds ** 2
+        own, G, rhs = own[order], G[order], rhs[order]
         robots, block = np.unique(own, return_inverse=True)   # robots with neighbours, row -> block
-        G = -2.0 * (points[own] - points[other])
-        x = self._solve(G, 0.5 * self.gamma * h, block, u[robots])
+        x = self._solve(G, rhs, block, u[robots])
         if x is None:   # some block is infeasible: solve robot by robot, stop the infeasible ones
             self.infeasible_calls += 1
             x = np.zeros((len(robots), 2))
             for k in range(len(robots)):
                 rows = block == k
-                xk = self._solve(G[rows], 0.5 * self.gamma * h[rows], np.zeros(rows.sum(), int), u[robots[k:k + 1]])
+                xk = self._solve(G[rows], rhs[rows], np.zeros(rows.sum(), int), u[robots[k:k + 1]])
                 if xk is None:
                     self.infeasible_stops += 1
                 else:
