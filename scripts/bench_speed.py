@@ -84,29 +84,29 @@ def _t_scan(reps, p, active, radius, dense, ws):
 
 
 @nb.njit
-def _t_audit(reps, p0, p1, active, r, R, ist, fst, ws, dense):
+def _t_audit(reps, p0, p1, active, P, C, ws, dense):
     c = 0
     for _ in range(reps):
-        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, r, R, 0.0, ist, fst, ws, dense)
+        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, 0.0, P, C, ws, dense)
         c += cnt
     return c
 
 
 @nb.njit
-def _t_critic(reps, p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt):
-    W0 = W.copy()
+def _t_critic(reps, P, st, C, pi, pj, pd, cnt):
+    W0 = st.W.copy()
     for _ in range(reps):
-        W[:] = W0
-        kernel._critic_pairs(p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt)
-    return u[0, 0]
+        st.W[:] = W0
+        kernel._critic_pairs(P, st, C, pi, pj, pd, cnt)
+    return st.u[0, 0]
 
 
 @nb.njit
-def _t_io(reps, qpos, qx, qy, qth, n, p, th, ctrl, act, u, drive, vmax):
+def _t_io(reps, P, M, p, th, u):
     for _ in range(reps):
-        kernel._read(qpos, qx, qy, qth, n, p, th)
-        kernel.limit(u, n, vmax, 4.0)
-        kernel.write_ctrl(ctrl, act, u, th, drive)
+        kernel._read(P, M, p, th)
+        kernel.limit(P, u)
+        kernel.write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)
     return p[0, 0]
 
 
@@ -114,10 +114,14 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
     """µs per physics step of each part of the kernel (mj_step aside), on the state at the end of a short episode."""
     _, sim = episode(dyn, n, STEPS[n])
     cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX)
-    ka = sim.kernel_arrays()
+    M = kernel.MjViews(**sim.kernel_arrays())
     nn = 4 if dyn == "unicycle" else 2
+    P = kernel.params(model=kernel.INTEGRATOR if nn == 2 else kernel.UNICYCLE, R=cfg.detection_radius,
+                      r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=True, margin=cfg.stabiliser_margin,
+                      switch_applied=True, heading_fixed=False, learn=True, dt=cfg.control_period, vmax=VMAX, wmax=4.0,
+                      drive_unicycle=dyn == "unicycle")
     p, th = np.zeros((n, 2)), np.zeros(n)
-    kernel._read(ka["qpos"], ka["qx"], ka["qy"], ka["qth"], nn, p, th)
+    kernel._read(P, M, p, th)
     active = np.ones(n, dtype=bool)
     dense = n <= kernel.DENSE_MAX
     reach = 2 * VMAX * cfg.timestep
@@ -132,19 +136,15 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
         fn(reps, *a)
         return (time.perf_counter() - t) / reps * 1e6
 
-    ist, fst = kernel.state()
+    C = kernel.counters()
     scan = per(_t_scan, p, active, radius, dense, ws)
-    audit = per(_t_audit, p0, p, active, cfg.safety_distance, cfg.detection_radius, ist, fst, ws, dense)
+    audit = per(_t_audit, p0, p, active, P, C, ws, dense)
     (_, pi, pj, pd), cnt = kernel.pairs_within(p, active, radius, dense, ws)
-    prm, fl = kernel.pack(nn, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, True, cfg.stabiliser_margin,
-                          True, False, True, cfg.control_period)
     W = np.random.default_rng(1).normal(0, 0.1, (n, 3 if nn == 2 else 10))
     goals = mj_saferl.scenarios.goal_positions(cfg)
-    u = np.zeros((n, 2))
-    critic = per(_t_critic, p, th, active, goals, np.zeros(n), W, u, prm, fl, np.zeros((n, 2)), np.zeros(n),
-                 ist, fst, pi, pj, pd, cnt)
-    io = per(_t_io, ka["qpos"], ka["qx"], ka["qy"], ka["qth"], nn, p.copy(), th.copy(), ka["ctrl"], ka["act"], u,
-             dyn == "unicycle", VMAX)
+    st = kernel.robot_state(goals=goals, W=W, active=active, p=p, th=th)
+    critic = per(_t_critic, P, st, C, pi, pj, pd, cnt)
+    io = per(_t_io, P, M, p.copy(), th.copy(), st.u)
     return [("pair scan (cell grid / all pairs)", scan), ("audit: swept distances (scan included)", audit - scan),
             ("Algorithm 1: potential (10), (22)-(23), (21)", critic), ("state read, limits, actuator write", io)]
 
@@ -174,13 +174,13 @@ def bench_orca(n: int, repeats: int):
     ep = make_episode(cfg, 3)
     p = np.ascontiguousarray(ep.starts, dtype=float)
     active = np.ones(n, dtype=bool)
-    prm, fl = kernel.pack(2, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
-                          cfg.stabiliser_margin, True, False, True, cfg.timestep)
-    W, u, gV, V = ep.W0.copy(), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n)
-    th, gth = np.zeros(n), np.zeros(n)
-    ist, fst = kernel.state()
+    P = kernel.params(model=kernel.INTEGRATOR, R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha,
+                      F=cfg.F, stabiliser=cfg.stabiliser, margin=cfg.stabiliser_margin, switch_applied=True,
+                      heading_fixed=False, learn=True, dt=cfg.timestep)
+    st = kernel.robot_state(goals=ep.goals, W=ep.W0.copy(), active=active, p=p)
+    u = st.u
+    C = kernel.counters()
     ws = kernel.workspace(n)
-    goals = np.ascontiguousarray(ep.goals)
     # RVO2(timeStep, neighborDist, maxNeighbors, timeHorizon, timeHorizonObst, radius, maxSpeed)
     sim = pyrvo.RVOSimulator(cfg.timestep, cfg.detection_radius, 10, 1.0, 1.0, cfg.safety_distance / 2, VMAX)
     for q in ep.starts:
@@ -194,7 +194,7 @@ def bench_orca(n: int, repeats: int):
     for _ in range(repeats + 1):
         t = time.perf_counter()
         for _ in range(k):
-            kernel.critic_step(p, th, active, goals, gth, W, u, prm, fl, gV, V, ist, fst, ws)
+            kernel.critic_step(P, st, C, ws)
             _advance(p, u, cfg.timestep, VMAX)
         ours.append((time.perf_counter() - t) / k)
         t = time.perf_counter()

@@ -56,14 +56,16 @@ class SafeCriticController:
         p = np.ascontiguousarray(z[:, :2])
         th = np.arctan2(z[:, 3], z[:, 2]) if n == 4 else np.zeros(N)
         P = self.params
-        prm, fl = kernel.pack(n, self.R, self.r, P.alpha, P.F, P.stabiliser, P.stabiliser_margin, self.switch_on_applied,
-                              self.heading_mode == "fixed", True, dt)
-        ist, fst = kernel.state()
-        u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
-        gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)
-        status = kernel.critic_step(p, th, np.asarray(active, dtype=bool), self.goals, np.asarray(gh, dtype=float),
-                                    self.W, u, prm, fl, gV, V, ist, fst, kernel.workspace(N))
+        KP = kernel.params(model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, R=self.R, r=self.r,
+                           alpha=P.alpha, F=P.F, stabiliser=P.stabiliser, margin=P.stabiliser_margin,
+                           switch_applied=self.switch_on_applied, heading_fixed=self.heading_mode == "fixed",
+                           learn=True, dt=dt)
+        C = kernel.counters()
+        gh = self.goal_headings if hasattr(self, "goal_headings") else None
+        st = kernel.robot_state(goals=self.goals, W=self.W, goal_th=gh, active=np.asarray(active, dtype=bool),
+                                p=p, th=np.ascontiguousarray(th, dtype=float))
+        status = kernel.critic_step(KP, st, C, kernel.workspace(N))
         if status == kernel.UNDEFINED:
-            raise undefined_error(ist, fst, self.r)
-        self.last_potential = V
-        return u
+            raise undefined_error(C.ints, C.floats, self.r)
+        self.last_potential = st.V
+        return st.u

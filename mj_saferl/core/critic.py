@@ -52,9 +52,9 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
-    e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, z, zt, W, us, float(params.alpha),
-                                                      float(params.F), bool(params.stabiliser),
-                                                      float(params.stabiliser_margin), use)
+    P = kernel.params(model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE, alpha=params.alpha,
+                      F=params.F, stabiliser=params.stabiliser, margin=params.stabiliser_margin)
+    e, m, ups, sigma, W_dot = kernel.critic_terms_all(P, z, zt, W, us, use)
     return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
 
 

@@ -9,6 +9,11 @@ the same mjModel / mjData the Python bindings hold (their ``_address``), and sta
 commands written through the NumPy views of ``qpos`` / ``ctrl``. MuJoCo contacts are counted by a
 ``<contact data="found">`` sensor of the generated scene.
 
+The boundary is typed: ``run(k_end, mj_step, P, M, st, C, L)`` takes named groups built keyword-only —
+:class:`Params` (the constants, from the Config), :class:`MjViews` (MuJoCo's addresses and buffers, from the
+Sim), :class:`RobotState` (per-robot arrays), :class:`Counters` (the mutable int / float counters) and
+:class:`Logs` (the decimated log) — never a long positional list.
+
 Neighbours come from a uniform cell grid (cell >= R, counting sort, O(N) per step); up to
 ``DENSE_MAX`` robots the grid is a single cell, i.e. all pairs.
 """
@@ -17,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -25,43 +31,141 @@ DENSE_MAX = 64
 
 # status codes of run()
 RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
-# integer state ist[...]
+# the model ids the kernel dispatches on (Params.model)
+INTEGRATOR, UNICYCLE = 0, 1
+# integer counters Counters.ints[...]
 K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
-# float state fst[...]
+# float counters Counters.floats[...]
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
-# flags fl[...]
-(DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
- N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
-# parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX = range(11)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 
 
-def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
-         goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
-         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None):
-    """The (prm, fl) arrays the kernel functions read (units: m, s)."""
-    fl = np.zeros(13, np.int64)
-    fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
-    fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
-    fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
-                                                                                external, drive_unicycle)
-    fl[END_WHEN_REACHED] = end_when_reached
-    prm = np.zeros(11)
-    prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
-    prm[REACH_TOL] = reach_tolerance
-    prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
-    prm[VMAX] = np.inf if vmax is None else vmax
-    prm[WMAX] = np.inf if turn_rate_max is None else turn_rate_max
-    return prm, fl
+class Params(NamedTuple):
+    """The episode's constants (units: m, s, rad); immutable inside the kernel. Build with :func:`params`."""
+
+    model: int               # INTEGRATOR or UNICYCLE: the dynamics the per-robot math dispatches on
+    has_heading: bool        # the state carries a heading (read from qpos, logged)
+    R: float                 # detection radius
+    r: float                 # safety distance
+    alpha: float             # learning rate of (23)
+    F: float                 # F_i of (23)
+    stabiliser: bool         # the Section IV stabilising term
+    margin: float            # its switch margin c
+    switch_applied: bool     # Upsilon judges the applied control (21), else the goal controller (20)
+    heading_fixed: bool      # unicycle q^d: the fixed goal heading, else the bearing to the goal
+    learn: bool              # Euler step of (23) on W^
+    dt: float                # control period
+    timestep: float          # physics step
+    goal_radius: float       # removes: the goal region's radius
+    vmax: float              # speed limit (inf: none)
+    wmax: float              # unicycle turn-rate limit (inf: none)
+    reach_tol: float         # end_when_reached: distance that counts as at the goal
+    removes: bool            # Section IV-B: robots inside their goal region leave the scene
+    stop_on_violation: bool  # stop at the first audited violation
+    substeps: int            # physics steps per control step
+    log_every: int           # control steps per log row
+    n_ctrl: int              # control steps of the episode
+    external: bool           # u comes from Python: run() does one control step per call
+    drive_unicycle: bool     # (v, omega) -> the x/y servos along the heading and the yaw servo
+    end_when_reached: bool   # end when every active robot is within reach_tol of its goal
 
 
-def state(t0: float = 0.0):
-    """Fresh (ist, fst) counters: no violation yet, running minima at inf, time t0."""
+def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float = np.inf, r: float = 0.0,
+           alpha: float = 0.0, F: float = 0.0, stabiliser: bool = False, margin: float = 0.0,
+           switch_applied: bool = True, heading_fixed: bool = False, learn: bool = True, dt: float = 0.0,
+           timestep: float = 0.0, goal_radius: float = 0.0, vmax: float | None = None,
+           wmax: float | None = None, reach_tol: float = 0.0, removes: bool = False,
+           stop_on_violation: bool = False, substeps: int = 1, log_every: int = 1, n_ctrl: int = 0,
+           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False) -> Params:
+    """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
+    has_heading None: from the model."""
+    return Params(model=int(model), has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
+                  R=float(R), r=float(r), alpha=float(alpha), F=float(F), stabiliser=bool(stabiliser),
+                  margin=float(margin), switch_applied=bool(switch_applied), heading_fixed=bool(heading_fixed),
+                  learn=bool(learn), dt=float(dt), timestep=float(timestep), goal_radius=float(goal_radius),
+                  vmax=np.inf if vmax is None else float(vmax), wmax=np.inf if wmax is None else float(wmax),
+                  reach_tol=float(reach_tol), removes=bool(removes), stop_on_violation=bool(stop_on_violation),
+                  substeps=int(substeps), log_every=int(log_every), n_ctrl=int(n_ctrl), external=bool(external),
+                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached))
+
+
+class MjViews(NamedTuple):
+    """MuJoCo as the kernel sees it: the mjModel / mjData addresses for ``mj_step`` and NumPy views of their
+    buffers (written in place), with the per-robot index arrays (N,) / (N, n_act). From ``Sim.kernel_arrays()``."""
+
+    m_addr: int
+    d_addr: int
+    qpos: np.ndarray
+    ctrl: np.ndarray
+    sensordata: np.ndarray
+    contact_adr: int              # the contact sensor's entry in sensordata
+    warnings: np.ndarray          # mjData.warning.number
+    bad_warnings: np.ndarray      # the instability warnings that stop the episode
+    qx: np.ndarray                # qpos address of each robot's x, y, yaw
+    qy: np.ndarray
+    qth: np.ndarray
+    act: np.ndarray               # (N, n_act) actuator ids
+    hull_geom: np.ndarray         # each robot's colliding geom
+    geom_contype: np.ndarray
+    geom_conaffinity: np.ndarray
+
+
+class RobotState(NamedTuple):
+    """Per-robot arrays, one row per robot, updated in place: goals (N, 2), goal_th (N,), W (N, eta),
+    active (N,) bool, arrival (N,) s (nan: not yet), u (N, 2) commands, p / p_prev (N, 2), th (N,), and the
+    potential's gV (N, 2) = dV_ii/dp_i, V (N,)."""
+
+    goals: np.ndarray
+    goal_th: np.ndarray
+    W: np.ndarray
+    active: np.ndarray
+    arrival: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    th: np.ndarray
+    p_prev: np.ndarray
+    gV: np.ndarray
+    V: np.ndarray
+
+
+def robot_state(*, goals, W, goal_th=None, active=None, p=None, th=None) -> RobotState:
+    """A RobotState for N = len(goals) robots; the arrays not given are allocated (zeros; all active)."""
+    goals = np.ascontiguousarray(goals, dtype=float)
+    N = len(goals)
+    return RobotState(goals=goals, goal_th=np.zeros(N) if goal_th is None else np.asarray(goal_th, dtype=float),
+                      W=W, active=np.ones(N, dtype=bool) if active is None else active, arrival=np.full(N, np.nan),
+                      u=np.zeros((N, 2)), p=np.zeros((N, 2)) if p is None else p, th=np.zeros(N) if th is None else th,
+                      p_prev=np.zeros((N, 2)), gV=np.zeros((N, 2)), V=np.zeros(N))
+
+
+class Counters(NamedTuple):
+    """Mutable counters: ints[K ... AUDITED] (int64), floats[TIME ... BAD_D]."""
+
+    ints: np.ndarray
+    floats: np.ndarray
+
+
+def counters(t0: float = 0.0) -> Counters:
+    """Fresh counters: no violation yet, running minima at inf, time t0."""
     ist, fst = np.zeros(13, np.int64), np.zeros(6)
     ist[FIRST_I] = -1
     fst[TIME], fst[MIN_DIST], fst[MIN_SWEPT] = t0, np.inf, np.inf
-    return ist, fst
+    return Counters(ist, fst)
+
+
+class Logs(NamedTuple):
+    """The decimated log, preallocated at S rows: time (S,), positions (S, N, 2), headings (S, N) (or (S, 0)),
+    weights (S, N, eta), controls (S, N, 2), min_distance (S,), max_error (S,), errors (S, N), active (S, N)."""
+
+    time: np.ndarray
+    positions: np.ndarray
+    headings: np.ndarray
+    weights: np.ndarray
+    controls: np.ndarray
+    min_distance: np.ndarray
+    max_error: np.ndarray
+    errors: np.ndarray
+    active: np.ndarray
 
 
 def mj_step_function():
@@ -123,10 +227,11 @@ def _learn(W, i, sig, e, m, alpha, F, wdot):
 
 
 @nb.njit(cache=True)
-def terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
     """Robot i's Bellman residual (22), learning law (23) and Section IV stabiliser; returns (e, m, Upsilon).
 
-    (x, y) = z~; (u0, u1) = u^, the control the switch judges. Writes sigma and W_dot (3,)."""
+    (x, y) = z~; (u0, u1) = u^, the control the switch judges; P: Params. Writes sigma and W_dot (3,)."""
+    alpha, F, stabiliser, margin = P.alpha, P.F, P.stabiliser, P.margin
     gx, gy = _grad2(W, i, x, y)                               # dphi^T W  (= g^T dphi^T W, g = I)
     e = x * x + y * y - 0.25 * (gx * gx + gy * gy)            # (22) with f = 0
     sg = _dphi_v2(x, y, -0.5 * gx, -0.5 * gy)                 # sigma = dphi (f - 1/2 g g^T dphi^T W)
@@ -144,8 +249,9 @@ def terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wd
 
 
 @nb.njit(cache=True)
-def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot):
     """As terms_integrator for the unicycle: z~ = (x, y, c, s), heading cos/sin (C, S); sigma, W_dot (10,)."""
+    alpha, F, stabiliser, margin = P.alpha, P.F, P.stabiliser, P.margin
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)                 # dphi^T W
     a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
     e = x * x + y * y + c * c + s * s - 0.25 * (a0 * a0 + a1 * a1)   # (22) with f = 0
@@ -183,22 +289,24 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
 
 
 @nb.njit(cache=True)
-def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
-           margin, learn, dt, sigma, wdot):
-    """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
-    Returns u_i = (u0, u1)."""
-    x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
-    if n == 2:
+def _robot(P, st, i, sigma, wdot):
+    """Algorithm 1, lines 3-4, for robot i of RobotState st: the error z~, (23) on W^_i (Euler step dt when
+    learn), then (21) with st.gV[i] = dV_ii/dp_i. Returns u_i = (u0, u1)."""
+    W, applied, learn, dt = st.W, P.switch_applied, P.learn, P.dt
+    gvx, gvy = st.gV[i, 0], st.gV[i, 1]
+    x, y, c, s, C, S = _error(P, st.p[i, 0], st.p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1],
+                              st.goal_th[i])   # z~ = z - z^d
+    if P.model == INTEGRATOR:
         u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
-        terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot)
     else:
         u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
                   else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-        terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
-    if n == 2:                                                 # line 4: (21) with the updated W^
+    if P.model == INTEGRATOR:                                  # line 4: (21) with the updated W^
         u0, u1 = _control2(W, i, x, y, gvx, gvy)
     else:
         u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
@@ -206,25 +314,24 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
 
 
 @nb.njit(cache=True)
-def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_switch):
+def critic_terms_all(P, z, zt, W, u_switch, use_switch):
     """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
 
-    z (N, n) states, zt (N, n) errors, W (N, eta); u_switch (N, 2) is judged when use_switch, else the
-    goal controller (20)."""
+    P: Params (model, alpha, F, stabiliser, margin); z (N, n) states, zt (N, n) errors, W (N, eta);
+    u_switch (N, 2) is judged when use_switch, else the goal controller (20)."""
     N, eta = W.shape
     e, m, ups = np.empty(N), np.empty(N), np.empty(N)
     sigma, wdot = np.empty((N, eta)), np.empty((N, eta))
     for i in range(N):
-        if n == 2:
+        if P.model == INTEGRATOR:
             x, y = zt[i, 0], zt[i, 1]
             u0, u1 = (u_switch[i, 0], u_switch[i, 1]) if use_switch else _control2(W, i, x, y, 0.0, 0.0)
-            e[i], m[i], ups[i] = terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma[i], wdot[i])
+            e[i], m[i], ups[i] = terms_integrator(x, y, W, i, u0, u1, P, sigma[i], wdot[i])
         else:
             x, y, c, s, C, S = zt[i, 0], zt[i, 1], zt[i, 2], zt[i, 3], z[i, 2], z[i, 3]
             u0, u1 = ((u_switch[i, 0], u_switch[i, 1]) if use_switch
                       else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-            e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin,
-                                                sigma[i], wdot[i])
+            e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma[i], wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -372,12 +479,12 @@ def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
 
 
 @nb.njit(cache=True, inline="always")
-def _error(n, px, py, th, gx, gy, goal_th, heading_fixed):
+def _error(P, px, py, th, gx, gy, goal_th):
     """z~ = z - z^d of one robot as (x, y, c, s) (c = s = 0 for the integrator) and its heading's (C, S).
     Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
-    if n == 2:
+    if P.model == INTEGRATOR:
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
-    if heading_fixed:
+    if P.heading_fixed:
         cd, sd = np.cos(goal_th), np.sin(goal_th)
     else:   # the unit vector to the goal (= cos, sin of its bearing; (1, 0) at the goal, as atan2(0, 0) = 0)
         dx, dy = gx - px, gy - py
@@ -388,39 +495,39 @@ def _error(n, px, py, th, gx, gy, goal_th, heading_fixed):
 
 
 @nb.njit(cache=True)
-def critic_step(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, ws):
-    """Algorithm 1 for every active robot: sense neighbours inside R (line 2), update W^_i by (23)
-    (line 3), compute (21) (line 4). Inactive rows get u = 0 and keep W. Returns a status code
-    (UNDEFINED if a sensed pair is within r, with the pair in ist[FIRST_I/J] and distance in fst[BAD_D])."""
-    (_, pi, pj, pd), cnt = pairs_within(p, active, prm[R_], p.shape[0] <= DENSE_MAX, ws)
-    return _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt)
+def critic_step(P, st, C, ws):
+    """Algorithm 1 for every active robot of RobotState st: sense neighbours inside R (line 2), update W^_i by
+    (23) (line 3), compute (21) (line 4). Inactive rows get u = 0 and keep W. Returns a status code
+    (UNDEFINED if a sensed pair is within r, with the pair in C.ints[FIRST_I/J], its distance in
+    C.floats[BAD_D]). ws: a workspace(N)."""
+    (_, pi, pj, pd), cnt = pairs_within(st.p, st.active, P.R, st.p.shape[0] <= DENSE_MAX, ws)
+    return _critic_pairs(P, st, C, pi, pj, pd, cnt)
 
 
 @nb.njit(cache=True)
-def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, pi, pj, pd, cnt):
+def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     """critic_step on given candidate pairs (a superset of the active pairs within R)."""
+    p, active, u, W = st.p, st.active, st.u, st.W
     N = p.shape[0]
-    k = potential_gradient(p, active, pi, pj, pd, cnt, prm[R_], prm[SMALL_R], V, gV)
+    k = potential_gradient(p, active, pi, pj, pd, cnt, P.R, P.r, st.V, st.gV)
     if k >= 0:
-        ist[FIRST_I], ist[FIRST_J], fst[BAD_D] = pi[k], pj[k], pd[k]
+        C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
     sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
             continue
-        u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
-                                           fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
-                                           prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
-                                           sigma, wdot)
+        u[i, 0], u[i, 1] = _robot(P, st, i, sigma, wdot)
     return RUNNING
 
 
 # -- the audit: centre and swept distance of every pair, every physics step --------------------
 
 @nb.njit(cache=True)
-def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
-    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t.
+def audit_step(p0, p1, active, t, P, C, ws, dense):
+    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t against P.r (candidate pairs within P.R);
+    C: Counters (running minima, violation counts, the first violation).
 
     Returns (violation count, (ws, count)): the candidate pairs at p1 it used, which are every active
     pair within R (the next control step's neighbours at these positions) and more.
@@ -429,6 +536,7 @@ def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
     R + reach (reach = twice the largest displacement): no other pair can violate or lower the running
     minima while they are below R (a pair's swept distance is at least its end distance - reach).
     """
+    r, R, ist, fst = P.r, P.R, C.ints, C.floats
     N = p1.shape[0]
     first = ist[AUDITED] == 0
     ist[AUDITED] += 1
@@ -477,11 +585,13 @@ def audit_step(p0, p1, active, r, R, t, ist, fst, ws, dense):
 # -- the loop ------------------------------------------------------------------------------
 
 @nb.njit(cache=True)
-def _read(qpos, qx, qy, qth, n, p, th):
+def _read(P, M, p, th):
+    """p (N, 2), th (N,) from M.qpos; False if not finite."""
+    qpos, qx, qy, qth = M.qpos, M.qx, M.qy, M.qth
     ok = True
     for i in range(len(qx)):
         p[i, 0], p[i, 1] = qpos[qx[i]], qpos[qy[i]]
-        if n == 4:
+        if P.has_heading:
             th[i] = qpos[qth[i]]
             ok = ok and np.isfinite(th[i])
         ok = ok and np.isfinite(p[i, 0]) and np.isfinite(p[i, 1])
@@ -489,31 +599,32 @@ def _read(qpos, qx, qy, qth, n, p, th):
 
 
 @nb.njit(cache=True)
-def read_and_arrive(qpos, qx, qy, qth, ctrl, act, hull_geom, geom_contype, geom_conaffinity, goals, active, arrival,
-                    u, p, th, fl, prm, fst):
-    """Read p, th from qpos (False if not finite); with fl[REMOVES] (Section IV-B) robots inside their goal
+def read_and_arrive(P, M, st, C):
+    """Read st.p, st.th from qpos (False if not finite); with P.removes (Section IV-B) robots inside their goal
     region leave the scene: inactive, no contacts, commands 0."""
-    if not _read(qpos, qx, qy, qth, fl[DYN_N], p, th):
+    if not _read(P, M, st.p, st.th):
         return False
-    if fl[REMOVES]:
-        for i in range(len(qx)):
-            if active[i] and (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= prm[GOAL_RADIUS] ** 2:
+    if P.removes:
+        p, goals, active, u = st.p, st.goals, st.active, st.u
+        for i in range(len(M.qx)):
+            if active[i] and (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= P.goal_radius ** 2:
                 active[i] = False
-                arrival[i] = fst[TIME]
-                geom_contype[hull_geom[i]] = 0
-                geom_conaffinity[hull_geom[i]] = 0
+                st.arrival[i] = C.floats[TIME]
+                M.geom_contype[M.hull_geom[i]] = 0
+                M.geom_conaffinity[M.hull_geom[i]] = 0
                 u[i, 0] = u[i, 1] = 0.0
-                for c in range(act.shape[1]):
-                    ctrl[act[i, c]] = 0.0
+                for c in range(M.act.shape[1]):
+                    M.ctrl[M.act[i, c]] = 0.0
     return True
 
 
 @nb.njit(cache=True)
-def limit(u, n, vmax, wmax):
+def limit(P, u):
     """The robots' own limits on the commands, in place: integrator ||u|| <= vmax (scaled onto the disc);
     unicycle |v| <= vmax, |omega| <= wmax. The actuators' ctrlrange repeats them as a backstop."""
+    vmax, wmax = P.vmax, P.wmax
     for i in range(u.shape[0]):
-        if n == 2:
+        if P.model == INTEGRATOR:
             s = np.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
             if s > vmax:
                 u[i, 0] *= vmax / s
@@ -538,59 +649,59 @@ def write_ctrl(ctrl, act, u, th, drive_unicycle):
 
 
 @nb.njit(cache=True)
-def _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p, th, W, u, active, goals,
-         goal_th, n, heading_fixed, pi, pj, pd, cnt):
-    """One row of the decimated log: state, weights, commands, ||z~_i||, the closest active pair among
+def _log(P, L, C, st, t, pi, pj, pd, cnt):
+    """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
     the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
+    ist = C.ints
+    p, th, W, u, active, goals, goal_th = st.p, st.th, st.W, st.u, st.active, st.goals, st.goal_th
     s = ist[NLOG]
     N = p.shape[0]
-    L_time[s] = t
+    L.time[s] = t
     worst = 0.0
     for i in range(N):
-        L_pos[s, i, 0], L_pos[s, i, 1] = p[i, 0], p[i, 1]
-        if n == 4:
-            L_th[s, i] = th[i]
+        L.positions[s, i, 0], L.positions[s, i, 1] = p[i, 0], p[i, 1]
+        if P.has_heading:
+            L.headings[s, i] = th[i]
         for c in range(W.shape[1]):
-            L_W[s, i, c] = W[i, c]
-        L_u[s, i, 0], L_u[s, i, 1] = u[i, 0], u[i, 1]
-        L_act[s, i] = active[i]
-        x, y, c, s_, _, _ = _error(n, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i], heading_fixed)
+            L.weights[s, i, c] = W[i, c]
+        L.controls[s, i, 0], L.controls[s, i, 1] = u[i, 0], u[i, 1]
+        L.active[s, i] = active[i]
+        x, y, c, s_, _, _ = _error(P, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
         e2 = x * x + y * y + c * c + s_ * s_
-        L_err[s, i] = np.sqrt(e2)
+        L.errors[s, i] = np.sqrt(e2)
         if active[i]:
             worst = max(worst, np.sqrt(e2))
-    L_maxerr[s] = worst
+    L.max_error[s] = worst
     dmin = np.inf
     for k in range(cnt):
         if active[pi[k]] and active[pj[k]]:
             dmin = min(dmin, pd[k])
-    L_min[s] = dmin
+    L.min_distance[s] = dmin
     ist[NLOG] = s + 1
 
 
 @nb.njit(cache=True)
-def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, warnings, bad_warnings, qx, qy, qth, act,
-        hull_geom,
-        geom_contype, geom_conaffinity, goals, goal_th, W, active, arrival, u, p, th, p_prev, prm, fl,
-        ist, fst, gV, V, L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act):
-    """Control steps ist[K] .. k_end - 1 of the episode (all of them with k_end > N_CTRL).
+def run(k_end, mj_step, P, M, st, C, L):
+    """Control steps C.ints[K] .. k_end - 1 of the episode (all of them with k_end > P.n_ctrl).
 
-    Per control step: arrivals (unicycles leave the scene), Algorithm 1 (unless fl[EXTERNAL]: then u is
-    given and exactly one control step runs), a log row every LOG_EVERY steps and at the end, the commands,
-    SUBSTEPS physics steps each audited. Returns the status: RUNNING (k_end reached), FINISHED, VIOLATION
-    (stop_on_violation), NONFINITE (ist[BAD_WHAT], ist[BAD_ROBOT]; BAD_MUJOCO: one of MuJoCo's instability
-    warning counters ``warnings[bad_warnings]`` went up) or UNDEFINED (a sensed pair within r).
+    mj_step: MuJoCo's C function (mj_step_function(); a ctypes function is an argument of its own, as numba
+    cannot cache it inside a tuple); P: Params; M: MjViews; st: RobotState; C: Counters; L: Logs.
+    Per control step: arrivals (unicycles leave the scene), Algorithm 1 (unless P.external: then u is
+    given and exactly one control step runs), a log row every log_every steps and at the end, the commands,
+    substeps physics steps each audited. Returns the status: RUNNING (k_end reached), FINISHED, VIOLATION
+    (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of MuJoCo's instability
+    warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair within r).
     """
-    n = fl[DYN_N]
-    N = len(qx)
+    ist, fst = C.ints, C.floats
+    p, th, p_prev, u, W, active, goals = st.p, st.th, st.p_prev, st.u, st.W, st.active, st.goals
+    N = len(M.qx)
     dense = N <= DENSE_MAX
-    _read(qpos, qx, qy, qth, n, p, th)
+    _read(P, M, p, th)
     # candidate pairs at the current positions: here, then from each physics step's audit
-    ws, cnt = pairs_within(p, active, np.inf if dense else prm[R_], dense, workspace(N))
+    ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
     while ist[K] < k_end:
         k = ist[K]
-        if not read_and_arrive(qpos, qx, qy, qth, ctrl, act, hull_geom, geom_contype, geom_conaffinity, goals, active,
-                               arrival, u, p, th, fl, prm, fst):
+        if not read_and_arrive(P, M, st, C):
             ist[BAD_WHAT] = BAD_STATE
             return NONFINITE
         t = fst[TIME]
@@ -599,12 +710,11 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, war
             if active[i]:
                 any_active = True
                 all_reached = all_reached and ((p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2
-                                               <= prm[REACH_TOL] ** 2)
-        last = (k == fl[N_CTRL] or not any_active or ist[STOPPED] == 1
-                or (fl[END_WHEN_REACHED] == 1 and all_reached))
-        if not last and not fl[EXTERNAL]:
-            if _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst, ws[1], ws[2], ws[3],
-                             cnt) == UNDEFINED:
+                                               <= P.reach_tol ** 2)
+        last = (k == P.n_ctrl or not any_active or ist[STOPPED] == 1
+                or (P.end_when_reached and all_reached))
+        if not last and not P.external:
+            if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt) == UNDEFINED:
                 return UNDEFINED
             for i in range(N):
                 for c in range(2):
@@ -616,33 +726,32 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, war
                         ist[BAD_WHAT], ist[BAD_ROBOT] = BAD_WEIGHTS, i
                         return NONFINITE
         if not last:
-            limit(u, n, prm[VMAX], prm[WMAX])   # the log holds the commands the actuators get
-        if k % fl[LOG_EVERY] == 0 or last:
-            _log(L_time, L_pos, L_th, L_W, L_u, L_min, L_maxerr, L_err, L_act, ist, t, p, th, W, u, active,
-                 goals, goal_th, n, fl[HEADING_FIXED], ws[1], ws[2], ws[3], cnt)
+            limit(P, u)   # the log holds the commands the actuators get
+        if k % P.log_every == 0 or last:
+            _log(P, L, C, st, t, ws[1], ws[2], ws[3], cnt)
         if last:
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
-        for s in range(fl[SUBSTEPS]):
-            write_ctrl(ctrl, act, u, th, fl[DRIVE_UNICYCLE])   # the held command, at the current heading
+        for s in range(P.substeps):
+            write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)   # the held command, at the current heading
             p_prev[:] = p
-            mj_step(m_addr, d_addr)
-            fst[TIME] = fst[TIME] + prm[TIMESTEP]
+            mj_step(M.m_addr, M.d_addr)
+            fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
-            ist[CONTACTS] += int(sensordata[contact_adr])
-            for w in bad_warnings:
-                if warnings[w] > 0:
+            ist[CONTACTS] += int(M.sensordata[M.contact_adr])
+            for w in M.bad_warnings:
+                if M.warnings[w] > 0:
                     ist[K] += 1
                     ist[BAD_WHAT] = BAD_MUJOCO
                     return NONFINITE
-            if not _read(qpos, qx, qy, qth, n, p, th):
+            if not _read(P, M, p, th):
                 ist[K] += 1
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
-            nbad, (ws, cnt) = audit_step(p_prev, p, active, prm[SMALL_R], prm[R_], fst[TIME], ist, fst, ws, dense)
-            if nbad and fl[STOP_ON_VIOLATION]:
+            nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P, C, ws, dense)
+            if nbad and P.stop_on_violation:
                 ist[STOPPED] = 1
                 break
         ist[K] += 1
-        if fl[EXTERNAL]:
+        if P.external:
             return RUNNING
     return RUNNING

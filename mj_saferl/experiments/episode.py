@@ -84,65 +84,57 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
 
 
 class _Run:
-    """The arrays of one episode that mj_saferl.kernel.run reads and writes (see its docstring)."""
+    """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
+    Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
     def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
                  external: bool):
         N = cfg.robots
-        prm, fl = kernel.pack(n, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
-                              cfg.stabiliser_margin, cfg.stabiliser_switch == "applied", cfg.heading_mode == "fixed",
-                              cfg.method != "potential-optimal", substeps * cfg.timestep, cfg.timestep,
-                              cfg.goal_radius, cfg.vmax,
-                              removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
-                              stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
-                              n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
-                              end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
-                              turn_rate_max=cfg.turn_rate_max)
+        self.P = kernel.params(
+            model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, has_heading=n == 4,
+            R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
+            margin=cfg.stabiliser_margin, switch_applied=cfg.stabiliser_switch == "applied",
+            heading_fixed=cfg.heading_mode == "fixed", learn=cfg.method != "potential-optimal",
+            dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
+            wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
+            removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
+            stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
+            external=external, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
-        ist, fst = kernel.state(sim.time())
+        self.C = kernel.counters(sim.time())
+        self.ist, self.fst = self.C
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
         S = n_ctrl // log_every + 2
-        self.logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
-                     "headings": np.zeros((S, N) if n == 4 else (S, 0)),
-                     "weights": np.zeros((S, N, eta), np.float32), "controls": np.zeros((S, N, 2), np.float32),
-                     "min_distance": np.zeros(S), "max_error": np.zeros(S), "errors": np.zeros((S, N), np.float32),
-                     "active": np.zeros((S, N), bool)}
+        self.L = kernel.Logs(time=np.zeros(S), positions=np.zeros((S, N, 2)),
+                             headings=np.zeros((S, N) if n == 4 else (S, 0)),
+                             weights=np.zeros((S, N, eta), np.float32), controls=np.zeros((S, N, 2), np.float32),
+                             min_distance=np.zeros(S), max_error=np.zeros(S), errors=np.zeros((S, N), np.float32),
+                             active=np.zeros((S, N), bool))
+        self.logs = self.L._asdict()
         gh = ep.goal_headings if ep.goal_headings is not None else np.zeros(N)
-        self.active = np.ones(N, dtype=bool)
-        self.arrival = np.full(N, np.nan)
-        self.u = np.zeros((N, 2))
-        self.p, self.th, self.p_prev = np.zeros((N, 2)), np.zeros(N), np.zeros((N, 2))
-        self.W, self.ist, self.fst, self.fl, self.prm = W, ist, fst, fl, prm
-        self.goals = np.ascontiguousarray(ep.goals, dtype=float)
-        self.goal_th = np.asarray(gh, dtype=float)
-        self.gV, self.V = np.zeros((N, 2)), np.zeros(N)
-        ka = self.ka = sim.kernel_arrays()
-        L = self.logs
-        self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
-                     ka["contact_adr"], ka["warnings"], ka["bad_warnings"], ka["qx"], ka["qy"], ka["qth"], ka["act"],
-                     ka["hull_geom"], ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.goal_th, W,
-                     self.active, self.arrival, self.u, self.p, self.th, self.p_prev, prm, fl, ist, fst, self.gV,
-                     self.V, L["time"], L["positions"],
-                     L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
-                     L["active"])
-        self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, prm, fl,
-                            self.gV, self.V, ist, fst, kernel.workspace(N))
+        self.st = kernel.robot_state(goals=ep.goals, W=W, goal_th=gh)
+        st = self.st
+        self.active, self.arrival, self.u, self.p, self.th, self.W = st.active, st.arrival, st.u, st.p, st.th, st.W
+        self.M = kernel.MjViews(**sim.kernel_arrays())
+        self.mj_step = kernel.mj_step_function()
+        self.ws = kernel.workspace(N)
 
     def run(self, k_end: int) -> int:
-        return kernel.run(k_end, *self.args)
+        return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
+
+    def critic_step(self) -> int:
+        """Algorithm 1 for every robot, once (the kernel's own step, run from Python)."""
+        return kernel.critic_step(self.P, self.st, self.C, self.ws)
 
     def arrivals(self) -> bool:
         """Read the state and let unicycles inside their goal region leave the scene (the kernel's own
         step, run from Python); False if the state is not finite."""
-        ka = self.ka
-        return kernel.read_and_arrive(ka["qpos"], ka["qx"], ka["qy"], ka["qth"], ka["ctrl"], ka["act"], ka["hull_geom"],
-                                      ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.active, self.arrival,
-                                      self.u, self.p, self.th, self.fl, self.prm, self.fst)
+        return kernel.read_and_arrive(self.P, self.M, self.st, self.C)
 
     @property
     def k(self) -> int:
@@ -188,14 +180,14 @@ def _simulate(cfg: Config, progress, t_start: float):
     t_loop = time.perf_counter()
     status = kernel.RUNNING
     while status == kernel.RUNNING:
-        if run.fl[kernel.EXTERNAL]:
+        if run.P.external:
             # one control step: the controller in Python (a baseline, or the critic with the guard after it)
             if not run.arrivals():
                 status = kernel.NONFINITE
                 break
             if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
                 if method is None:
-                    if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
+                    if run.critic_step() == kernel.UNDEFINED:
                         status = kernel.UNDEFINED
                         break
                 else:
@@ -228,7 +220,7 @@ def _simulate(cfg: Config, progress, t_start: float):
     k = run.k
     logs, n_log = run.logs, int(run.ist[kernel.NLOG])
     active, arrival = run.active, run.arrival
-    removes = bool(run.fl[kernel.REMOVES])
+    removes = run.P.removes
     steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
     wall = time.perf_counter() - t_loop
     if bar is not None:
