@@ -1,8 +1,6 @@
 """The episode loop: scenario + MuJoCo + Algorithm 1 -> recorded trajectory, summary and run directory."""
 from __future__ import annotations
 
-import json
-import os
 import shutil
 import sys
 import time
@@ -20,6 +18,8 @@ from ..methods import KERNEL_METHODS, MethodSetup, make_method
 from ..core.potential import undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
+from ..artefacts import dumps
+from .outdir import finish_out, prepare_out
 
 
 @dataclass
@@ -33,24 +33,13 @@ class EpisodeResult:
 
 
 def _prepare_out(out: Path, overwrite: bool) -> Path:
-    """Check the output directory before anything runs; return the temporary directory to fill."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"out: {out} exists and is not a directory, expected a new or empty directory")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory (or --overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.incomplete-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    return tmp
+    """Check the output directory before anything runs; return the temporary directory to fill
+    (beside ``out``, never ``out`` itself; see :mod:`mj_saferl.experiments.outdir`)."""
+    return prepare_out(out, overwrite)
 
 
-def _finish_out(tmp: Path, out: Path) -> None:
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
+    finish_out(tmp, out, overwrite)
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
@@ -71,7 +60,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         result, sim, stopped = _simulate(config, progress, t_start)
         if tmp is not None:
             _write(result, sim, tmp)
-            _finish_out(tmp, Path(out))
+            _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
             stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
@@ -274,8 +263,15 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
-    return {"min_distance": float(fst[kernel.MIN_DIST]), "min_swept_distance": float(fst[kernel.MIN_SWEPT]),
+    # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
+    return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
+            "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
             "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+
+
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def _raise_nonfinite(run: _Run, dyn, sim) -> None:
@@ -294,7 +290,7 @@ def _write(result: EpisodeResult, sim, d: Path) -> None:
     sim.save_xml(d / "model.xml")
     (d / "config.toml").write_text(to_toml(result.config))
     np.savez_compressed(d / "log.npz", **result.log)
-    (d / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    (d / "summary.json").write_text(dumps(result.summary))   # strict JSON: null, never NaN / Infinity
 
 
 def _progress_bar(progress, total: int, cfg: Config):
