@@ -27,6 +27,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from . import obstacles as _ob
+
 DENSE_MAX = 64
 
 # status codes of run()
@@ -35,8 +37,11 @@ RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 INTEGRATOR, UNICYCLE = 0, 1
 # integer counters Counters.ints[...]
 K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
-# float counters Counters.floats[...]
+# ... and the obstacle audit's (obstacles.audit_obstacles' ost = ints[OBS_NVIOL:OBS_CONTACTS]), robot-obstacle contacts
+OBS_NVIOL, OBS_NVSTEPS, OBS_FIRST_I, OBS_FIRST_K, OBS_FIRST_KIND, OBS_CONTACTS = range(13, 19)
+# float counters Counters.floats[...] (obstacles.audit_obstacles' ofs = floats[OBS_MIN_DIST:])
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
+OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 
 
@@ -68,6 +73,7 @@ class Params(NamedTuple):
     external: bool           # u comes from Python: run() does one control step per call
     drive_unicycle: bool     # (v, omega) -> the x/y servos along the heading and the yaw servo
     end_when_reached: bool   # end when every active robot is within reach_tol of its goal
+    obstacles: _ob.Packed    # static obstacles and their grid (obstacles.pack; empty: none)
 
 
 def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float = np.inf, r: float = 0.0,
@@ -76,7 +82,8 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
            timestep: float = 0.0, goal_radius: float = 0.0, vmax: float | None = None,
            wmax: float | None = None, reach_tol: float = 0.0, removes: bool = False,
            stop_on_violation: bool = False, substeps: int = 1, log_every: int = 1, n_ctrl: int = 0,
-           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False) -> Params:
+           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False,
+           obstacles: _ob.Packed | None = None) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model."""
     return Params(model=int(model), has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
@@ -86,7 +93,8 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
                   vmax=np.inf if vmax is None else float(vmax), wmax=np.inf if wmax is None else float(wmax),
                   reach_tol=float(reach_tol), removes=bool(removes), stop_on_violation=bool(stop_on_violation),
                   substeps=int(substeps), log_every=int(log_every), n_ctrl=int(n_ctrl), external=bool(external),
-                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached))
+                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached),
+                  obstacles=_ob.pack((), r, R) if obstacles is None else obstacles)
 
 
 class MjViews(NamedTuple):
@@ -99,6 +107,7 @@ class MjViews(NamedTuple):
     ctrl: np.ndarray
     sensordata: np.ndarray
     contact_adr: int              # the contact sensor's entry in sensordata
+    obstacle_contact_adr: int     # the robot-obstacle contact sensor's entry (-1: no obstacles)
     warnings: np.ndarray          # mjData.warning.number
     bad_warnings: np.ndarray      # the instability warnings that stop the episode
     qx: np.ndarray                # qpos address of each robot's x, y, yaw
@@ -147,9 +156,9 @@ class Counters(NamedTuple):
 
 def counters(t0: float = 0.0) -> Counters:
     """Fresh counters: no violation yet, running minima at inf, time t0."""
-    ist, fst = np.zeros(13, np.int64), np.zeros(6)
-    ist[FIRST_I] = -1
-    fst[TIME], fst[MIN_DIST], fst[MIN_SWEPT] = t0, np.inf, np.inf
+    ist, fst = np.zeros(19, np.int64), np.zeros(10)
+    ist[FIRST_I] = ist[OBS_FIRST_I] = ist[OBS_FIRST_K] = -1
+    fst[TIME], fst[MIN_DIST], fst[MIN_SWEPT], fst[OBS_MIN_DIST], fst[OBS_MIN_SWEPT] = t0, np.inf, np.inf, np.inf, np.inf
     return Counters(ist, fst)
 
 
@@ -513,6 +522,14 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
+    O = P.obstacles
+    if len(O.kind):   # static obstacles within R: (10) on the surface distance, the robot's term alone
+        bad = np.empty(2)
+        i = _ob.obstacle_potential(p, active, P.R, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items,
+                                   st.V, st.gV, bad)
+        if i >= 0:   # FIRST_J = -1 - obstacle index marks an obstacle
+            C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = i, -1 - int(bad[0]), bad[1]
+            return UNDEFINED
     sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
     for i in range(N):
         if not active[i]:
@@ -738,6 +755,8 @@ def run(k_end, mj_step, P, M, st, C, L):
             fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
             ist[CONTACTS] += int(M.sensordata[M.contact_adr])
+            if M.obstacle_contact_adr >= 0:
+                ist[OBS_CONTACTS] += int(M.sensordata[M.obstacle_contact_adr])
             for w in M.bad_warnings:
                 if M.warnings[w] > 0:
                     ist[K] += 1
@@ -748,6 +767,11 @@ def run(k_end, mj_step, P, M, st, C, L):
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
             nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P, C, ws, dense)
+            O = P.obstacles
+            if len(O.kind):   # every robot's step against the static obstacles
+                nbad += _ob.audit_obstacles(p_prev, p, active, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy,
+                                            O.start, O.items, O.reach, ist[OBS_NVIOL:OBS_CONTACTS], fst[OBS_MIN_DIST:],
+                                            fst[TIME])
             if nbad and P.stop_on_violation:
                 ist[STOPPED] = 1
                 break

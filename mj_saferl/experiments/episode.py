@@ -77,7 +77,7 @@ class _Run:
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
     def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
-                 external: bool):
+                 external: bool, obstacles=None):
         N = cfg.robots
         self.P = kernel.params(
             model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, has_heading=n == 4,
@@ -88,7 +88,8 @@ class _Run:
             wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
             removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
-            external=external, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
+            external=external, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached,
+            obstacles=obstacles)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
@@ -140,11 +141,15 @@ def _simulate(cfg: Config, progress, t_start: float):
     dyn = get_dynamics(cfg.dynamics)
     basis = QuadraticBasis(dyn.n)
     ep = make_episode(cfg, basis.eta)
+    obstacles = obstacle_pack(cfg, ep.obstacles)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
     limits = (cfg.vmax, cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
+    if ep.obstacles:   # the floor covers the obstacles too
+        extent = max(extent, *(float(np.max(np.abs(v))) + R for v in obstacle_polygons(ep.obstacles)))
     sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
-              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
+              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
+              obstacles=ep.obstacles)
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
@@ -155,15 +160,17 @@ def _simulate(cfg: Config, progress, t_start: float):
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
         guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                            dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+                            dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep,
+                            obstacles=obstacles)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
-                                                     cfg.vmax, cfg.turn_rate_max))
+                                                     cfg.vmax, cfg.turn_rate_max, ep.obstacles))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
     run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every,
-               external=guard is not None or method is not None)   # Python controls once per control step
+               external=guard is not None or method is not None,   # Python controls once per control step
+               obstacles=obstacles)
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
@@ -205,7 +212,8 @@ def _simulate(cfg: Config, progress, t_start: float):
     audit = _audit_summary(run)
     if status == kernel.VIOLATION:
         fv = audit["first_violation"]
-        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
+        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"],
+                                  fv.get("safety_distance", r))
     k = run.k
     logs, n_log = run.logs, int(run.ist[kernel.NLOG])
     active, arrival = run.active, run.arrival
@@ -236,7 +244,7 @@ def _simulate(cfg: Config, progress, t_start: float):
         "safety_distance": r,
         "detection_radius": R,
         **audit,
-        "robot_contacts": contacts,
+        "robot_contacts": contacts - audit["obstacle_contacts"],
         "collision_free": bool(contacts == 0 and audit["violations"] == 0),
         "status": "safety_violation" if stopped is not None else "completed",
         "reached": reached,
@@ -263,10 +271,36 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+    O = run.P.obstacles
+    if ist[kernel.OBS_FIRST_I] >= 0 and (first is None or fst[kernel.OBS_FIRST_T] < first["time"]):
+        k = int(ist[kernel.OBS_FIRST_K])
+        first = {"time": float(fst[kernel.OBS_FIRST_T]), "pair": [int(ist[kernel.OBS_FIRST_I]), k],
+                 "distance": float(fst[kernel.OBS_FIRST_D]), "kind": "obstacle",
+                 "how": "centre" if ist[kernel.OBS_FIRST_KIND] == 0 else "swept", "safety_distance": float(O.safe[k])}
     # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
     return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
             "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
-            "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+            "violations": int(ist[kernel.NVIOL] + ist[kernel.OBS_NVIOL]),
+            "violating_steps": int(ist[kernel.NVSTEPS] + ist[kernel.OBS_NVSTEPS]), "first_violation": first,
+            # static obstacles (robot centre to surface): counted apart, and in the totals above
+            "obstacles": len(O.kind), "obstacle_violations": int(ist[kernel.OBS_NVIOL]),
+            "min_obstacle_distance": _finite_or_none(fst[kernel.OBS_MIN_DIST]),
+            "min_obstacle_swept_distance": _finite_or_none(fst[kernel.OBS_MIN_SWEPT]),
+            "obstacle_contacts": int(ist[kernel.OBS_CONTACTS])}
+
+
+def obstacle_pack(cfg: Config, obstacles):
+    """The kernel's obstacle arrays and grid for this config (r_o default: obstacle_safety_distance or r)."""
+    from ..core.obstacles import pack
+    from ..scenarios import obstacle_safety_distance
+
+    return pack(tuple(obstacles), obstacle_safety_distance(cfg), cfg.detection_radius)
+
+
+def obstacle_polygons(obstacles):
+    from ..core.obstacles import polygon
+
+    return [np.asarray(polygon(o)) for o in obstacles]
 
 
 def _finite_or_none(x) -> float | None:

@@ -98,9 +98,8 @@ class _PointPlanner:
         self.obstacles = tuple(setup.obstacles)
         if self.obstacles:
             from ..core.obstacles import pack
-            r_o = setup.config.safety_distance if setup.config.obstacle_safety_distance is None else \
-                setup.config.obstacle_safety_distance
-            self.packed = pack(self.obstacles, r_o, self.R)
+            from ..scenarios import obstacle_safety_distance
+            self.packed = pack(self.obstacles, obstacle_safety_distance(setup.config), self.R)
         self.calls = 0
         self._last = None   # (t, headings) of the previous call: the unicycle's turn rate
 

@@ -22,11 +22,16 @@ from ..core.potential import DENSE_LIMIT
 
 
 class SafetyViolation(RuntimeError):
-    """Two robots came within r of each other (at a sample, or between samples)."""
+    """Two robots came within r of each other, or a robot within r_o of an obstacle's surface (kind
+    "obstacle"; pair = (robot, obstacle index)), at a sample or between samples."""
 
     def __init__(self, time: float, pair: tuple[int, int], distance: float, kind: str, r: float):
         self.time, self.pair, self.distance, self.kind, self.r = float(time), (int(pair[0]), int(pair[1])), \
             float(distance), kind, float(r)
+        if kind == "obstacle":
+            super().__init__(f"safety violation at t = {self.time:.6g} s: robot {self.pair[0]} came {self.distance:.6g} m "
+                             f"from the surface of obstacle {self.pair[1]}, <= its r_o = {self.r:g} (kind 'obstacle')")
+            return
         where = "at the sample" if kind == "centre" else "between samples (swept segments)"
         super().__init__(f"safety violation at t = {self.time:.6g} s: robots {self.pair[0]} and {self.pair[1]} "
                          f"came {self.distance:.6g} m apart {where}, <= r = {self.r:g} (kind {kind!r})")

@@ -93,7 +93,7 @@ def goal_positions(cfg: Config) -> np.ndarray:
     if cfg.scenario == "warehouse":
         shelves, half = warehouse_shelves(cfg)
         return sample_free(cfg.robots, half, DENSE_GOAL_SPACING * cfg.detection_radius, episode_obstacles(cfg),
-                           _obstacle_safety(cfg) + CLEARANCE, np.random.default_rng([cfg.seed, 1]), "goals")
+                           obstacle_safety_distance(cfg) + CLEARANCE, np.random.default_rng([cfg.seed, 1]), "goals")
     return _layout(cfg)[1]
 
 
@@ -107,7 +107,7 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
     if cfg.scenario == "warehouse":
         shelves, half = warehouse_shelves(cfg)
         return sample_free(cfg.robots, half, cfg.start_separation, episode_obstacles(cfg),
-                           _obstacle_safety(cfg) + CLEARANCE, rng, "starts")
+                           obstacle_safety_distance(cfg) + CLEARANCE, rng, "starts")
     if starts is None:
         starts = random_starts(cfg.robots, start_box(cfg), cfg.start_separation, rng)
         if cfg.close_start is not None and cfg.robots >= 2:
@@ -177,7 +177,7 @@ def make_episode(cfg: Config, eta: int) -> Episode:
 
 # -- obstacles --------------------------------------------------------------------------------
 
-def _obstacle_safety(cfg: Config) -> float:
+def obstacle_safety_distance(cfg: Config) -> float:
     """r_o of obstacles that do not state their own: obstacle_safety_distance, else r."""
     return cfg.safety_distance if cfg.obstacle_safety_distance is None else cfg.obstacle_safety_distance
 
@@ -198,7 +198,7 @@ def check_clear_of_obstacles(cfg: Config, points: np.ndarray, what: str, obstacl
     every obstacle surface; else a ConfigError naming the robot, the obstacle and the distance."""
     if not obstacles:
         return
-    P = pack(tuple(obstacles), _obstacle_safety(cfg), 1.0)
+    P = pack(tuple(obstacles), obstacle_safety_distance(cfg), 1.0)
     for k in range(len(P.kind)):
         for i, (x, y) in enumerate(np.asarray(points, dtype=float)):
             d = surface_distance(P.kind[k], P.geo[k], x, y)[0]
