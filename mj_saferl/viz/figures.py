@@ -107,6 +107,15 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     # (3) trajectories (Figs 3 / 7)
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     P = run.positions
+    from ..core.obstacles import polygon
+    from ..scenarios import episode_obstacles
+
+    obstacles = episode_obstacles(run.cfg)
+    for o in obstacles:   # static obstacles, as the scene has them (discs drawn round)
+        if o.kind == "disc":
+            ax.add_patch(plt.Circle(o.centre, o.radius, fc="0.55", ec="0.3", lw=0.8, zorder=1))
+        else:
+            ax.add_patch(plt.Polygon(polygon(o), closed=True, fc="0.55", ec="0.3", lw=0.8, zorder=1))
     for i in range(run.n):
         act = run.active[:, i]
         last = int(np.flatnonzero(act)[-1]) + 1 if act.any() else 1
@@ -126,6 +135,8 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
                Line2D([], [], color="0.3", lw=1.2, label="path")]
     if run.unicycle:
         handles.append(Patch(fc="0.85", ec="0.4", ls="--", label=f"goal region (radius {run.cfg.goal_radius:g} m)"))
+    if obstacles:
+        handles.append(Patch(fc="0.55", ec="0.3", label="obstacle"))
     if run.n <= 20:
         handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]
     ax.legend(handles=handles, fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)

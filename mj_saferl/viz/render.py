@@ -204,8 +204,11 @@ class _Run:
             return mujoco.MjSpec.from_file(str(self.model_path))
         from ..sim import ROBOT_MODELS, build_scene_xml
 
+        from ..scenarios import episode_obstacles
+
         xml = build_scene_xml(ROBOT_MODELS[self.cfg.dynamics], self.n, self.r / 2, self.cfg.timestep, 8.0,
-                              Path(self.cfg.robot_file) if self.cfg.robot_file else None)
+                              Path(self.cfg.robot_file) if self.cfg.robot_file else None,
+                              obstacles=episode_obstacles(self.cfg))
         return mujoco.MjSpec.from_string(xml)
 
     def index_at(self, t):
