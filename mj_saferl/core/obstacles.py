@@ -237,32 +237,31 @@ def _point_segment(px, py, ax, ay, bx, by):
     return ax + t * dx, ay + t * dy
 
 
-@nb.njit(cache=True)
-def surface_distance(kind, g, px, py):
-    """Signed distance d_o(p) from p to the obstacle's surface (negative inside) and its gradient
-    (the outward unit normal at the closest surface point): (d, nx, ny)."""
+@nb.njit(cache=True, inline="always")
+def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
+    """surface_distance on the obstacle's six geometry numbers (scalars: no array views in the hot loops)."""
     if kind == DISC:
-        vx, vy = px - g[0], py - g[1]
+        vx, vy = px - g0, py - g1
         L = np.sqrt(vx * vx + vy * vy)
         if L == 0.0:
-            return -g[2], 1.0, 0.0
-        return L - g[2], vx / L, vy / L
+            return -g2, 1.0, 0.0
+        return L - g2, vx / L, vy / L
     if kind == SEGMENT:
-        qx, qy = _point_segment(px, py, g[0], g[1], g[2], g[3])
+        qx, qy = _point_segment(px, py, g0, g1, g2, g3)
         vx, vy = px - qx, py - qy
         L = np.sqrt(vx * vx + vy * vy)
         if L == 0.0:   # on the centre line: any normal of the segment
-            dx, dy = g[2] - g[0], g[3] - g[1]
+            dx, dy = g2 - g0, g3 - g1
             n = np.sqrt(dx * dx + dy * dy)
-            return -g[4], -dy / n, dx / n
-        return L - g[4], vx / L, vy / L
+            return -g4, -dy / n, dx / n
+        return L - g4, vx / L, vy / L
     # BOX: in the box frame
-    c, s = g[4], g[5]
-    rx, ry = px - g[0], py - g[1]
+    c, s = g4, g5
+    rx, ry = px - g0, py - g1
     lx, ly = c * rx + s * ry, -s * rx + c * ry
     sx = 1.0 if lx >= 0.0 else -1.0
     sy = 1.0 if ly >= 0.0 else -1.0
-    qx, qy = abs(lx) - g[2], abs(ly) - g[3]
+    qx, qy = abs(lx) - g2, abs(ly) - g3
     if qx > 0.0 or qy > 0.0:
         ox, oy = max(qx, 0.0), max(qy, 0.0)
         d = np.sqrt(ox * ox + oy * oy)
@@ -275,9 +274,27 @@ def surface_distance(kind, g, px, py):
 
 
 @nb.njit(cache=True, inline="always")
+def _sd_at(kind, geo, k, px, py):
+    return _sd(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5], px, py)
+
+
+@nb.njit(cache=True)
+def surface_distance(kind, g, px, py):
+    """Signed distance d_o(p) from p to the obstacle's surface (negative inside) and its gradient
+    (the outward unit normal at the closest surface point): (d, nx, ny). g: the obstacle's row of geo."""
+    return _sd(kind, g[0], g[1], g[2], g[3], g[4], g[5], px, py)
+
+
+@nb.njit(cache=True, inline="always")
+def _pseg2(px, py, ax, ay, bx, by):
+    """Squared distance from p to segment ab."""
+    qx, qy = _point_segment(px, py, ax, ay, bx, by)
+    return (px - qx) * (px - qx) + (py - qy) * (py - qy)
+
+
+@nb.njit(cache=True, inline="always")
 def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
     """Distance between segments p0p1 and ab (0 if they cross)."""
-    # crossing test (proper or touching)
     d1x, d1y, d2x, d2y = p1x - p0x, p1y - p0y, bx - ax, by - ay
     den = d1x * d2y - d1y * d2x
     if den != 0.0:
@@ -285,50 +302,62 @@ def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
         u = ((ax - p0x) * d1y - (ay - p0y) * d1x) / den
         if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
             return 0.0
-    best = np.inf
-    qx, qy = _point_segment(p0x, p0y, ax, ay, bx, by)
-    best = min(best, np.hypot(p0x - qx, p0y - qy))
-    qx, qy = _point_segment(p1x, p1y, ax, ay, bx, by)
-    best = min(best, np.hypot(p1x - qx, p1y - qy))
-    qx, qy = _point_segment(ax, ay, p0x, p0y, p1x, p1y)
-    best = min(best, np.hypot(ax - qx, ay - qy))
-    qx, qy = _point_segment(bx, by, p0x, p0y, p1x, p1y)
-    best = min(best, np.hypot(bx - qx, by - qy))
-    return best
+    best = min(_pseg2(p0x, p0y, ax, ay, bx, by), _pseg2(p1x, p1y, ax, ay, bx, by),
+               _pseg2(ax, ay, p0x, p0y, p1x, p1y), _pseg2(bx, by, p0x, p0y, p1x, p1y))
+    return np.sqrt(best)
+
+
+@nb.njit(cache=True, inline="always")
+def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
+    """swept_distance on the six geometry numbers."""
+    if kind == DISC:
+        return np.sqrt(_pseg2(g0, g1, p0x, p0y, p1x, p1y)) - g2
+    if kind == SEGMENT:
+        return _seg_seg(p0x, p0y, p1x, p1y, g0, g1, g2, g3) - g4
+    # BOX, in the box frame: if the step meets the rectangle (Liang-Barsky clip) the distance is <= 0;
+    # else the closest approach of two disjoint convex sets is at a vertex of one of them: the step's
+    # end points against the box, the box's corners against the step
+    c, s = g4, g5
+    hx, hy = g2, g3
+    rx, ry = p0x - g0, p0y - g1
+    l0x, l0y = c * rx + s * ry, -s * rx + c * ry
+    rx, ry = p1x - g0, p1y - g1
+    l1x, l1y = c * rx + s * ry, -s * rx + c * ry
+    dx, dy = l1x - l0x, l1y - l0y
+    t0, t1 = 0.0, 1.0
+    meets = True
+    for k in range(4):
+        if k == 0:
+            pk, qk = -dx, l0x + hx
+        elif k == 1:
+            pk, qk = dx, hx - l0x
+        elif k == 2:
+            pk, qk = -dy, l0y + hy
+        else:
+            pk, qk = dy, hy - l0y
+        if pk == 0.0:
+            if qk < 0.0:
+                meets = False
+        else:
+            r = qk / pk
+            if pk < 0.0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+    d0 = _sd(kind, g0, g1, g2, g3, g4, g5, p0x, p0y)[0]
+    d1 = _sd(kind, g0, g1, g2, g3, g4, g5, p1x, p1y)[0]
+    if meets and t0 <= t1:
+        return min(d0, d1, 0.0)
+    best = min(_pseg2(-hx, -hy, l0x, l0y, l1x, l1y), _pseg2(hx, -hy, l0x, l0y, l1x, l1y),
+               _pseg2(hx, hy, l0x, l0y, l1x, l1y), _pseg2(-hx, hy, l0x, l0y, l1x, l1y))
+    return min(d0, d1, np.sqrt(best))
 
 
 @nb.njit(cache=True)
 def swept_distance(kind, g, p0x, p0y, p1x, p1y):
     """The smallest signed surface distance along the straight step p0 -> p1 (exact when the step stays
-    outside; <= 0 when it enters the obstacle)."""
-    if kind == DISC:
-        qx, qy = _point_segment(g[0], g[1], p0x, p0y, p1x, p1y)
-        return np.hypot(g[0] - qx, g[1] - qy) - g[2]
-    if kind == SEGMENT:
-        return _seg_seg(p0x, p0y, p1x, p1y, g[0], g[1], g[2], g[3]) - g[4]
-    # BOX: the segment in the box frame against the rectangle's four edges; inside counts as <= 0
-    d0, _, _ = surface_distance(kind, g, p0x, p0y)
-    d1, _, _ = surface_distance(kind, g, p1x, p1y)
-    if d0 <= 0.0 or d1 <= 0.0:
-        return min(d0, d1)
-    c, s = g[4], g[5]
-    ax_, ay_ = p0x - g[0], p0y - g[1]
-    bx_, by_ = p1x - g[0], p1y - g[1]
-    l0x, l0y = c * ax_ + s * ay_, -s * ax_ + c * ay_
-    l1x, l1y = c * bx_ + s * by_, -s * bx_ + c * by_
-    hx, hy = g[2], g[3]
-    best = np.inf
-    for e in range(4):
-        if e == 0:
-            ex0, ey0, ex1, ey1 = -hx, -hy, hx, -hy
-        elif e == 1:
-            ex0, ey0, ex1, ey1 = hx, -hy, hx, hy
-        elif e == 2:
-            ex0, ey0, ex1, ey1 = hx, hy, -hx, hy
-        else:
-            ex0, ey0, ex1, ey1 = -hx, hy, -hx, -hy
-        best = min(best, _seg_seg(l0x, l0y, l1x, l1y, ex0, ey0, ex1, ey1))
-    return best
+    outside; <= 0 when it enters the obstacle). g: the obstacle's row of geo."""
+    return _sw(kind, g[0], g[1], g[2], g[3], g[4], g[5], p0x, p0y, p1x, p1y)
 
 
 @nb.njit(cache=True, inline="always")
@@ -355,7 +384,7 @@ def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, 
         a, b = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
         for t in range(a, b):
             k = items[t]
-            d, nx, ny = surface_distance(kind[k], geo[k], p[i, 0], p[i, 1])
+            d, nx, ny = _sd_at(kind, geo, k, p[i, 0], p[i, 1])
             if d > R:
                 continue
             ro = safe[k]
@@ -398,9 +427,11 @@ def audit_obstacles(p0, p1, active, kind, geo, safe, origin, h, gx, gy, start, i
         n = M if full else b - a
         for t_ in range(n):
             k = t_ if full else items[a + t_]
-            dc, _, _ = surface_distance(kind[k], geo[k], p1[i, 0], p1[i, 1])
+            dc, _, _ = _sd_at(kind, geo, k, p1[i, 0], p1[i, 1])
             ofs[0] = min(ofs[0], dc)
-            ds = min(dc, swept_distance(kind[k], geo[k], p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
+            if dc - step > safe[k] and dc - step >= ofs[1]:
+                continue   # the distance is 1-Lipschitz: the step stays above dc - step, no news
+            ds = min(dc, _sw(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5], p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
             ofs[1] = min(ofs[1], ds)
             if ds <= safe[k]:
                 nbad += 1
@@ -451,7 +482,7 @@ def sensed(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items):
         a, b = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
         for t in range(a, b):
             k = items[t]
-            d, nx, ny = surface_distance(kind[k], geo[k], p[i, 0], p[i, 1])
+            d, nx, ny = _sd_at(kind, geo, k, p[i, 0], p[i, 1])
             if d <= R:
                 rob[m], obs[m], dist[m], nrm[m, 0], nrm[m, 1] = i, k, d, nx, ny
                 m += 1

@@ -21,6 +21,7 @@ METRIC_COLUMNS: dict[str, type] = {
     "min_swept_distance": float, "robot_contacts": int, "makespan": float, "mean_time_to_goal": float,
     "path_length": float, "path_ratio": float, "control_effort": float, "cost_J": float,
     "cost_ratio": float, "deadlock": bool, "deadlock_time": float, "wall_per_sim_second": float,
+    "obstacle_violations": int, "obstacle_contacts": int, "min_obstacle_swept_distance": float,
 }
 LOG_KEYS = ("time", "positions", "controls", "errors", "active")
 TIME_SLACK = 1e-9  # s, rounding of the sample times when comparing a duration with the deadlock window
@@ -237,7 +238,7 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
 
     success: every robot at goal at the end; fraction_at_goal: the fraction that is (see
     :func:`at_goal`). violations, min_distance, min_swept_distance (m), robot_contacts: copied from
-    the summary. makespan: max time_to_goal (s), NaN unless every robot reached; mean_time_to_goal:
+    the summary; obstacle_violations, obstacle_contacts, min_obstacle_swept_distance likewise. makespan: max time_to_goal (s), NaN unless every robot reached; mean_time_to_goal:
     mean over the robots that reached. path_length, path_ratio, control_effort, cost_J, cost_ratio:
     means over the robots where defined (see :func:`per_robot_metrics`). deadlock, deadlock_time:
     :func:`deadlock` with ``deadlock_window`` (s) and ``deadlock_speed`` (m/s).
@@ -259,4 +260,9 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
         "deadlock": stalled,
         "deadlock_time": stall_time,
         "wall_per_sim_second": wall_per_sim_second(summary),
+        # static obstacles (0 / None without): also counted in violations; contacts apart from robot_contacts
+        "obstacle_violations": int(summary.get("obstacle_violations", 0)),
+        "obstacle_contacts": int(summary.get("obstacle_contacts", 0)),
+        "min_obstacle_swept_distance": float("nan") if summary.get("min_obstacle_swept_distance") is None
+        else float(summary["min_obstacle_swept_distance"]),   # NaN: no obstacle
     }
