@@ -86,7 +86,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference):
 
 @pytest.mark.parametrize("extra, expect", [
     (["--methods", "critic,orcaa"], "--methods: got 'orcaa', expected one of ['cbf', 'critic', 'critic+guard', 'orca'"),
-    (["--scenarios", "paper,foo"], "--scenarios: got 'foo', expected one of ['antipodal', 'crossing'"),
+    (["--scenarios", "paper,foo"], "--scenarios: got 'foo', expected one of ['antipodal', 'blocks', 'corridor', 'crossing'"),
     (["--dynamics", "bicycle"], "--dynamics: got 'bicycle', expected one of ['integrator', 'unicycle']"),
     (["--set", "robts=3"], "unknown key 'robts' (did you mean 'robots'?)"),
     (["--set", "alpha=-1"], "alpha: got -1.0, expected > 0"),
