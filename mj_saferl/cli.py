@@ -33,6 +33,8 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
         p.add_argument("--robots", type=int, help="number of robots N")
         p.add_argument("--seed", type=int)
         p.add_argument("--scenario", choices=sorted(SCENARIOS), help="layout generator")
+        p.add_argument("--method", help="controller: a registered name (see 'compare --help') or an import path "
+                                        "'package.module:Factory'")
     p.add_argument("--duration", type=float, help="simulated seconds")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
@@ -40,7 +42,7 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
 
 def _overrides(args) -> dict:
     over = _parse_set(args.set)
-    for k in ("robots", "seed", "duration", "scenario"):
+    for k in ("robots", "seed", "duration", "scenario", "method"):
         if getattr(args, k, None) is not None:
             over[k] = getattr(args, k)
     if getattr(args, "continue_on_violation", False):

@@ -248,10 +248,8 @@ def validate(cfg: Config) -> None:
     if cfg.scenario not in SCENARIOS:
         raise ConfigError(f"scenario: got {cfg.scenario!r}{_suggest(cfg.scenario, SCENARIOS)}, "
                           f"expected one of {sorted(SCENARIOS)}")
-    from .methods import METHODS
-    if cfg.method not in METHODS:
-        raise ConfigError(f"method: got {cfg.method!r}{_suggest(cfg.method, METHODS)}, expected one of {sorted(METHODS)}")
-    if METHODS[cfg.method].needs_vmax and cfg.vmax is None:
+    from .methods import method_info
+    if method_info(cfg.method).needs_vmax and cfg.vmax is None:
         raise ConfigError(f"vmax: got None with method {cfg.method!r}, expected a speed limit in m/s (the method plans "
                           "velocities up to it)")
     for k in ("orca_time_horizon", "cbf_gamma", "si_projection"):

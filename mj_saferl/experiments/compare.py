@@ -103,9 +103,9 @@ def _check_method_available(name: str) -> None:
     """A method's optional package must import now, not fail in every episode later."""
     import importlib
 
-    from ..methods import METHODS
+    from ..methods import method_info
 
-    info = METHODS[name]
+    info = method_info(name)   # an import path must import now
     if isinstance(info.factory, str):
         module, _, attr = info.factory.partition(":")
         try:
@@ -143,9 +143,9 @@ def check_out_dir(out: Path, settings_: dict, cols: dict) -> None:
 def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> list[Task]:
     """Every argument, before anything runs (ConfigError naming the value); returns the tasks."""
     from ..core.dynamics import DYNAMICS
-    from ..methods import METHODS
+    from ..methods import METHODS, is_import_path
 
-    _check_names("--methods", methods, METHODS)
+    _check_names("--methods", methods, [*METHODS, *filter(is_import_path, methods)])   # or "pkg.mod:Class"
     _check_names("--scenarios", scenarios, SCENARIOS)
     _check_names("--dynamics", dynamics, DYNAMICS)
     if not robots or len(set(robots)) != len(robots):

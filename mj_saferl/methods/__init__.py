@@ -11,7 +11,11 @@ decentralised method reads only neighbours inside R):
 
 u is what the actuators of the dynamics take: integrator (v_x, v_y) m/s; unicycle (forward speed m/s,
 turn rate rad/s). Rows of inactive robots (arrived unicycles that left the scene) are ignored.
-Register a new one with :func:`register_method`; ``Config.method`` names it.
+Register a new one with :func:`register_method`, or name it by import path: ``method = "mypkg.mymod:MyMethod"``
+(TOML, ``--set``, ``--method``, ``compare --methods``) imports it wherever the episode runs, also in
+spawn and Ray workers, where a registration made at runtime in the parent process is unknown. A class
+named by path may set ``needs_vmax = True``. :func:`mj_saferl.testing.check_method` checks a factory
+against the :class:`Method` protocol.
 
 ``critic``, ``critic+guard`` and ``potential-optimal`` are the paper's controller (21)/(23), run by the
 compiled episode kernel (``mj_saferl.kernel``) rather than through ``control``: ``critic+guard`` adds the
@@ -22,7 +26,7 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -40,6 +44,17 @@ class MethodSetup:
     dt: float                         # control period
     vmax: float | None                # speed limit (also the actuators' ctrlrange)
     turn_rate_max: float | None       # unicycle turn-rate limit
+
+
+@runtime_checkable
+class Method(Protocol):
+    """What a method's factory returns: ``control`` once per control period (``summary`` is optional)."""
+
+    def control(self, t: float, positions: np.ndarray, headings: np.ndarray | None, velocities: np.ndarray,
+                active: np.ndarray) -> np.ndarray:
+        """u (N, m) from positions (N, 2) m, headings (N,) rad (None for integrators), velocities (N, 2) m/s
+        and active (N,) bool; rows of inactive robots are ignored."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -66,15 +81,57 @@ KERNEL_METHODS = ("critic", "critic+guard", "potential-optimal")
 
 
 def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False) -> None:
-    """Add a method: factory(setup) -> object with ``control``; ``Config(method=name)`` then runs it."""
+    """Add a method: factory(setup) -> object with ``control``; ``Config(method=name)`` then runs it in this
+    process (workers started by spawn or Ray do not see it: name the factory by import path there)."""
     if name in KERNEL_METHODS:
         raise ValueError(f"method: {name!r} is built in and cannot be replaced")
+    if is_import_path(name):
+        raise ValueError(f"method: {name!r} looks like an import path; register it under a plain name")
     METHODS[name] = MethodInfo(description or name, factory, needs_vmax)
 
 
+def is_import_path(name: str) -> bool:
+    """"pkg.mod:Attr": a method (or scenario, robot type) named by where it is defined."""
+    module, sep, attr = name.partition(":")
+    return bool(sep and module and attr and all(part.isidentifier() for part in module.split("."))
+                and attr.isidentifier())
+
+
+def import_path(name: str, field_: str = "method"):
+    """The object at import path "pkg.mod:Attr"; ConfigError naming the field if it does not import."""
+    from ..config import ConfigError
+
+    module, _, attr = name.partition(":")
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        raise ConfigError(f"{field_}: got {name!r}, could not import module {module!r}: {exc}") from None
+    try:
+        return getattr(mod, attr)
+    except AttributeError:
+        raise ConfigError(f"{field_}: got {name!r}, module {module!r} has no attribute {attr!r}") from None
+
+
+def method_info(name: str) -> MethodInfo:
+    """The registered method ``name`` or the factory at import path ``name`` ("pkg.mod:Class");
+    ConfigError (with "did you mean") for anything else."""
+    if name in METHODS:
+        return METHODS[name]
+    if is_import_path(name):
+        obj = import_path(name)
+        if not callable(obj):
+            from ..config import ConfigError
+            raise ConfigError(f"method: got {name!r}, which is not callable; expected a factory(setup) -> Method")
+        doc = (getattr(obj, "__doc__", None) or name).strip().splitlines()[0]
+        return MethodInfo(doc, name, needs_vmax=bool(getattr(obj, "needs_vmax", False)))
+    from ..config import ConfigError, _suggest
+    raise ConfigError(f"method: got {name!r}{_suggest(name, METHODS)}, expected one of {sorted(METHODS)} "
+                      "or an import path 'package.module:Factory'")
+
+
 def make_method(name: str, setup: MethodSetup):
-    """The controller object of method ``name`` for one episode."""
-    info = METHODS[name]
+    """The controller object of method ``name`` (registered, or an import path) for one episode."""
+    info = method_info(name)
     factory = info.factory
     if factory is None:
         raise ValueError(f"method: {name!r} runs in the episode kernel, not through make_method")
