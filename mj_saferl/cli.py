@@ -32,7 +32,8 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
         p.add_argument("--dynamics", choices=["integrator", "unicycle"])
         p.add_argument("--robots", type=int, help="number of robots N")
         p.add_argument("--seed", type=int)
-        p.add_argument("--scenario", choices=sorted(SCENARIOS), help="layout generator")
+        p.add_argument("--scenario", help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
+                                          "'package.module:layout'")
         p.add_argument("--method", help="controller: a registered name (see 'compare --help') or an import path "
                                         "'package.module:Factory'")
     p.add_argument("--duration", type=float, help="simulated seconds")

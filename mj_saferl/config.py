@@ -45,6 +45,7 @@ class Config:
     stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
+    scenario_version: int | None = None   # the generator's version (None: this mj_saferl's; another one is refused)
     goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
     start_box: float | None = None        # "paper" starts uniform in [-start_box, start_box]^2 (None: = radius)
     start_separation: float = 0.5         # minimum distance between generated starts (> r)
@@ -175,6 +176,9 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
         values.update(METHODS[values["method"]].implies)
     for k in list(values):
         values[k] = _coerce(k, values[k])
+    if values.get("scenario_version") is None:   # recorded, so that config.toml pins the generator
+        from .scenarios import get_scenario
+        values["scenario_version"] = get_scenario(values.get("scenario", Config.scenario)).version
     cfg = Config(**values)
     validate(cfg)
     return cfg
@@ -241,13 +245,14 @@ def validate(cfg: Config) -> None:
     """Checks that need no simulation: ranges, shapes, and the paper's Assumptions 2.1 and 2.4."""
     if cfg.robots < 1:
         raise ConfigError(f"robots: got {cfg.robots}, expected >= 1")
-    from .scenarios import SCENARIOS, goal_positions, start_box
+    from .scenarios import get_scenario, goal_positions
 
     positive = ["duration", "timestep", "control_period", "safety_distance", "alpha", "goal_circle_radius",
                 "start_box", "goal_radius", "reach_tolerance", "log_interval"]
-    if cfg.scenario not in SCENARIOS:
-        raise ConfigError(f"scenario: got {cfg.scenario!r}{_suggest(cfg.scenario, SCENARIOS)}, "
-                          f"expected one of {sorted(SCENARIOS)}")
+    scenario = get_scenario(cfg.scenario)   # ConfigError (did you mean) if unknown
+    if cfg.scenario_version is not None and cfg.scenario_version != scenario.version:
+        raise ConfigError(f"scenario_version: got {cfg.scenario_version} for scenario {cfg.scenario!r}, expected "
+                          f"{scenario.version} (this mj_saferl's generator: the same seeds give other layouts)")
     from .methods import method_info
     if method_info(cfg.method).needs_vmax and cfg.vmax is None:
         raise ConfigError(f"vmax: got None with method {cfg.method!r}, expected a speed limit in m/s (the method plans "
@@ -308,19 +313,15 @@ def validate(cfg: Config) -> None:
             if cfg.dynamics != "unicycle":
                 raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
             _check_points(name, getattr(cfg, name), n, None)
+    if scenario.check is not None:   # the scenario's own preconditions (e.g. room for the starts)
+        scenario.check(cfg)
     goals = goal_positions(cfg)
     if n > 1:
         d, i, j = _min_pair(goals)
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc
             raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
                               f"R = {R:g} (Assumption 2.4)")
-        if cfg.starts is None and cfg.scenario == "paper":
-            # the generator must be able to place N starts: rough packing bound
-            box = start_box(cfg)
-            if n * (cfg.start_separation ** 2) * 0.9 > (2 * box) ** 2:
-                raise ConfigError(f"start_box: got {box!r}, too small to place {n} starts "
-                                  f"{cfg.start_separation:g} apart; expected >= {math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}")
-        elif cfg.starts is not None:
+        if cfg.starts is not None:
             d, i, j = _min_pair(np.asarray(cfg.starts, dtype=float))
             if d <= r:  # Assumption 2.1: p(0) in Theta
                 raise ConfigError(f"starts: robots {i} and {j} start {d:.4g} apart, expected > safety_distance "

@@ -146,7 +146,7 @@ def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> lis
     from ..methods import METHODS, is_import_path
 
     _check_names("--methods", methods, [*METHODS, *filter(is_import_path, methods)])   # or "pkg.mod:Class"
-    _check_names("--scenarios", scenarios, SCENARIOS)
+    _check_names("--scenarios", scenarios, [*SCENARIOS, *filter(is_import_path, scenarios)])
     _check_names("--dynamics", dynamics, DYNAMICS)
     if not robots or len(set(robots)) != len(robots):
         raise ConfigError(f"--robots: got {list(robots)}, expected one or more distinct N")

@@ -230,6 +230,8 @@ def _simulate(cfg: Config, progress, t_start: float):
         "robots": N,
         "seed": cfg.seed,
         "preset": cfg.preset,
+        "scenario": cfg.scenario,
+        "scenario_version": cfg.scenario_version,
         "sim_seconds": sim.time(),
         "steps": steps,
         "control_steps": k,
