@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from .config import FIELD_NAMES, PRESETS, ConfigError, resolve, to_toml
+from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
 
@@ -29,7 +30,7 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
     if not many:
-        p.add_argument("--dynamics", choices=["integrator", "unicycle"])
+        p.add_argument("--dynamics", help=f"robot type: {', '.join(ROBOTS)} or an import path 'package.module:ROBOT'")
         p.add_argument("--robots", type=int, help="number of robots N")
         p.add_argument("--seed", type=int)
         p.add_argument("--scenario", help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
@@ -257,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, e.g. integrator,unicycle")
+    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(sorted(SCENARIOS))}")
     p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
@@ -276,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(SCENARIOS)}")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, of integrator, unicycle")
+    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
     p.add_argument("--seed-start", type=int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from .core.dynamics import DYNAMICS
 from .core.controller import HEADING_MODES
 from .safety.guard import check_step_size
 
@@ -30,7 +29,7 @@ class ConfigError(ValueError):
 class Config:
     """Every parameter of an episode (units: metres, seconds, radians)."""
 
-    dynamics: str = "integrator"          # "integrator" | "unicycle"
+    dynamics: str = "integrator"          # robot type: see mj_saferl.robots.ROBOTS, or "pkg.mod:ROBOT"
     robots: int = 10                      # N
     seed: int = 0                         # seeds starts, headings and W^(0)
     duration: float = 20.0                # simulated seconds (an episode also ends when every robot has arrived)
@@ -76,12 +75,7 @@ class Config:
 STABILISER_SWITCHES = ("applied", "goal")
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
-# defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
-DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
-    "integrator": {},
-    "unicycle": {"F": 0.1, "weight_init_std": 0.1, "stabiliser_margin": 0.0, "duration": 100.0,
-                 "log_interval": 0.02},
-}
+# defaults that differ by robot type live with the type: mj_saferl.robots.<type>.ROBOT.defaults
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
@@ -159,9 +153,8 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
         raise ConfigError(f"preset: got {preset!r}{_suggest(preset, PRESETS)}, expected one of {sorted(PRESETS)}")
     dyn = dynamics or overrides.get("dynamics") or file_values.get("dynamics") or (
         PRESETS[preset].get("dynamics") if preset else None) or "integrator"
-    if dyn not in DYNAMICS:
-        raise ConfigError(f"dynamics: got {dyn!r}{_suggest(str(dyn), DYNAMICS)}, expected one of {sorted(DYNAMICS)}")
-    layers.append(("dynamics defaults", DYNAMICS_DEFAULTS[dyn]))
+    from .robots import get_robot
+    layers.append(("dynamics defaults", get_robot(str(dyn)).defaults))   # ConfigError (did you mean) if unknown
     if preset:
         layers.append((f"preset {preset}", PRESETS[preset]))
     layers.append((str(file), file_values))
@@ -267,9 +260,15 @@ def validate(cfg: Config) -> None:
         v = getattr(cfg, k)
         if v is not None and v <= 0:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
-    if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":
-        raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+    from .robots import get_robot
+    robot = get_robot(cfg.dynamics)
+    if cfg.turn_rate_max is not None and not robot.heading:
+        raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with a robot type "
+                          "with a heading (e.g. 'unicycle')")
     if cfg.guard:
+        if robot.guard is None:
+            raise ConfigError(f"guard: true with dynamics {cfg.dynamics!r}, which the guard does not support; "
+                              "expected guard = false")
         if cfg.vmax is None:
             raise ConfigError("guard: true needs vmax (the guard bounds ||u|| <= vmax), got vmax = None")
         if not 0 < cfg.guard_gamma <= 1:
@@ -278,7 +277,7 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
         reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period, SERVO_LAG, cfg.vmax,
                                  cfg.guard_margin, cfg.timestep,
-                                 cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
+                                 cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
     if cfg.weight_init_std < 0:
@@ -310,8 +309,9 @@ def validate(cfg: Config) -> None:
         _check_points("goals", cfg.goals, n, 2)
     for name in ("headings", "goal_headings"):
         if getattr(cfg, name) is not None:
-            if cfg.dynamics != "unicycle":
-                raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+            if not robot.heading:
+                raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with a robot type "
+                                  "with a heading (e.g. 'unicycle')")
             _check_points(name, getattr(cfg, name), n, None)
     if scenario.check is not None:   # the scenario's own preconditions (e.g. room for the starts)
         scenario.check(cfg)

@@ -10,18 +10,19 @@ from __future__ import annotations
 import copy
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-MODELS_DIR = Path(str(resources.files("mj_saferl") / "models"))
+from .robots import MODELS_DIR, ROBOTS
+from .robots.registry import ROBOT_PREFIX, robot_name
 
 
 @dataclass(frozen=True)
 class RobotModel:
-    """How a robot MJCF file maps to the paper's (z, u).
+    """How a robot MJCF file maps to the paper's (z, u) (the fields of a :class:`mj_saferl.robots.RobotType`
+    the scene builder reads; a RobotType can be passed wherever a RobotModel is).
 
     joints: (x slide, y slide[, yaw hinge]); actuators: the velocity servos, in order: x, y (world frame)[, yaw];
     drive: "direct" (u = the servo targets) or "unicycle" (u = (v, omega) -> (v cos th, v sin th, omega)).
@@ -36,10 +37,7 @@ class RobotModel:
     hull: str = "hull"
 
 
-ROBOT_MODELS = {
-    "integrator": RobotModel("integrator", "integrator.xml", ("x", "y"), ("vx", "vy")),
-    "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("vx", "vy", "turn"), "unicycle"),
-}
+ROBOT_MODELS = ROBOTS   # the robot-type registry (mj_saferl.robots): name -> RobotType
 CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
@@ -145,8 +143,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
-    bodies = "".join(body_xml.replace(pre, f"robot{i}_") for i in range(n))
-    actuators = "".join(act_xml.replace(pre, f"robot{i}_") for i in range(n))
+    bodies = "".join(body_xml.replace(pre, ROBOT_PREFIX.format(i)) for i in range(n))
+    actuators = "".join(act_xml.replace(pre, ROBOT_PREFIX.format(i)) for i in range(n))
     return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
 
 
@@ -168,13 +166,13 @@ class Sim:
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(self.model)
         m = self.model
-        jid = np.array([[m.joint(f"robot{i}_{j}").id for j in robot.joints] for i in range(n)])
+        jid = np.array([[m.joint(robot_name(i, j)).id for j in robot.joints] for i in range(n)])
         self.qadr = m.jnt_qposadr[jid]                     # (N, k)
         self.dadr = m.jnt_dofadr[jid]
-        self.act = np.array([[m.actuator(f"robot{i}_{a}").id for a in robot.actuators] for i in range(n)])
+        self.act = np.array([[m.actuator(robot_name(i, a)).id for a in robot.actuators] for i in range(n)])
         self.contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
-        self.hull_geoms = np.array([m.geom(f"robot{i}_{robot.hull}").id for i in range(n)])
-        self.body_ids = np.array([m.body(f"robot{i}_{robot.body}").id for i in range(n)])
+        self.hull_geoms = np.array([m.geom(robot_name(i, robot.hull)).id for i in range(n)])
+        self.body_ids = np.array([m.body(robot_name(i, robot.body)).id for i in range(n)])
         self.has_heading = len(robot.joints) == 3
         check_world_frame(self, robot_file or MODELS_DIR / robot.file)
         self._check_robot(robot_file or MODELS_DIR / robot.file)
@@ -190,7 +188,7 @@ class Sim:
         with margin and gap 0; every servo's time constant (inertia / kv) is at most MAX_SERVO_LAG."""
         m, b = self.model, self.body_ids[0]
         for g in np.flatnonzero(m.geom_bodyid == b):
-            name = m.geom(g).name.removeprefix("robot0_")
+            name = m.geom(g).name.removeprefix(ROBOT_PREFIX.format(0))
             if g == self.hull_geoms[0]:
                 for attr in ("margin", "gap"):
                     v = float(getattr(m, f"geom_{attr}")[g])
@@ -207,7 +205,7 @@ class Sim:
             inertia = float(m.body_inertia[b, 2] if hinge else m.body_mass[b])
             lag = inertia / kv if kv > 0 else float("inf")
             if not lag <= MAX_SERVO_LAG:
-                raise ModelError(f"model file {path}: actuator {m.actuator(a).name.removeprefix('robot0_')!r} has servo "
+                raise ModelError(f"model file {path}: actuator {m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))!r} has servo "
                                  f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
                                  f"expected <= {MAX_SERVO_LAG:g} s")
 
@@ -364,7 +362,7 @@ def check_world_frame(sim: "Sim", path) -> None:
     numerical proof on every robot: for random qpos, ``mj_kinematics`` must put each hull's centre at the
     (x, y) read from qpos, and the heading hinge must be the body's world yaw with the z axis vertical."""
     m, d, robot = sim.model, sim.data, sim.robot
-    b0, pre = int(sim.body_ids[0]), "robot0_"
+    b0, pre = int(sim.body_ids[0]), ROBOT_PREFIX.format(0)
     want_type = [mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE]
     kinds = {int(k): v for k, v in {mujoco.mjtJoint.mjJNT_SLIDE: "slide", mujoco.mjtJoint.mjJNT_HINGE: "hinge",
              mujoco.mjtJoint.mjJNT_BALL: "ball", mujoco.mjtJoint.mjJNT_FREE: "free"}.items()}

@@ -14,6 +14,7 @@ import numpy as np
 
 from .config import resolve
 from .methods import Method, MethodSetup
+from .robots import get_robot
 from .scenarios import make_episode
 
 DYNAMICS_M = {"integrator": 2, "unicycle": 2}
@@ -21,7 +22,7 @@ DYNAMICS_M = {"integrator": 2, "unicycle": 2}
 
 def _setup(dynamics: str, robots: int, seed: int) -> MethodSetup:
     cfg = resolve(dynamics=dynamics, robots=robots, seed=seed, vmax=1.0,
-                  turn_rate_max=4.0 if dynamics == "unicycle" else None)
+                  turn_rate_max=4.0 if get_robot(dynamics).heading else None)
     ep = make_episode(cfg, 3)
     return MethodSetup(cfg, dynamics, ep.goals, ep.goal_headings, cfg.detection_radius, cfg.safety_distance,
                        cfg.control_period, cfg.vmax, cfg.turn_rate_max), ep

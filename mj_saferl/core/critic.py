@@ -1,7 +1,7 @@
 """One critic per robot: Bellman residual (22), learning law (23) and the stabilising term of Section IV.
 
 NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models: integrator
-and unicycle, both with f = 0); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
+and unicycle, both with f = 0; any other Dynamics: the generic NumPy form, ``core.generic``); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
 z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
 from __future__ import annotations
@@ -47,11 +47,17 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     z: states (N, n) (g~(z~) = g(z)); zt: errors z~ = z - z^d; W: weights (N, eta).
     u_switch (N, m): the control that the Upsilon switch judges; None means the critic's goal controller (20).
     """
-    from . import kernel
+    from . import generic, kernel
+    from .dynamics import INTEGRATOR, UNICYCLE
 
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
+    if dyn not in (INTEGRATOR, UNICYCLE):   # any other f, g: the generic (22)/(23) (the kernel's are f = 0)
+        u_hat = us if use else generic.control(basis, dyn, z, zt, W, np.zeros((len(z), 2)))   # (20)
+        e, sigma, m, ups, W_dot = generic.terms(basis, dyn, z, zt, W, u_hat, float(params.alpha), float(params.F),
+                                                bool(params.stabiliser), float(params.stabiliser_margin))
+        return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
     P = kernel.params(model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE, alpha=params.alpha,
                       F=params.F, stabiliser=params.stabiliser, margin=params.stabiliser_margin)
     e, m, ups, sigma, W_dot = kernel.critic_terms_all(P, z, zt, W, us, use)

@@ -32,7 +32,7 @@ DENSE_MAX = 64
 # status codes of run()
 RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 # the model ids the kernel dispatches on (Params.model)
-INTEGRATOR, UNICYCLE = 0, 1
+INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2   # GENERIC: u comes from Python (core.generic)
 # integer counters Counters.ints[...]
 K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
 # float counters Counters.floats[...]
@@ -43,7 +43,7 @@ BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 class Params(NamedTuple):
     """The episode's constants (units: m, s, rad); immutable inside the kernel. Build with :func:`params`."""
 
-    model: int               # INTEGRATOR or UNICYCLE: the dynamics the per-robot math dispatches on
+    model: int               # INTEGRATOR, UNICYCLE (the written-out per-robot math) or GENERIC (external u)
     has_heading: bool        # the state carries a heading (read from qpos, logged)
     R: float                 # detection radius
     r: float                 # safety distance
@@ -482,7 +482,7 @@ def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
 def _error(P, px, py, th, gx, gy, goal_th):
     """z~ = z - z^d of one robot as (x, y, c, s) (c = s = 0 for the integrator) and its heading's (C, S).
     Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
-    if P.model == INTEGRATOR:
+    if not P.has_heading:
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
     if P.heading_fixed:
         cd, sd = np.cos(goal_th), np.sin(goal_th)
@@ -624,7 +624,7 @@ def limit(P, u):
     unicycle |v| <= vmax, |omega| <= wmax. The actuators' ctrlrange repeats them as a backstop."""
     vmax, wmax = P.vmax, P.wmax
     for i in range(u.shape[0]):
-        if P.model == INTEGRATOR:
+        if not P.has_heading:
             s = np.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
             if s > vmax:
                 u[i, 0] *= vmax / s

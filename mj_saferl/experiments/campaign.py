@@ -494,7 +494,9 @@ def mode_overrides(mode: str, dynamics: str) -> dict:
     if mode not in MODES:
         raise ValueError(f"mode: got {mode!r}, expected one of {sorted(MODES)}")
     over = dict(MODES[mode])
-    if "vmax" in over and dynamics == "unicycle":
+    from ..robots import get_robot
+
+    if "vmax" in over and get_robot(dynamics).heading:
         over["turn_rate_max"] = UNICYCLE_TURN_RATE_MAX
     return over
 

@@ -51,7 +51,9 @@ def settings(overrides: dict | None = None) -> dict:
 
 def task_config(method: str, dynamics: str, scenario: str, robots: int, seed: int, overrides=None) -> dict:
     over = settings(overrides)
-    if dynamics == "unicycle":
+    from ..robots import get_robot
+
+    if get_robot(dynamics).heading:   # the same turn-rate limit for every robot type with a heading
         over = {"turn_rate_max": UNICYCLE_TURN_RATE_MAX, **over}
     return {**over, "method": method, "dynamics": dynamics, "scenario": scenario, "robots": robots, "seed": seed}
 
@@ -142,12 +144,12 @@ def check_out_dir(out: Path, settings_: dict, cols: dict) -> None:
 
 def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> list[Task]:
     """Every argument, before anything runs (ConfigError naming the value); returns the tasks."""
-    from ..core.dynamics import DYNAMICS
+    from ..robots import ROBOTS
     from ..methods import METHODS, is_import_path
 
     _check_names("--methods", methods, [*METHODS, *filter(is_import_path, methods)])   # or "pkg.mod:Class"
     _check_names("--scenarios", scenarios, [*SCENARIOS, *filter(is_import_path, scenarios)])
-    _check_names("--dynamics", dynamics, DYNAMICS)
+    _check_names("--dynamics", dynamics, [*ROBOTS, *filter(is_import_path, dynamics)])
     if not robots or len(set(robots)) != len(robots):
         raise ConfigError(f"--robots: got {list(robots)}, expected one or more distinct N")
     if not seeds:

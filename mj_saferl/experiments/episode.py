@@ -12,7 +12,8 @@ import numpy as np
 from ..core import kernel
 from ..safety.audit import NonFiniteError, SafetyViolation, check_finite
 from ..core.basis import QuadraticBasis
-from ..core.dynamics import get_dynamics
+from ..core import generic
+from ..robots import get_robot
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
 from ..core.potential import undefined_error
@@ -76,19 +77,20 @@ class _Run:
     """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
-    def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
-                 external: bool):
-        N = cfg.robots
+    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool):
+        N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
+        self.robot, self.basis = robot, QuadraticBasis(n)
+        model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
         self.P = kernel.params(
-            model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, has_heading=n == 4,
+            model=model, has_heading=robot.heading,
             R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
             margin=cfg.stabiliser_margin, switch_applied=cfg.stabiliser_switch == "applied",
             heading_fixed=cfg.heading_mode == "fixed", learn=cfg.method != "potential-optimal",
             dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
             wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
-            removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
+            removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
-            external=external, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
+            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
@@ -117,8 +119,23 @@ class _Run:
         return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
 
     def critic_step(self) -> int:
-        """Algorithm 1 for every robot, once (the kernel's own step, run from Python)."""
-        return kernel.critic_step(self.P, self.st, self.C, self.ws)
+        """Algorithm 1 for every robot, once: the kernel's own step, or for a generic robot type (22)/(23) and
+        (21) on its registered f, g (core.generic) with the kernel's neighbours and potential (10)."""
+        if self.P.model != kernel.GENERIC:
+            return kernel.critic_step(self.P, self.st, self.C, self.ws)
+        P, st, dyn = self.P, self.st, self.robot.dynamics
+        self.ws, cnt = kernel.pairs_within(st.p, st.active, P.R, len(st.p) <= kernel.DENSE_MAX, self.ws)
+        _, pi, pj, pd = self.ws
+        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, P.R, P.r, st.V, st.gV)   # (10)
+        if k >= 0:
+            self.ist[kernel.FIRST_I], self.ist[kernel.FIRST_J], self.fst[kernel.BAD_D] = pi[k], pj[k], pd[k]
+            return kernel.UNDEFINED
+        z, zt = generic.errors(dyn, st.p, st.th if P.has_heading else None, st.goals, st.goal_th, P.heading_fixed)
+        u = generic.critic_step(self.basis, dyn, z, zt, st.W, st.gV, st.active, alpha=P.alpha, F=P.F,
+                                stabiliser=P.stabiliser, margin=P.margin, switch_applied=P.switch_applied,
+                                learn=P.learn, dt=P.dt)
+        st.u[:] = generic.servo_targets(dyn, z, u, self.robot.drive) * st.active[:, None]
+        return kernel.RUNNING
 
     def arrivals(self) -> bool:
         """Read the state and let unicycles inside their goal region leave the scene (the kernel's own
@@ -135,15 +152,15 @@ class _Run:
 
 def _simulate(cfg: Config, progress, t_start: float):
     """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
-    from ..sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
+    from ..sim import Sim   # MuJoCo is imported only when an episode runs
 
-    dyn = get_dynamics(cfg.dynamics)
-    basis = QuadraticBasis(dyn.n)
-    ep = make_episode(cfg, basis.eta)
+    robot = get_robot(cfg.dynamics)
+    dyn = robot.dynamics
+    ep = make_episode(cfg, robot.basis_size)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
-    limits = (cfg.vmax, cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
-    sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
+    limits = robot.ctrl_limits(cfg.vmax, cfg.turn_rate_max)
+    sim = Sim(robot, N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
               robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
@@ -151,18 +168,18 @@ def _simulate(cfg: Config, progress, t_start: float):
     guard = None
     if cfg.guard:   # (Config.method "critic+guard" implies it)
         reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
-                                 cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
+                                 cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
         guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                            dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+                            dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
                                                      cfg.vmax, cfg.turn_rate_max))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every,
+    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every,
                external=guard is not None or method is not None)   # Python controls once per control step
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
@@ -183,6 +200,9 @@ def _simulate(cfg: Config, progress, t_start: float):
                     run.u[:] = method.control(run.time(), run.p.copy(), run.th.copy() if sim.has_heading else None,
                                               sim.velocities(), run.active.copy())
                     run.u[~run.active] = 0.0
+                    if run.P.model == kernel.GENERIC:   # the robot type's own map from u to its servos
+                        z = dyn.state(run.p, run.th if sim.has_heading else None)
+                        run.u[:] = generic.servo_targets(dyn, z, run.u, robot.drive) * run.active[:, None]
                 check_finite("control", run.u, run.time())
                 check_finite("weights", run.W, run.time())
                 if guard is not None:   # beyond the paper: keep pairs apart between samples

@@ -71,10 +71,19 @@ def _goals(goals, n: int) -> np.ndarray:
     return g
 
 
-def _dynamics(config) -> str:
-    if config.dynamics not in ("integrator", "unicycle"):
-        raise ValueError(f"config.dynamics: got {config.dynamics!r}, expected 'integrator' or 'unicycle'")
-    return config.dynamics
+def _removes(config) -> bool:
+    """Robots of this type leave the scene at their goal region (the unicycle of Section IV-B)."""
+    return _robot(config).removes_at_goal
+
+
+def _robot(config):
+    from ..config import ConfigError
+    from ..robots import get_robot
+
+    try:
+        return get_robot(config.dynamics)
+    except ConfigError as exc:   # name the argument: config.dynamics
+        raise ValueError(f"config.{exc}") from None
 
 
 def _summary(summary: dict, key: str):
@@ -98,7 +107,7 @@ def _near_goal(tr: _Traj, config, goals) -> np.ndarray:
     """(S, N) at goal at each sample: integrator within reach_tolerance of its goal; unicycle
     inactive (it entered its goal region and left the scene) or within goal_radius."""
     dist = _norms(tr.p - _goals(goals, tr.p.shape[1]))
-    if _dynamics(config) == "integrator":
+    if not _removes(config):
         return dist <= config.reach_tolerance
     return (dist <= config.goal_radius) | ~tr.active
 
@@ -129,7 +138,7 @@ def time_to_goal(log, config, goals) -> np.ndarray:
     tr = _traj(log)
     near = _near_goal(tr, config, goals)
     S = len(tr.t)
-    if config.dynamics == "integrator":
+    if not _removes(config):
         out_rev = ~near[::-1]
         first = np.where(out_rev.any(axis=0), S - np.argmax(out_rev, axis=0), 0)  # after the last sample outside
     else:
@@ -181,7 +190,7 @@ def cost_ratio(log, config) -> np.ndarray:
     """(N,) integrator: J_i / V*(z~_i(t_0)) with V*(z~) = ||z~||^2, the optimal cost of the
     unconstrained problem (NaN where z~_i(t_0) = 0); unicycle: NaN."""
     tr = _traj(log)
-    if _dynamics(config) == "unicycle":
+    if _robot(config).kernel_model != "integrator":   # V* = ||z~||^2 is the integrator's (f = 0)
         return np.full(tr.p.shape[1], np.nan)
     return _ratio(cost_J(tr), tr.e[0] ** 2)
 

@@ -84,7 +84,9 @@ class _PointPlanner:
     def __init__(self, setup: MethodSetup):
         if setup.vmax is None:
             raise ValueError("vmax: got None, expected a speed limit in m/s for this method")
-        self.unicycle = setup.dynamics == "unicycle"
+        from ..robots import get_robot
+
+        self.unicycle = get_robot(setup.dynamics).drive == "unicycle"   # plans for p + l (cos th, sin th)
         self.l = float(setup.config.si_projection) if self.unicycle else 0.0
         self.goals = np.asarray(setup.goals, dtype=float)
         self.vmax, self.turn_rate_max = float(setup.vmax), setup.turn_rate_max

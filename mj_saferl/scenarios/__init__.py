@@ -65,7 +65,9 @@ def make_episode(cfg: Config, eta: int) -> Episode:
     rng = np.random.default_rng(cfg.seed)
     starts, goals, layout_headings = _draw(cfg, rng)
     headings = goal_headings = None
-    if cfg.dynamics == "unicycle":
+    from ..robots import get_robot
+
+    if get_robot(cfg.dynamics).heading:
         if cfg.headings is not None:
             headings = np.asarray(cfg.headings, dtype=float)
         elif layout_headings is not None:

@@ -58,7 +58,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     plt = _pyplot()
     colors = robot_colors(run.n)
     t = run.time
-    arrivals = _arrivals(run) if run.unicycle else None
+    arrivals = _arrivals(run) if run.goal_regions else None
     written = []
 
     def save(fig, name):
@@ -72,12 +72,12 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     e = np.asarray(run.log["max_error"], dtype=float)
     pos = e > 0
     ax.semilogy(t[pos], e[pos], color="k", lw=1.4, label=r"$\max_i \|\tilde z_i\|$ over active robots")
-    if run.unicycle and np.any(np.isfinite(arrivals)):
+    if run.goal_regions and np.any(np.isfinite(arrivals)):
         for a in arrivals[np.isfinite(arrivals)]:
             ax.axvline(a, color="0.6", ls=":", lw=0.8)
         ax.plot([], [], color="0.6", ls=":", lw=0.8, label="a robot arrives (leaves the scene)")
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel(r"max formation error $\max_i\|\tilde z_i\|$ [m]" if not run.unicycle
+    ax.set_ylabel(r"max formation error $\max_i\|\tilde z_i\|$ [m]" if not run.robot.heading
                   else r"max state error $\max_i\|\tilde z_i\|$")
     ax.set_title(_title(run, "Formation error"), fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
@@ -99,7 +99,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     ax.set_ylim(bottom=0)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("minimum distance between robots [m]")
-    ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.unicycle else "")), fontsize=10)
+    ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.goal_regions else "")), fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     save(fig, "fig_min_distance.png")
@@ -112,7 +112,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
         last = int(np.flatnonzero(act)[-1]) + 1 if act.any() else 1
         last = min(last + 1, len(t))  # include the sample where it arrived
         ax.plot(P[:last, i, 0], P[:last, i, 1], color=colors[i], lw=1.2)
-        if run.unicycle:
+        if run.goal_regions:
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, color=colors[i], alpha=0.12, lw=0))
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, fill=False, ec=colors[i], lw=0.8, ls="--"))
     ax.scatter(P[0, :, 0], P[0, :, 1], s=28, c=colors, marker="o", edgecolors="k", linewidths=0.6, zorder=3)
@@ -124,7 +124,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     handles = [Line2D([], [], marker="o", ls="", mfc="w", mec="k", label="start"),
                Line2D([], [], marker="*", ms=10, ls="", mfc="w", mec="k", label="goal"),
                Line2D([], [], color="0.3", lw=1.2, label="path")]
-    if run.unicycle:
+    if run.goal_regions:
         handles.append(Patch(fc="0.85", ec="0.4", ls="--", label=f"goal region (radius {run.cfg.goal_radius:g} m)"))
     if run.n <= 20:
         handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]
@@ -144,7 +144,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     for i in range(run.n):
         for j in range(eta):
             ax.plot(t, W[:, i, j], color=colors[i], lw=0.9, ls=styles[j % len(styles)], alpha=0.85)
-    if run.unicycle and np.any(np.isfinite(arrivals)):
+    if run.goal_regions and np.any(np.isfinite(arrivals)):
         for i in np.flatnonzero(np.isfinite(arrivals)):
             ax.axvline(arrivals[i], color=colors[i], ls="--", lw=1.2, alpha=0.9)
     from matplotlib.lines import Line2D
@@ -153,7 +153,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     if len(styles) > 1:
         handles += [Line2D([], [], color="0.3", ls=styles[j], label=rf"component $\hat W_{{i,{j + 1}}}$")
                     for j in range(eta)]
-    if run.unicycle:
+    if run.goal_regions:
         handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2, label="arrival time of robot i\n(vertical, its colour)"))
     if run.n <= 20:
         handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..robots.registry import robot_name
+
 __all__ = ["RenderError", "robot_colors", "gl_backend", "ReplayRenderer", "render_video", "frame_times"]
 
 
@@ -195,16 +197,20 @@ class _Run:
         self.goals = np.asarray(make_episode(self.cfg, eta).goals, dtype=float)
         self.r = float(self.summary.get("safety_distance", self.cfg.safety_distance))
         self.R = float(self.summary.get("detection_radius", self.cfg.detection_radius))
-        self.unicycle = self.cfg.dynamics == "unicycle"
+        from ..robots import get_robot
+
+        self.robot = get_robot(self.cfg.dynamics)
+        self.goal_regions = self.robot.removes_at_goal          # arrivals leave the scene: regions, "arrived"
+        self.heading_marker = bool(self.robot.render.get("heading_marker", self.robot.heading))
 
     def scene_spec(self):
         import mujoco
 
         if self.model_path is not None:
             return mujoco.MjSpec.from_file(str(self.model_path))
-        from ..sim import ROBOT_MODELS, build_scene_xml
+        from ..sim import build_scene_xml
 
-        xml = build_scene_xml(ROBOT_MODELS[self.cfg.dynamics], self.n, self.r / 2, self.cfg.timestep, 8.0,
+        xml = build_scene_xml(self.robot, self.n, self.r / 2, self.cfg.timestep, 8.0,
                               Path(self.cfg.robot_file) if self.cfg.robot_file else None)
         return mujoco.MjSpec.from_string(xml)
 
@@ -298,7 +304,7 @@ class ReplayRenderer:
         # framing: every start, goal and visited point, plus the discs that may stick out
         pts = np.concatenate([run.positions.reshape(-1, 2), run.goals])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        pad = max(0.06 * float(np.max(hi - lo)), 2 * run.r, run.cfg.goal_radius if run.unicycle else 0.0,
+        pad = max(0.06 * float(np.max(hi - lo)), 2 * run.r, run.cfg.goal_radius if run.goal_regions else 0.0,
                   run.R if show_detection else 0.0, 0.2)
         lo, hi = lo - pad, hi + pad
         aspect = self.width / self.height
@@ -306,7 +312,7 @@ class ReplayRenderer:
         # In frames narrower than 16:10 they get their own strips above and below the arena.
         self.font_scale = 50 if self.height < 300 else 100 if self.height < 600 else 150 if self.height < 900 else 200
         line_px = 0.235 * self.font_scale
-        top_px, bottom_px = ((4 if run.unicycle else 3) + 0.5) * line_px, 1.5 * line_px
+        top_px, bottom_px = ((4 if run.goal_regions else 3) + 0.5) * line_px, 1.5 * line_px
         if aspect >= 1.6:
             top_px = bottom_px = 0.0
         free = self.height - top_px - bottom_px
@@ -327,16 +333,17 @@ class ReplayRenderer:
         m = self.model
         self.data = mujoco.MjData(m)
         # addresses, all by name
-        self._qx = np.array([m.jnt_qposadr[m.joint(f"robot{i}_x").id] for i in range(n)])
-        self._qy = np.array([m.jnt_qposadr[m.joint(f"robot{i}_y").id] for i in range(n)])
-        self._qyaw = (np.array([m.jnt_qposadr[m.joint(f"robot{i}_yaw").id] for i in range(n)])
+        rt = run.robot
+        self._qx = np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[0])).id] for i in range(n)])
+        self._qy = np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[1])).id] for i in range(n)])
+        self._qyaw = (np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[2])).id] for i in range(n)])
                       if run.headings is not None else None)
-        base = np.array([m.body(f"robot{i}_base").id for i in range(n)])
+        base = np.array([m.body(robot_name(i, rt.body)).id for i in range(n)])
         self._offset = m.body_pos[base, :2].copy()     # slide qpos = world position - body's rest position
-        self._hull = np.array([m.geom(f"robot{i}_hull").id for i in range(n)])
+        self._hull = np.array([m.geom(robot_name(i, rt.hull)).id for i in range(n)])
         self._safety = np.array([m.geom(f"viz{i}_safety").id for i in range(n)])
         self._detect = np.array([m.geom(f"viz{i}_detect").id for i in range(n)]) if show_detection else None
-        self._heading = np.array([m.geom(f"viz{i}_heading").id for i in range(n)]) if run.unicycle else None
+        self._heading = np.array([m.geom(f"viz{i}_heading").id for i in range(n)]) if run.heading_marker else None
         K = self.trail_segments
         self._trail = np.array([[m.geom(f"viz{i}_trail{k}").id for k in range(K)] for i in range(n)])
         m.geom_sameframe[self._trail.ravel()] = 0       # positions written per frame into geom_pos/quat
@@ -421,7 +428,7 @@ class ReplayRenderer:
         for i in range(n):
             col = list(self.colors[i])
             gx, gy = run.goals[i]
-            if run.unicycle:
+            if run.goal_regions:
                 world_geom(f"viz{i}_region", G.mjGEOM_CYLINDER, (run.cfg.goal_radius, 1e-4, 0),
                            (gx, gy, self._Z_REGION), list(_blend(col, 0.13)) + [1.0])
             world_geom(f"viz{i}_goal", G.mjGEOM_BOX, (diamond / 1.414, diamond / 1.414, 1e-4),
@@ -432,14 +439,14 @@ class ReplayRenderer:
             for k in range(K):
                 world_geom(f"viz{i}_trail{k}", G.mjGEOM_BOX, (1e-3, 1e-3, 1e-4),
                            (starts[i, 0] + 1e-3, starts[i, 1], zt), list(trail_rgb[i, k]) + [0.0])
-            body = spec.body(f"robot{i}_base")
+            body = spec.body(robot_name(i, run.robot.body))
             bz = float(body.pos[2])
-            hull = spec.geom(f"robot{i}_hull")
+            hull = spec.geom(robot_name(i, run.robot.hull))
             hull.rgba = col + [1.0]
             hull.type = G.mjGEOM_CYLINDER      # a flat disc: lit evenly from above, exactly the robot's colour
             hull.size = [hull_r, 0.02, 0]
             for g in body.geoms:              # the robot file's own markers (e.g. the unicycle's nose)
-                if g.name != f"robot{i}_hull":
+                if g.name != robot_name(i, run.robot.hull):
                     g.rgba = [0, 0, 0, 0]
             body.add_geom(name=f"viz{i}_safety", type=G.mjGEOM_CYLINDER, size=[run.r, 1e-4, 0],
                           pos=[0, 0, self._Z_SAFETY - bz], rgba=list(_blend(col, 0.35)) + [1.0],
@@ -447,7 +454,7 @@ class ReplayRenderer:
             if self.show_detection:          # translucent: overlapping discs stay visible (slower)
                 body.add_geom(name=f"viz{i}_detect", type=G.mjGEOM_CYLINDER, size=[run.R, 1e-4, 0],
                               pos=[0, 0, self._Z_DETECT - bz], rgba=col + [0.08], contype=0, conaffinity=0, mass=0)
-            if run.unicycle:
+            if run.heading_marker:
                 L = 1.35 * hull_r
                 body.add_geom(name=f"viz{i}_heading", type=G.mjGEOM_BOX,
                               size=[L / 2, max(1.2 * px, 0.15 * hull_r), 1e-3],
@@ -508,7 +515,7 @@ class ReplayRenderer:
             dtxt += "  <= r !"
         labels = ["time", "min distance", "safety r / detection R"]
         values = [f"{t:.2f} s", dtxt, f"{_fmt(run.r)} m / {_fmt(run.R)} m"]
-        if run.unicycle:
+        if run.goal_regions:
             labels.append("arrived")
             values.append(f"{int(np.count_nonzero(~run.active[k]))} / {run.n}")
         info = f"{run.cfg.dynamics}, {run.n} robots, seed {run.cfg.seed}   grid {_fmt(self.grid_step)} m"
@@ -517,7 +524,7 @@ class ReplayRenderer:
         key = "diamond: goal   dot: start\ndisc round robot: safety r"
         if self.show_detection:
             key += "\nfaint disc: detection R"
-        if run.unicycle:
+        if run.goal_regions:
             key += "\npale disc: goal region\nfaded robot: arrived"
         return "\n".join(labels), "\n".join(values), key, info
 
