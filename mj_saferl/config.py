@@ -18,9 +18,6 @@ import numpy as np
 from .core.controller import HEADING_MODES
 from .safety.guard import check_step_size
 
-SERVO_LAG = 0.005  # s, m/kv of the shipped robot models; the episode re-checks with the loaded model's own
-
-
 class ConfigError(ValueError):
     """Bad scenario input, reported in one line before anything runs."""
 
@@ -275,7 +272,9 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
         if cfg.guard_margin is not None and cfg.guard_margin < 0:
             raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
-        reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period, SERVO_LAG, cfg.vmax,
+        # the robot file's own servo lag m/kv (the episode re-checks on the scene it builds)
+        reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period,
+                                 robot.servo_lag(cfg.robot_file), cfg.vmax,
                                  cfg.guard_margin, cfg.timestep,
                                  cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:

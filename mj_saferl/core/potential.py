@@ -36,8 +36,15 @@ def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
     """V_ij of (10) at centre distances d (> r): (min{0, (d^2 - R^2)/(d^2 - r^2)})^2."""
     d = np.asarray(d, dtype=float)
     _check_defined(d, r)
-    s = np.minimum(0.0, (d**2 - R**2) / (d**2 - r**2))  # (10)
-    return s**2
+    # the kernel's (10) (kernel.potential_gradient, the only copy): pair k as robots 2k, 2k + 1 at distance d_k
+    flat = d.reshape(-1)
+    M = len(flat)
+    p = np.zeros((2 * M, 2))
+    p[1::2, 0] = flat
+    i, j = np.arange(0, 2 * M, 2, dtype=np.int64), np.arange(1, 2 * M, 2, dtype=np.int64)
+    V, grad = np.zeros(2 * M), np.zeros((2 * M, 2))
+    kernel.potential_gradient(p, np.ones(2 * M, dtype=bool), i, j, flat.copy(), M, float(R), float(r), V, grad)
+    return V[0::2].reshape(d.shape)
 
 
 def undefined_error(ist, fst, r: float) -> PotentialUndefined:

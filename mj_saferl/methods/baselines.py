@@ -4,7 +4,7 @@ Both plan a velocity for a single-integrator point per robot and share the helpe
 
 * Goal seeking: :func:`goal_velocity`, u = -k (p - goal) saturated to ||u|| <= vmax.
 * Safety disc: a robot's hull has radius r/2; each planned point gets radius
-  ``r/2 + l + buffer``. ``buffer = vmax (2 tau + dt)`` (tau = SERVO_LAG, the 5 ms velocity servo of
+  ``r/2 + l + buffer``. ``buffer = vmax (2 tau + dt)`` (tau = the robot file's m / kv, the 5 ms velocity servo of
   the shipped models) covers what the single-integrator model leaves out: a first-order servo puts
   the robot at most tau ||v(t) - v(0)|| <= 2 tau vmax off the path of its commands, plus one control
   period of motion on a held command. At vmax = 1 m/s, dt = 2 ms: 1.2 cm per robot, so pairs keep
@@ -51,7 +51,6 @@ import numpy as np
 
 from . import MethodSetup
 from ..core.potential import neighbour_pairs
-from ..config import SERVO_LAG
 
 ORCA_STOP_TIME = 0.05  # s: the preferred velocity is proportional to the goal error within vmax * this
 CBF_GAIN = 1.0         # 1/s: u_nom = -k (p - goal), the paper's u* = -z~ for the integrator
@@ -91,7 +90,8 @@ class _PointPlanner:
         self.goals = np.asarray(setup.goals, dtype=float)
         self.vmax, self.turn_rate_max = float(setup.vmax), setup.turn_rate_max
         self.R, self.dt = float(setup.R), float(setup.dt)
-        self.buffer = self.vmax * (2 * SERVO_LAG + self.dt)
+        tau = get_robot(setup.dynamics).servo_lag(getattr(setup.config, "robot_file", None))   # m / kv of the model
+        self.buffer = self.vmax * (2 * tau + self.dt)
         self.radius = setup.r / 2 + self.l + self.buffer   # per robot, around the planned point
         self.calls = 0
         self._last = None   # (t, headings) of the previous call: the unicycle's turn rate

@@ -81,9 +81,26 @@ class RobotType:
         p = Path(self.file)
         return p if p.is_absolute() else MODELS_DIR / p
 
+    def servo_lag(self, robot_file: str | Path | None = None) -> float:
+        """Time constant m / kv (s) of the translational velocity servos, read off the compiled MJCF file
+        (this type's, or robot_file): the model file is where the gains are stated."""
+        return _servo_lag(self, str(Path(robot_file).resolve()) if robot_file else str(self.path))
+
     def ctrl_limits(self, vmax, turn_rate_max) -> tuple:
         """Per actuator, the bound of its ctrlrange (None: unlimited)."""
         return (vmax, vmax, turn_rate_max) if len(self.actuators) == 3 else (vmax,) * len(self.actuators)
+
+
+_SERVO_LAGS: dict[tuple, float] = {}
+
+
+def _servo_lag(robot: RobotType, path: str) -> float:
+    key = (robot.name, robot.joints, robot.actuators, robot.body, path)
+    if key not in _SERVO_LAGS:
+        from ..sim import Sim   # MuJoCo: only when a servo lag is asked for (guard, baselines)
+
+        _SERVO_LAGS[key] = Sim(robot, 1, hull_radius=0.05, timestep=0.002, robot_file=Path(path)).servo_lag()
+    return _SERVO_LAGS[key]
 
 
 ROBOTS: dict[str, RobotType] = {}

@@ -1,7 +1,8 @@
 """Continuous-time safety audit of a sampled trajectory (the arithmetic: ``kernel.audit_step``).
 
 A per-sample distance check misses a pair that jumps across the unsafe disc between two samples
-(DESIGN.md: the potential (10) is 0 again inside r, so a tunnelling pair feels nothing). The audit
+(the potential (10) is 0 again inside r: its min picks 0 when d < r makes both terms of the fraction
+positive, so a pair that tunnels through r in one step feels no repulsion at all). The audit
 here assumes every robot moves on the straight segment between consecutive samples (exact for
 one physics step of a slide-joint robot to first order) and measures the closest approach of each
 pair along those segments:
