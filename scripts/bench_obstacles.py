@@ -21,7 +21,7 @@ import mujoco  # noqa: E402
 
 import mj_saferl  # noqa: E402
 from mj_saferl.experiments.episode import _simulate  # noqa: E402
-from mj_saferl.scenarios.obstacle_scenes import warehouse_shelves  # noqa: E402
+from mj_saferl.scenarios.warehouse import shelves as warehouse_shelves  # noqa: E402
 
 N, STEPS, TARGET = 100, 2000, 1.5
 

@@ -7,7 +7,7 @@ import pytest
 
 import mj_saferl
 from mj_saferl.config import ConfigError
-from mj_saferl.scenarios import OBSTACLE_SCENES, episode_obstacles, make_episode
+from mj_saferl.scenarios import episode_obstacles, make_episode
 from mj_saferl.core.obstacles import distance
 
 WALL = [{"kind": "segment", "a": [0.0, -2.0], "b": [0.0, 2.0]}]
@@ -70,7 +70,7 @@ def test_orca_and_cbf_keep_out_of_a_corridor(method, dynamics):
     assert s["collision_free"] and s["reached"] == 4
 
 
-@pytest.mark.parametrize("scenario", sorted(OBSTACLE_SCENES))
+@pytest.mark.parametrize("scenario", ["blocks", "corridor", "doorway", "warehouse"])
 def test_every_obstacle_scenario_compiles_steps_and_keeps_its_assumptions(scenario, tmp_path):
     cfg = mj_saferl.resolve(scenario=scenario, robots=10, duration=0.5, method="critic+guard", vmax=1.0)
     ep = make_episode(cfg, 3)
