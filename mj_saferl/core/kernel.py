@@ -646,3 +646,32 @@ def run(k_end, mj_step, m_addr, d_addr, qpos, ctrl, sensordata, contact_adr, war
         if fl[EXTERNAL]:
             return RUNNING
     return RUNNING
+
+
+# -- per-robot views for mj_saferl.envs ----------------------------------------------------------
+
+@nb.njit(cache=True)
+def error_vectors(n, p, th, goals, goal_th, heading_fixed, out):
+    """z~_i = z_i - z^d_i of every robot into out (N, n): integrator (x, y); unicycle (x, y, cos th - cos th^d,
+    sin th - sin th^d), the error the critic sees (Section IV-B)."""
+    for i in range(p.shape[0]):
+        x, y, c, s, _, _ = _error(n, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i], heading_fixed)
+        out[i, 0], out[i, 1] = x, y
+        if n == 4:
+            out[i, 2], out[i, 3] = c, s
+
+
+@nb.njit(cache=True)
+def repulsive_control(n, p, th, goals, goal_th, heading_fixed, gV, active, out):
+    """The potential's part of (21), -1/2 g^T dV_ii/dz~ (dV_ii/dp_i = gV (N, 2) from critic_step), of every
+    active robot into out (N, 2); 0 for inactive rows. The weight part of (21) is left out (W^ = 0)."""
+    W0 = np.zeros((1, 3 if n == 2 else 10))
+    for i in range(p.shape[0]):
+        if not active[i]:
+            out[i, 0] = out[i, 1] = 0.0
+            continue
+        x, y, c, s, C, S = _error(n, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i], heading_fixed)
+        if n == 2:
+            out[i, 0], out[i, 1] = _control2(W0, 0, x, y, gV[i, 0], gV[i, 1])
+        else:
+            out[i, 0], out[i, 1] = _control4(W0, 0, x, y, c, s, C, S, gV[i, 0], gV[i, 1])

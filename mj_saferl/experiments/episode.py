@@ -152,8 +152,29 @@ class _Run:
         return float(self.fst[kernel.TIME])
 
 
-def _simulate(cfg: Config, progress, t_start: float):
-    """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
+@dataclass
+class Built:
+    """One episode ready to step: the scenario draw, the MuJoCo world, the guard and method (or None), the
+    kernel's arrays (``run``) and the loop sizes. Built by :func:`build_episode`; the episode loop and
+    :mod:`mj_saferl.envs` step it."""
+
+    cfg: Config
+    dyn: object
+    ep: object
+    sim: object
+    guard: SafetyGuard | None
+    method: object
+    run: _Run
+    n_ctrl: int
+    substeps: int
+    dt: float
+
+
+def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None) -> Built:
+    """Scenario, scene, guard, method and kernel arrays of one episode of ``cfg``.
+
+    external: Python gives the commands once per control step (default: when there is a guard or a
+    Python method); guard: build the safety guard (default ``cfg.guard``)."""
     from ..sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
 
     dyn = get_dynamics(cfg.dynamics)
@@ -167,22 +188,85 @@ def _simulate(cfg: Config, progress, t_start: float):
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
-    guard = None
-    if cfg.guard:   # (Config.method "critic+guard" implies it)
+    sg = None
+    if cfg.guard if guard is None else guard:   # (Config.method "critic+guard" implies it)
         reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
                                  cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
-        guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                            dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+        sg = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
+                         dynamics=cfg.dynamics, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
                                                      cfg.vmax, cfg.turn_rate_max))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every,
-               external=guard is not None or method is not None)   # Python controls once per control step
+    if external is None:
+        external = sg is not None or method is not None   # Python controls once per control step
+    run = _Run(cfg, sim, ep, basis.eta, dyn.n, substeps, n_ctrl, log_every, external=external)
+    return Built(cfg, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt)
+
+
+def episode_log(run: _Run, has_heading: bool) -> dict:
+    """The log rows written so far (views into the preallocated buffers)."""
+    n_log = int(run.ist[kernel.NLOG])
+    log = {k: v[:n_log] for k, v in run.logs.items()}
+    if not has_heading:
+        del log["headings"]
+    return log
+
+
+def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: float) -> dict:
+    """summary.json's fields for the episode so far (the audit, MuJoCo's contacts, arrivals, guard, method)."""
+    cfg, run, sim, ep = b.cfg, b.run, b.sim, b.ep
+    N = cfg.robots
+    audit = _audit_summary(run)
+    arrival = run.arrival
+    removes = bool(run.fl[kernel.REMOVES])
+    steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
+    p_final = sim.positions()
+    final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
+    if removes:
+        reached = int(np.count_nonzero(~np.isnan(arrival)))
+    else:
+        reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
+    return {
+        "dynamics": cfg.dynamics,
+        "robots": N,
+        "seed": cfg.seed,
+        "preset": cfg.preset,
+        "sim_seconds": sim.time(),
+        "steps": steps,
+        "control_steps": run.k,
+        "safety_distance": cfg.safety_distance,
+        "detection_radius": cfg.detection_radius,
+        **audit,
+        "robot_contacts": contacts,
+        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
+        "status": "safety_violation" if stopped else "completed",
+        "reached": reached,
+        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
+                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
+        "all_reached": reached == N,
+        "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
+        "final_max_error": float(log["max_error"][-1]) if len(log["max_error"]) else None,   # the last iteration always logs
+        "final_max_goal_distance": float(np.max(final_dist)),
+        "wall_seconds": wall,
+        "startup_seconds": startup,
+        "mujoco_warnings": sim.warnings(),
+        "speed_limit": cfg.vmax,
+        "guard": b.guard.summary() if b.guard is not None else None,
+        "method": cfg.method,
+        "method_info": b.method.summary() if hasattr(b.method, "summary") else None,
+    }
+
+
+def _simulate(cfg: Config, progress, t_start: float):
+    """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
+    b = build_episode(cfg)
+    dyn, sim, guard, method, run, n_ctrl = b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
+    r = cfg.safety_distance
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
@@ -225,54 +309,11 @@ def _simulate(cfg: Config, progress, t_start: float):
     if status == kernel.VIOLATION:
         fv = audit["first_violation"]
         stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
-    k = run.k
-    logs, n_log = run.logs, int(run.ist[kernel.NLOG])
-    active, arrival = run.active, run.arrival
-    removes = bool(run.fl[kernel.REMOVES])
-    steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
-    log = {k: v[:n_log] for k, v in logs.items()}   # views: no second copy of a large log
-    del logs
-    if not sim.has_heading:
-        del log["headings"]
-    p_final = sim.positions()
-    final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
-    if removes:
-        reached = int(np.count_nonzero(~np.isnan(arrival)))
-    else:
-        reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
-    warnings = sim.warnings()
-    summary = {
-        "dynamics": cfg.dynamics,
-        "robots": N,
-        "seed": cfg.seed,
-        "preset": cfg.preset,
-        "sim_seconds": sim.time(),
-        "steps": steps,
-        "control_steps": k,
-        "safety_distance": r,
-        "detection_radius": R,
-        **audit,
-        "robot_contacts": contacts,
-        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
-        "status": "safety_violation" if stopped is not None else "completed",
-        "reached": reached,
-        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
-                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
-        "all_reached": reached == N,
-        "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
-        "final_max_error": float(log["max_error"][-1]),   # the last iteration always logs
-        "final_max_goal_distance": float(np.max(final_dist)),
-        "wall_seconds": wall,
-        "startup_seconds": startup,
-        "mujoco_warnings": warnings,
-        "speed_limit": cfg.vmax,
-        "guard": guard.summary() if guard is not None else None,
-        "method": cfg.method,
-        "method_info": method.summary() if hasattr(method, "summary") else None,
-    }
+    log = episode_log(run, sim.has_heading)   # views: no second copy of a large log
+    summary = episode_summary(b, log, stopped is not None, wall, startup)
     return EpisodeResult(cfg, summary, log), sim, stopped
 
 

@@ -1,0 +1,165 @@
+"""The PettingZoo / Gymnasium views: API conformance, shields, reproducibility, and the episode's ground truth."""
+import numpy as np
+import pytest
+
+pytest.importorskip("pettingzoo", reason="the envs extra: pip install 'mj-saferl[envs]'")
+import gymnasium
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test
+
+from mj_saferl import envs
+from mj_saferl.config import ConfigError, resolve
+from mj_saferl.envs.core import EnvCore, env_config
+from mj_saferl.experiments.episode import run_episode
+
+# ten robots started 0.15 m apart in a 1 m box, 1,000 control periods of 10 ms: random commands collide
+DENSE = dict(robots=10, control_period=0.01, start_box=0.5, start_separation=0.15, duration=10.0)
+
+
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+def test_parallel_api(dynamics):
+    env = envs.parallel_env(dynamics=dynamics, robots=4, duration=0.5)
+    parallel_api_test(env, num_cycles=300)
+
+
+@pytest.mark.parametrize("method", ["critic", "orca"])
+def test_gymnasium_checker(method):
+    env = gymnasium.make(envs.GYM_ID, robots=4, duration=0.5, method=method, render_mode=None)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+
+
+def _random_rollout(dynamics, shield, steps=1000, seed=0):
+    env = envs.parallel_env(dynamics=dynamics, shield=shield, **DENSE)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    lo = env.core.action_low
+    cost = 0.0
+    for k in range(steps):
+        acts = {a: rng.uniform(lo, -lo).astype(np.float32) for a in env.agents}
+        _, rew, term, trunc, infos = env.step(acts)
+        cost += sum(i["cost"] for i in infos.values())
+        assert all(np.isfinite(v) and v <= 0 for v in rew.values())
+        if not env.agents:
+            break
+    return k + 1, env.summary(), cost
+
+
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+def test_random_actions_collide_without_shield(dynamics):
+    steps, s, cost = _random_rollout(dynamics, None)
+    assert steps == 1000
+    assert s["violations"] > 0 and s["robot_contacts"] > 0 and cost > 0
+    assert s["status"] == "completed" and s["control_steps"] == 1000
+
+
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+@pytest.mark.parametrize("shield", ["guard", "critic"])
+def test_shielded_random_actions_are_safe(dynamics, shield):
+    steps, s, cost = _random_rollout(dynamics, shield)
+    assert steps == 1000
+    assert s["violations"] == 0 and s["robot_contacts"] == 0 and cost == 0
+    assert s["min_swept_distance"] > s["safety_distance"]
+    assert s["shield"]["kind"] == shield and s["shield"]["steps"] == 1000 and s["shield"]["modified"] > 0
+
+
+def test_reset_seed_reproducible():
+    env = envs.parallel_env(dynamics="unicycle", robots=5, duration=1.0)
+
+    def roll(seed):
+        obs, _ = env.reset(seed=seed)
+        out = [np.stack([obs[a] for a in env.possible_agents])]
+        for k in range(20):
+            o, *_ = env.step({a: np.array([0.5, 0.3 * (k % 3 - 1)], np.float32) for a in env.agents})
+            out.append(np.stack([o[a] for a in env.possible_agents]))
+        return np.array(out)
+
+    a, b, c = roll(7), roll(7), roll(8)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a[0], c[0])
+    # seed=None continues a sequence fixed by the last given seed
+    env.reset(seed=7)
+    o1, _ = env.reset()
+    env.reset(seed=7)
+    o2, _ = env.reset()
+    assert all(np.array_equal(o1[k], o2[k]) for k in o1)
+
+
+def test_one_step_is_one_control_period_and_truncates_at_duration():
+    env = envs.parallel_env(robots=3, control_period=0.01, duration=0.05)
+    env.reset(seed=0)
+    n = 0
+    while env.agents:
+        _, _, term, trunc, _ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        n += 1
+    assert n == 5 and all(trunc.values()) and not any(term.values())
+    s = env.summary()
+    assert s["control_steps"] == 5 and s["steps"] == 25 and s["sim_seconds"] == pytest.approx(0.05)
+
+
+def test_observation_layout():
+    cfg = env_config(robots=3, starts=[[0, 0], [0.5, 0], [3, 0]], goals=[[2, 2], [-2, 2], [2, -2]],
+                     detection_radius=1.0)
+    core = EnvCore(cfg, neighbours=2)
+    obs = core.reset()
+    assert obs.shape == (3, 2 + 2 * 5) and obs.dtype == np.float32
+    assert np.allclose(obs[0, :2], [-2, -2])                       # z~ = p - p^d
+    assert np.allclose(obs[0, 2:7], [0.5, 0, 0, 0, 1])             # robot 1, 0.5 m to the right, at rest
+    assert np.allclose(obs[0, 7:12], 0)                            # robot 2 is outside R: no second row
+    assert np.allclose(obs[2, 2:], 0)
+
+
+def test_critic_run_by_the_env_is_the_episode():
+    """Every robot left to the Config's method (the critic in the kernel): summary() equals run_episode's."""
+    cfg = resolve(robots=6, duration=1.0, vmax=1.0, stop_on_violation=False)
+    ref = run_episode(cfg).summary
+    core = EnvCore(cfg)
+    core.reset()
+    none = np.zeros(cfg.robots, dtype=bool)
+    while not core.truncated:
+        core.step(np.zeros((cfg.robots, 2)), given=none)
+    s = core.summary()
+    for key in ("steps", "control_steps", "violations", "robot_contacts", "reached"):
+        assert s[key] == ref[key], key
+    for key in ("min_distance", "min_swept_distance", "final_max_error", "final_max_goal_distance", "sim_seconds"):
+        assert s[key] == pytest.approx(ref[key], rel=1e-9), key
+
+
+def test_single_robot_among_orca():
+    env = gymnasium.make(envs.GYM_ID, robots=4, method="orca", learner=2, duration=0.2, shield="guard")
+    obs, info = env.reset(seed=1)
+    total = 0.0
+    done = False
+    while not done:
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        total += r
+        done = term or trunc
+    assert trunc and total < 0 and "cost" in info
+    assert env.unwrapped.summary()["method"] == "orca"
+
+
+def test_bad_options_are_one_line_errors():
+    with pytest.raises(ConfigError, match="shield: got 'gaurd'"):
+        envs.parallel_env(shield="gaurd")
+    with pytest.raises(ConfigError, match="neighbours: got -1"):
+        envs.parallel_env(neighbours=-1)
+    with pytest.raises(ConfigError, match="did you mean 'detection_radius'"):
+        envs.parallel_env(detection_raduis=2)
+
+
+def test_rgb_array_render():
+    from mj_saferl.viz import render
+
+    try:
+        render.gl_backend()
+    except render.RenderError as exc:
+        pytest.skip(f"no OpenGL backend works here: {exc}")
+    env = envs.parallel_env(robots=3, duration=0.1, render_mode="rgb_array", render_size=(160, 120))
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(10):
+        env.step({a: np.array([1.0, 0.0], np.float32) for a in env.agents})
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert not np.array_equal(first, frame)
