@@ -92,6 +92,83 @@ def _neighbours(p, v, active, pi, pj, pd, cnt, R, K, nb_d, nb_j, out, dmin):
             out[i, s, 4] = 1.0
 
 
+def entry_point(dispatcher, *args):
+    """The compiled function of a numba dispatcher for these arguments' types, called without numba's
+    per-call type dispatch (a few microseconds per argument; the env calls the same kernel functions with
+    the same arrays every step). Falls back to the dispatcher itself."""
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if sig not in dispatcher.overloads:
+            dispatcher.compile(sig)
+        return dispatcher.overloads[sig].entry_point
+    except Exception:   # any numba internals that differ: the ordinary (slower) call is still right
+        return dispatcher
+
+
+@nb.njit(cache=True)
+def _observe(n, p, th, v, active, goals, goal_th, heading_fixed, z, ws, radius, R, K, nb_d, nb_j, nbr, dmin, obs):
+    """z~ into z (N, n), the neighbour rows and nearest distances (_neighbours), and obs (N, obs_dim) float32
+    = [z~, (cos th, sin th) for the unicycle, K x neighbour row]. Returns the (possibly grown) workspace."""
+    kernel.error_vectors(n, p, th, goals, goal_th, heading_fixed, z)
+    ws, cnt = kernel.pairs_within(p, active, radius, p.shape[0] <= kernel.DENSE_MAX, ws)
+    _neighbours(p, v, active, ws[1], ws[2], ws[3], cnt, R, K, nb_d, nb_j, nbr, dmin)
+    N = p.shape[0]
+    for i in range(N):
+        c = 0
+        for a in range(n):
+            obs[i, c] = z[i, a]
+            c += 1
+        if n == 4:
+            obs[i, c], obs[i, c + 1] = np.cos(th[i]), np.sin(th[i])
+            c += 2
+        for s in range(K):
+            for f in range(5):
+                obs[i, c] = nbr[i, s, f]
+                c += 1
+    return ws
+
+
+@nb.njit(cache=True)
+def _commands(u_in, given, all_given, rep, add_rep, done, active, u, n, vmax, wmax):
+    """run.u from the given commands (+ the critic shield's repulsion), finished robots held at 0, the robots'
+    limits; returns False if a given command or the result is not finite."""
+    ok = True
+    for i in range(u.shape[0]):
+        if all_given or given[i]:
+            for c in range(2):
+                ok = ok and np.isfinite(u_in[i, c])
+                u[i, c] = u_in[i, c] + rep[i, c] if add_rep else u_in[i, c]
+        if done[i] or not active[i]:
+            u[i, 0] = u[i, 1] = 0.0
+    kernel.limit(u, n, vmax, wmax)
+    for i in range(u.shape[0]):
+        ok = ok and np.isfinite(u[i, 0]) and np.isfinite(u[i, 1])
+    return ok
+
+
+@nb.njit(cache=True)
+def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, active, done, reward, cost, newly):
+    """reward -(||z~_i||^2 + ||u_i||^2) dt (the paper's running cost, Q = R = I, z~ at the period's start), the
+    safety cost (1 when the nearest neighbour is within cost_r) and the robots that finished in this period
+    (unicycle: left the scene on arrival; integrator: within reach_tol of the goal). Returns how many."""
+    k = 0
+    for i in range(u.shape[0]):
+        e = 0.0
+        for a in range(z0.shape[1]):
+            e += z0[i, a] * z0[i, a]
+        reward[i] = -(e + u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1]) * dt
+        cost[i] = 1.0 if dmin[i] <= cost_r else 0.0
+        if removes:
+            f = was_active[i] and not active[i]
+        else:
+            f = (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= reach_tol * reach_tol
+        newly[i] = f and not done[i]
+        if newly[i]:
+            done[i] = True
+            k += 1
+    return k
+
+
 class EnvCore:
     """One episode stepped one control period at a time with commands from outside.
 
@@ -152,7 +229,33 @@ class EnvCore:
         # steps: control steps shielded; modified: robot-steps the shield changed; max_change: largest ||du||
         self.shield_totals = {"steps": 0, "modified": 0, "max_change": 0.0}
         self.wall = 0.0
-        if not run.arrivals():
+        self._obs = np.zeros((N, self.obs_dim), np.float32)
+        self._z0, self._was_active, self._any_done = np.zeros((N, self.n)), np.zeros(N, dtype=bool), False
+        self._cost_r = cfg.safety_distance + self.cost_margin
+        self._heading_fixed = cfg.heading_mode == "fixed"
+        self._radius = max(cfg.detection_radius, cfg.safety_distance + self.cost_margin)
+        ka = b.sim.kernel_arrays()
+        self._arrive_args = (ka["qpos"], ka["qx"], ka["qy"], ka["qth"], ka["ctrl"], ka["act"], ka["hull_geom"],
+                             ka["geom_contype"], ka["geom_conaffinity"], run.goals, run.active, run.arrival, run.u,
+                             run.p, run.th, run.fl, run.prm, run.fst)
+        # the kernel functions of the hot path, called without numba's per-call dispatch (same arrays every step)
+        self._f_run = entry_point(kernel.run, run.k, *run.args)
+        self._f_arrive = entry_point(kernel.read_and_arrive, *self._arrive_args)
+        self._f_critic = entry_point(kernel.critic_step, *run.critic_args)
+        self._f_rep = entry_point(kernel.repulsive_control, self.n, run.p, run.th, run.goals, run.goal_th,
+                                  self._heading_fixed, run.gV, run.active, self.rep)
+        self._all = np.ones(N, dtype=bool)
+        self._vmax, self._wmax = float(run.prm[kernel.VMAX]), float(run.prm[kernel.WMAX])
+        self._f_commands = entry_point(_commands, self.u_given, self._all, True, self.rep, False, self.done,
+                                       run.active, run.u, self.n, self._vmax, self._wmax)
+        self._f_outcome = entry_point(_outcome, self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.goals,
+                                      float(cfg.reach_tolerance), self.n == 4, self._was_active, run.active,
+                                      self.done, np.empty(N), np.empty(N), np.empty(N, dtype=bool))
+        self._f_observe = entry_point(_observe, self.n, run.p, run.th, b.sim.velocities(), run.active, run.goals,
+                                      run.goal_th, self._heading_fixed, self.z, self._ws, self._radius,
+                                      cfg.detection_radius, self.K, self._nb_d, self._nb_j, self._nbr, self.dmin,
+                                      self._obs)
+        if not self._f_arrive(*self._arrive_args):
             raise NonFiniteError("the start state is not finite")
         self.startup = time.perf_counter() - t0
         return self.observe()
@@ -160,17 +263,11 @@ class EnvCore:
     def observe(self) -> np.ndarray:
         """obs (N, obs_dim) float32 of the current state (rows of finished robots: their last state)."""
         run, cfg = self.b.run, self.cfg
-        kernel.error_vectors(self.n, run.p, run.th, run.goals, run.goal_th, cfg.heading_mode == "fixed", self.z)
-        radius = max(cfg.detection_radius, cfg.safety_distance + self.cost_margin)
-        self._ws, cnt = kernel.pairs_within(run.p, run.active, radius, self.N <= kernel.DENSE_MAX, self._ws)
-        v = self.b.sim.velocities()
-        _neighbours(run.p, v, run.active, self._ws[1], self._ws[2], self._ws[3], cnt, cfg.detection_radius, self.K,
-                    self._nb_d, self._nb_j, self._nbr, self.dmin)
-        parts = [self.z]
-        if self.n == 4:
-            parts += [np.cos(run.th)[:, None], np.sin(run.th)[:, None]]
-        parts.append(self._nbr.reshape(self.N, -1))
-        return np.concatenate(parts, axis=1).astype(np.float32)
+        self._ws = self._f_observe(self.n, run.p, run.th, self.b.sim.velocities(), run.active, run.goals,
+                                   run.goal_th, self._heading_fixed, self.z, self._ws, self._radius,
+                                   cfg.detection_radius, self.K, self._nb_d, self._nb_j, self._nbr, self.dmin,
+                                   self._obs)
+        return self._obs.copy()
 
     def step(self, u: np.ndarray, given: np.ndarray | None = None):
         """One control period. u (N, 2): the commands of the robots in ``given`` (N,) bool (default all); the
@@ -185,79 +282,72 @@ class EnvCore:
             raise RuntimeError("step: the episode has ended; call reset()")
         t0 = time.perf_counter()
         N = self.N
-        given = np.ones(N, dtype=bool) if given is None else np.asarray(given, dtype=bool)
-        u = np.asarray(u, dtype=float)
+        u = np.ascontiguousarray(u, dtype=np.float64)   # the compiled calls take C-ordered float64 / bool
         if u.shape != (N, 2):
             raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
-        check_finite("action", u[given], run.time())
-        z0 = self.z.copy()                                   # z~ at the start of the period (the running cost's)
-        others = ~given & run.active & ~self.done
-        need_critic = self.shield == "critic" or (others.any() and b.method is None)
-        if need_critic:   # Algorithm 1 for every robot: (23) on W^_i, (21) into run.u, dV_ii/dp_i into run.gV
-            if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
+        if given is not None:
+            given = np.ascontiguousarray(given, dtype=bool)
+            if given.shape != (N,):
+                raise ValueError(f"given: got shape {given.shape}, expected ({N},)")
+        np.copyto(self._z0, self.z)                          # z~ at the start of the period (the running cost's)
+        others = None if given is None else ~given & run.active & ~self.done
+        has_others = others is not None and others.any()
+        if self.shield == "critic" or (has_others and b.method is None):
+            # Algorithm 1 for every robot: (23) on W^_i, (21) into run.u, dV_ii/dp_i into run.gV
+            if self._f_critic(*run.critic_args) == kernel.UNDEFINED:
                 self.ended = "undefined"   # a sensed pair within r: (10) is undefined there
-                return self._end_now(z0)
-        if others.any() and b.method is not None:
+                return self._end_now()
+        if has_others and b.method is not None:
             run.u[:] = b.method.control(run.time(), run.p.copy(), run.th.copy() if self.n == 4 else None,
                                         b.sim.velocities(), run.active.copy())
         if self.shield == "critic":
-            kernel.repulsive_control(self.n, run.p, run.th, run.goals, run.goal_th, cfg.heading_mode == "fixed",
-                                     run.gV, run.active, self.rep)
-            run.u[given] = u[given] + self.rep[given]        # the learner's command plus (21)'s repulsion
-        else:
-            run.u[given] = u[given]
-        run.u[self.done | ~run.active] = 0.0                 # finished robots hold still (unicycles left the scene)
-        kernel.limit(run.u, self.n, run.prm[kernel.VMAX], run.prm[kernel.WMAX])
-        check_finite("control", run.u, run.time())
-        self.shield_change[:] = 0.0
+            self._f_rep(self.n, run.p, run.th, run.goals, run.goal_th, self._heading_fixed, run.gV, run.active,
+                        self.rep)
+        if not self._f_commands(u, self._all if given is None else given, given is None, self.rep,
+                                self.shield == "critic", self.done, run.active, run.u, self.n, self._vmax, self._wmax):
+            check_finite("action", u if given is None else u[given], run.time())
+            check_finite("control", run.u, run.time())
         if b.guard is not None:   # the sampled-data guard on every command (beyond the paper)
             u_nom = run.u.copy()
             run.u[:], _ = b.guard.filter(run.p, run.u, run.active, velocities=b.sim.velocities(),
                                          headings=run.th if self.n == 4 else None)
             self.shield_change[:] = np.hypot(*(run.u - u_nom).T)
         elif self.shield == "critic":
-            self.shield_change[:] = np.where(given & run.active, np.hypot(*self.rep.T), 0.0)
+            self.shield_change[:] = np.hypot(*self.rep.T)
+            if given is not None:
+                self.shield_change[~given] = 0.0
         if self.shield is not None:
             st = self.shield_totals
             st["steps"] += 1
             st["modified"] += int(np.count_nonzero(self.shield_change > 0))
             st["max_change"] = max(st["max_change"], float(self.shield_change.max()))
-        status = run.run(run.k + 1)
-        bad = b.sim.diverged()
-        if bad:
-            raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {run.time():.6g} s")
-        if status == kernel.NONFINITE:
+        status = self._f_run(run.k + 1, *run.args)           # one control period: physics, audit, log, contacts
+        if status == kernel.NONFINITE:                        # (MuJoCo's instability warnings included)
             from ..experiments.episode import _raise_nonfinite
 
             _raise_nonfinite(run, b.dyn, b.sim)
         if status == kernel.VIOLATION:   # only with Config stop_on_violation = true
             self.stopped = True
             self.ended = "safety_violation"
-        was_active = run.active.copy()
-        if not run.arrivals():
+        np.copyto(self._was_active, run.active)
+        if not self._f_arrive(*self._arrive_args):         # unicycles inside their goal region leave the scene
             raise NonFiniteError(f"a non-finite state appeared at t = {run.time():.6g} s")
         obs = self.observe()
-        reward = self._reward(z0, run.u)
-        cost = (self.dmin <= cfg.safety_distance + self.cost_margin).astype(float)
-        newly = ~self.done & (was_active & ~run.active if self.n == 4 else
-                              np.hypot(*(run.p - run.goals).T) <= cfg.reach_tolerance)
-        self.done |= newly
+        reward, cost, newly = np.empty(N), np.empty(N), np.empty(N, dtype=bool)
+        if self._f_outcome(self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.goals, cfg.reach_tolerance,
+                           self.n == 4, self._was_active, run.active, self.done, reward, cost, newly):
+            self._any_done = True
         if run.k >= b.n_ctrl:
             self.truncated = True
         if self.ended is not None or self.truncated or self.done.all():
             self._finish()
         self.wall += time.perf_counter() - t0
-        return obs, reward, cost, newly.copy(), self.truncated
+        return obs, reward, cost, newly, self.truncated
 
-    def _reward(self, z0: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """-(||z~_i||^2 + ||u_i||^2) dt: the paper's running cost (Q = I, R = I) over one control period."""
-        return -(np.einsum("ij,ij->i", z0, z0) + np.einsum("ij,ij->i", u, u)) * self.b.dt
-
-    def _end_now(self, z0):
+    def _end_now(self):
         self._finish()
         obs = self.observe()
-        return obs, np.zeros(self.N), (self.dmin <= self.cfg.safety_distance + self.cost_margin).astype(float), \
-            np.ones(self.N, dtype=bool), False
+        return obs, np.zeros(self.N), (self.dmin <= self._cost_r).astype(float), np.ones(self.N, dtype=bool), False
 
     def _finish(self) -> None:
         """Let the kernel write the final log row (its last iteration) when the episode ends here."""

@@ -83,24 +83,24 @@ class MultiRobotParallelEnv(ParallelEnv):
     def step(self, actions):
         core = self.core
         u = self._u
-        u[:] = 0.0
-        given = np.zeros(core.N, dtype=bool)
+        u[:] = 0.0   # a live agent without an action holds still
+        index = self._index
         for a, act in actions.items():
-            i = self._index[a]
-            u[i] = act
-            given[i] = True
-        live = [self._index[a] for a in self.agents]
-        given[live] = True   # a live agent without an action holds still (u = 0)
-        obs, reward, cost, term, trunc = core.step(u, given)
+            u[index[a]] = act
+        obs, reward, cost, term, trunc = core.step(u)   # finished robots' rows are held at 0 by the core
         agents = self.agents
         ended = core.ended is not None
-        observations = {a: obs[self._index[a]] for a in agents}
-        rewards = {a: float(reward[self._index[a]]) for a in agents}
-        terminations = {a: bool(term[self._index[a]] or ended) for a in agents}
-        truncations = {a: bool(trunc) for a in agents}
-        infos = {a: {"cost": float(cost[self._index[a]]),
-                     "shield_change": float(core.shield_change[self._index[a]])} for a in agents}
-        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        ids = [index[a] for a in agents]
+        rew, cst, chg = reward.tolist(), cost.tolist(), core.shield_change.tolist()
+        observations = {a: obs[i] for a, i in zip(agents, ids)}
+        rewards = {a: rew[i] for a, i in zip(agents, ids)}
+        terminations = {a: bool(term[i]) or ended for a, i in zip(agents, ids)}
+        truncations = dict.fromkeys(agents, bool(trunc))
+        infos = {a: {"cost": cst[i], "shield_change": chg[i]} for a, i in zip(agents, ids)}
+        if ended or trunc:
+            self.agents = []
+        elif term.any():
+            self.agents = [a for a in agents if not terminations[a]]
         return observations, rewards, terminations, truncations, infos
 
     def step_arrays(self, u: np.ndarray):

@@ -1,0 +1,91 @@
+"""Env step cost against the kernel's own loop, per control step, same scene and config.
+
+    .venv/bin/python scripts/bench_env.py                 # N in {10, 1000}, integrator and unicycle
+    .venv/bin/python scripts/bench_env.py --robots 10 --dynamics integrator --repeats 5
+
+For every (dynamics, N): the episode of ``mj-saferl run`` (the critic in the compiled kernel, vmax = 1 m/s,
+control period = physics step = 2 ms) gives the kernel loop's ``wall_seconds / control_steps``; then
+:func:`mj_saferl.envs.parallel_env` on the same config is stepped with uniformly random actions, once through
+PettingZoo's dict API (``env.step({agent: action})``, the actions' dicts built before the clock starts) and
+once through the batched array form (``env.step_arrays(u)``, u (N, 2)). Each is measured ``--repeats`` times
+alternately and the medians printed; the ratio env / kernel is the figure (targets: <= 2 at N = 10,
+<= 1.3 at N = 1000). Prints a markdown table for docs/performance.md.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import mj_saferl
+from mj_saferl import envs
+from mj_saferl.experiments.episode import run_episode
+
+STEPS = {10: 2000, 100: 500, 1000: 100}
+TARGETS = {10: 2.0, 1000: 1.3}
+
+
+def kernel_step(dyn: str, n: int, steps: int) -> float:
+    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, vmax=1.0, stop_on_violation=False,
+                            **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}))
+    s = run_episode(cfg, progress=False).summary
+    return s["wall_seconds"] / s["control_steps"]
+
+
+def env_step(env, steps: int, batched: bool, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    lo = env.core.action_low
+    U = rng.uniform(lo, -lo, size=(steps, env.core.N, 2)).astype(np.float32)
+    env.reset(seed=0)
+    if batched:
+        t = time.perf_counter()
+        for k in range(steps):
+            env.step_arrays(U[k])
+        return (time.perf_counter() - t) / steps
+    names = env.possible_agents
+    acts = [{a: U[k, i] for i, a in enumerate(names)} for k in range(steps)]
+    t = time.perf_counter()
+    for k in range(steps):
+        env.step(acts[k])
+    return (time.perf_counter() - t) / steps
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robots", type=int, nargs="+", default=[10, 1000])
+    ap.add_argument("--dynamics", nargs="+", default=["integrator", "unicycle"])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args(argv)
+    rows = []
+    for dyn in args.dynamics:
+        for n in args.robots:
+            steps = STEPS.get(n, 200)
+            env = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002)
+            kernel_step(dyn, n, 10)           # compile / warm up
+            env_step(env, 10, True, 0)
+            env_step(env, 10, False, 0)
+            k, d, b = [], [], []
+            for r in range(args.repeats):
+                k.append(kernel_step(dyn, n, steps))
+                d.append(env_step(env, steps, False, r))
+                b.append(env_step(env, steps, True, r))
+            k, d, b = statistics.median(k), statistics.median(d), statistics.median(b)
+            tgt = TARGETS.get(n)
+            rows.append((dyn, n, k, d, b, tgt))
+            print(f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
+                  f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x)", flush=True)
+    print()
+    print("| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
+          "| steps/s | ratio | target |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for dyn, n, k, d, b, tgt in rows:
+        t = "" if tgt is None else f"≤ {tgt:g}: dicts {'met' if d / k <= tgt else 'not met'}, arrays " \
+                                   f"{'met' if b / k <= tgt else 'not met'}"
+        print(f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} | {b * 1e6:.1f} µs "
+              f"| {1 / b:.0f} | {b / k:.2f} | {t} |")
+
+
+if __name__ == "__main__":
+    main()
