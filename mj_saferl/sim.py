@@ -40,6 +40,7 @@ ROBOT_MODELS = {
     "integrator": RobotModel("integrator", "integrator.xml", ("x", "y"), ("vx", "vy")),
     "unicycle": RobotModel("unicycle", "unicycle.xml", ("x", "y", "yaw"), ("vx", "vy", "turn"), "unicycle"),
 }
+START_KEY = "start"                 # model.xml's keyframe of the episode's start state
 CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
@@ -60,11 +61,19 @@ def _parse(path: Path) -> ET.Element:
 
 
 def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
-                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None) -> str:
+                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
+                    starts=None, goals=None, colors=None) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
     ctrl_limits: per actuator, a bound b (or None) written as ctrlrange [-b, b]: the robot's own speed /
-    turn-rate limit, enforced by MuJoCo."""
+    turn-rate limit, enforced by MuJoCo.
+
+    The episode, when given: starts (n, 2) m become each robot's model position with the slide joints' ``ref``
+    at the same values, so qpos stays the world position and the model's reference configuration qpos0 — what
+    MuJoCo's viewer and mj_resetData load — has every robot at its start (headings: the keyframe ``start``
+    written by :meth:`Sim.save_xml`; a rotated body would turn its slide axes); goals (n, 2)
+    become visual sites ``robot{i}_goal`` (no contacts: sites never collide); colors (n, 3|4) RGB(A) in
+    [0, 1] colour each robot's hull (the video's and figures' :func:`mj_saferl.viz.render.robot_colors`)."""
     robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
     arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
     rroot, aroot = _parse(robot_path), _parse(arena_path)
@@ -123,10 +132,19 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
         actuator = ET.SubElement(aroot, "actuator")
     # one robot (body + actuators) serialised once with a placeholder prefix, then repeated as text
     pre = "\x00ROBOT\x00"
+    PX, PY, RGBA = "\x00PX\x00", "\x00PY\x00", "\x00RGBA\x00"
     b = copy.deepcopy(body)
     for e in b.iter():
         if e.get("name"):
             e.set("name", pre + e.get("name"))
+    joints = {e.get("name"): e for e in b.iter("joint")}
+    if starts is not None:
+        z = (b.get("pos") or "0 0 0").split()[2]
+        b.set("pos", f"{PX} {PY} {z}")
+        joints[pre + robot.joints[0]].set("ref", PX)
+        joints[pre + robot.joints[1]].set("ref", PY)
+    if colors is not None:
+        next(e for e in b.iter("geom") if e.get("name") == pre + robot.hull).set("rgba", RGBA)
     body_xml = ET.tostring(b, encoding="unicode")
     act_xml = []
     for a in acts.values():
@@ -144,7 +162,22 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
-    bodies = "".join(body_xml.replace(pre, f"robot{i}_") for i in range(n))
+    def one(i):
+        x = body_xml.replace(pre, f"robot{i}_")
+        if starts is not None:
+            x = x.replace(PX, f"{starts[i][0]:.17g}").replace(PY, f"{starts[i][1]:.17g}")
+        if colors is not None:
+            c = list(colors[i]) + [1.0] * (4 - len(colors[i]))
+            x = x.replace(RGBA, " ".join(f"{v:.4g}" for v in c))
+        return x
+
+    bodies = "".join(one(i) for i in range(n))
+    if goals is not None:
+        gs = hull_radius
+        bodies += "".join(
+            f'<site name="robot{i}_goal" type="cylinder" size="{gs:.6g} 0.001" pos="{g[0]:.17g} {g[1]:.17g} 0.001" '
+            f'rgba="{" ".join(f"{v:.4g}" for v in (list(colors[i][:3]) if colors is not None else [0.2, 0.4, 0.9]))} 0.5"'
+            f' group="2"/>' for i, g in enumerate(goals))
     actuators = "".join(act_xml.replace(pre, f"robot{i}_") for i in range(n))
     return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
 
@@ -157,9 +190,13 @@ class Sim:
     """
 
     def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
-                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None):
+                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
+                 starts=None, goals=None, colors=None):
+        """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`)."""
         self.robot, self.n = robot, n
-        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits)
+        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
+                                   starts, goals, colors)
+        self.start_qpos = None
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:
@@ -241,6 +278,8 @@ class Sim:
             self.data.qpos[self.qadr[:, 2]] = 0.0 if headings is None else headings
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
+        if self.start_qpos is None:
+            self.start_qpos = self.data.qpos.copy()   # the episode's start: model.xml's keyframe "start"
 
     def velocities(self) -> np.ndarray:
         """World-frame planar velocities (N, 2) m/s."""
@@ -303,5 +342,13 @@ class Sim:
         return out
 
     def save_xml(self, path: Path) -> None:
-        """The exact scene that ran, reopenable in MuJoCo's viewer."""
-        mujoco.mj_saveLastXML(str(path), self.model)
+        """The exact scene that ran, reopenable in MuJoCo's viewer, with the start state as keyframe ``start``
+        (``mj_resetDataKeyframe(m, d, m.key("start").id)``)."""
+        if self.start_qpos is None:
+            mujoco.mj_saveLastXML(str(path), self.model)
+            return
+        # the generated text itself (numbers to 17 digits; MuJoCo's own writers round to 6) plus the keyframe
+        qpos = " ".join(f"{v:.17g}" for v in self.start_qpos)
+        key = f'<keyframe><key name="{START_KEY}" time="0" qpos="{qpos}"/></keyframe>'
+        head, sep, tail = self.xml.rpartition("</mujoco>")
+        Path(path).write_text(head + key + "\n" + sep + tail)

@@ -85,30 +85,36 @@ class MultiRobotParallelEnv(ParallelEnv):
         u = self._u
         u[:] = 0.0   # a live agent without an action holds still
         index = self._index
-        for a, act in actions.items():
-            u[index[a]] = act
+        if actions:
+            u[[index[a] for a in actions]] = np.asarray(list(actions.values()), dtype=float).reshape(len(actions), 2)
         obs, reward, cost, term, trunc = core.step(u)   # finished robots' rows are held at 0 by the core
         agents = self.agents
         ended = core.ended is not None
-        ids = [index[a] for a in agents]
-        rew, cst, chg = reward.tolist(), cost.tolist(), core.shield_change.tolist()
-        observations = {a: obs[i] for a, i in zip(agents, ids)}
-        rewards = {a: rew[i] for a, i in zip(agents, ids)}
-        terminations = {a: bool(term[i]) or ended for a, i in zip(agents, ids)}
+        if len(agents) == core.N:   # every agent live: rows in order
+            o, rew, cst, chg, te = obs, reward, cost, core.shield_change, term
+        else:
+            ids = [index[a] for a in agents]
+            o, rew, cst, chg, te = obs[ids], reward[ids], cost[ids], core.shield_change[ids], term[ids]
+        observations = dict(zip(agents, o))
+        rewards = dict(zip(agents, rew.tolist()))
+        terminations = dict.fromkeys(agents, True) if ended else dict(zip(agents, te.tolist()))
         truncations = dict.fromkeys(agents, bool(trunc))
-        infos = {a: {"cost": cst[i], "shield_change": chg[i]} for a, i in zip(agents, ids)}
+        infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst.tolist(), chg.tolist())}
         if ended or trunc:
             self.agents = []
-        elif term.any():
+        elif te.any():
             self.agents = [a for a in agents if not terminations[a]]
         return observations, rewards, terminations, truncations, infos
 
     def step_arrays(self, u: np.ndarray):
         """The batched form of step: u (N, 2) for every robot; returns (obs (N, obs_dim), reward (N,), cost (N,),
         terminated (N,), truncated) without the per-agent dicts (rows of finished robots are ignored)."""
-        out = self.core.step(np.asarray(u, dtype=float))
-        done = self.core.done | (self.core.ended is not None) | out[4]
-        self.agents = [a for a in self.agents if not done[self._index[a]]]
+        out = self.core.step(u)
+        if self.core.ended is not None or out[4]:
+            self.agents = []
+        elif out[3].any():
+            done = self.core.done
+            self.agents = [a for a in self.agents if not done[self._index[a]]]
         return out
 
     def _dict(self, obs):

@@ -176,6 +176,7 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     external: Python gives the commands once per control step (default: when there is a guard or a
     Python method); guard: build the safety guard (default ``cfg.guard``)."""
     from ..sim import ROBOT_MODELS, Sim   # MuJoCo is imported only when an episode runs
+    from ..viz.render import robot_colors
 
     dyn = get_dynamics(cfg.dynamics)
     basis = QuadraticBasis(dyn.n)
@@ -184,7 +185,8 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
     limits = (cfg.vmax, cfg.vmax, cfg.turn_rate_max) if cfg.dynamics == "unicycle" else (cfg.vmax, cfg.vmax)
     sim = Sim(ROBOT_MODELS[cfg.dynamics], N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
-              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
+              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
+              starts=ep.starts, goals=ep.goals, colors=robot_colors(N))
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep

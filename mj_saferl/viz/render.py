@@ -332,7 +332,8 @@ class ReplayRenderer:
         self._qyaw = (np.array([m.jnt_qposadr[m.joint(f"robot{i}_yaw").id] for i in range(n)])
                       if run.headings is not None else None)
         base = np.array([m.body(f"robot{i}_base").id for i in range(n)])
-        self._offset = m.body_pos[base, :2].copy()     # slide qpos = world position - body's rest position
+        # slide qpos = world position - (body's rest position - joint ref); model.xml has ref = rest position
+        self._offset = m.body_pos[base, :2] - np.stack([m.qpos0[self._qx], m.qpos0[self._qy]], axis=1)
         self._hull = np.array([m.geom(f"robot{i}_hull").id for i in range(n)])
         self._safety = np.array([m.geom(f"viz{i}_safety").id for i in range(n)])
         self._detect = np.array([m.geom(f"viz{i}_detect").id for i in range(n)]) if show_detection else None
@@ -357,6 +358,7 @@ class ReplayRenderer:
         for f in ("mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_HAZE", "mjRND_FOG"):
             self._scene.flags[getattr(mujoco.mjtRndFlag, f)] = False
         self._opt = mujoco.MjvOption()
+        self._opt.sitegroup[2] = 0   # model.xml's goal sites: the frame draws its own goal markers
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = m.camera("top").id
