@@ -106,10 +106,12 @@ def entry_point(dispatcher, *args):
 
 
 @nb.njit(cache=True)
-def _observe(n, p, th, v, active, goals, goal_th, heading_fixed, z, ws, radius, R, K, nb_d, nb_j, nbr, dmin, obs):
+def _observe(P, p, th, v, active, goals, goal_th, z, ws, radius, K, nb_d, nb_j, nbr, dmin, obs):
     """z~ into z (N, n), the neighbour rows and nearest distances (_neighbours), and obs (N, obs_dim) float32
     = [z~, (cos th, sin th) for the unicycle, K x neighbour row]. Returns the (possibly grown) workspace."""
-    kernel.error_vectors(n, p, th, goals, goal_th, heading_fixed, z)
+    kernel.error_vectors(P, p, th, goals, goal_th, z)
+    n = z.shape[1]
+    R = P.R
     ws, cnt = kernel.pairs_within(p, active, radius, p.shape[0] <= kernel.DENSE_MAX, ws)
     _neighbours(p, v, active, ws[1], ws[2], ws[3], cnt, R, K, nb_d, nb_j, nbr, dmin)
     N = p.shape[0]
@@ -129,7 +131,7 @@ def _observe(n, p, th, v, active, goals, goal_th, heading_fixed, z, ws, radius, 
 
 
 @nb.njit(cache=True)
-def _commands(u_in, given, all_given, rep, add_rep, done, active, u, n, vmax, wmax):
+def _commands(P, u_in, given, all_given, rep, add_rep, done, active, u):
     """run.u from the given commands (+ the critic shield's repulsion), finished robots held at 0, the robots'
     limits; returns False if a given command or the result is not finite."""
     ok = True
@@ -140,7 +142,7 @@ def _commands(u_in, given, all_given, rep, add_rep, done, active, u, n, vmax, wm
                 u[i, c] = u_in[i, c] + rep[i, c] if add_rep else u_in[i, c]
         if done[i] or not active[i]:
             u[i, 0] = u[i, 1] = 0.0
-    kernel.limit(u, n, vmax, wmax)
+    kernel.limit(P, u)
     for i in range(u.shape[0]):
         ok = ok and np.isfinite(u[i, 0]) and np.isfinite(u[i, 1])
     return ok
@@ -234,27 +236,24 @@ class EnvCore:
         self._cost_r = cfg.safety_distance + self.cost_margin
         self._heading_fixed = cfg.heading_mode == "fixed"
         self._radius = max(cfg.detection_radius, cfg.safety_distance + self.cost_margin)
-        ka = b.sim.kernel_arrays()
-        self._arrive_args = (ka["qpos"], ka["qx"], ka["qy"], ka["qth"], ka["ctrl"], ka["act"], ka["hull_geom"],
-                             ka["geom_contype"], ka["geom_conaffinity"], run.goals, run.active, run.arrival, run.u,
-                             run.p, run.th, run.fl, run.prm, run.fst)
+        st, P = run.st, run.P
+        self._run_args = (run.mj_step, P, run.M, st, run.C, run.L)
+        self._arrive_args = (P, run.M, st, run.C)
+        self._critic_args = (P, st, run.C, run.ws)
         # the kernel functions of the hot path, called without numba's per-call dispatch (same arrays every step)
-        self._f_run = entry_point(kernel.run, run.k, *run.args)
+        self._f_run = entry_point(kernel.run, run.k, *self._run_args)
         self._f_arrive = entry_point(kernel.read_and_arrive, *self._arrive_args)
-        self._f_critic = entry_point(kernel.critic_step, *run.critic_args)
-        self._f_rep = entry_point(kernel.repulsive_control, self.n, run.p, run.th, run.goals, run.goal_th,
-                                  self._heading_fixed, run.gV, run.active, self.rep)
+        self._f_critic = entry_point(kernel.critic_step, *self._critic_args)
+        self._f_rep = entry_point(kernel.repulsive_control, P, st, self.rep)
         self._all = np.ones(N, dtype=bool)
-        self._vmax, self._wmax = float(run.prm[kernel.VMAX]), float(run.prm[kernel.WMAX])
-        self._f_commands = entry_point(_commands, self.u_given, self._all, True, self.rep, False, self.done,
-                                       run.active, run.u, self.n, self._vmax, self._wmax)
-        self._f_outcome = entry_point(_outcome, self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.goals,
-                                      float(cfg.reach_tolerance), self.n == 4, self._was_active, run.active,
+        self._f_commands = entry_point(_commands, P, self.u_given, self._all, True, self.rep, False, self.done,
+                                       st.active, st.u)
+        self._f_outcome = entry_point(_outcome, self._z0, st.u, b.dt, self.dmin, self._cost_r, st.p, st.goals,
+                                      float(cfg.reach_tolerance), self.n == 4, self._was_active, st.active,
                                       self.done, np.empty(N), np.empty(N), np.empty(N, dtype=bool))
-        self._f_observe = entry_point(_observe, self.n, run.p, run.th, b.sim.velocities(), run.active, run.goals,
-                                      run.goal_th, self._heading_fixed, self.z, self._ws, self._radius,
-                                      cfg.detection_radius, self.K, self._nb_d, self._nb_j, self._nbr, self.dmin,
-                                      self._obs)
+        self._f_observe = entry_point(_observe, P, st.p, st.th, b.sim.velocities(), st.active, st.goals,
+                                      st.goal_th, self.z, self._ws, self._radius, self.K, self._nb_d, self._nb_j,
+                                      self._nbr, self.dmin, self._obs)
         if not self._f_arrive(*self._arrive_args):
             raise NonFiniteError("the start state is not finite")
         self.startup = time.perf_counter() - t0
@@ -263,10 +262,10 @@ class EnvCore:
     def observe(self) -> np.ndarray:
         """obs (N, obs_dim) float32 of the current state (rows of finished robots: their last state)."""
         run, cfg = self.b.run, self.cfg
-        self._ws = self._f_observe(self.n, run.p, run.th, self.b.sim.velocities(), run.active, run.goals,
-                                   run.goal_th, self._heading_fixed, self.z, self._ws, self._radius,
-                                   cfg.detection_radius, self.K, self._nb_d, self._nb_j, self._nbr, self.dmin,
-                                   self._obs)
+        st = run.st
+        self._ws = self._f_observe(run.P, st.p, st.th, self.b.sim.velocities(), st.active, st.goals, st.goal_th,
+                                   self.z, self._ws, self._radius, self.K, self._nb_d, self._nb_j, self._nbr,
+                                   self.dmin, self._obs)
         return self._obs.copy()
 
     def step(self, u: np.ndarray, given: np.ndarray | None = None):
@@ -294,17 +293,16 @@ class EnvCore:
         has_others = others is not None and others.any()
         if self.shield == "critic" or (has_others and b.method is None):
             # Algorithm 1 for every robot: (23) on W^_i, (21) into run.u, dV_ii/dp_i into run.gV
-            if self._f_critic(*run.critic_args) == kernel.UNDEFINED:
+            if self._f_critic(*self._critic_args) == kernel.UNDEFINED:
                 self.ended = "undefined"   # a sensed pair within r: (10) is undefined there
                 return self._end_now()
         if has_others and b.method is not None:
             run.u[:] = b.method.control(run.time(), run.p.copy(), run.th.copy() if self.n == 4 else None,
                                         b.sim.velocities(), run.active.copy())
         if self.shield == "critic":
-            self._f_rep(self.n, run.p, run.th, run.goals, run.goal_th, self._heading_fixed, run.gV, run.active,
-                        self.rep)
-        if not self._f_commands(u, self._all if given is None else given, given is None, self.rep,
-                                self.shield == "critic", self.done, run.active, run.u, self.n, self._vmax, self._wmax):
+            self._f_rep(run.P, run.st, self.rep)
+        if not self._f_commands(run.P, u, self._all if given is None else given, given is None, self.rep,
+                                self.shield == "critic", self.done, run.active, run.u):
             check_finite("action", u if given is None else u[given], run.time())
             check_finite("control", run.u, run.time())
         if b.guard is not None:   # the sampled-data guard on every command (beyond the paper)
@@ -321,7 +319,7 @@ class EnvCore:
             st["steps"] += 1
             st["modified"] += int(np.count_nonzero(self.shield_change > 0))
             st["max_change"] = max(st["max_change"], float(self.shield_change.max()))
-        status = self._f_run(run.k + 1, *run.args)           # one control period: physics, audit, log, contacts
+        status = self._f_run(run.k + 1, *self._run_args)         # one control period: physics, audit, log, contacts
         if status == kernel.NONFINITE:                        # (MuJoCo's instability warnings included)
             from ..experiments.episode import _raise_nonfinite
 
@@ -334,7 +332,7 @@ class EnvCore:
             raise NonFiniteError(f"a non-finite state appeared at t = {run.time():.6g} s")
         obs = self.observe()
         reward, cost, newly = np.empty(N), np.empty(N), np.empty(N, dtype=bool)
-        if self._f_outcome(self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.goals, cfg.reach_tolerance,
+        if self._f_outcome(self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.st.goals, cfg.reach_tolerance,
                            self.n == 4, self._was_active, run.active, self.done, reward, cost, newly):
             self._any_done = True
         if run.k >= b.n_ctrl:
@@ -354,11 +352,12 @@ class EnvCore:
         run = self.b.run
         if int(run.ist[kernel.NLOG]) and run.logs["time"][int(run.ist[kernel.NLOG]) - 1] == run.time():
             return
-        fl = run.fl
-        n_ctrl = fl[kernel.N_CTRL]
-        fl[kernel.N_CTRL] = run.k                 # this step is the last: log it, step no physics
-        run.run(run.k + 1)
-        fl[kernel.N_CTRL] = n_ctrl
+        P = run.P
+        run.P = P._replace(n_ctrl=run.k)          # this step is the last: log it, step no physics
+        try:
+            run.run(run.k + 1)
+        finally:
+            run.P = P
 
     # -- ground truth ---------------------------------------------------------------------------
     def summary(self) -> dict:

@@ -1,8 +1,6 @@
 """The episode loop: scenario + MuJoCo + Algorithm 1 -> recorded trajectory, summary and run directory."""
 from __future__ import annotations
 
-import json
-import os
 import shutil
 import sys
 import time
@@ -20,6 +18,8 @@ from ..methods import KERNEL_METHODS, MethodSetup, make_method
 from ..core.potential import undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
+from ..artefacts import dumps
+from .outdir import finish_out, prepare_out
 
 
 @dataclass
@@ -33,24 +33,13 @@ class EpisodeResult:
 
 
 def _prepare_out(out: Path, overwrite: bool) -> Path:
-    """Check the output directory before anything runs; return the temporary directory to fill."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"out: {out} exists and is not a directory, expected a new or empty directory")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory (or --overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.incomplete-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    return tmp
+    """Check the output directory before anything runs; return the temporary directory to fill
+    (beside ``out``, never ``out`` itself; see :mod:`mj_saferl.experiments.outdir`)."""
+    return prepare_out(out, overwrite)
 
 
-def _finish_out(tmp: Path, out: Path) -> None:
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
+    finish_out(tmp, out, overwrite)
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
@@ -71,7 +60,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         result, sim, stopped = _simulate(config, progress, t_start)
         if tmp is not None:
             _write(result, sim, tmp)
-            _finish_out(tmp, Path(out))
+            _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
             stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
@@ -84,65 +73,57 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
 
 
 class _Run:
-    """The arrays of one episode that mj_saferl.kernel.run reads and writes (see its docstring)."""
+    """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
+    Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
     def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
                  external: bool):
         N = cfg.robots
-        prm, fl = kernel.pack(n, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
-                              cfg.stabiliser_margin, cfg.stabiliser_switch == "applied", cfg.heading_mode == "fixed",
-                              cfg.method != "potential-optimal", substeps * cfg.timestep, cfg.timestep,
-                              cfg.goal_radius, cfg.vmax,
-                              removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
-                              stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
-                              n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
-                              end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
-                              turn_rate_max=cfg.turn_rate_max)
+        self.P = kernel.params(
+            model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, has_heading=n == 4,
+            R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
+            margin=cfg.stabiliser_margin, switch_applied=cfg.stabiliser_switch == "applied",
+            heading_fixed=cfg.heading_mode == "fixed", learn=cfg.method != "potential-optimal",
+            dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
+            wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
+            removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
+            stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
+            external=external, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
-        ist, fst = kernel.state(sim.time())
+        self.C = kernel.counters(sim.time())
+        self.ist, self.fst = self.C
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
         S = n_ctrl // log_every + 2
-        self.logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
-                     "headings": np.zeros((S, N) if n == 4 else (S, 0)),
-                     "weights": np.zeros((S, N, eta), np.float32), "controls": np.zeros((S, N, 2), np.float32),
-                     "min_distance": np.zeros(S), "max_error": np.zeros(S), "errors": np.zeros((S, N), np.float32),
-                     "active": np.zeros((S, N), bool)}
+        self.L = kernel.Logs(time=np.zeros(S), positions=np.zeros((S, N, 2)),
+                             headings=np.zeros((S, N) if n == 4 else (S, 0)),
+                             weights=np.zeros((S, N, eta), np.float32), controls=np.zeros((S, N, 2), np.float32),
+                             min_distance=np.zeros(S), max_error=np.zeros(S), errors=np.zeros((S, N), np.float32),
+                             active=np.zeros((S, N), bool))
+        self.logs = self.L._asdict()
         gh = ep.goal_headings if ep.goal_headings is not None else np.zeros(N)
-        self.active = np.ones(N, dtype=bool)
-        self.arrival = np.full(N, np.nan)
-        self.u = np.zeros((N, 2))
-        self.p, self.th, self.p_prev = np.zeros((N, 2)), np.zeros(N), np.zeros((N, 2))
-        self.W, self.ist, self.fst, self.fl, self.prm = W, ist, fst, fl, prm
-        self.goals = np.ascontiguousarray(ep.goals, dtype=float)
-        self.goal_th = np.asarray(gh, dtype=float)
-        self.gV, self.V = np.zeros((N, 2)), np.zeros(N)
-        ka = self.ka = sim.kernel_arrays()
-        L = self.logs
-        self.args = (kernel.mj_step_function(), ka["m_addr"], ka["d_addr"], ka["qpos"], ka["ctrl"], ka["sensordata"],
-                     ka["contact_adr"], ka["warnings"], ka["bad_warnings"], ka["qx"], ka["qy"], ka["qth"], ka["act"],
-                     ka["hull_geom"], ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.goal_th, W,
-                     self.active, self.arrival, self.u, self.p, self.th, self.p_prev, prm, fl, ist, fst, self.gV,
-                     self.V, L["time"], L["positions"],
-                     L["headings"], L["weights"], L["controls"], L["min_distance"], L["max_error"], L["errors"],
-                     L["active"])
-        self.critic_args = (self.p, self.th, self.active, self.goals, self.goal_th, W, self.u, prm, fl,
-                            self.gV, self.V, ist, fst, kernel.workspace(N))
+        self.st = kernel.robot_state(goals=ep.goals, W=W, goal_th=gh)
+        st = self.st
+        self.active, self.arrival, self.u, self.p, self.th, self.W = st.active, st.arrival, st.u, st.p, st.th, st.W
+        self.M = kernel.MjViews(**sim.kernel_arrays())
+        self.mj_step = kernel.mj_step_function()
+        self.ws = kernel.workspace(N)
 
     def run(self, k_end: int) -> int:
-        return kernel.run(k_end, *self.args)
+        return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
+
+    def critic_step(self) -> int:
+        """Algorithm 1 for every robot, once (the kernel's own step, run from Python)."""
+        return kernel.critic_step(self.P, self.st, self.C, self.ws)
 
     def arrivals(self) -> bool:
         """Read the state and let unicycles inside their goal region leave the scene (the kernel's own
         step, run from Python); False if the state is not finite."""
-        ka = self.ka
-        return kernel.read_and_arrive(ka["qpos"], ka["qx"], ka["qy"], ka["qth"], ka["ctrl"], ka["act"], ka["hull_geom"],
-                                      ka["geom_contype"], ka["geom_conaffinity"], self.goals, self.active, self.arrival,
-                                      self.u, self.p, self.th, self.fl, self.prm, self.fst)
+        return kernel.read_and_arrive(self.P, self.M, self.st, self.C)
 
     @property
     def k(self) -> int:
@@ -225,7 +206,7 @@ def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: fl
     N = cfg.robots
     audit = _audit_summary(run)
     arrival = run.arrival
-    removes = bool(run.fl[kernel.REMOVES])
+    removes = bool(run.P.removes)
     steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
     p_final = sim.positions()
     final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
@@ -274,14 +255,14 @@ def _simulate(cfg: Config, progress, t_start: float):
     t_loop = time.perf_counter()
     status = kernel.RUNNING
     while status == kernel.RUNNING:
-        if run.fl[kernel.EXTERNAL]:
+        if run.P.external:
             # one control step: the controller in Python (a baseline, or the critic with the guard after it)
             if not run.arrivals():
                 status = kernel.NONFINITE
                 break
             if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
                 if method is None:
-                    if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
+                    if run.critic_step() == kernel.UNDEFINED:
                         status = kernel.UNDEFINED
                         break
                 else:
@@ -325,8 +306,15 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
-    return {"min_distance": float(fst[kernel.MIN_DIST]), "min_swept_distance": float(fst[kernel.MIN_SWEPT]),
+    # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
+    return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
+            "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
             "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+
+
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def _raise_nonfinite(run: _Run, dyn, sim) -> None:
@@ -345,7 +333,7 @@ def _write(result: EpisodeResult, sim, d: Path) -> None:
     sim.save_xml(d / "model.xml")
     (d / "config.toml").write_text(to_toml(result.config))
     np.savez_compressed(d / "log.npz", **result.log)
-    (d / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    (d / "summary.json").write_text(dumps(result.summary))   # strict JSON: null, never NaN / Infinity
 
 
 def _progress_bar(progress, total: int, cfg: Config):
