@@ -104,8 +104,10 @@ def cmd_run(args) -> int:
     if args.out is None and (args.video or not args.no_figures):
         args.no_figures, args.video = True, False   # nothing to write them into
     code = 0
+    live = _live_view(args)
     try:
-        res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None)
+        res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None,
+                          live=live)
     except SafetyViolation as exc:
         res, code = exc.result, 4
         print(f"mj-saferl: {exc}", file=sys.stderr)
@@ -122,6 +124,39 @@ def cmd_run(args) -> int:
         if args.video:
             _video(res.out, args)
     return code
+
+
+def _live_view(args):
+    """run --view: MuJoCo's viewer on the running episode (checked before anything runs)."""
+    if not getattr(args, "view", False):
+        return None
+    from .viz.viewer import LiveView
+
+    return LiveView(speed=args.speed)
+
+
+def cmd_view(args) -> int:
+    from .viz.viewer import check_display, view
+
+    check_display()
+    if not Path(args.run_dir).is_dir():
+        raise ConfigError(f"run_dir: {args.run_dir} does not exist or is not a directory, expected a run directory")
+    view(args.run_dir, speed=args.speed, loop=args.loop)
+    return 0
+
+
+def _add_view_args(sub, run_parser) -> None:
+    """``view RUN_DIR`` and ``run --view`` (MuJoCo's interactive viewer)."""
+    run_parser.add_argument("--view", action="store_true",
+                            help="show the episode live in MuJoCo's interactive viewer (needs a display)")
+    run_parser.add_argument("--speed", type=float, default=1.0, help="--view: times real time (default 1)")
+    p = sub.add_parser("view", help="replay a run directory in MuJoCo's interactive viewer (needs a display)",
+                       description="Replay RUN_DIR's log.npz in its model.xml with MuJoCo's viewer at real time. "
+                                   "Keys: space pause, +/- speed x2 / x0.5, backspace restart.")
+    p.add_argument("run_dir", type=Path, help="a directory written by mj-saferl run --out")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (default: hold the last frame)")
+    p.set_defaults(func=cmd_view)
 
 
 def cmd_render(args) -> int:
@@ -235,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_video_args(p)
     p.set_defaults(func=cmd_run)
+    _add_view_args(sub, p)
 
     p = sub.add_parser("render", help="make video.mp4 of a run directory again from its log.npz")
     p.add_argument("run_dir", type=Path)

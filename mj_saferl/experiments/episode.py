@@ -43,7 +43,7 @@ def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
-                progress: bool | None = None) -> EpisodeResult:
+                progress: bool | None = None, live=None) -> EpisodeResult:
     """Run one episode of ``config``; if ``out`` is given, write the run directory there.
 
     The directory is filled under a temporary name and renamed when complete, so it is either
@@ -52,12 +52,13 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
     ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
     :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr
-    is a terminal and the run is long).
+    is a terminal and the run is long). live: called as ``live(sim, t)`` about 30 times per simulated second
+    (e.g. :class:`mj_saferl.viz.viewer.LiveView`); returning False stops the calls, not the episode.
     """
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
-        result, sim, stopped = _simulate(config, progress, t_start)
+        result, sim, stopped = _simulate(config, progress, t_start, live)
         if tmp is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out), overwrite)
@@ -245,7 +246,7 @@ def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: fl
     }
 
 
-def _simulate(cfg: Config, progress, t_start: float):
+def _simulate(cfg: Config, progress, t_start: float, live=None):
     """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
     b = build_episode(cfg)
     dyn, sim, guard, method, run, n_ctrl = b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
@@ -253,6 +254,7 @@ def _simulate(cfg: Config, progress, t_start: float):
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
+    frame = max(1, round(1 / (30 * b.dt)))   # control steps per live frame
     status = kernel.RUNNING
     while status == kernel.RUNNING:
         if run.P.external:
@@ -276,13 +278,15 @@ def _simulate(cfg: Config, progress, t_start: float):
                                                headings=run.th if sim.has_heading else None)
             status = run.run(run.k + 1)
         else:
-            status = run.run(run.k + 2000)
+            status = run.run(run.k + (2000 if live is None else frame))
         bad = sim.diverged()
         if bad:
             raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
                                  f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
         if bar is not None:
             bar.update(min(run.k, n_ctrl) - bar.n)
+        if live is not None and (not run.P.external or run.k % frame == 0) and live(sim, run.time()) is False:
+            live = None   # the viewer was closed: the episode goes on
     if status == kernel.NONFINITE:
         _raise_nonfinite(run, dyn, sim)
     if status == kernel.UNDEFINED:
