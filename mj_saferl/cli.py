@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .config import FIELD_NAMES, PRESETS, ConfigError, resolve, to_toml
+from .config import DYNAMICS_DEFAULTS, FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
 from .scenarios import SCENARIOS
 
 
@@ -29,18 +29,23 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
     if not many:
-        p.add_argument("--dynamics", choices=["integrator", "unicycle"])
-        p.add_argument("--robots", type=int, help="number of robots N")
-        p.add_argument("--seed", type=int)
-        p.add_argument("--scenario", choices=sorted(SCENARIOS), help="layout generator")
-    p.add_argument("--duration", type=float, help="simulated seconds")
+        p.add_argument("--dynamics", choices=["integrator", "unicycle"], help=f"robot model (default {Config.dynamics})")
+        p.add_argument("--robots", type=int, help=f"number of robots N (default {Config.robots})")
+        p.add_argument("--seed", type=int, help=f"seeds starts, headings and W^(0) (default {Config.seed})")
+        p.add_argument("--scenario", choices=sorted(SCENARIOS), help=f"layout generator (default {Config.scenario})")
+    p.add_argument("--duration", type=float, help=_duration_help())
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
 
 
+def _duration_help() -> str:
+    per = ", ".join(f"{d} {DYNAMICS_DEFAULTS[d].get('duration', Config.duration):g} s" for d in DYNAMICS_DEFAULTS)
+    return f"simulated seconds (default: {per}; unicycles also end when every robot has arrived)"
+
+
 def _overrides(args) -> dict:
     over = _parse_set(args.set)
-    for k in ("robots", "seed", "duration", "scenario"):
+    for k in ("robots", "seed", "duration", "scenario", "method"):
         if getattr(args, k, None) is not None:
             over[k] = getattr(args, k)
     if getattr(args, "continue_on_violation", False):
@@ -53,9 +58,9 @@ def _config(args):
 
 
 def _add_video_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--width", type=int, default=1280)
-    p.add_argument("--height", type=int, default=720)
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--width", type=int, default=1280, help="video width in pixels (default 1280)")
+    p.add_argument("--height", type=int, default=720, help="video height in pixels (default 720)")
+    p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     p.add_argument("--video-seconds", type=float, help="output length (default: real time up to 20 s, "
                                                        "longer runs time-lapsed to 20 s)")
     p.add_argument("--detection", action="store_true", help="draw the detection disc R around each robot")
@@ -108,6 +113,8 @@ def cmd_run(args) -> int:
     try:
         res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None,
                           live=live)
+    except ConfigError as exc:   # the library names its keyword argument; here it is the flag
+        raise ConfigError(str(exc).replace("overwrite=True", "--overwrite")) from None
     except SafetyViolation as exc:
         res, code = exc.result, 4
         print(f"mj-saferl: {exc}", file=sys.stderr)
@@ -117,6 +124,9 @@ def cmd_run(args) -> int:
           f"min swept {_metres(s['min_swept_distance'])} "
           f"(r = {s['safety_distance']:g}), violations {s['violations']}, robot contacts {s['robot_contacts']}, "
           f"reached {s['reached']}/{s['robots']}, collision_free={s['collision_free']}")
+    note = _preset_note(cfg)
+    if note:
+        print(note)
     if res.out is not None:
         print(f"wrote {res.out}/ (summary.json, log.npz, config.toml, model.xml)")
         if not args.no_figures:
@@ -133,6 +143,12 @@ def _live_view(args):
     from .viz.viewer import LiveView
 
     return LiveView(speed=args.speed)
+
+
+def _add_version(ap) -> None:
+    from . import __version__
+
+    ap.add_argument("--version", action="version", version=f"mj-saferl {__version__}")
 
 
 def cmd_view(args) -> int:
@@ -157,6 +173,24 @@ def _add_view_args(sub, run_parser) -> None:
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end (default: hold the last frame)")
     p.set_defaults(func=cmd_view)
+
+
+def _add_method_arg(p) -> None:
+    from .methods import METHODS
+
+    p.add_argument("--method", choices=list(METHODS), help=f"controller (default {Config.method}: the paper's); "
+                   "orca, cbf need the baselines extra; see mj_saferl.methods")
+
+
+PAPER_PRESET_DOC = "docs/reproduction.md"
+
+
+def _preset_note(cfg) -> str | None:
+    """The summary line's note for the paper's own parameter set (whose slow learning rate is the point)."""
+    if cfg.preset is None or not cfg.preset.startswith("paper-"):
+        return None
+    return (f"note: --preset {cfg.preset} is the paper's own parameter set (Section IV: alpha = {cfg.alpha:g}, "
+            f"F = {cfg.F:g}); how its results compare with the paper's figures: {PAPER_PRESET_DOC}")
 
 
 def cmd_render(args) -> int:
@@ -195,15 +229,25 @@ def cmd_campaign(args) -> int:
                         over = mode_overrides(mode, dyn)
                     except ValueError as exc:
                         raise ConfigError(f"--modes: {exc}") from None
-                    cells[f"{dyn}-N{n}-{sc}-{mode}"] = {"dynamics": dyn, "robots": n, "scenario": sc, **over}
+                    cells[cell_name(dyn, n, sc, mode)] = {"dynamics": dyn, "robots": n, "scenario": sc, **over}
     tasks = grid(cells, range(args.first_seed, args.first_seed + args.seeds), **common)
     for t in tasks[:: max(1, args.seeds)]:      # validate every cell before anything runs
         resolve(**t.config)
     res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress, **_backend(args))
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
-        print(f"  {cell}: " + ", ".join(f"{k}={v}" for k, v in s.items() if not isinstance(v, dict)))
+        print(f"  {cell}: " + ", ".join(f"{k}={_round(v)}" for k, v in s.items() if not isinstance(v, dict)))
     return 0
+
+
+def cell_name(dynamics: str, robots: int, scenario: str, mode: str) -> str:
+    """A campaign cell's name, each word once: integrator-N10-paper (scenario = mode = paper), unicycle-N10-paper-guard."""
+    return "-".join(dict.fromkeys([dynamics, f"N{robots}", scenario, mode]))
+
+
+def _round(v):
+    """Summary values as printed: floats to 4 significant digits."""
+    return f"{v:.4g}" if isinstance(v, float) else v
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
@@ -246,7 +290,7 @@ def cmd_compare(args) -> int:
     be = _backend(args)
     res, report = run_compare(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
-        seeds=args.seeds, seed_start=args.seed_start, overrides=_parse_set(args.set), out=args.out,
+        seeds=args.seeds, seed_start=args.first_seed, overrides=_parse_set(args.set), out=args.out,
         workers=args.workers, **be, progress=not args.no_progress, command=shlex.join(["mj-saferl", *args.argv]),
         retry_errors=args.retry_errors)
     errors = sum(bool(r["error"]) for r in res.rows)
@@ -257,12 +301,15 @@ def cmd_compare(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.")
+    _add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("run", help="run one episode and write a run directory")
     _add_config_args(p)
-    p.add_argument("--out", type=Path, help="run directory to create (must be new or empty)")
+    p.add_argument("--out", type=Path, help="run directory to create (must be new or empty); without --out "
+                                             "nothing is saved (no summary, figures or video), only the summary line")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    _add_method_arg(p)
     p.add_argument("--continue-on-violation", action="store_true",
                    help="record safety violations and go on (default: stop at the first)")
     p.add_argument("--video", action="store_true", help="also write video.mp4 (MuJoCo offscreen, H.264)")
@@ -273,14 +320,14 @@ def main(argv: list[str] | None = None) -> int:
     _add_view_args(sub, p)
 
     p = sub.add_parser("render", help="make video.mp4 of a run directory again from its log.npz")
-    p.add_argument("run_dir", type=Path)
+    p.add_argument("run_dir", type=Path, help="a directory written by mj-saferl run --out")
     p.add_argument("--out", type=Path, help="output file (default RUN_DIR/video.mp4)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_video_args(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("figures", help="write the paper's four figures of a run directory")
-    p.add_argument("run_dir", type=Path)
+    p.add_argument("run_dir", type=Path, help="a directory written by mj-saferl run --out")
     p.add_argument("--out", type=Path, help="output directory (default RUN_DIR)")
     p.set_defaults(func=cmd_figures)
 
@@ -296,10 +343,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
                                                      "vmax (speed limit), guard (speed limit + safety layer)")
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
-    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--first-seed", type=int, default=0,
+                   help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0)")
     _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="campaign directory (rerun to resume)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_campaign)
 
     from .methods import METHODS
@@ -311,14 +359,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
     p.add_argument("--dynamics", default="integrator", help="comma-separated, of integrator, unicycle")
     p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
-    p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument("--first-seed", "--seed-start", dest="first_seed", type=int, default=0,
+                   help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0; --seed-start is the old name)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a Config field for every episode (default vmax=1.0, and turn_rate_max=4.0 on unicycles, "
                         "stop_on_violation=false)")
     _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="comparison directory (rerun to resume)")
     p.add_argument("--retry-errors", action="store_true", help="on resume, also rerun the episodes that raised")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)

@@ -107,7 +107,7 @@ def test_symlink_out_is_refused_before_simulating(tmp_path):
 def test_foreign_nonempty_dir_is_refused_with_overwrite(tmp_path, rmtree_calls):
     d = _foreign(tmp_path / "mine")
     before = _tree(d)
-    with pytest.raises(ConfigError, match="no .mj_saferl-run marker.*refusing to replace it even with --overwrite"):
+    with pytest.raises(ConfigError, match="no .mj_saferl-run marker.*refusing to replace it even with overwrite=True"):
         mj_saferl.run_episode(mj_saferl.resolve(**CFG), out=d, overwrite=True)
     assert _tree(d) == before and rmtree_calls == []
     # a marker alone (e.g. copied into a tree) is not enough: a run directory has summary.json/config.toml

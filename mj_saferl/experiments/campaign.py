@@ -422,7 +422,7 @@ def _sigterm_as_interrupt():
 
 def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
                  runner: Callable | None = None, backend=None, retry_errors: bool = False,
-                 columns: dict = COLUMNS, address: str | None = None) -> CampaignResult:
+                 columns: dict = COLUMNS, address: str | None = None, label: str = "campaign") -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
     tasks: Tasks or dicts (see :class:`Task`); ids must be unique. workers: processes of the default
@@ -430,7 +430,8 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     :func:`run_task`; must be importable for process backends). backend: "local", "serial", "ray" or an
     object with ``map(fn, tasks)`` (closed at the end). retry_errors: rerun tasks whose recorded row has an
     error. columns: the results table's columns (name -> type; default :data:`COLUMNS`, a superset of it).
-    address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs).
+    address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs). label: the
+    progress bar's name ("campaign", "compare").
     A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
     """
     tasks = [Task.from_any(t) for t in tasks]
@@ -450,7 +451,7 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     if progress and todo:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"campaign {out_dir.name}", unit="ep")
+        bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"{label} {out_dir.name}", unit="ep")
     be = get_backend(backend, workers, address) if todo else None   # (a Ray instance is started only if needed)
     fh, writer = _open_results(out_dir / RESULTS, columns)
     previous = _sigterm_as_interrupt()

@@ -200,7 +200,7 @@ def run_compare(methods, scenarios, robots, dynamics, seeds: int = 20, seed_star
                         + "\n")
     res = run_campaign(tasks, out, workers=workers, progress=progress, runner=runner or run_compare_task,
                        backend=None if backend == "local" else backend, address=address, columns=columns(),
-                       retry_errors=retry_errors)
+                       retry_errors=retry_errors, label="compare")
     report = write_report(out, res.rows, tasks, command, settings(overrides))
     return res, report
 

@@ -117,6 +117,16 @@ class _Run:
     def run(self, k_end: int) -> int:
         return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
 
+    def ensure_compiled(self) -> float:
+        """Compile (or load from numba's cache) the kernel functions this episode calls, now."""
+        from ..core.compiled import ensure_compiled
+
+        calls = [(kernel.run, (self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L))]
+        if self.P.external:
+            calls += [(kernel.critic_step, (self.P, self.st, self.C, self.ws)),
+                      (kernel.read_and_arrive, (self.P, self.M, self.st, self.C))]
+        return ensure_compiled(calls)
+
     def critic_step(self) -> int:
         """Algorithm 1 for every robot, once (the kernel's own step, run from Python)."""
         return kernel.critic_step(self.P, self.st, self.C, self.ws)
@@ -251,6 +261,7 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
     b = build_episode(cfg)
     dyn, sim, guard, method, run, n_ctrl = b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
     r = cfg.safety_distance
+    run.ensure_compiled()   # before the clock: a first compile says so and counts as startup, not loop time
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()

@@ -127,10 +127,10 @@ def check_out(out: Path, overwrite: bool) -> Path:
         if exists and any(p.iterdir()):
             if not overwrite:
                 raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory "
-                                  "(or --overwrite for a run directory mj-saferl wrote)")
+                                  "(or overwrite=True for a run directory mj-saferl wrote)")
             why = replaceable_reason(p)
             if why:
-                raise ConfigError(f"out: {out} {why}; refusing to replace it even with --overwrite")
+                raise ConfigError(f"out: {out} {why}; refusing to replace it even with overwrite=True")
     except OSError as exc:
         raise _oserror("read", p, exc) from None
     return p

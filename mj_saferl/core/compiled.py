@@ -1,0 +1,44 @@
+"""Compile the kernel before an episode's clock starts, and say so when it is a real compile (not numba's cache).
+
+The first episode after installing (or after the kernel's source changed) compiles ``kernel.run`` with numba;
+that takes tens of seconds on a small machine and used to happen silently inside the loop's wall time. Here it
+happens up front, with a one-line notice on stderr, and its time counts as startup.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+COMPILE_ESTIMATE_S = 30   # measured first compile of kernel.run on this project's 2-core machines (docs/performance.md)
+
+
+def _cached(dispatcher, sig) -> bool | None:
+    """Whether numba's on-disk cache holds ``sig`` (None: cannot tell)."""
+    try:
+        return dispatcher._cache.load_overload(sig, dispatcher.targetctx) is not None
+    except Exception:
+        return None
+
+
+def ensure_compiled(calls, stream=None) -> float:
+    """calls: (numba dispatcher, args) pairs. Compile (or load from the cache) each one's specialisation for
+    these arguments now; print a notice before a real compile. Returns the seconds it took."""
+    stream = sys.stderr if stream is None else stream
+    todo = []
+    for fn, args in calls:
+        sig = tuple(fn.typeof_pyval(a) for a in args)
+        if sig not in fn.overloads:
+            todo.append((fn, sig))
+    if not todo:
+        return 0.0
+    t0 = time.perf_counter()
+    cold = [fn for fn, sig in todo if _cached(fn, sig) is False]
+    if cold:
+        print(f"mj-saferl: compiling the kernel (once per install, ~{COMPILE_ESTIMATE_S} s) ...", file=stream,
+              flush=True)
+    for fn, sig in todo:
+        fn.compile(sig)
+    dt = time.perf_counter() - t0
+    if cold:
+        print(f"mj-saferl: kernel compiled in {dt:.1f} s (cached for the next runs)", file=stream, flush=True)
+    return dt
