@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +25,7 @@ import mj_saferl
 from mj_saferl import envs
 from mj_saferl.experiments.episode import run_episode
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench_speed's marker for docs/performance.md
 STEPS = {10: 2000, 100: 500, 1000: 100}
 TARGETS = {10: 2.0, 1000: 1.3}
 
@@ -57,6 +60,7 @@ def main(argv=None) -> None:
     ap.add_argument("--robots", type=int, nargs="+", default=[10, 1000])
     ap.add_argument("--dynamics", nargs="+", default=["integrator", "unicycle"])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
     args = ap.parse_args(argv)
     rows = []
     for dyn in args.dynamics:
@@ -76,15 +80,52 @@ def main(argv=None) -> None:
             rows.append((dyn, n, k, d, b, tgt))
             print(f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
                   f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x)", flush=True)
-    print()
-    print("| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
-          "| steps/s | ratio | target |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    lines = ["| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
+             "| steps/s | ratio | target |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for dyn, n, k, d, b, tgt in rows:
         t = "" if tgt is None else f"≤ {tgt:g}: dicts {'met' if d / k <= tgt else 'not met'}, arrays " \
                                    f"{'met' if b / k <= tgt else 'not met'}"
-        print(f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} | {b * 1e6:.1f} µs "
-              f"| {1 / b:.0f} | {b / k:.2f} | {t} |")
+        lines.append(f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
+                     f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} |")
+    table = "\n".join(lines)
+    print("\n" + table)
+    if args.doc:
+        write_block(DOC, "bench_env", ENV_SECTION.format(table=table, repeats=args.repeats))
+        print(f"wrote {DOC}")
+
+
+DOC = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
+ENV_SECTION = """## Environment step (mj_saferl.envs)
+
+Command: `python scripts/bench_env.py --repeats {repeats} --doc`. Per control period (2 ms, one physics step):
+the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax = 1 m/s) against
+`parallel_env(...)` stepped with uniformly random actions, through PettingZoo's dict API and through
+`env.step_arrays(u)` (u (N, 2) in, arrays out); medians of {repeats} alternating repeats.
+
+{table}
+
+An env step is five compiled calls (commands, `kernel.run` for one control step in its external mode,
+arrivals, observation, outcome) through numba's entry points (no per-call type dispatch), plus the Python
+of the API. At N = 10 the fixed cost of a call from Python dominates a 10 µs control step; at N = 1000 the
+dicts of 1000 agents cost about as much as the physics.
+"""
+
+
+def write_block(path: Path, name: str, text: str) -> None:
+    """Replace (or append) the block between <!-- name --> and <!-- /name --> of a markdown file."""
+    from bench_speed import OTHER_SCRIPTS
+
+    start, end = f"<!-- {name} -->", f"<!-- /{name} -->"
+    doc = path.read_text() if path.is_file() else "# Performance\n"
+    if OTHER_SCRIPTS not in doc:
+        doc = doc.rstrip("\n") + "\n\n" + OTHER_SCRIPTS + "\n"
+    block = f"{start}\n{text.rstrip()}\n{end}"
+    if start in doc and end in doc:
+        doc = doc[:doc.index(start)] + block + doc[doc.index(end) + len(end):]
+    else:
+        doc = doc.rstrip("\n") + "\n\n" + block + "\n"
+    path.write_text(doc)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from mj_saferl.core import kernel
 from mj_saferl.experiments.episode import _simulate
 
 ROOT = Path(__file__).resolve().parent.parent
+OTHER_SCRIPTS = "<!-- below: sections written by other scripts (bench_env.py, ...); bench_speed.py keeps them -->"
 VMAX = 1.0
 STEPS = {10: 4000, 100: 2000, 1000: 1000, 10000: 100}   # physics steps per timed block (amortises first touches)
 TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000): 1.5, ("unicycle", 1000): 1.5}
@@ -333,6 +334,8 @@ def main() -> None:
     big = [] if a.quick else [rss_10k(d) for d in a.dynamics]
     print("\n".join(big), flush=True)
     doc = ROOT / "docs" / "performance.md"
+    old = doc.read_text() if doc.is_file() else ""
+    kept = old[old.index(OTHER_SCRIPTS):] if OTHER_SCRIPTS in old else ""   # sections other scripts maintain
     doc.write_text(f"""# Performance
 
 Machine: {machine()}. Absolute times are noisy on this shared machine; every ratio compares two timings
@@ -395,7 +398,8 @@ Each part of one physics step timed in its own compiled loop on the state at the
   (the generated text itself takes 0.3 s). Building the scene through `MjSpec` was measured and is no
   better (17 s for 10,000 bodies added one by one), nor is `<replicate>` (40 s for 2,500).
 - mj_step itself costs more per robot at 10,000 than at 1000 (cache), which the per-robot ratio includes.
-""")
+
+""" + kept)
     print(f"wrote {doc}")
 
 

@@ -320,7 +320,7 @@ def _plot(path: Path, groups, methods, ylabel: str, values: Callable, bars: bool
             if hline is not None:
                 ax.axhline(hline[0], color="red", ls="--", lw=1, label=hline[1])
                 ax.legend(fontsize=7, loc="best")
-        ax.set_xticks(x, ms, rotation=20, fontsize=8)
+        ax.set_xticks(x, ms, rotation=35, ha="right", rotation_mode="anchor", fontsize=8)
         ax.set_xlim(-0.6, len(ms) - 0.4)
         ax.set_title(f"{d}, N={n}, {sc}", fontsize=9)
         ax.set_ylabel(ylabel, fontsize=8)

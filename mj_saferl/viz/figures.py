@@ -39,6 +39,12 @@ def _arrivals(run: _Run) -> np.ndarray:
     return np.array([np.nan if v is None else float(v) for v in a]) if a else np.full(run.n, np.nan)
 
 
+def _component_names(unicycle: bool) -> list[str]:
+    """The basis products phi (14) in the kernel's order: integrator x^2, xy, y^2; unicycle z~_a z~_b, a <= b."""
+    z = ["x", "y", "c", "s"] if unicycle else ["x", "y"]
+    return [a + b if a != b else a + "²" for k, a in enumerate(z) for b in z[k:]]
+
+
 def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     """Write the four figures of the run in ``run_dir`` (into ``out_dir``, default run_dir); return their paths.
 
@@ -84,24 +90,41 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     ax.legend(fontsize=8)
     save(fig, "fig_error.png")
 
-    # (2) min inter-robot distance with r and R (Figs 2 / 6)
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    # (2) min inter-robot distance with r and R (Figs 2 / 6), the whole run and a zoom on the closest approach
     d = np.asarray(run.min_distance, dtype=float)
     ok = np.isfinite(d)
-    ax.plot(t[ok], d[ok], color="k", lw=1.4, label=r"$\min_{i\neq j}\|p_i-p_j\|$")
-    ax.axhline(run.r, color="tab:red", ls="--", lw=1.2, label=f"safety distance r = {run.r:g} m")
-    ax.axhline(run.R, color="tab:blue", ls="-.", lw=1.2, label=f"detection radius R = {run.R:g} m")
-    dmin = float(np.min(d[ok])) if ok.any() else float("nan")
-    if ok.any():
-        k = int(np.argmin(np.where(ok, d, np.inf)))
-        ax.plot(t[k], d[k], "o", color="tab:red" if d[k] <= run.r else "k", ms=4,
-                label=f"minimum {dmin:.3f} m at t = {t[k]:.2f} s")
-    ax.set_ylim(bottom=0)
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("minimum distance between robots [m]")
-    ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.unicycle else "")), fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.8), gridspec_kw={"width_ratios": [3, 2]})
+    phys = run.summary.get("min_distance")   # over every physics step and pair (the audit; summary.json)
+    k = int(np.argmin(np.where(ok, d, np.inf))) if ok.any() else None
+    span = (float(t[0]), float(t[-1]))
+    for ax, zoom in zip(axes, (False, True)):
+        ax.plot(t[ok], d[ok], color="k", lw=1.4, label=r"$\min_{i\neq j}\|p_i-p_j\|$ at the logged samples")
+        ax.axhline(run.r, color="tab:red", ls="--", lw=1.2, label=f"safety distance r = {run.r:g} m")
+        ax.axhline(run.R, color="tab:blue", ls="-.", lw=1.2, label=f"detection radius R = {run.R:g} m")
+        if phys is not None:
+            ax.axhline(phys, color="tab:green", ls=":", lw=1.4,
+                       label=f"minimum over every physics step {phys:.4f} m (summary.json)")
+        if k is not None:
+            ax.plot(t[k], d[k], "o", color="tab:red" if d[k] <= run.r else "k", ms=4,
+                    label=f"logged minimum {d[k]:.4f} m at t = {t[k]:.2f} s")
+        if run.unicycle and not ok.all():   # fewer than two robots left in the scene: no pair to measure
+            ax.fill_between(t, 0, 1, where=~ok, transform=ax.get_xaxis_transform(), color="0.9", lw=0,
+                            label="fewer than two robots in the scene")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("time t [s]")
+        if zoom and k is not None:   # around the closest approach: from the start to twice its time
+            hi = min(span[1], max(2.0 * (t[k] - span[0]), 0.1 * (span[1] - span[0]))) + span[0]
+            ax.set_xlim(span[0], hi)
+            inside = ok & (t <= hi)
+            ax.set_ylim(0, 1.1 * max(float(np.max(d[inside])) if inside.any() else run.R, run.R))
+            ax.set_title(f"closest approach (first {hi - span[0]:.2g} s)", fontsize=9)
+        else:
+            ax.set_xlim(*span)
+            ax.set_ylabel("minimum distance between robots [m]")
+            ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.unicycle else "")),
+                         fontsize=10)
+    axes[1].legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     save(fig, "fig_min_distance.png")
 
     # (3) trajectories (Figs 3 / 7)
@@ -136,32 +159,37 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     ax.grid(True, alpha=0.3)
     save(fig, "fig_trajectories.png")
 
-    # (4) critic weights (Figs 4 / 8)
+    # (4) critic weights (Figs 4 / 8): one small panel per component, one line per robot
     W = np.asarray(run.log["weights"], dtype=float)        # (T, N, eta)
     eta = W.shape[2]
-    styles = ["-", "--", ":", "-."] if eta <= 4 else ["-"]
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
-    for i in range(run.n):
-        for j in range(eta):
-            ax.plot(t, W[:, i, j], color=colors[i], lw=0.9, ls=styles[j % len(styles)], alpha=0.85)
-    if run.unicycle and np.any(np.isfinite(arrivals)):
-        for i in np.flatnonzero(np.isfinite(arrivals)):
-            ax.axvline(arrivals[i], color=colors[i], ls="--", lw=1.2, alpha=0.9)
+    ncols = 3 if eta <= 3 else 5
+    nrows = int(np.ceil(eta / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols + 1.6, 2.1 * nrows + 0.6), sharex=True,
+                             squeeze=False)
+    names = _component_names(run.unicycle)
+    for j, ax in enumerate(axes.ravel()):
+        if j >= eta:
+            ax.axis("off")
+            continue
+        for i in range(run.n):
+            ax.plot(t, W[:, i, j], color=colors[i], lw=0.9, alpha=0.85)
+        if run.unicycle and np.any(np.isfinite(arrivals)):
+            for i in np.flatnonzero(np.isfinite(arrivals)):
+                ax.axvline(arrivals[i], color=colors[i], ls=":", lw=0.8, alpha=0.8)
+        ax.set_title(rf"$\hat W_{{i,{j + 1}}}$ ({names[j]})" if j < len(names) else rf"$\hat W_{{i,{j + 1}}}$",
+                     fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+        if j // ncols == nrows - 1 or j + ncols >= eta:
+            ax.set_xlabel("time t [s]", fontsize=8)
     from matplotlib.lines import Line2D
 
-    handles = []
-    if len(styles) > 1:
-        handles += [Line2D([], [], color="0.3", ls=styles[j], label=rf"component $\hat W_{{i,{j + 1}}}$")
-                    for j in range(eta)]
+    handles = [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(min(run.n, 20))]
     if run.unicycle:
-        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2, label="arrival time of robot i\n(vertical, its colour)"))
-    if run.n <= 20:
-        handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]
-    ax.legend(handles=handles, fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel(r"critic weights $\hat W_i$ (dimensionless)")
-    what = "line style = component" if len(styles) > 1 else "one line per component"
-    ax.set_title(_title(run, f"Critic weights, {eta} per robot (colour = robot, {what})"), fontsize=10)
-    ax.grid(True, alpha=0.3)
+        handles.append(Line2D([], [], color="0.3", ls=":", lw=1, label="its arrival"))
+    fig.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 0.95), frameon=False)
+    fig.suptitle(_title(run, f"Critic weights: {eta} components (panels), one line per robot (colour)"),
+                 fontsize=10)
+    fig.tight_layout()
     save(fig, "fig_weights.png")
     return written
