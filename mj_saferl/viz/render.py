@@ -213,12 +213,39 @@ class _Run:
         return np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1)
 
 
-def frame_times(log_time: np.ndarray, fps: float, video_seconds: float | None) -> np.ndarray:
-    """Simulation times of the video frames: round(video_seconds * fps) frames evenly over the log.
+QUIET_FRACTION = 0.02   # motion below this fraction of the run's peak speed counts as still
+QUIET_TAIL_S = 1.0      # seconds of stillness the video keeps after the last motion
 
-    video_seconds None: real time for runs up to 20 s, else a 20 s time-lapse.
+
+def quiet_end(log_time: np.ndarray, positions: np.ndarray, active: np.ndarray | None = None) -> float:
+    """The time the video ends by default: QUIET_TAIL_S after the last logged sample at which some active robot
+    still moved faster than QUIET_FRACTION of the run's peak speed (robots creeping to their goals
+    asymptotically, or all arrived); the log's end if motion never stops."""
+    t = np.asarray(log_time, dtype=float)
+    if len(t) < 3:
+        return float(t[-1])
+    dt = np.diff(t)
+    v = np.linalg.norm(np.diff(positions, axis=0), axis=2) / np.maximum(dt, 1e-12)[:, None]   # (T-1, N)
+    if active is not None:
+        v = np.where(active[1:], v, 0.0)
+    speed = v.max(axis=1)
+    peak = float(speed.max())
+    if not peak > 0:
+        return float(t[-1])
+    moving = np.flatnonzero(speed > QUIET_FRACTION * peak)
+    return float(min(t[-1], t[moving[-1] + 1] + QUIET_TAIL_S))
+
+
+def frame_times(log_time: np.ndarray, fps: float, video_seconds: float | None, t_end: float | None = None
+                ) -> np.ndarray:
+    """Simulation times of the video frames: round(video_seconds * fps) frames evenly over the log up to t_end
+    (default the log's end; see :func:`quiet_end`).
+
+    video_seconds None: real time for spans up to 20 s, else a 20 s time-lapse.
     """
     t0, t1 = float(log_time[0]), float(log_time[-1])
+    if t_end is not None:
+        t1 = min(t1, max(t0, float(t_end)))
     span = t1 - t0
     if video_seconds is None:
         video_seconds = min(span, 20.0) if span > 0 else 1.0
@@ -457,7 +484,7 @@ class ReplayRenderer:
                               mass=0)
 
     # -- per frame ---------------------------------------------------------------------------------
-    def _set_state(self, t: float) -> int:
+    def _set_state(self, t: float, full_trail: bool = False) -> int:
         run, m, d = self.run, self.model, self.data
         k = int(run.index_at(t))
         p = run.positions[k]
@@ -467,7 +494,8 @@ class ReplayRenderer:
             d.qpos[self._qyaw] = run.headings[k]
         # trail: K segments between log samples at evenly spaced times over the last trail_seconds
         K = self.trail_segments
-        tt = np.linspace(max(t - self.trail_seconds, float(run.time[0])), t, K + 1)
+        t_from = float(run.time[0]) if full_trail else max(t - self.trail_seconds, float(run.time[0]))
+        tt = np.linspace(t_from, t, K + 1)
         idx = run.index_at(tt)
         idx[-1] = k
         pts = run.positions[idx]                   # (K+1, N, 2)
@@ -523,10 +551,11 @@ class ReplayRenderer:
             key += "\npale disc: goal region\nfaded robot: arrived"
         return "\n".join(labels), "\n".join(values), key, info
 
-    def render(self, t: float) -> np.ndarray:
-        """The frame at simulation time t (the last logged sample at or before t); a new array."""
+    def render(self, t: float, full_trail: bool = False) -> np.ndarray:
+        """The frame at simulation time t (the last logged sample at or before t); a new array. full_trail: the
+        whole path since the start instead of the fading trail (the video's last frame, its thumbnail)."""
         mj = self._mj
-        k = self._set_state(float(t))
+        k = self._set_state(float(t), full_trail)
         self._ctx.make_current()
         mj.mjv_updateScene(self.model, self.data, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scene)
         mj.mjr_render(self._rect, self._scene, self._con)
@@ -566,9 +595,9 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     """Write an H.264 MP4 of a recorded run, seen from above; returns the path written.
 
     source: a run directory (summary.json, config.toml, log.npz, model.xml) or an EpisodeResult.
-    The video has round(video_seconds * fps) frames spread evenly over the logged time, each showing
-    the last logged state at or before its time (default video_seconds: real time up to 20 s, else a
-    20 s time-lapse). progress: tqdm bar (default: when stderr is a terminal). crf: x264 quality
+    The video has round(video_seconds * fps) frames spread evenly over the logged time up to shortly after the
+    robots stop moving (:func:`quiet_end`), each showing the last logged state at or before its time (default
+    video_seconds: real time up to 20 s, else a 20 s time-lapse); the last frame shows every robot's whole path. progress: tqdm bar (default: when stderr is a terminal). crf: x264 quality
     (lower is better, 18-28 sensible). Raises RenderError when no OpenGL backend works.
     """
     import imageio.v2 as imageio
@@ -577,8 +606,9 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with ReplayRenderer(source, width, height, show_detection=show_detection, shadows=shadows,
                         trail_seconds=trail_seconds, antialias=antialias) as rr:
-        times = frame_times(rr.run.time, fps, video_seconds)
-        span = float(rr.run.time[-1] - rr.run.time[0])
+        t_end = quiet_end(rr.run.time, rr.run.positions, rr.run.active)
+        times = frame_times(rr.run.time, fps, video_seconds, t_end)
+        span = float(times[-1] - rr.run.time[0])
         rr._speed = span / (len(times) / fps) if span > 0 else 1.0
         if progress is None:
             progress = sys.stderr.isatty()
@@ -596,8 +626,8 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
                               "installed (pip install imageio-ffmpeg)") from None
         try:
             with writer:
-                for t in times:
-                    writer.append_data(rr.render(t))
+                for j, t in enumerate(times):
+                    writer.append_data(rr.render(t, full_trail=j == len(times) - 1))
                     bar.update(1)
         except BaseException:
             out_path.unlink(missing_ok=True)
