@@ -107,8 +107,12 @@ the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax 
 
 An env step is five compiled calls (commands, `kernel.run` for one control step in its external mode,
 arrivals, observation, outcome) through numba's entry points (no per-call type dispatch), plus the Python
-of the API. At N = 10 the fixed cost of a call from Python dominates a 10 µs control step; at N = 1000 the
-dicts of 1000 agents cost about as much as the physics.
+of the API. At N = 10 the fixed cost of the calls from Python dominates a control step that the kernel's loop
+does in ~10 µs on an idle machine (targets not met: 5–7× with arrays, 9–11× with dicts in the measured run); at
+N = 1000 the array form is cheaper than the kernel's loop because random actions skip Algorithm 1 (the loop's
+critic), while the dicts of 1000 agents add 1–2× the physics. The measured run shared the 2 cores with other
+jobs (load average 7–9; the kernel's N = 10 control step took 94 µs instead of ~10 µs), so only the ratios
+are meaningful.
 """
 
 
