@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .config import DYNAMICS_DEFAULTS, FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
+from .config import FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
+from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
 
@@ -29,17 +30,21 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
     if not many:
-        p.add_argument("--dynamics", choices=["integrator", "unicycle"], help=f"robot model (default {Config.dynamics})")
+        p.add_argument("--dynamics", help=f"robot type: {', '.join(ROBOTS)} or an import path 'package.module:ROBOT' "
+                                          f"(default {Config.dynamics})")
         p.add_argument("--robots", type=int, help=f"number of robots N (default {Config.robots})")
         p.add_argument("--seed", type=int, help=f"seeds starts, headings and W^(0) (default {Config.seed})")
-        p.add_argument("--scenario", choices=sorted(SCENARIOS), help=f"layout generator (default {Config.scenario})")
+        p.add_argument("--scenario", help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
+                                          f"'package.module:layout' (default {Config.scenario})")
+        p.add_argument("--method", help="controller: a registered name (see 'compare --help') or an import path "
+                                        f"'package.module:Factory' (default {Config.method}: the paper's critic)")
     p.add_argument("--duration", type=float, help=_duration_help())
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
 
 
 def _duration_help() -> str:
-    per = ", ".join(f"{d} {DYNAMICS_DEFAULTS[d].get('duration', Config.duration):g} s" for d in DYNAMICS_DEFAULTS)
+    per = ", ".join(f"{name} {rt.defaults.get('duration', Config.duration):g} s" for name, rt in ROBOTS.items())
     return f"simulated seconds (default: {per}; unicycles also end when every robot has arrived)"
 
 
@@ -175,13 +180,6 @@ def _add_view_args(sub, run_parser) -> None:
     p.set_defaults(func=cmd_view)
 
 
-def _add_method_arg(p) -> None:
-    from .methods import METHODS
-
-    p.add_argument("--method", choices=list(METHODS), help=f"controller (default {Config.method}: the paper's); "
-                   "orca, cbf need the baselines extra; see mj_saferl.methods")
-
-
 PAPER_PRESET_DOC = "docs/reproduction.md"
 
 
@@ -309,7 +307,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="run directory to create (must be new or empty); without --out "
                                              "nothing is saved (no summary, figures or video), only the summary line")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
-    _add_method_arg(p)
     p.add_argument("--continue-on-violation", action="store_true",
                    help="record safety violations and go on (default: stop at the first)")
     p.add_argument("--video", action="store_true", help="also write video.mp4 (MuJoCo offscreen, H.264)")
@@ -337,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, e.g. integrator,unicycle")
+    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(sorted(SCENARIOS))}")
     p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
@@ -357,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(SCENARIOS)}")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, of integrator, unicycle")
+    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
     p.add_argument("--first-seed", "--seed-start", dest="first_seed", type=int, default=0,
                    help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0; --seed-start is the old name)")

@@ -195,11 +195,17 @@ class EnvCore:
                               "for unicycles), got None")
         if shield == "guard" and cfg.guard:
             raise ConfigError("shield: 'guard' and Config guard = true both filter the commands; expected one")
+        from ..robots import get_robot
+
+        robot = get_robot(cfg.dynamics)
+        if robot.kernel_model not in ("integrator", "unicycle"):
+            raise ConfigError(f"dynamics: got {cfg.dynamics!r}, expected a robot type the compiled kernel runs "
+                              "(integrator, unicycle): the env steps the kernel directly")
         self.cfg, self.shield, self.K, self.cost_margin = cfg, shield, int(neighbours), float(cost_margin)
-        self.n = 4 if cfg.dynamics == "unicycle" else 2
+        self.n = 4 if robot.kernel_model == "unicycle" else 2
         self.N = cfg.robots
         self.obs_dim = self.n + (2 if self.n == 4 else 0) + NEIGHBOUR_FEATURES * self.K
-        if cfg.dynamics == "unicycle":
+        if self.n == 4:
             self.action_low = np.array([-cfg.vmax, -cfg.turn_rate_max])
         else:
             self.action_low = np.array([-cfg.vmax, -cfg.vmax])

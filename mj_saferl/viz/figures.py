@@ -39,10 +39,11 @@ def _arrivals(run: _Run) -> np.ndarray:
     return np.array([np.nan if v is None else float(v) for v in a]) if a else np.full(run.n, np.nan)
 
 
-def _component_names(unicycle: bool) -> list[str]:
-    """The basis products phi (14) in the kernel's order: integrator x^2, xy, y^2; unicycle z~_a z~_b, a <= b."""
-    z = ["x", "y", "c", "s"] if unicycle else ["x", "y"]
-    return [a + b if a != b else a + "²" for k, a in enumerate(z) for b in z[k:]]
+def _component_names(eta: int) -> list[str]:
+    """The basis products phi (14) in the kernel's order for the built-in error vectors: integrator (x, y) ->
+    x^2, xy, y^2 (eta 3); unicycle (x, y, c, s) -> z~_a z~_b, a <= b (eta 10); none for other sizes."""
+    z = {3: ["x", "y"], 10: ["x", "y", "c", "s"]}.get(eta)
+    return [a + b if a != b else a + "²" for k, a in enumerate(z) for b in z[k:]] if z else []
 
 
 def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
@@ -64,7 +65,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     plt = _pyplot()
     colors = robot_colors(run.n)
     t = run.time
-    arrivals = _arrivals(run) if run.unicycle else None
+    arrivals = _arrivals(run) if run.goal_regions else None
     written = []
 
     def save(fig, name):
@@ -78,12 +79,12 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     e = np.asarray(run.log["max_error"], dtype=float)
     pos = e > 0
     ax.semilogy(t[pos], e[pos], color="k", lw=1.4, label=r"$\max_i \|\tilde z_i\|$ over active robots")
-    if run.unicycle and np.any(np.isfinite(arrivals)):
+    if run.goal_regions and np.any(np.isfinite(arrivals)):
         for a in arrivals[np.isfinite(arrivals)]:
             ax.axvline(a, color="0.6", ls=":", lw=0.8)
         ax.plot([], [], color="0.6", ls=":", lw=0.8, label="a robot arrives (leaves the scene)")
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel(r"max formation error $\max_i\|\tilde z_i\|$ [m]" if not run.unicycle
+    ax.set_ylabel(r"max formation error $\max_i\|\tilde z_i\|$ [m]" if not run.robot.heading
                   else r"max state error $\max_i\|\tilde z_i\|$")
     ax.set_title(_title(run, "Formation error"), fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
@@ -107,7 +108,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
         if k is not None:
             ax.plot(t[k], d[k], "o", color="tab:red" if d[k] <= run.r else "k", ms=4,
                     label=f"logged minimum {d[k]:.4f} m at t = {t[k]:.2f} s")
-        if run.unicycle and not ok.all():   # fewer than two robots left in the scene: no pair to measure
+        if run.goal_regions and not ok.all():   # fewer than two robots left in the scene: no pair to measure
             ax.fill_between(t, 0, 1, where=~ok, transform=ax.get_xaxis_transform(), color="0.9", lw=0,
                             label="fewer than two robots in the scene")
         ax.set_ylim(bottom=0)
@@ -122,7 +123,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
         else:
             ax.set_xlim(*span)
             ax.set_ylabel("minimum distance between robots [m]")
-            ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.unicycle else "")),
+            ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.goal_regions else "")),
                          fontsize=10)
     axes[1].legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     save(fig, "fig_min_distance.png")
@@ -135,7 +136,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
         last = int(np.flatnonzero(act)[-1]) + 1 if act.any() else 1
         last = min(last + 1, len(t))  # include the sample where it arrived
         ax.plot(P[:last, i, 0], P[:last, i, 1], color=colors[i], lw=1.2)
-        if run.unicycle:
+        if run.goal_regions:
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, color=colors[i], alpha=0.12, lw=0))
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, fill=False, ec=colors[i], lw=0.8, ls="--"))
     ax.scatter(P[0, :, 0], P[0, :, 1], s=28, c=colors, marker="o", edgecolors="k", linewidths=0.6, zorder=3)
@@ -147,7 +148,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     handles = [Line2D([], [], marker="o", ls="", mfc="w", mec="k", label="start"),
                Line2D([], [], marker="*", ms=10, ls="", mfc="w", mec="k", label="goal"),
                Line2D([], [], color="0.3", lw=1.2, label="path")]
-    if run.unicycle:
+    if run.goal_regions:
         handles.append(Patch(fc="0.85", ec="0.4", ls="--", label=f"goal region (radius {run.cfg.goal_radius:g} m)"))
     if run.n <= 20:
         handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]
@@ -166,14 +167,14 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     nrows = int(np.ceil(eta / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols + 1.6, 2.1 * nrows + 0.6), sharex=True,
                              squeeze=False)
-    names = _component_names(run.unicycle)
+    names = _component_names(eta)
     for j, ax in enumerate(axes.ravel()):
         if j >= eta:
             ax.axis("off")
             continue
         for i in range(run.n):
             ax.plot(t, W[:, i, j], color=colors[i], lw=0.9, alpha=0.85)
-        if run.unicycle and np.any(np.isfinite(arrivals)):
+        if run.goal_regions and np.any(np.isfinite(arrivals)):
             for i in np.flatnonzero(np.isfinite(arrivals)):
                 ax.axvline(arrivals[i], color=colors[i], ls=":", lw=0.8, alpha=0.8)
         ax.set_title(rf"$\hat W_{{i,{j + 1}}}$ ({names[j]})" if j < len(names) else rf"$\hat W_{{i,{j + 1}}}$",
@@ -185,7 +186,7 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(min(run.n, 20))]
-    if run.unicycle:
+    if run.goal_regions:
         handles.append(Line2D([], [], color="0.3", ls=":", lw=1, label="its arrival"))
     fig.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 0.95), frameon=False)
     fig.suptitle(_title(run, f"Critic weights: {eta} components (panels), one line per robot (colour)"),
