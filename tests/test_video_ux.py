@@ -34,3 +34,19 @@ def test_last_frame_has_the_full_trail(tmp_path):
         fading, full = rr.render(t), rr.render(t, full_trail=True)
     floor = np.all(np.abs(fading.astype(int) - full.astype(int)) <= 2, axis=2)
     assert (~floor).sum() > 200   # the whole paths add many pixels the short trail does not have
+
+
+def test_robot_ids_are_drawn(tmp_path, monkeypatch):
+    try:
+        render.gl_backend()
+    except render.RenderError as exc:
+        pytest.skip(f"no OpenGL backend works here: {exc}")
+    from mj_saferl.config import resolve
+    from mj_saferl.experiments.episode import run_episode
+
+    res = run_episode(resolve(robots=3, duration=1.0))
+    with render.ReplayRenderer(res, 320, 240) as rr:
+        labelled = rr.render(0.5)
+        monkeypatch.setattr(render, "MAX_ID_LABELS", 0)
+        bare = rr.render(0.5)
+    assert np.count_nonzero(np.any(labelled != bare, axis=2)) > 20   # three digits' worth of pixels

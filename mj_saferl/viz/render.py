@@ -7,6 +7,7 @@ assignments into model/data arrays plus MuJoCo's own render and read-back:
 
 - each robot in its own colour (:func:`robot_colors`, shared with :mod:`mj_saferl.figures`), drawn at
   least a few pixels wide, with a dark heading bar for unicycles;
+- its index beside it (up to ``MAX_ID_LABELS`` robots);
 - its goal as a diamond in the same colour, its start as a small dot, for unicycles the goal region
   (radius ``goal_radius``) as a pale disc;
 - a fading trail of its recent path, the safety disc r around it, optionally the detection disc R;
@@ -219,6 +220,7 @@ class _Run:
         return np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1)
 
 
+MAX_ID_LABELS = 40      # robots labelled with their index in video frames (more would clutter)
 QUIET_FRACTION = 0.02   # motion below this fraction of the run's peak speed counts as still
 QUIET_TAIL_S = 1.0      # seconds of stillness the video keeps after the last motion
 
@@ -566,12 +568,30 @@ class ReplayRenderer:
         self._ctx.make_current()
         mj.mjv_updateScene(self.model, self.data, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scene)
         mj.mjr_render(self._rect, self._scene, self._con)
+        self._label_ids(k)
         labels, values, key, info = self._text(float(t), k)
         mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, self._rect, labels, values, self._con)
         mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPRIGHT, self._rect, key, "", self._con)
         mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_BOTTOMLEFT, self._rect, info, "", self._con)
         mj.mjr_readPixels(self._buf, None, self._rect, self._con)
         return self._buf[::-1].copy()
+
+    def _label_ids(self, k: int) -> None:
+        """Each robot's index beside it (up to MAX_ID_LABELS robots), in a darker shade of its colour."""
+        run = self.run
+        if run.n > MAX_ID_LABELS:
+            return
+        mj = self._mj
+        (cx, cy), vh = self.view
+        vw = vh * self.width / self.height
+        p = run.positions[k]
+        off = 0.6 * run.r + 4 * self.metres_per_pixel                # beside the safety disc
+        x = 0.5 + (p[:, 0] + off - cx) / vw
+        y = 0.5 + (p[:, 1] + off - cy) / vh
+        dark = 0.55 * self.colors
+        for i in range(run.n):
+            if 0 <= x[i] <= 0.98 and 0 <= y[i] <= 0.97:
+                mj.mjr_text(mj.mjtFont.mjFONT_NORMAL, str(i), self._con, float(x[i]), float(y[i]), *map(float, dark[i]))
 
     def close(self) -> None:
         if getattr(self, "_con", None) is not None:
