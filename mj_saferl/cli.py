@@ -231,11 +231,26 @@ def cmd_campaign(args) -> int:
     tasks = grid(cells, range(args.first_seed, args.first_seed + args.seeds), **common)
     for t in tasks[:: max(1, args.seeds)]:      # validate every cell before anything runs
         resolve(**t.config)
-    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress, **_backend(args))
+    be = _backend(args)
+    _print_estimate(tasks, args, "campaign")
+    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress, **be)
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={_round(v)}" for k, v in s.items() if not isinstance(v, dict)))
     return 0
+
+
+def _print_estimate(tasks, args, what: str) -> None:
+    """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate)."""
+    if getattr(args, "no_estimate", False) or not tasks:
+        return
+    import os
+
+    from .experiments.estimate import describe, estimate_seconds
+
+    workers = args.workers or os.cpu_count() or 1
+    seconds, cells = estimate_seconds(tasks, workers)
+    print(describe(len(tasks), seconds, cells, workers, what), flush=True)
 
 
 def cell_name(dynamics: str, robots: int, scenario: str, mode: str) -> str:
@@ -249,6 +264,8 @@ def _round(v):
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-estimate", action="store_true",
+                   help="skip the duration estimate (one short calibration episode per cell) printed first")
     p.add_argument("--workers", type=int, default=None,
                    help="processes, or CPUs of a local Ray instance (default: all cores; 1 with local: in-process)")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
@@ -286,6 +303,11 @@ def cmd_compare(args) -> int:
             raise ConfigError(f"--{name}: {exc}") from None
 
     be = _backend(args)
+    from .experiments.compare import compare_tasks
+
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    _print_estimate(compare_tasks(flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds,
+                                  _parse_set(args.set)), args, "compare")
     res, report = run_compare(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
         seeds=args.seeds, seed_start=args.first_seed, overrides=_parse_set(args.set), out=args.out,

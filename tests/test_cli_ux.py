@@ -114,3 +114,17 @@ def test_compile_notice_before_a_real_compile():
     s2 = io.StringIO()
     assert ensure_compiled([(f, (np.zeros(3),))], stream=s2) == 0.0 and s2.getvalue() == ""   # already compiled
 
+
+
+def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys):
+    from mj_saferl.experiments.estimate import estimate_seconds
+
+    tasks = [{"id": f"s{s}", "cell": "c", "robots": 2, "duration": 1.0, "seed": s} for s in range(4)]
+    one, cells = estimate_seconds(tasks[:1])
+    four, _ = estimate_seconds(tasks)
+    assert cells == 1 and one > 0 and four == pytest.approx(4 * one, rel=0.5)
+    assert estimate_seconds(tasks, workers=2)[0] == pytest.approx(four / 2, rel=0.5)
+    assert cli.main(["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--workers", "1",
+                     "--no-progress", "--out", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("campaign: 1 episodes on 1 worker, estimated at most") and "episodes run" in out[1]
