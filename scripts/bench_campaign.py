@@ -65,7 +65,9 @@ def main(argv=None) -> None:
         loops = sum(float(r["loop_seconds"]) for r in rows)
         tasks_s = sum(float(r["wall_seconds"]) for r in rows)
         starts = sum(float(r["startup_seconds"]) for r in rows)
+        first = max(float(r["startup_seconds"]) for r in rows)   # the process that loads the compiled kernel
         print(f"workers {w}: {len(rows)} episodes in {wall:.2f} s = {len(rows) / wall / w:.3f} episodes/s per core; "
+              f"largest single startup {first:.2f} s (loading the compiled kernel); "
               f"sum of loop times {loops:.2f} s, of episode startups {starts:.2f} s, of task times {tasks_s:.2f} s; "
               f"wall x workers / loops = {wall * w / loops:.2f} (target <= 1.3)", flush=True)
 

@@ -74,6 +74,9 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         raise
 
 
+_ENSURED: set = set()   # (model, has_heading, external) whose kernel functions this process compiled or loaded
+
+
 class _Run:
     """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
@@ -123,6 +126,10 @@ class _Run:
         """Compile (or load from numba's cache) the kernel functions this episode calls, now."""
         from ..core.compiled import ensure_compiled
 
+        key = (self.P.model, self.P.has_heading, self.P.external)
+        if key in _ENSURED:   # the argument types depend on these only: typing them again costs ~50 ms
+            return 0.0
+        _ENSURED.add(key)
         calls = [(kernel.run, (self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L))]
         if self.P.external:
             calls += [(kernel.critic_step, (self.P, self.st, self.C, self.ws)),
