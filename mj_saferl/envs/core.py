@@ -221,6 +221,7 @@ class EnvCore:
         self.episode_cfg = cfg
         self.b = b = build_episode(cfg, external=True, guard=self.shield == "guard" or cfg.guard)
         run = b.run
+        run.ensure_compiled()   # a first compile says so (once per install)
         N = self.N
         self.done = np.zeros(N, dtype=bool)        # terminated: at the goal (integrator) or left the scene (unicycle)
         self.truncated = False
