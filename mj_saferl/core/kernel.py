@@ -779,3 +779,33 @@ def run(k_end, mj_step, P, M, st, C, L):
         if P.external:
             return RUNNING
     return RUNNING
+
+
+# -- per-robot views for mj_saferl.envs ----------------------------------------------------------
+
+@nb.njit(cache=True)
+def error_vectors(P, p, th, goals, goal_th, out):
+    """z~_i = z_i - z^d_i of every robot into out (N, 2) integrator (x, y) / (N, 4) unicycle (x, y,
+    cos th - cos th^d, sin th - sin th^d), the error the critic sees (Section IV-B)."""
+    for i in range(p.shape[0]):
+        x, y, c, s, _, _ = _error(P, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        out[i, 0], out[i, 1] = x, y
+        if P.model == UNICYCLE:
+            out[i, 2], out[i, 3] = c, s
+
+
+@nb.njit(cache=True)
+def repulsive_control(P, st, out):
+    """The potential's part of (21), -1/2 g^T dV_ii/dz~ (st.gV = dV_ii/dp_i from critic_step), of every active
+    robot into out (N, 2); 0 for inactive rows. The weight part of (21) is left out (W^ = 0)."""
+    W0 = np.zeros((1, 3 if P.model == INTEGRATOR else 10))
+    p, gV = st.p, st.gV
+    for i in range(p.shape[0]):
+        if not st.active[i]:
+            out[i, 0] = out[i, 1] = 0.0
+            continue
+        x, y, c, s, C, S = _error(P, p[i, 0], p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1], st.goal_th[i])
+        if P.model == INTEGRATOR:
+            out[i, 0], out[i, 1] = _control2(W0, 0, x, y, gV[i, 0], gV[i, 1])
+        else:
+            out[i, 0], out[i, 1] = _control4(W0, 0, x, y, c, s, C, S, gV[i, 0], gV[i, 1])

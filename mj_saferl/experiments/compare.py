@@ -202,7 +202,7 @@ def run_compare(methods, scenarios, robots, dynamics, seeds: int = 20, seed_star
                         + "\n")
     res = run_campaign(tasks, out, workers=workers, progress=progress, runner=runner or run_compare_task,
                        backend=None if backend == "local" else backend, address=address, columns=columns(),
-                       retry_errors=retry_errors)
+                       retry_errors=retry_errors, label="compare")
     report = write_report(out, res.rows, tasks, command, settings(overrides))
     return res, report
 
@@ -322,7 +322,7 @@ def _plot(path: Path, groups, methods, ylabel: str, values: Callable, bars: bool
             if hline is not None:
                 ax.axhline(hline[0], color="red", ls="--", lw=1, label=hline[1])
                 ax.legend(fontsize=7, loc="best")
-        ax.set_xticks(x, ms, rotation=20, fontsize=8)
+        ax.set_xticks(x, ms, rotation=35, ha="right", rotation_mode="anchor", fontsize=8)
         ax.set_xlim(-0.6, len(ms) - 0.4)
         ax.set_title(f"{d}, N={n}, {sc}", fontsize=9)
         ax.set_ylabel(ylabel, fontsize=8)
