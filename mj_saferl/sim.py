@@ -40,6 +40,9 @@ class RobotModel:
 ROBOT_MODELS = ROBOTS   # the robot-type registry (mj_saferl.robots): name -> RobotType
 START_KEY = "start"                 # model.xml's keyframe of the episode's start state
 CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
+OBSTACLE_BODY = "obstacles"         # the static body holding every obstacle geom
+OBSTACLE_SENSOR = "obstacle_contacts"   # <contact body1="obstacles">: robot-obstacle contacts
+OBSTACLE_HALF_HEIGHT = 0.25         # m: obstacles are extruded prisms around the hulls' plane
 
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
 _DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")   # the warnings of an unstable simulation
@@ -58,9 +61,41 @@ def _parse(path: Path) -> ET.Element:
         raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
 
 
+def _add_obstacles(world: ET.Element, sensor: ET.Element, obstacles, z: float) -> None:
+    """Each obstacle as colliding geoms (margin 0) of one static body, extruded vertically around the
+    hulls' plane z: a disc is a cylinder, a box a box, a segment wall a box with a cylinder at each end
+    (exactly the planar capsule the controller and the audit measure). A second contact sensor counts
+    the robot-obstacle contacts."""
+    import math
+
+    if not obstacles:
+        return
+    body = ET.SubElement(world, "body", name=OBSTACLE_BODY, pos=f"0 0 {z:.17g}")
+    H = OBSTACLE_HALF_HEIGHT
+    common = dict(contype="1", conaffinity="1", margin="0", gap="0", condim="1", rgba="0.45 0.45 0.5 1")
+    for k, o in enumerate(obstacles):
+        if o.kind == "disc":
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="cylinder", size=f"{o.radius:.17g} {H}",
+                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", **common)
+        elif o.kind == "box":
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box",
+                          size=f"{o.half_sizes[0]:.17g} {o.half_sizes[1]:.17g} {H}",
+                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", euler=f"0 0 {o.yaw:.17g}", **common)
+        else:
+            (ax, ay), (bx, by), t = o.a, o.b, o.thickness / 2
+            L = math.hypot(bx - ax, by - ay)
+            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box", size=f"{L / 2:.17g} {t:.17g} {H}",
+                          pos=f"{(ax + bx) / 2:.17g} {(ay + by) / 2:.17g} 0",
+                          euler=f"0 0 {math.atan2(by - ay, bx - ax):.17g}", **common)
+            for e, (x, y) in enumerate(((ax, ay), (bx, by))):
+                ET.SubElement(body, "geom", name=f"obstacle{k}_end{e}", type="cylinder", size=f"{t:.17g} {H}",
+                              pos=f"{x:.17g} {y:.17g} 0", **common)
+    ET.SubElement(sensor, "contact", name=OBSTACLE_SENSOR, body1=OBSTACLE_BODY, data="found", num="1")
+
+
 def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
                     robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
-                    starts=None, goals=None, colors=None) -> str:
+                    starts=None, goals=None, colors=None, obstacles=()) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
     ctrl_limits: per actuator, a bound b (or None) written as ctrlrange [-b, b]: the robot's own speed /
@@ -71,7 +106,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     MuJoCo's viewer and mj_resetData load — has every robot at its start (headings: the keyframe ``start``
     written by :meth:`Sim.save_xml`; a rotated body would turn its slide axes); goals (n, 2)
     become visual sites ``robot{i}_goal`` (no contacts: sites never collide); colors (n, 3|4) RGB(A) in
-    [0, 1] colour each robot's hull (the video's and figures' :func:`mj_saferl.viz.render.robot_colors`)."""
+    [0, 1] colour each robot's hull (the video's and figures' :func:`mj_saferl.viz.render.robot_colors`);
+    obstacles: mj_saferl.core.obstacles.Obstacle's, as static geoms."""
     robot_path = Path(robot_file) if robot_file else MODELS_DIR / robot.file
     arena_path = Path(arena_file) if arena_file else MODELS_DIR / "arena.xml"
     rroot, aroot = _parse(robot_path), _parse(arena_path)
@@ -158,6 +194,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
     if sensor is None:
         sensor = ET.SubElement(aroot, "sensor")
     ET.SubElement(sensor, "contact", name=CONTACT_SENSOR, data="found", num="1")
+    pos = (body.get("pos") or "0 0 0").split()
+    _add_obstacles(world, sensor, obstacles, float(pos[2]) if len(pos) == 3 else 0.0)   # at the hulls' height
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
@@ -191,11 +229,12 @@ class Sim:
 
     def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
                  robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
-                 starts=None, goals=None, colors=None):
-        """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`)."""
+                 starts=None, goals=None, colors=None, obstacles=()):
+        """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`);
+        obstacles: its static obstacles."""
         self.robot, self.n = robot, n
         self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
-                                   starts, goals, colors)
+                                   starts, goals, colors, obstacles)
         self.start_qpos = None
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
@@ -209,6 +248,8 @@ class Sim:
         self.dadr = m.jnt_dofadr[jid]
         self.act = np.array([[m.actuator(robot_name(i, a)).id for a in robot.actuators] for i in range(n)])
         self.contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
+        # robot-obstacle contacts (-1: no obstacles); robot-robot contacts are the rest
+        self.obstacle_contact_adr = int(m.sensor_adr[m.sensor(OBSTACLE_SENSOR).id]) if obstacles else -1
         self.hull_geoms = np.array([m.geom(robot_name(i, robot.hull)).id for i in range(n)])
         self.body_ids = np.array([m.body(robot_name(i, robot.body)).id for i in range(n)])
         self.has_heading = len(robot.joints) == 3
@@ -331,7 +372,7 @@ class Sim:
         qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
         bad = np.array([int(getattr(mujoco.mjtWarning, "mjWARN_" + w)) for w in _DIVERGED], dtype=np.int64)
         return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
-                    contact_adr=self.contact_adr, warnings=d.warning.number, bad_warnings=bad, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+                    contact_adr=self.contact_adr, obstacle_contact_adr=self.obstacle_contact_adr, warnings=d.warning.number, bad_warnings=bad, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
                     qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64), qth=np.ascontiguousarray(qth, dtype=np.int64),
                     act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
                     geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)

@@ -25,20 +25,23 @@ class Scenario:
     description: str = ""
     version: int = 1
     check: Callable | None = None           # (cfg) -> None, raises ConfigError: checks before any layout is drawn
+    obstacles: Callable | None = None       # (cfg) -> the scenario's static obstacles (core.obstacles.Obstacle)
 
 
 SCENARIOS: dict[str, Scenario] = {}
 
 
-def register_scenario(name: str, description: str = "", version: int = 1, check: Callable | None = None):
+def register_scenario(name: str, description: str = "", version: int = 1, check: Callable | None = None,
+                      obstacles: Callable | None = None):
     """Decorator: ``@register_scenario("ring") def layout(cfg, rng): ...`` makes ``scenario = "ring"`` work
     in this process. For spawn / Ray workers name it by import path instead: ``scenario = "pkg.mod:layout"``
-    (the function may carry ``version`` / ``description`` / ``check`` attributes)."""
+    (the function may carry ``version`` / ``description`` / ``check`` / ``obstacles`` attributes).
+    obstacles: (cfg) -> the scenario's static obstacles; its layout must keep starts and goals clear of them."""
     def deco(fn: Layout) -> Layout:
         if name in SCENARIOS and SCENARIOS[name].layout is not fn:
             raise ValueError(f"scenario: {name!r} is already registered")
         SCENARIOS[name] = Scenario(name, fn, description or (fn.__doc__ or name).strip().splitlines()[0],
-                                   int(version), check)
+                                   int(version), check, obstacles)
         return fn
     return deco
 
@@ -55,7 +58,7 @@ def get_scenario(name: str) -> Scenario:
         if not callable(fn):
             raise ConfigError(f"scenario: got {name!r}, which is not callable; expected layout(cfg, rng)")
         return Scenario(name, fn, (fn.__doc__ or name).strip().splitlines()[0], int(getattr(fn, "version", 1)),
-                        getattr(fn, "check", None))
+                        getattr(fn, "check", None), getattr(fn, "obstacles", None))
     raise ConfigError(f"scenario: got {name!r}{_suggest(name, SCENARIOS)}, expected one of {sorted(SCENARIOS)} "
                       "or an import path 'package.module:layout'")
 
