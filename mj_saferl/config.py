@@ -17,6 +17,7 @@ import numpy as np
 
 from .core.dynamics import DYNAMICS
 from .core.controller import HEADING_MODES
+from .core.critic import CRITIC_DEFAULTS, LEARNING_LAWS
 from .safety.guard import check_step_size
 
 SERVO_LAG = 0.005  # s, m/kv of the shipped robot models; the episode re-checks with the loaded model's own
@@ -38,11 +39,16 @@ class Config:
     control_period: float = 0.002         # Algorithm 1 period; a whole number of physics steps
     detection_radius: float = 1.0         # R
     safety_distance: float = 0.1          # r
-    alpha: float = 10.0                   # learning rate of (23) (the paper's 0.001 is preset paper-*)
-    F: float = 0.0                        # design parameter of (23)
-    stabiliser: bool = True               # Section IV term with K = z~^T z~
-    stabiliser_margin: float = 0.25       # c in the stabiliser switch (0 = the paper's)
-    stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
+    # the critic (defaults: core/critic.py CriticParams, the one place they are set)
+    alpha: float = CRITIC_DEFAULTS.alpha  # learning rate of (23) (the paper's 0.001 is preset paper-*)
+    F: float = CRITIC_DEFAULTS.F          # design parameter of (23)
+    stabiliser: bool = CRITIC_DEFAULTS.stabiliser                # Section IV term with K = z~^T z~
+    stabiliser_margin: float = CRITIC_DEFAULTS.stabiliser_margin  # c in the stabiliser switch (0 = the paper's)
+    stabiliser_switch: str = CRITIC_DEFAULTS.stabiliser_switch    # Upsilon judges "applied" (21) or "goal" (20)
+    learning: str = CRITIC_DEFAULTS.learning   # "paper" (23) | "extrapolated" (+ Bellman-error extrapolation)
+    extrapolation_points: int = CRITIC_DEFAULTS.extrapolation_points       # P extrapolation states per robot
+    extrapolation_radius: float = CRITIC_DEFAULTS.extrapolation_radius     # m, their distance from the goal
+    extrapolation_gain: float = CRITIC_DEFAULTS.extrapolation_gain         # their learning rate / alpha
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
     goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
@@ -73,6 +79,7 @@ class Config:
 
 
 STABILISER_SWITCHES = ("applied", "goal")
+MAX_EXTRAPOLATION_POINTS = 64   # each costs one more evaluation of the per-state terms per robot and control step
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
 # defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
@@ -289,6 +296,15 @@ def validate(cfg: Config) -> None:
                           "expected a whole multiple (>= 1) of the timestep")
     if cfg.stabiliser_switch not in STABILISER_SWITCHES:
         raise ConfigError(f"stabiliser_switch: got {cfg.stabiliser_switch!r}, expected one of {STABILISER_SWITCHES}")
+    if cfg.learning not in LEARNING_LAWS:
+        raise ConfigError(f"learning: got {cfg.learning!r}{_suggest(cfg.learning, LEARNING_LAWS)}, "
+                          f"expected one of {LEARNING_LAWS}")
+    if not 1 <= cfg.extrapolation_points <= MAX_EXTRAPOLATION_POINTS:
+        raise ConfigError(f"extrapolation_points: got {cfg.extrapolation_points!r}, expected 1 .. "
+                          f"{MAX_EXTRAPOLATION_POINTS}")
+    for k in ("extrapolation_radius", "extrapolation_gain"):
+        if not getattr(cfg, k) > 0:
+            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
     if cfg.stabiliser_margin < 0:
         raise ConfigError(f"stabiliser_margin: got {cfg.stabiliser_margin!r}, expected >= 0")
     if cfg.heading_mode not in HEADING_MODES:

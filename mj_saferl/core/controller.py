@@ -9,7 +9,7 @@ import numpy as np
 
 from . import kernel
 from .basis import QuadraticBasis
-from .critic import CriticParams
+from .critic import CriticParams, check_kernel_model
 from .dynamics import Dynamics
 from .potential import undefined_error
 
@@ -24,11 +24,12 @@ class SafeCriticController:
     ``"bearing"`` sets theta_i^d to the bearing from p_i to its goal at every step,
     ``"fixed"`` uses the constant ``goal_headings`` (N,) radians.
     switch_on_applied: the stabiliser's Upsilon judges the applied control (21) (True) or the
-    critic's goal controller (20) (False); the paper writes u^_i and leaves which one open.
+    critic's goal controller (20) (False); the paper writes u^_i and leaves which one open
+    (None: params.stabiliser_switch). params.learning "extrapolated" adds Bellman-error extrapolation.
     """
 
     def __init__(self, dynamics: Dynamics, goals, W0, R: float, r: float, params: CriticParams,
-                 heading_mode: str = "bearing", goal_headings=None, switch_on_applied: bool = True):
+                 heading_mode: str = "bearing", goal_headings=None, switch_on_applied: bool | None = None):
         self.dynamics = dynamics
         self.basis = QuadraticBasis(dynamics.n)
         self.goals = np.array(goals, dtype=float)
@@ -37,7 +38,11 @@ class SafeCriticController:
         if self.W.shape != (N, self.basis.eta):
             raise ValueError(f"W0: got shape {self.W.shape}, expected {(N, self.basis.eta)}")
         self.R, self.r, self.params = float(R), float(r), params
+        check_kernel_model(dynamics, self.basis.n)
+        if switch_on_applied is None:
+            switch_on_applied = params.stabiliser_switch == "applied"
         self.switch_on_applied = switch_on_applied
+        self._extrapolation = params.extrapolation(dynamics.n)
         if heading_mode not in HEADING_MODES:
             raise ValueError(f"heading_mode: got {heading_mode!r}, expected one of {HEADING_MODES}")
         self.heading_mode = heading_mode
@@ -57,7 +62,8 @@ class SafeCriticController:
         th = np.arctan2(z[:, 3], z[:, 2]) if n == 4 else np.zeros(N)
         P = self.params
         prm, fl = kernel.pack(n, self.R, self.r, P.alpha, P.F, P.stabiliser, P.stabiliser_margin, self.switch_on_applied,
-                              self.heading_mode == "fixed", True, dt)
+                              self.heading_mode == "fixed", True, dt, extrapolation=self._extrapolation,
+                              extrapolation_gain=P.extrapolation_gain)
         ist, fst = kernel.state()
         u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
         gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)

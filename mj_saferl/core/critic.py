@@ -1,12 +1,12 @@
 """One critic per robot: Bellman residual (22), learning law (23) and the stabilising term of Section IV.
 
-NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models: integrator
-and unicycle, both with f = 0); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
+NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models only: integrator
+and unicycle, both with f = 0, see KERNEL_MODELS); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
 z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -14,17 +14,50 @@ from .basis import QuadraticBasis
 from .dynamics import Dynamics
 
 
+LEARNING_LAWS = ("paper", "extrapolated")
+
+
 @dataclass(frozen=True)
 class CriticParams:
-    """alpha: learning rate alpha_i > 0; F: design parameter F_i of (23);
+    """The critic's parameters; these defaults are the defaults of ``Config`` (config.py reads them from here;
+    per-dynamics differences, e.g. the unicycle's F = 0.1 and c = 0, are config.DYNAMICS_DEFAULTS).
+
+    alpha: learning rate alpha_i > 0; F: design parameter F_i of (23);
     stabiliser: add the Section IV term alpha/2 Upsilon dphi g g^T dK/dz with K = z~^T z~;
     stabiliser_margin: c >= 0 in Upsilon = 0 iff dK^T (f + g u^) < -c ||dK||^2 (the paper's switch is c = 0;
-    c > 0 keeps learning on until K decays at the rate of the paper's Section IV assumption)."""
+    c > 0 keeps learning on until K decays at the rate of the paper's Section IV assumption);
+    stabiliser_switch: the control u^ that Upsilon judges on the trajectory, "applied" (21) or "goal" (20);
+    learning: "paper" = (23) on the trajectory only; "extrapolated" = plus Bellman-error extrapolation
+    (Kamalapurkar, Walters & Dixon 2016): the average of (22)/(23) and the stabiliser (judged on (20)) over
+    extrapolation_points fixed states of the robot's own model at extrapolation_radius (m) from its own goal
+    (kernel.extrapolation_set), with the learning rate alpha * extrapolation_gain."""
 
-    alpha: float = 0.001
+    alpha: float = 10.0
     F: float = 0.0
     stabiliser: bool = True
-    stabiliser_margin: float = 0.0
+    stabiliser_margin: float = 0.25
+    stabiliser_switch: str = "applied"
+    learning: str = "paper"
+    extrapolation_points: int = 8
+    extrapolation_radius: float = 1.0
+    extrapolation_gain: float = 8.0
+
+    @classmethod
+    def from_config(cls, cfg) -> "CriticParams":
+        """The critic fields of a Config (or anything with these attributes)."""
+        return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls)})
+
+    def extrapolation(self, n: int):
+        """The (P, 6) extrapolation states for kernel.pack (state size n), or None with learning "paper"."""
+        if self.learning not in LEARNING_LAWS:
+            raise ValueError(f"learning: got {self.learning!r}, expected one of {LEARNING_LAWS}")
+        if self.learning == "paper":
+            return None
+        from . import kernel
+        return kernel.extrapolation_set(n, self.extrapolation_points, self.extrapolation_radius)
+
+
+CRITIC_DEFAULTS = CriticParams()
 
 
 @dataclass
@@ -39,22 +72,42 @@ class CriticTerms:
     W_dot: np.ndarray     # right-hand side of (23) + stabiliser, (N, eta)
 
 
-def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W,
-                 u_switch=None) -> CriticTerms:
-    """Evaluate (22), (23) and the stabiliser for every robot (``kernel.critic_terms_all``, the
-    arithmetic of the episode loop's Algorithm 1).
+KERNEL_MODELS = ("integrator", "unicycle")   # the models whose f = 0 and g the kernel writes out (see kernel.py)
 
+
+def check_kernel_model(dyn: Dynamics, n: int) -> None:
+    """The kernel's critic arithmetic is written out for the paper's two models (f = 0, their own g); any
+    other Dynamics is refused rather than silently computed with the wrong f, g."""
+    if dyn.name not in KERNEL_MODELS or dyn.n != n:
+        raise ValueError(f"dyn: got {dyn.name!r} (n = {dyn.n}) with a basis of n = {n}, expected one of the kernel's "
+                         f"models {KERNEL_MODELS} with the basis of its state size")
+
+
+def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W,
+                 u_switch=None, goal_headings=None) -> CriticTerms:
+    """Evaluate (22), (23) and the stabiliser for every robot (``kernel.critic_terms_all``, the
+    arithmetic of the episode loop's Algorithm 1), with params.learning's extrapolation terms.
+
+    dyn: one of KERNEL_MODELS (the kernel has their f = 0 and g written out; others raise ValueError).
     z: states (N, n) (g~(z~) = g(z)); zt: errors z~ = z - z^d; W: weights (N, eta).
-    u_switch (N, m): the control that the Upsilon switch judges; None means the critic's goal controller (20).
+    u_switch (N, m): the control that the Upsilon switch judges on the trajectory; None means the critic's
+    goal controller (20) (= (21) when no neighbour is within R), whatever params.stabiliser_switch says.
+    goal_headings (N,) radians: unicycle heading_mode "fixed" for the extrapolation states (None: "bearing").
     """
     from . import kernel
 
+    check_kernel_model(dyn, basis.n)
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
+    prm, _ = kernel.pack(basis.n, 1.0, 0.1, float(params.alpha), float(params.F), bool(params.stabiliser),
+                         float(params.stabiliser_margin), True, goal_headings is not None, True, 0.0,
+                         extrapolation=params.extrapolation(basis.n), extrapolation_gain=params.extrapolation_gain)
+    gh = np.zeros(len(z)) if goal_headings is None else np.ascontiguousarray(goal_headings, dtype=float)
     e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, z, zt, W, us, float(params.alpha),
                                                       float(params.F), bool(params.stabiliser),
-                                                      float(params.stabiliser_margin), use)
+                                                      float(params.stabiliser_margin), use, prm, gh,
+                                                      goal_headings is not None)
     return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
 
 

@@ -31,23 +31,36 @@ K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I,
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 # flags fl[...]
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
- N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
+ N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED, EXTRAP_N) = range(14)
 # parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX = range(11)
+R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, ALPHA_EXT = range(12)
+# prm[EXTRAP0 + EXTRAP_W * k ...]: extrapolation state k of the learning law "extrapolated" (see extrapolation_set)
+EXTRAP0, EXTRAP_W = 12, 6
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
-         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None):
-    """The (prm, fl) arrays the kernel functions read (units: m, s)."""
-    fl = np.zeros(13, np.int64)
+         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None,
+         extrapolation=None, extrapolation_gain=1.0):
+    """The (prm, fl) arrays the kernel functions read (units: m, s).
+
+    extrapolation: None for the paper's learning law (23) on the trajectory only, or the (P, 6) states of
+    ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
+    learning rate alpha * extrapolation_gain."""
+    ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.asarray(extrapolation, dtype=float)
+    if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
+        raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
+    fl = np.zeros(14, np.int64)
+    fl[EXTRAP_N] = len(ext)
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
     fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
     fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
                                                                                 external, drive_unicycle)
     fl[END_WHEN_REACHED] = end_when_reached
-    prm = np.zeros(11)
+    prm = np.zeros(EXTRAP0 + EXTRAP_W * len(ext))
+    prm[EXTRAP0:] = ext.ravel()
+    prm[ALPHA_EXT] = alpha * extrapolation_gain
     prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
     prm[REACH_TOL] = reach_tolerance
     prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
@@ -182,10 +195,69 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
     return -0.5 * (C * g0 + S * g1), -0.5 * (C * g3 - S * g2)
 
 
+# -- Bellman-error extrapolation (concurrent learning; Kamalapurkar, Walters & Dixon, Automatica 2016) ----
+#
+# On a straight path sigma(s v) = s^2 sigma(v): the on-trajectory information int sigma sigma^T / m^2 has rank 1
+# and W^ freezes wherever the transient left it. With its own model only (f_i, g_i, its own goal), robot i also
+# evaluates the residual (22), the gradient term of (23) and the stabiliser at P fixed states z_k around its own
+# goal and adds their average. The stabiliser is judged on the goal controller (20) at z_k (no neighbour is
+# sensed there). The Bellman term alone has spurious equilibria: at W^ = [a, 0, 0] (integrator) the policy never
+# acts in y, so sigma = dphi(-1/2 g g^T dphi^T W^) has no y^2 component and w_2 never moves; the stabiliser
+# at the z_k, where (20) fails to decrease K, is what pushes W^ out of them.
+
+EXTRAP_GOLDEN = np.pi * (3.0 - np.sqrt(5.0))   # rad, the unicycle's heading step between extrapolation states
+
+
+def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
+    """The (P, 6) extrapolation states of a robot, relative to its own goal: rows (x, y, C, S, cb, sb) with
+    (x, y) = p_k - p^d (m), (C, S) = cos, sin of the heading, (cb, sb) the unit vector from p_k to the goal
+    (the bearing q^d of heading_mode "bearing").
+
+    integrator (n = 2): (x, y) = radius (cos a_k, sin a_k), a_k = k pi / P (half a circle: phi(-z) = phi(z)).
+    unicycle (n = 4): a_k = 2 pi k / P and headings th_k = k * EXTRAP_GOLDEN (the golden angle, so that
+    every P gives headings spread over the circle and not aligned with the positions)."""
+    if points < 1 or not radius > 0:
+        raise ValueError(f"extrapolation: got points = {points!r}, radius = {radius!r}, expected points >= 1 and "
+                         "radius > 0")
+    k = np.arange(points)
+    a = k * np.pi / points if n == 2 else 2 * np.pi * k / points
+    th = np.zeros(points) if n == 2 else k * EXTRAP_GOLDEN
+    return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.cos(th), np.sin(th), -np.cos(a), -np.sin(a)])
+
+
+@nb.njit(cache=True)
+def extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
+    """alpha: the extrapolation's learning rate (prm[ALPHA_EXT]);
+    wdot += (1/P) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
+    and the Section IV stabiliser at the extrapolation states z_k of prm, Upsilon_k judged on (20) at z_k).
+
+    Reads only robot i's weights W[i] and its own model (the per-state terms functions); (cdf, sdf) is the
+    fixed goal heading's cos, sin (heading_fixed). sig_k, w_k: (eta,) scratch. Returns the mean e_k^2."""
+    inv = 1.0 / P
+    e2 = 0.0
+    for k in range(P):
+        b = EXTRAP0 + EXTRAP_W * k
+        x, y = prm[b], prm[b + 1]
+        if n == 2:
+            u0, u1 = _control2(W, i, x, y, 0.0, 0.0)                          # (20) at z_k
+            e, _, _ = terms_integrator(x, y, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
+        else:
+            C, S = prm[b + 2], prm[b + 3]
+            cd, sd = (cdf, sdf) if heading_fixed else (prm[b + 4], prm[b + 5])
+            c, s = C - cd, S - sd                                             # z~_k = z_k - z^d
+            u0, u1 = _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
+            e, _, _ = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
+        e2 += e * e
+        for j in range(len(w_k)):
+            wdot[j] += inv * w_k[j]
+    return e2 * inv
+
+
 @nb.njit(cache=True)
 def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
-           margin, learn, dt, sigma, wdot):
+           margin, learn, dt, sigma, wdot, prm, P, sig_k, w_k):
     """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
+    With P > 0 extrapolation states in prm, (23) also averages over them (``extrapolate``).
     Returns u_i = (u0, u1)."""
     x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
     if n == 2:
@@ -195,6 +267,9 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
         u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
                   else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
         terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+    if P > 0:
+        cdf, sdf = (np.cos(goal_th), np.sin(goal_th)) if (n == 4 and heading_fixed) else (1.0, 0.0)
+        extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k, w_k, wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
@@ -206,14 +281,17 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
 
 
 @nb.njit(cache=True)
-def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_switch):
+def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_switch, prm, goal_th, heading_fixed):
     """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
 
     z (N, n) states, zt (N, n) errors, W (N, eta); u_switch (N, 2) is judged when use_switch, else the
-    goal controller (20)."""
+    goal controller (20). prm: a pack() array; its extrapolation states (if any) add their average to W_dot
+    (goal_th (N,) radians: the fixed goal headings when heading_fixed)."""
     N, eta = W.shape
     e, m, ups = np.empty(N), np.empty(N), np.empty(N)
     sigma, wdot = np.empty((N, eta)), np.empty((N, eta))
+    P = (len(prm) - EXTRAP0) // EXTRAP_W
+    sig_k, w_k = np.empty(eta), np.empty(eta)
     for i in range(N):
         if n == 2:
             x, y = zt[i, 0], zt[i, 1]
@@ -225,6 +303,10 @@ def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_sw
                       else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
             e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin,
                                                 sigma[i], wdot[i])
+        if P > 0:
+            cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if (n == 4 and heading_fixed) else (1.0, 0.0)
+            extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k, w_k,
+                        wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -405,6 +487,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         ist[FIRST_I], ist[FIRST_J], fst[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
     sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
+    sig_k, w_k = np.empty(W.shape[1]), np.empty(W.shape[1])
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
@@ -412,7 +495,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
                                            fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
                                            prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
-                                           sigma, wdot)
+                                           sigma, wdot, prm, fl[EXTRAP_N], sig_k, w_k)
     return RUNNING
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from ..core import kernel
 from ..safety.audit import NonFiniteError, SafetyViolation, check_finite
 from ..core.basis import QuadraticBasis
+from ..core.critic import CriticParams
 from ..core.dynamics import get_dynamics
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
@@ -89,15 +90,18 @@ class _Run:
     def __init__(self, cfg: Config, sim, ep, eta: int, n: int, substeps: int, n_ctrl: int, log_every: int,
                  external: bool):
         N = cfg.robots
+        critic = CriticParams.from_config(cfg)
+        learn = cfg.method != "potential-optimal"
         prm, fl = kernel.pack(n, cfg.detection_radius, cfg.safety_distance, cfg.alpha, cfg.F, cfg.stabiliser,
                               cfg.stabiliser_margin, cfg.stabiliser_switch == "applied", cfg.heading_mode == "fixed",
-                              cfg.method != "potential-optimal", substeps * cfg.timestep, cfg.timestep,
+                              learn, substeps * cfg.timestep, cfg.timestep,
                               cfg.goal_radius, cfg.vmax,
                               removes=cfg.dynamics == "unicycle",   # Section IV-B: arriving robots leave the scene
                               stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
                               n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
                               end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
-                              turn_rate_max=cfg.turn_rate_max)
+                              turn_rate_max=cfg.turn_rate_max, extrapolation=critic.extrapolation(n) if learn else None,
+                              extrapolation_gain=critic.extrapolation_gain)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
