@@ -49,6 +49,7 @@ class Config:
     extrapolation_points: int = CRITIC_DEFAULTS.extrapolation_points       # P extrapolation states per robot
     extrapolation_radius: float = CRITIC_DEFAULTS.extrapolation_radius     # m, their distance from the goal
     extrapolation_gain: float = CRITIC_DEFAULTS.extrapolation_gain         # their learning rate / alpha
+    extrapolation_per_step: int = CRITIC_DEFAULTS.extrapolation_per_step   # of the P, evaluated in turn
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
     goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
@@ -79,22 +80,26 @@ class Config:
 
 
 STABILISER_SWITCHES = ("applied", "goal")
-MAX_EXTRAPOLATION_POINTS = 64   # each costs one more evaluation of the per-state terms per robot and control step
+MAX_EXTRAPOLATION_POINTS = 256   # rows of prm; the loop evaluates extrapolation_per_step of them per step
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
 # defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
 DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
     "integrator": {},
     "unicycle": {"F": 0.1, "weight_init_std": 0.1, "stabiliser_margin": 0.0, "duration": 100.0,
-                 "log_interval": 0.02},
+                 "log_interval": 0.02,
+                 # measured in docs/learning.md: more extrapolation states (still one per control step) and a
+                 # higher gain fit the 10 weights better (J/J_opt median 1.13 vs 1.60 with the integrator's 8, 8)
+                 "extrapolation_points": 32, "extrapolation_gain": 16.0},
 }
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
     "paper-integrator": {"dynamics": "integrator", "detection_radius": 1.0, "safety_distance": 0.1,
-                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0, "stabiliser_margin": 0.0},
+                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0, "stabiliser_margin": 0.0,
+                         "learning": "paper"},
     "paper-unicycle": {"dynamics": "unicycle", "detection_radius": 1.0, "safety_distance": 0.1,
-                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0,
+                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0, "learning": "paper",
                        "stabiliser_margin": 0.0, "duration": 3000.0},
 }
 
@@ -302,6 +307,9 @@ def validate(cfg: Config) -> None:
     if not 1 <= cfg.extrapolation_points <= MAX_EXTRAPOLATION_POINTS:
         raise ConfigError(f"extrapolation_points: got {cfg.extrapolation_points!r}, expected 1 .. "
                           f"{MAX_EXTRAPOLATION_POINTS}")
+    if not 1 <= cfg.extrapolation_per_step <= cfg.extrapolation_points:
+        raise ConfigError(f"extrapolation_per_step: got {cfg.extrapolation_per_step!r}, expected 1 .. "
+                          f"extrapolation_points = {cfg.extrapolation_points}")
     for k in ("extrapolation_radius", "extrapolation_gain"):
         if not getattr(cfg, k) > 0:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")

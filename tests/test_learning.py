@@ -27,5 +27,5 @@ def log_digest(log: dict) -> str:
 
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
 def test_paper_law_log_unchanged_bit_for_bit(dynamics):
-    r = run_episode(resolve(dynamics=dynamics, duration=2.0))
+    r = run_episode(resolve(dynamics=dynamics, duration=2.0, learning="paper"))
     assert log_digest(r.log) == PAPER_LOG_DIGEST[dynamics]

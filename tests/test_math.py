@@ -101,7 +101,7 @@ def test_learning_law_is_normalised_gradient_of_squared_residual(dyn, rng):
     b = QuadraticBasis(dyn.n)
     z = rng.normal(size=(6, dyn.n))
     W = rng.normal(size=(6, b.eta))
-    p = CriticParams(alpha=0.3, F=0.2, stabiliser=False)
+    p = CriticParams(alpha=0.3, F=0.2, stabiliser=False, learning="paper")
     t = critic_terms(b, p, dyn, z, z, W)
     # sigma = de/dW, checked by finite differences of (22)
     h = 1e-6
@@ -120,7 +120,7 @@ def test_stabiliser_term_and_switch(rng):
     b = QuadraticBasis(2)
     z = rng.normal(size=(4, 2))
     W = np.zeros((4, 3))
-    p = CriticParams(alpha=0.5, F=0.0, stabiliser=True, stabiliser_margin=0.0)
+    p = CriticParams(alpha=0.5, F=0.0, stabiliser=True, stabiliser_margin=0.0, learning="paper")
     t = critic_terms(b, p, INTEGRATOR, z, z, W)
     # W = 0: u^ = 0, dK^T(f + g u^) = 0 -> Upsilon = 1; term = alpha/2 dphi g g^T 2 z~ = 2 alpha phi
     assert np.all(t.upsilon == 1)
@@ -129,6 +129,9 @@ def test_stabiliser_term_and_switch(rng):
     Ws = np.tile([1.0, 0.0, 1.0], (4, 1))
     assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.25), INTEGRATOR, z, z, Ws).upsilon == 0)
     assert np.all(critic_terms(b, CriticParams(stabiliser_margin=0.75), INTEGRATOR, z, z, Ws).upsilon == 1)
+    # W* is an equilibrium of the extrapolated law too: e = 0 at every state, and (20) = -z~ decays K fast enough
+    ext = critic_terms(b, CriticParams(stabiliser_margin=0.25, learning="extrapolated"), INTEGRATOR, z, z, Ws)
+    np.testing.assert_allclose(ext.W_dot, 0.0, atol=1e-12)
     # a control that pushes away from the goal switches it on
     away = critic_terms(b, CriticParams(), INTEGRATOR, z, z, Ws, u_switch=z.copy())
     assert np.all(away.upsilon == 1)
@@ -146,7 +149,7 @@ def test_kernel_terms_match_the_matrix_forms(dyn, rng):
     gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)                          # g^T dphi^T W
     e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)      # (22), f = 0
     sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)              # dphi (-1/2 g g^T dphi^T W)
-    t = critic_terms(b, CriticParams(alpha=1.0, stabiliser=False), dyn, z, zt, W)
+    t = critic_terms(b, CriticParams(alpha=1.0, stabiliser=False, learning="paper"), dyn, z, zt, W)
     np.testing.assert_allclose(t.e, e, atol=1e-12)
     np.testing.assert_allclose(t.sigma, sigma, atol=1e-12)
     m = 1 + np.einsum("nk,nk->n", sigma, sigma)
@@ -163,3 +166,61 @@ def test_unicycle_g_matches_heading_kinematics():
     np.testing.assert_allclose(zd[:, 1], u[:, 0] * np.sin(th))
     np.testing.assert_allclose(zd[:, 2], -np.sin(th) * u[:, 1])  # d/dt cos = -sin * omega
     np.testing.assert_allclose(zd[:, 3], np.cos(th) * u[:, 1])
+
+
+def _reference_terms(dyn, b, z, zt, W, alpha, F, stabiliser, margin, u_hat):
+    """(22), (23) and the Section IV stabiliser from the matrix forms dphi (N, eta, n), g (N, n, m): e, sigma, W_dot."""
+    J, g = b.dphi(zt), dyn.g(z)
+    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)                          # g^T dphi^T W
+    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)      # (22), f = 0
+    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)              # dphi (-1/2 g g^T dphi^T W)
+    m = 1 + np.einsum("nk,nk->n", sigma, sigma)
+    W_dot = -alpha * sigma * (e / m**2)[:, None] - alpha * F * W           # (23)
+    if stabiliser:
+        dK = 2 * zt                                                        # K = z~^T z~
+        decay = np.einsum("ni,nim,nm->n", dK, g, u_hat)                    # dK^T (f + g u^), f = 0
+        ups = decay + margin * np.einsum("ni,ni->n", dK, dK) >= 0
+        st = np.einsum("nki,nim,njm,nj->nk", J, g, g, dK)                  # dphi g g^T dK
+        W_dot = W_dot + 0.5 * alpha * ups[:, None] * st
+    return e, sigma, W_dot
+
+
+@pytest.mark.parametrize("dyn,heading_fixed", [(INTEGRATOR, False), (UNICYCLE, False), (UNICYCLE, True)])
+def test_kernel_extrapolated_terms_match_the_matrix_forms(dyn, heading_fixed, rng):
+    # the law "extrapolated": the paper's terms on the trajectory plus, with rate alpha * gain, the average over the
+    # extrapolation states z_k (around the robot's own goal) of (22)/(23) and the stabiliser judged on (20) at z_k
+    from mj_saferl.core import kernel
+
+    b = QuadraticBasis(dyn.n)
+    N = 5
+    th = rng.uniform(-3, 3, N)
+    goals = rng.normal(size=(N, 2))
+    gh = rng.uniform(-3, 3, N)
+    z = dyn.state(goals + rng.normal(size=(N, 2)) * 2, th if dyn.n == 4 else None)
+    if dyn.n == 4:
+        bearing = goals - z[:, :2]
+        bearing /= np.linalg.norm(bearing, axis=1)[:, None]
+        zd_head = np.column_stack([np.cos(gh), np.sin(gh)]) if heading_fixed else bearing
+        zt = z - np.column_stack([goals, zd_head])
+    else:
+        zt = z - goals
+    W = rng.normal(size=(N, b.eta)) + b.identity_weights()
+    prm = CriticParams(alpha=0.7, F=0.1, stabiliser_margin=0.1, learning="extrapolated", extrapolation_points=7,
+                       extrapolation_radius=1.3, extrapolation_gain=3.0)
+    u_hat = -0.5 * np.einsum("nim,nki,nk->nm", dyn.g(z), b.dphi(zt), W)     # (20) judged on the trajectory
+    t = critic_terms(b, prm, dyn, z, zt, W, goal_headings=gh if heading_fixed else None)
+    e, sigma, W_dot = _reference_terms(dyn, b, z, zt, W, 0.7, 0.1, True, 0.1, u_hat)
+    ext = kernel.extrapolation_set(dyn.n, 7, 1.3)
+    for k in range(7):                                                     # z_k = p^d + (x_k, y_k), heading th_k
+        zk = dyn.state(goals + ext[k, :2], np.full(N, np.arctan2(ext[k, 3], ext[k, 2])) if dyn.n == 4 else None)
+        if dyn.n == 4:
+            head = np.column_stack([np.cos(gh), np.sin(gh)]) if heading_fixed else np.tile(-ext[k, :2] / 1.3, (N, 1))
+            ztk = zk - np.column_stack([goals, head])
+        else:
+            ztk = zk - goals
+        uk = -0.5 * np.einsum("nim,nki,nk->nm", dyn.g(zk), b.dphi(ztk), W)  # (20) at z_k
+        _, _, Wk = _reference_terms(dyn, b, zk, ztk, W, 0.7 * 3.0, 0.0, True, 0.1, uk)
+        W_dot = W_dot + Wk / 7
+    np.testing.assert_allclose(t.e, e, atol=1e-12)
+    np.testing.assert_allclose(t.sigma, sigma, atol=1e-12)
+    np.testing.assert_allclose(t.W_dot, W_dot, rtol=1e-12, atol=1e-12)

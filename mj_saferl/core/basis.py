@@ -27,6 +27,12 @@ class QuadraticBasis:
         self._Eb = np.eye(n)[b]
         self.labels = tuple(f"{names[i]}^2" if i == j else f"{names[i]}{names[j]}" for i, j in zip(a, b))
 
+    def identity_weights(self) -> np.ndarray:
+        """(eta,) the W with W^T phi(z~) = ||z~||^2: the integrator's optimal W* = [1, 0, 1] (V* = ||z~||^2,
+        u* = -z~ for z~' = u and cost ||z~||^2 + ||u||^2). For the unicycle these weights are NOT optimal
+        (method ``potential-optimal`` uses them for both; see docs/learning.md)."""
+        return (self.a == self.b).astype(float)
+
     def phi(self, z: np.ndarray) -> np.ndarray:
         return z[:, self.a] * z[:, self.b]
 

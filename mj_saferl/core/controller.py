@@ -43,6 +43,7 @@ class SafeCriticController:
             switch_on_applied = params.stabiliser_switch == "applied"
         self.switch_on_applied = switch_on_applied
         self._extrapolation = params.extrapolation(dynamics.n)
+        self._steps = 0
         if heading_mode not in HEADING_MODES:
             raise ValueError(f"heading_mode: got {heading_mode!r}, expected one of {HEADING_MODES}")
         self.heading_mode = heading_mode
@@ -63,8 +64,11 @@ class SafeCriticController:
         P = self.params
         prm, fl = kernel.pack(n, self.R, self.r, P.alpha, P.F, P.stabiliser, P.stabiliser_margin, self.switch_on_applied,
                               self.heading_mode == "fixed", True, dt, extrapolation=self._extrapolation,
-                              extrapolation_gain=P.extrapolation_gain)
+                              extrapolation_gain=P.extrapolation_gain,
+                              extrapolation_per_step=P.extrapolation_per_step if self._extrapolation is not None else None)
         ist, fst = kernel.state()
+        ist[kernel.K] = self._steps     # selects this step's extrapolation states (in turn)
+        self._steps += 1
         u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
         gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)
         status = kernel.critic_step(p, th, np.asarray(active, dtype=bool), self.goals, np.asarray(gh, dtype=float),

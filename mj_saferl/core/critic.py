@@ -30,17 +30,20 @@ class CriticParams:
     learning: "paper" = (23) on the trajectory only; "extrapolated" = plus Bellman-error extrapolation
     (Kamalapurkar, Walters & Dixon 2016): the average of (22)/(23) and the stabiliser (judged on (20)) over
     extrapolation_points fixed states of the robot's own model at extrapolation_radius (m) from its own goal
-    (kernel.extrapolation_set), with the learning rate alpha * extrapolation_gain."""
+    (kernel.extrapolation_set), with the learning rate alpha * extrapolation_gain; the episode loop evaluates
+    extrapolation_per_step of them per control step, in turn (the cost of one more residual per robot and
+    step; the average over a cycle of the P states is the full average)."""
 
     alpha: float = 10.0
     F: float = 0.0
     stabiliser: bool = True
     stabiliser_margin: float = 0.25
     stabiliser_switch: str = "applied"
-    learning: str = "paper"
+    learning: str = "extrapolated"
     extrapolation_points: int = 8
     extrapolation_radius: float = 1.0
     extrapolation_gain: float = 8.0
+    extrapolation_per_step: int = 1
 
     @classmethod
     def from_config(cls, cfg) -> "CriticParams":

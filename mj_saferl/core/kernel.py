@@ -31,7 +31,7 @@ K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I,
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 # flags fl[...]
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
- N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED, EXTRAP_N) = range(14)
+ N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED, EXTRAP_N, EXTRAP_Q) = range(15)
 # parameters prm[...]
 R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, ALPHA_EXT = range(12)
 # prm[EXTRAP0 + EXTRAP_W * k ...]: extrapolation state k of the learning law "extrapolated" (see extrapolation_set)
@@ -42,17 +42,23 @@ BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
          external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None,
-         extrapolation=None, extrapolation_gain=1.0):
+         extrapolation=None, extrapolation_gain=1.0, extrapolation_per_step=None):
     """The (prm, fl) arrays the kernel functions read (units: m, s).
 
     extrapolation: None for the paper's learning law (23) on the trajectory only, or the (P, 6) states of
     ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
-    learning rate alpha * extrapolation_gain."""
+    learning rate alpha * extrapolation_gain; extrapolation_per_step (1 .. P, None = P) of them per control step,
+    in turn (control step k evaluates states k q .. k q + q - 1 mod P): the average over P / q steps is the
+    average over all P at a fraction of the cost."""
     ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.asarray(extrapolation, dtype=float)
     if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
         raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
-    fl = np.zeros(14, np.int64)
+    fl = np.zeros(15, np.int64)
     fl[EXTRAP_N] = len(ext)
+    q = len(ext) if extrapolation_per_step is None else int(extrapolation_per_step)
+    if len(ext) and not 1 <= q <= len(ext):
+        raise ValueError(f"extrapolation_per_step: got {extrapolation_per_step!r}, expected 1 .. {len(ext)}")
+    fl[EXTRAP_Q] = q
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
     fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
     fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
@@ -135,7 +141,7 @@ def _learn(W, i, sig, e, m, alpha, F, wdot):
         wdot[k] = c * sig[k] - alpha * F * W[i, k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """Robot i's Bellman residual (22), learning law (23) and Section IV stabiliser; returns (e, m, Upsilon).
 
@@ -156,7 +162,7 @@ def terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wd
     return e, m, ups
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """As terms_integrator for the unicycle: z~ = (x, y, c, s), heading cos/sin (C, S); sigma, W_dot (10,)."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)                 # dphi^T W
@@ -225,17 +231,18 @@ def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
     return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.cos(th), np.sin(th), -np.cos(a), -np.sin(a)])
 
 
-@nb.njit(cache=True)
-def extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
-    """alpha: the extrapolation's learning rate (prm[ALPHA_EXT]);
-    wdot += (1/P) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
+@nb.njit(cache=True, inline="always")
+def extrapolate(n, i, W, prm, P, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
+    """alpha: the extrapolation's learning rate (prm[ALPHA_EXT]); the q states k0 .. k0 + q - 1 (mod P) of prm:
+    wdot += (1/q) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
     and the Section IV stabiliser at the extrapolation states z_k of prm, Upsilon_k judged on (20) at z_k).
 
     Reads only robot i's weights W[i] and its own model (the per-state terms functions); (cdf, sdf) is the
     fixed goal heading's cos, sin (heading_fixed). sig_k, w_k: (eta,) scratch. Returns the mean e_k^2."""
-    inv = 1.0 / P
+    inv = 1.0 / q
     e2 = 0.0
-    for k in range(P):
+    for j in range(q):
+        k = (k0 + j) % P
         b = EXTRAP0 + EXTRAP_W * k
         x, y = prm[b], prm[b + 1]
         if n == 2:
@@ -255,9 +262,9 @@ def extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, alpha, stabiliser, mar
 
 @nb.njit(cache=True)
 def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
-           margin, learn, dt, sigma, wdot, prm, P, sig_k, w_k):
+           margin, learn, dt, sigma, wdot, prm, P, k0, q, sig_k, w_k):
     """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
-    With P > 0 extrapolation states in prm, (23) also averages over them (``extrapolate``).
+    With P > 0 extrapolation states in prm, (23) also averages over q of them from k0 on (``extrapolate``).
     Returns u_i = (u0, u1)."""
     x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
     if n == 2:
@@ -269,7 +276,8 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
         terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     if P > 0:
         cdf, sdf = (np.cos(goal_th), np.sin(goal_th)) if (n == 4 and heading_fixed) else (1.0, 0.0)
-        extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k, w_k, wdot)
+        extrapolate(n, i, W, prm, P, k0, q, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k, w_k,
+                    wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
@@ -285,7 +293,7 @@ def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_sw
     """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
 
     z (N, n) states, zt (N, n) errors, W (N, eta); u_switch (N, 2) is judged when use_switch, else the
-    goal controller (20). prm: a pack() array; its extrapolation states (if any) add their average to W_dot
+    goal controller (20). prm: a pack() array; its extrapolation states (if any, all P) add their average to W_dot
     (goal_th (N,) radians: the fixed goal headings when heading_fixed)."""
     N, eta = W.shape
     e, m, ups = np.empty(N), np.empty(N), np.empty(N)
@@ -305,8 +313,8 @@ def critic_terms_all(n, z, zt, W, u_switch, alpha, F, stabiliser, margin, use_sw
                                                 sigma[i], wdot[i])
         if P > 0:
             cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if (n == 4 and heading_fixed) else (1.0, 0.0)
-            extrapolate(n, i, W, prm, P, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k, w_k,
-                        wdot[i])
+            extrapolate(n, i, W, prm, P, 0, P, cdf, sdf, heading_fixed, prm[ALPHA_EXT], stabiliser, margin, sig_k,
+                        w_k, wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -488,6 +496,8 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         return UNDEFINED
     sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
     sig_k, w_k = np.empty(W.shape[1]), np.empty(W.shape[1])
+    P, q = fl[EXTRAP_N], fl[EXTRAP_Q]
+    k0 = (ist[K] * q) % P if P > 0 else 0     # this control step's extrapolation states, in turn
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
@@ -495,7 +505,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
                                            fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
                                            prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
-                                           sigma, wdot, prm, fl[EXTRAP_N], sig_k, w_k)
+                                           sigma, wdot, prm, P, k0, q, sig_k, w_k)
     return RUNNING
 
 

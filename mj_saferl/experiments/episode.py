@@ -101,10 +101,10 @@ class _Run:
                               n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
                               end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
                               turn_rate_max=cfg.turn_rate_max, extrapolation=critic.extrapolation(n) if learn else None,
-                              extrapolation_gain=critic.extrapolation_gain)
+                              extrapolation_gain=critic.extrapolation_gain,
+                              extrapolation_per_step=critic.extrapolation_per_step)
         if cfg.method == "potential-optimal":
-            a, b = np.triu_indices(n)
-            W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
+            W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
         ist, fst = kernel.state(sim.time())

@@ -256,3 +256,44 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
         "deadlock_time": stall_time,
         "wall_per_sim_second": wall_per_sim_second(summary),
     }
+
+
+# -- learning: how close the critic comes to the optimum (issue 12) ------------------------------
+
+def weight_error(log, W_star) -> np.ndarray:
+    """(S, N) ||W^_i(t_k) - W*||_inf over the logged samples; W_star: (eta,) or (N, eta), e.g. the integrator's
+    ``QuadraticBasis(2).identity_weights()`` = [1, 0, 1]."""
+    W = np.asarray(log["weights"], dtype=float)
+    if W.ndim != 3:
+        raise ValueError(f"log['weights']: got shape {W.shape}, expected (S, N, eta)")
+    Ws = np.asarray(W_star, dtype=float)
+    if Ws.shape not in ((W.shape[2],), W.shape[1:]):
+        raise ValueError(f"W_star: got shape {Ws.shape}, expected ({W.shape[2]},) or {W.shape[1:]}")
+    return np.max(np.abs(W - Ws), axis=2)
+
+
+def optimal_cost_ratio(log, J_opt) -> np.ndarray:
+    """(N,) J_i / J_opt_i: the recorded cost (:func:`cost_J`) over a given optimal cost (N,) of each robot's
+    problem from its start (integrator: V*(z~(0)) = ||z~(0)||^2; unicycle: a numerical optimum,
+    mj_saferl.experiments.optimal); NaN where J_opt_i = 0."""
+    J = cost_J(log)
+    Jo = np.asarray(J_opt, dtype=float)
+    if Jo.shape != J.shape:
+        raise ValueError(f"J_opt: got shape {Jo.shape}, expected {J.shape} (one per robot)")
+    return _ratio(J, Jo)
+
+
+def frozen_policy_ratio(W) -> np.ndarray:
+    """(N,) worst-direction J / J* of the integrator policy u = -1/2 dphi^T W^ = -P z~ with W^ frozen (no
+    learning, no neighbours), P = [[w0, w1/2], [w1/2, w2]]: along an eigenvector of P with eigenvalue lam,
+    J = int (1 + lam^2) ||z~||^2 dt = (1 + lam^2) / (2 lam) ||z~(0)||^2 and J* = ||z~(0)||^2, so the ratio is
+    max over the two eigenvalues of (1 + lam^2) / (2 lam) (1 at lam = 1; inf if P is not positive definite:
+    the policy does not reach the goal from every start). W: (N, 3) or (3,)."""
+    W = np.atleast_2d(np.asarray(W, dtype=float))
+    if W.shape[1] != 3:
+        raise ValueError(f"W: got shape {W.shape}, expected (N, 3) integrator weights [x^2, xy, y^2]")
+    P = np.stack([np.stack([W[:, 0], W[:, 1] / 2], -1), np.stack([W[:, 1] / 2, W[:, 2]], -1)], -2)
+    lam = np.linalg.eigvalsh(P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(lam > 0, (1 + lam ** 2) / (2 * lam), np.inf)
+    return r.max(axis=1)
