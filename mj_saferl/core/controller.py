@@ -42,7 +42,7 @@ class SafeCriticController:
         if switch_on_applied is None:
             switch_on_applied = params.stabiliser_switch == "applied"
         self.switch_on_applied = switch_on_applied
-        self._extrapolation = params.extrapolation(dynamics.n)
+        params.extrapolation(dynamics.n)   # checks params.learning before the first step
         self._steps = 0
         if heading_mode not in HEADING_MODES:
             raise ValueError(f"heading_mode: got {heading_mode!r}, expected one of {HEADING_MODES}")
@@ -62,18 +62,18 @@ class SafeCriticController:
         p = np.ascontiguousarray(z[:, :2])
         th = np.arctan2(z[:, 3], z[:, 2]) if n == 4 else np.zeros(N)
         P = self.params
-        prm, fl = kernel.pack(n, self.R, self.r, P.alpha, P.F, P.stabiliser, P.stabiliser_margin, self.switch_on_applied,
-                              self.heading_mode == "fixed", True, dt, extrapolation=self._extrapolation,
-                              extrapolation_gain=P.extrapolation_gain,
-                              extrapolation_per_step=P.extrapolation_per_step if self._extrapolation is not None else None)
-        ist, fst = kernel.state()
-        ist[kernel.K] = self._steps     # selects this step's extrapolation states (in turn)
+        kw = P.kernel_params(n)
+        kw["switch_applied"] = self.switch_on_applied
+        KP = kernel.params(model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, R=self.R, r=self.r,
+                           heading_fixed=self.heading_mode == "fixed", learn=True, dt=dt, **kw)
+        C = kernel.counters()
+        C.ints[kernel.K] = self._steps     # selects this step's extrapolation states (in turn)
         self._steps += 1
-        u, gV, V = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N)
-        gh = self.goal_headings if hasattr(self, "goal_headings") else np.zeros(N)
-        status = kernel.critic_step(p, th, np.asarray(active, dtype=bool), self.goals, np.asarray(gh, dtype=float),
-                                    self.W, u, prm, fl, gV, V, ist, fst, kernel.workspace(N))
+        gh = self.goal_headings if hasattr(self, "goal_headings") else None
+        st = kernel.robot_state(goals=self.goals, W=self.W, goal_th=gh, active=np.asarray(active, dtype=bool),
+                                p=p, th=np.ascontiguousarray(th, dtype=float))
+        status = kernel.critic_step(KP, st, C, kernel.workspace(N))
         if status == kernel.UNDEFINED:
-            raise undefined_error(ist, fst, self.r)
-        self.last_potential = V
-        return u
+            raise undefined_error(C.ints, C.floats, self.r)
+        self.last_potential = st.V
+        return st.u

@@ -50,8 +50,16 @@ class CriticParams:
         """The critic fields of a Config (or anything with these attributes)."""
         return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls)})
 
+    def kernel_params(self, n: int, learn: bool = True) -> dict:
+        """The critic's keyword arguments of ``kernel.params`` for state size n (learn False: no extrapolation,
+        the weights do not move anyway)."""
+        return {"alpha": self.alpha, "F": self.F, "stabiliser": self.stabiliser, "margin": self.stabiliser_margin,
+                "switch_applied": self.stabiliser_switch == "applied",
+                "extrapolation": self.extrapolation(n) if learn else None, "extrapolation_gain": self.extrapolation_gain,
+                "extrapolation_per_step": self.extrapolation_per_step if learn and self.learning != "paper" else None}
+
     def extrapolation(self, n: int):
-        """The (P, 6) extrapolation states for kernel.pack (state size n), or None with learning "paper"."""
+        """The (P, 6) extrapolation states for kernel.params (state size n), or None with learning "paper"."""
         if self.learning not in LEARNING_LAWS:
             raise ValueError(f"learning: got {self.learning!r}, expected one of {LEARNING_LAWS}")
         if self.learning == "paper":
@@ -103,14 +111,10 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
-    prm, _ = kernel.pack(basis.n, 1.0, 0.1, float(params.alpha), float(params.F), bool(params.stabiliser),
-                         float(params.stabiliser_margin), True, goal_headings is not None, True, 0.0,
-                         extrapolation=params.extrapolation(basis.n), extrapolation_gain=params.extrapolation_gain)
     gh = np.zeros(len(z)) if goal_headings is None else np.ascontiguousarray(goal_headings, dtype=float)
-    e, m, ups, sigma, W_dot = kernel.critic_terms_all(basis.n, z, zt, W, us, float(params.alpha),
-                                                      float(params.F), bool(params.stabiliser),
-                                                      float(params.stabiliser_margin), use, prm, gh,
-                                                      goal_headings is not None)
+    P = kernel.params(model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE,
+                      heading_fixed=goal_headings is not None, **params.kernel_params(basis.n))
+    e, m, ups, sigma, W_dot = kernel.critic_terms_all(P, z, zt, W, us, use, gh)
     return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
 
 
