@@ -118,6 +118,40 @@ def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
     return {"ratio": ratios, "collision_free": cf, "reached": reached, "opt_not_reached": missed}
 
 
+UNI_STARTS = [((s[0], s[1]), h) for s in [(4, 0), (-3, 5), (6, 6), (0, -7), (-8, -2), (2, 2), (-1.5, 0), (5, -6)]
+              for h in (0.0, 2.5)]
+
+
+def one_unicycle(variant: dict, cache: dict, cache_path: Path | None):
+    """J / J_opt of one unicycle without neighbours (W^(0) = 0) from each of UNI_STARTS to the goal (0, 0)."""
+    out = []
+    for s, h in UNI_STARTS:
+        cfg = resolve(dynamics="unicycle", robots=1, starts=[list(map(float, s))], headings=[h], goals=[[0.0, 0.0]],
+                      weight_init_std=0.0, **variant)
+        r = run_episode(cfg)
+        k = _key(s, h, (0.0, 0.0))
+        if k not in cache:
+            res = unicycle_optimal_cost(s, h, (0.0, 0.0), goal_radius=cfg.goal_radius, horizon=10.0)
+            cache[k] = {"J": res["J"], "reached": res["reached"]}
+            if cache_path is not None:
+                cache_path.write_text(json.dumps(cache))
+        out.append(float(metrics.optimal_cost_ratio(r.log, np.array([cache[k]["J"]]))[0]))
+    return out
+
+
+def identity_residual() -> float:
+    from mj_saferl.core.critic import bellman_residual
+    from mj_saferl.core.dynamics import UNICYCLE
+
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-8, 8, (20000, 2))
+    z = UNICYCLE.state(p, rng.uniform(-np.pi, np.pi, 20000))
+    zt = z - np.column_stack([np.zeros_like(p), -p / np.linalg.norm(p, axis=1)[:, None]])
+    W = np.tile(QuadraticBasis(4).identity_weights(), (len(p), 1))
+    e = bellman_residual(QuadraticBasis(4), UNICYCLE, z, zt, W)
+    return float(np.median(np.abs(e) / np.sum(zt ** 2, axis=1)))
+
+
 def plot(curves_by_law, path: Path, title: str):
     import matplotlib
     matplotlib.use("Agg")
@@ -199,8 +233,8 @@ def main(argv=None):
     say("\n## 4. The paper's α = 0.001 with the extrapolated law (integrator)")
     slow, slow_curves = one_robot("extrapolated", alpha=0.001)
     e = [r["err"] for r in slow]
-    say(f"\n- one robot, 16 starts, 20 s: ‖Ŵ − W*‖∞ median {np.median(e):.3g}, worst {max(e):.3g}; "
-        f"final ‖z̃‖ is not learned faster: the law's rate is α (×extrapolation_gain) times an O(1) factor")
+    say(f"\n- one robot, 16 starts, 20 s: ‖Ŵ − W*‖∞ median {np.median(e):.3g}, worst {max(e):.3g} (the law's rate "
+        "scales with α: α = 0.001 is 10⁴ times slower than the default 10)")
     slow100, _ = one_robot("extrapolated", alpha=0.001, duration=200.0)
     e100 = [r["err"] for r in slow100]
     say(f"- one robot, 16 starts, 200 s: ‖Ŵ − W*‖∞ median {np.median(e100):.3g}, worst {max(e100):.3g}")
@@ -227,6 +261,19 @@ def main(argv=None):
             f"{sum(u['collision_free'])}/{len(useeds)} | {sum(v == 10 for v in u['reached'])}/{len(useeds)} |")
     miss = uni["paper"]["opt_not_reached"]
     say(f"\n- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}")
+    say("\nOne unicycle alone (no neighbours, W^(0) = 0), 8 starts × 2 headings, J / J_opt:")
+    say("")
+    say("| controller | median | IQR | worst |")
+    say("|---|---|---|---|")
+    alone = {}
+    for name, v in variants.items():
+        alone[name] = one_unicycle(v, cache, a.cache)
+        x = np.array(alone[name])
+        say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} |")
+    R["one_unicycle"] = alone
+    say(f"\n- the identity weights (potential-optimal) are not the unicycle's optimum: their Bellman residual (22) has "
+        f"median |e|/‖z̃‖² = {identity_residual():.3f} over 20,000 states (positions uniform in [−8, 8]² m around the "
+        "goal, headings uniform, bearing q^d); for the integrator it is 0 (W* exactly)")
     R["unicycles"] = uni
     say(f"\n(bench wall time {time.time() - t0:.0f} s)")
 

@@ -28,7 +28,8 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     for k, dyn in enumerate(("integrator", "unicycle")):
         preset = f"paper-{dyn}" if a.preset == "paper" else None
-        cfg = mj_saferl.resolve(dynamics=dyn, seed=a.seed, preset=preset, stop_on_violation=False)
+        # the paper's learning law (23) (the library default is "extrapolated", docs/learning.md)
+        cfg = mj_saferl.resolve(dynamics=dyn, seed=a.seed, preset=preset, stop_on_violation=False, learning="paper")
         run = a.out / dyn
         res = mj_saferl.run_episode(cfg, out=run, overwrite=True)
         s = res.summary

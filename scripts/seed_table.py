@@ -15,7 +15,7 @@ import mj_saferl
 def one(args):
     dyn, seed, preset = args
     cfg = mj_saferl.resolve(dynamics=dyn, seed=seed, preset=f"paper-{dyn}" if preset == "paper" else None,
-                            stop_on_violation=False)
+                            stop_on_violation=False, learning="paper")   # the paper's law (23), not the default
     s = mj_saferl.run_episode(cfg, progress=False).summary
     return dyn, seed, s
 

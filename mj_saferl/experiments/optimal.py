@@ -21,50 +21,80 @@ def integrator_optimal_cost(start, goal) -> float:
     return float(d @ d)
 
 
+@nb.njit(cache=True, inline="always")
+def _running(x, y, th, d):
+    """||z~||^2 at (x, y, th) relative to the goal, d = ||(x, y)||, with the bearing heading."""
+    cd, sd = -x / d, -y / d
+    c, s = np.cos(th) - cd, np.sin(th) - sd
+    return x * x + y * y + c * c + s * s
+
+
 @nb.njit(cache=True)
-def _unicycle_cost(u, x0, y0, th0, goal_radius, hold, dt):
-    """Cost of the control sequence u (2 K,) = (v_0, w_0, v_1, w_1, ...) held for ``hold`` Euler steps of dt
-    each, from (x0, y0, th0) relative to the goal; integration stops inside goal_radius."""
-    x, y, th = x0, y0, th0
-    J = 0.0
+def _rollout(u, k0, x, y, th, goal_radius, hold, dt, X):
+    """Cost from piece k0 on (state (x, y, th) at its start) of the controls u (2 K,) = (v_0, w_0, v_1, ...), each
+    held for ``hold`` Euler steps of dt; integration stops inside goal_radius (the step that enters counts in
+    proportion lam, the distance interpolated linearly). X (K + 1, 4) or (0, 4): if it has rows, the state
+    and the cost so far at the start of every piece are stored (x, y, th, J) and X[K, 3] = -1 - (the piece
+    of arrival), or K if none. Returns the cost."""
+    K = len(u) // 2
     d = np.sqrt(x * x + y * y)
+    J = 0.0
+    store = X.shape[0] > 0
     if d <= goal_radius:
+        if store:
+            X[K, 3] = k0
         return 0.0
-
-    def running(x, y, th, d):
-        cd, sd = -x / d, -y / d
-        c, s = np.cos(th) - cd, np.sin(th) - sd
-        return x * x + y * y + c * c + s * s
-
-    l0 = running(x, y, th, d)
-    for k in range(len(u) // 2):
+    l0 = _running(x, y, th, d)
+    for k in range(k0, K):
+        if store:
+            X[k, 0], X[k, 1], X[k, 2], X[k, 3] = x, y, th, J
         v, w = u[2 * k], u[2 * k + 1]
         uu = v * v + w * w
         for _ in range(hold):
             xn, yn, thn = x + dt * v * np.cos(th), y + dt * v * np.sin(th), th + dt * w
             dn = np.sqrt(xn * xn + yn * yn)
-            if dn <= goal_radius:   # the step enters the goal region at fraction lam (distance interpolated)
+            if dn <= goal_radius:   # the step enters the goal region at fraction lam
                 lam = (d - goal_radius) / (d - dn) if d > dn else 1.0
+                if store:
+                    X[K, 3] = k
                 return J + lam * dt * (uu + l0)   # l0: the state cost at the step's start (the rest is ~lam^2)
-            l1 = running(xn, yn, thn, dn)
+            l1 = _running(xn, yn, thn, dn)
             J += dt * (uu + 0.5 * (l0 + l1))
             x, y, th, d, l0 = xn, yn, thn, dn, l1
+    if store:
+        X[K, 3] = K
     return J
 
 
 @nb.njit(cache=True)
+def _unicycle_cost(u, x0, y0, th0, goal_radius, hold, dt):
+    """Cost of the control sequence u from (x0, y0, th0) relative to the goal (see _rollout)."""
+    return _rollout(u, 0, x0, y0, th0, goal_radius, hold, dt, np.zeros((0, 4)))
+
+
+@nb.njit(cache=True)
 def _unicycle_grad(u, x0, y0, th0, goal_radius, hold, dt, h):
-    """(cost, central-difference gradient) of _unicycle_cost."""
-    g = np.empty(len(u))
+    """(cost, central-difference gradient) of _unicycle_cost. A perturbation of piece k changes nothing before
+    it, so each difference re-simulates from the stored state at piece k only; pieces after the arrival have
+    gradient 0 (a perturbation of +-h there cannot move the arrival earlier)."""
+    K = len(u) // 2
+    X = np.empty((K + 1, 4))
+    J = _rollout(u, 0, x0, y0, th0, goal_radius, hold, dt, X)
+    ka = int(X[K, 3])
+    g = np.zeros(len(u))
     up = u.copy()
-    for k in range(len(u)):
-        up[k] = u[k] + h
-        a = _unicycle_cost(up, x0, y0, th0, goal_radius, hold, dt)
-        up[k] = u[k] - h
-        b = _unicycle_cost(up, x0, y0, th0, goal_radius, hold, dt)
-        up[k] = u[k]
-        g[k] = (a - b) / (2 * h)
-    return _unicycle_cost(u, x0, y0, th0, goal_radius, hold, dt), g
+    none = np.zeros((0, 4))
+    for k in range(min(ka + 1, K)):
+        x, y, th, J0 = X[k, 0], X[k, 1], X[k, 2], X[k, 3]
+        for c in range(2):
+            j = 2 * k + c
+            up[j] = u[j] + h
+            a = _rollout(up, k, x, y, th, goal_radius, hold, dt, none)
+            up[j] = u[j] - h
+            b = _rollout(up, k, x, y, th, goal_radius, hold, dt, none)
+            up[j] = u[j]
+            g[j] = (a - b) / (2 * h)
+    return J, g
 
 
 def _turn_then_go(x0, y0, th0, K, hold, dt, goal_radius, speed=1.0):

@@ -15,8 +15,8 @@ Register a new one with :func:`register_method`; ``Config.method`` names it.
 
 ``critic``, ``critic+guard`` and ``potential-optimal`` are the paper's controller (21)/(23), run by the
 compiled episode kernel (``mj_saferl.kernel``) rather than through ``control``: ``critic+guard`` adds the
-safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the weights fixed at the
-optimal value function of the unconstrained problem and learning off.
+safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the weights fixed at W^T phi = ||z~||^2 and learning
+off: the optimal value of the unconstrained problem for the integrator, a heuristic for the unicycle.
 """
 from __future__ import annotations
 
@@ -55,8 +55,9 @@ METHODS: dict[str, MethodInfo] = {
     "critic": MethodInfo("the paper's safe critic: (21) with online learning (23) and the Section IV stabiliser", None),
     "critic+guard": MethodInfo("the critic with the sampled-data safety guard between (21) and the actuators "
                                "(beyond the paper; mj_saferl.guard)", None, needs_vmax=True, implies={"guard": True}),
-    "potential-optimal": MethodInfo("(21) with the optimal unconstrained value ||z~||^2 and no learning "
-                                    "(integrator: u = -z~ - dV_ii/dp / 2)", None),
+    "potential-optimal": MethodInfo("(21) with the fixed value ||z~||^2 and no learning: the optimal unconstrained "
+                                    "value for the integrator (u = -z~ - dV_ii/dp / 2); for the unicycle only a "
+                                    "heuristic (not its optimum, docs/learning.md)", None),
     "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
                        "mj_saferl.baselines:OrcaMethod", needs_vmax=True, extra="baselines"),
     "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
