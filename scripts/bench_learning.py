@@ -33,6 +33,8 @@ from mj_saferl.core.basis import QuadraticBasis
 from mj_saferl.experiments import metrics
 from mj_saferl.experiments.episode import run_episode
 from mj_saferl.experiments.optimal import unicycle_optimal_cost
+from mj_saferl.core.potential import PotentialUndefined
+from mj_saferl.safety.audit import NonFiniteError
 from mj_saferl.scenarios import make_episode
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,10 +98,17 @@ def _key(p, th, g):
 
 
 def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
-    ratios, cf, reached, missed = [], [], [], 0
+    ratios, cf, reached, missed, diverged = [], [], [], 0, []
     for seed in seeds:
-        cfg = resolve(dynamics="unicycle", seed=seed, **variant)
-        r = run_episode(cfg)
+        cfg = resolve(dynamics="unicycle", seed=seed, stop_on_violation=False, **variant)
+        try:
+            r = run_episode(cfg)
+        except (NonFiniteError, PotentialUndefined) as exc:   # counted as not collision-free, not all reached; no J for this seed
+            print(f"  {variant} seed {seed}: {exc}", flush=True)
+            diverged.append(seed)
+            cf.append(False)
+            reached.append(0)
+            continue
         ep = make_episode(cfg, 10)
         J_opt = []
         for i in range(cfg.robots):
@@ -115,7 +124,8 @@ def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
         ratios.extend(metrics.optimal_cost_ratio(r.log, np.array(J_opt)).tolist())
         cf.append(bool(r.summary["collision_free"]))
         reached.append(int(r.summary["reached"]))
-    return {"ratio": ratios, "collision_free": cf, "reached": reached, "opt_not_reached": missed}
+    return {"ratio": ratios, "collision_free": cf, "reached": reached, "opt_not_reached": missed,
+            "diverged": diverged}
 
 
 UNI_STARTS = [((s[0], s[1]), h) for s in [(4, 0), (-3, 5), (6, 6), (0, -7), (-8, -2), (2, 2), (-1.5, 0), (5, -6)]
@@ -253,14 +263,18 @@ def main(argv=None):
         uni[name] = ten_unicycles(v, useeds, cache, a.cache)
     say(f"\n## 3. Unicycle, ten robots, default scenario, seeds 0–{useeds[-1]}: J_i / J_opt,i")
     say("")
-    say("| controller | median | IQR | worst | collision-free seeds | seeds all reached |")
-    say("|---|---|---|---|---|---|")
+    say("| controller | median | IQR | worst | robots | collision-free seeds | seeds all reached | diverged (seeds) |")
+    say("|---|---|---|---|---|---|---|---|")
     for name, u in uni.items():
         x = np.array(u["ratio"])
-        say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} | "
-            f"{sum(u['collision_free'])}/{len(useeds)} | {sum(v == 10 for v in u['reached'])}/{len(useeds)} |")
+        x = x[np.isfinite(x)]   # NaN: a robot that starts inside its goal region (J = J_opt = 0)
+        say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} | {len(x)} | "
+            f"{sum(u['collision_free'])}/{len(useeds)} | {sum(v == 10 for v in u['reached'])}/{len(useeds)} | "
+            f"{', '.join(map(str, u['diverged'])) or '—'} |")
     miss = uni["paper"]["opt_not_reached"]
-    say(f"\n- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}")
+    say(f"\n- robots: those with a finite ratio (a robot starting inside its goal region has J = J_opt = 0); diverged: "
+        "the episode stopped (MuJoCo instability or (10) undefined after a pair came within r), no J for that seed")
+    say(f"- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}")
     say("\nOne unicycle alone (no neighbours, W^(0) = 0), 8 starts × 2 headings, J / J_opt:")
     say("")
     say("| controller | median | IQR | worst |")
@@ -269,6 +283,7 @@ def main(argv=None):
     for name, v in variants.items():
         alone[name] = one_unicycle(v, cache, a.cache)
         x = np.array(alone[name])
+        x = x[np.isfinite(x)]
         say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} |")
     R["one_unicycle"] = alone
     say(f"\n- the identity weights (potential-optimal) are not the unicycle's optimum: their Bellman residual (22) has "
