@@ -1,7 +1,8 @@
 """One critic per robot: Bellman residual (22), learning law (23) and the stabilising term of Section IV.
 
-NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models only: integrator
-and unicycle, both with f = 0, see KERNEL_MODELS); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
+NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models: integrator
+and unicycle, both with f = 0; any other Dynamics: the generic NumPy form, ``core.generic``, which has the
+paper's law (23) only); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
 z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
 from __future__ import annotations
@@ -83,15 +84,15 @@ class CriticTerms:
     W_dot: np.ndarray     # right-hand side of (23) + stabiliser, (N, eta)
 
 
-KERNEL_MODELS = ("integrator", "unicycle")   # the models whose f = 0 and g the kernel writes out (see kernel.py)
-
-
 def check_kernel_model(dyn: Dynamics, n: int) -> None:
-    """The kernel's critic arithmetic is written out for the paper's two models (f = 0, their own g); any
-    other Dynamics is refused rather than silently computed with the wrong f, g."""
-    if dyn.name not in KERNEL_MODELS or dyn.n != n:
-        raise ValueError(f"dyn: got {dyn.name!r} (n = {dyn.n}) with a basis of n = {n}, expected one of the kernel's "
-                         f"models {KERNEL_MODELS} with the basis of its state size")
+    """The compiled kernel's critic arithmetic is written out for the paper's two models (f = 0, their own g):
+    refuse any other Dynamics where only the kernel runs (SafeCriticController), rather than computing it with
+    the wrong f, g. (critic_terms takes other models through core.generic.)"""
+    from .dynamics import INTEGRATOR, UNICYCLE
+
+    if dyn not in (INTEGRATOR, UNICYCLE) or dyn.n != n:
+        raise ValueError(f"dynamics: got {dyn.name!r} (n = {dyn.n}) with a basis of n = {n}, expected the kernel's "
+                         "integrator or unicycle (other models run through the episode's generic path)")
 
 
 def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W,
@@ -99,18 +100,27 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     """Evaluate (22), (23) and the stabiliser for every robot (``kernel.critic_terms_all``, the
     arithmetic of the episode loop's Algorithm 1), with params.learning's extrapolation terms.
 
-    dyn: one of KERNEL_MODELS (the kernel has their f = 0 and g written out; others raise ValueError).
+    dyn: the integrator and unicycle run in the kernel (f = 0 and their g written out, both laws); any other
+    Dynamics through core.generic (its own f, g; learning "paper" only, else ValueError).
     z: states (N, n) (g~(z~) = g(z)); zt: errors z~ = z - z^d; W: weights (N, eta).
     u_switch (N, m): the control that the Upsilon switch judges on the trajectory; None means the critic's
     goal controller (20) (= (21) when no neighbour is within R), whatever params.stabiliser_switch says.
     goal_headings (N,) radians: unicycle heading_mode "fixed" for the extrapolation states (None: "bearing").
     """
-    from . import kernel
+    from . import generic, kernel
+    from .dynamics import INTEGRATOR, UNICYCLE
 
-    check_kernel_model(dyn, basis.n)
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
+    if dyn not in (INTEGRATOR, UNICYCLE):   # any other f, g: the generic (22)/(23) (the kernel's are f = 0)
+        if params.learning != "paper":
+            raise ValueError(f"learning: got {params.learning!r} for dynamics {dyn.name!r}, expected 'paper' (the "
+                             "generic path of other models has no extrapolation)")
+        u_hat = us if use else generic.control(basis, dyn, z, zt, W, np.zeros((len(z), 2)))   # (20)
+        e, sigma, m, ups, W_dot = generic.terms(basis, dyn, z, zt, W, u_hat, float(params.alpha), float(params.F),
+                                                bool(params.stabiliser), float(params.stabiliser_margin))
+        return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
     gh = np.zeros(len(z)) if goal_headings is None else np.ascontiguousarray(goal_headings, dtype=float)
     P = kernel.params(model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE,
                       heading_fixed=goal_headings is not None, **params.kernel_params(basis.n))
@@ -120,4 +130,4 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
 
 def bellman_residual(basis: QuadraticBasis, dyn: Dynamics, z, zt, W) -> np.ndarray:
     """e_i of (22), (N,)."""
-    return critic_terms(basis, CriticParams(stabiliser=False), dyn, z, zt, W).e
+    return critic_terms(basis, CriticParams(stabiliser=False, learning="paper"), dyn, z, zt, W).e
