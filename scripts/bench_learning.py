@@ -272,7 +272,7 @@ def main(argv=None):
             f"{sum(u['collision_free'])}/{len(useeds)} | {sum(v == 10 for v in u['reached'])}/{len(useeds)} | "
             f"{', '.join(map(str, u['diverged'])) or '—'} |")
     miss = uni["paper"]["opt_not_reached"]
-    say(f"\n- robots: those with a finite ratio (a robot starting inside its goal region has J = J_opt = 0); diverged: "
+    say("\n- robots: those with a finite ratio (a robot starting inside its goal region has J = J_opt = 0); diverged: "
         "the episode stopped (MuJoCo instability or (10) undefined after a pair came within r), no J for that seed")
     say(f"- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}")
     say("\nOne unicycle alone (no neighbours, W^(0) = 0), 8 starts × 2 headings, J / J_opt:")

@@ -47,7 +47,7 @@ class CriticParams:
     extrapolation_per_step: int = 1
 
     @classmethod
-    def from_config(cls, cfg) -> "CriticParams":
+    def from_config(cls, cfg) -> CriticParams:
         """The critic fields of a Config (or anything with these attributes)."""
         return cls(**{f.name: getattr(cfg, f.name) for f in fields(cls)})
 

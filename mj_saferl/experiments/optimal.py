@@ -85,7 +85,7 @@ def _unicycle_grad(u, x0, y0, th0, goal_radius, hold, dt, h):
     up = u.copy()
     none = np.zeros((0, 4))
     for k in range(min(ka + 1, K)):
-        x, y, th, J0 = X[k, 0], X[k, 1], X[k, 2], X[k, 3]
+        x, y, th = X[k, 0], X[k, 1], X[k, 2]
         for c in range(2):
             j = 2 * k + c
             up[j] = u[j] + h
@@ -124,7 +124,7 @@ def unicycle_optimal_cost(start, heading, goal, goal_radius: float = 1.0, horizo
     from scipy.optimize import minimize
 
     x0, y0 = float(start[0] - goal[0]), float(start[1] - goal[1])
-    steps = max(1, int(round(hold / dt)))
+    steps = max(1, round(hold / dt))
     K = int(np.ceil(horizon / (steps * dt)))
     inits = [_turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius),
              _turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius, speed=2.0)]
