@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .core.controller import HEADING_MODES
+from .core.critic import CRITIC_DEFAULTS, LEARNING_LAWS
 from .safety.guard import check_step_size
 
 class ConfigError(ValueError):
@@ -34,11 +35,17 @@ class Config:
     control_period: float = 0.002         # Algorithm 1 period; a whole number of physics steps
     detection_radius: float = 1.0         # R
     safety_distance: float = 0.1          # r
-    alpha: float = 10.0                   # learning rate of (23) (the paper's 0.001 is preset paper-*)
-    F: float = 0.0                        # design parameter of (23)
-    stabiliser: bool = True               # Section IV term with K = z~^T z~
-    stabiliser_margin: float = 0.25       # c in the stabiliser switch (0 = the paper's)
-    stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
+    # the critic (defaults: core/critic.py CriticParams, the one place they are set)
+    alpha: float = CRITIC_DEFAULTS.alpha  # learning rate of (23) (the paper's 0.001 is preset paper-*)
+    F: float = CRITIC_DEFAULTS.F          # design parameter of (23)
+    stabiliser: bool = CRITIC_DEFAULTS.stabiliser                # Section IV term with K = z~^T z~
+    stabiliser_margin: float = CRITIC_DEFAULTS.stabiliser_margin  # c in the stabiliser switch (0 = the paper's)
+    stabiliser_switch: str = CRITIC_DEFAULTS.stabiliser_switch    # Upsilon judges "applied" (21) or "goal" (20)
+    learning: str = CRITIC_DEFAULTS.learning   # "paper" (23) | "extrapolated" (+ Bellman-error extrapolation)
+    extrapolation_points: int = CRITIC_DEFAULTS.extrapolation_points       # P extrapolation states per robot
+    extrapolation_radius: float = CRITIC_DEFAULTS.extrapolation_radius     # m, their distance from the goal
+    extrapolation_gain: float = CRITIC_DEFAULTS.extrapolation_gain         # their learning rate / alpha
+    extrapolation_per_step: int = CRITIC_DEFAULTS.extrapolation_per_step   # of the P, evaluated in turn
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
     scenario_version: int | None = None   # the generator's version (None: this mj_saferl's; another one is refused)
@@ -74,16 +81,20 @@ class Config:
 
 
 STABILISER_SWITCHES = ("applied", "goal")
+MAX_EXTRAPOLATION_POINTS = 256   # rows of prm; the loop evaluates extrapolation_per_step of them per step
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
 # defaults that differ by robot type live with the type: mj_saferl.robots.<type>.ROBOT.defaults
+# (robot types the kernel does not write out run the generic path, which has only the paper's law: their
+# default is learning = "paper", see resolve)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
     "paper-integrator": {"dynamics": "integrator", "detection_radius": 1.0, "safety_distance": 0.1,
-                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0, "stabiliser_margin": 0.0},
+                         "alpha": 0.001, "F": 0.0, "weight_init_std": 0.0, "stabiliser_margin": 0.0,
+                         "learning": "paper"},
     "paper-unicycle": {"dynamics": "unicycle", "detection_radius": 1.0, "safety_distance": 0.1,
-                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0,
+                       "alpha": 0.001, "F": 0.1, "weight_init_std": 0.1, "goal_radius": 1.0, "learning": "paper",
                        "stabiliser_margin": 0.0, "duration": 3000.0},
 }
 
@@ -161,7 +172,10 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     dyn = dynamics or overrides.get("dynamics") or file_values.get("dynamics") or (
         PRESETS[preset].get("dynamics") if preset else None) or "integrator"
     from .robots import get_robot
-    layers.append(("dynamics defaults", get_robot(str(dyn)).defaults))   # ConfigError (did you mean) if unknown
+    robot = get_robot(str(dyn))   # ConfigError (did you mean) if unknown
+    if robot.kernel_model not in ("integrator", "unicycle"):   # the generic path has the paper's law only
+        layers.append(("generic robot type", {"learning": "paper"}))
+    layers.append(("dynamics defaults", robot.defaults))
     if preset:
         layers.append((f"preset {preset}", PRESETS[preset]))
     layers.append((str(file), file_values))
@@ -305,6 +319,22 @@ def validate(cfg: Config) -> None:
                           ">= control_period (at least one control step)")
     if cfg.stabiliser_switch not in STABILISER_SWITCHES:
         raise ConfigError(f"stabiliser_switch: got {cfg.stabiliser_switch!r}, expected one of {STABILISER_SWITCHES}")
+    if cfg.learning not in LEARNING_LAWS:
+        raise ConfigError(f"learning: got {cfg.learning!r}{_suggest(cfg.learning, LEARNING_LAWS)}, "
+                          f"expected one of {LEARNING_LAWS}")
+    from .robots import get_robot as _get_robot
+    if cfg.learning != "paper" and _get_robot(cfg.dynamics).kernel_model not in ("integrator", "unicycle"):
+        raise ConfigError(f"learning: got {cfg.learning!r} for robot type {cfg.dynamics!r}, which runs the generic "
+                          "path (the paper's law only); expected 'paper'")
+    if not 1 <= cfg.extrapolation_points <= MAX_EXTRAPOLATION_POINTS:
+        raise ConfigError(f"extrapolation_points: got {cfg.extrapolation_points!r}, expected 1 .. "
+                          f"{MAX_EXTRAPOLATION_POINTS}")
+    if not 1 <= cfg.extrapolation_per_step <= cfg.extrapolation_points:
+        raise ConfigError(f"extrapolation_per_step: got {cfg.extrapolation_per_step!r}, expected 1 .. "
+                          f"extrapolation_points = {cfg.extrapolation_points}")
+    for k in ("extrapolation_radius", "extrapolation_gain"):
+        if not getattr(cfg, k) > 0:
+            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
     if cfg.stabiliser_margin < 0:
         raise ConfigError(f"stabiliser_margin: got {cfg.stabiliser_margin!r}, expected >= 0")
     if cfg.heading_mode not in HEADING_MODES:

@@ -41,7 +41,7 @@ def test_generic_terms_with_drift_match_the_papers_22_23(rng):
     v = c - 0.5 * dV
     sigma = np.column_stack([2 * z[:, 0] * v[:, 0], z[:, 0] * v[:, 1] + z[:, 1] * v[:, 0], 2 * z[:, 1] * v[:, 1]])
     m = 1 + (sigma ** 2).sum(1)
-    t = critic_terms(b, CriticParams(alpha=2.0, F=0.1, stabiliser=False), _drift(c), z, z, W)
+    t = critic_terms(b, CriticParams(alpha=2.0, F=0.1, stabiliser=False, learning="paper"), _drift(c), z, z, W)
     np.testing.assert_allclose(t.e, e, rtol=1e-12)
     np.testing.assert_allclose(t.sigma, sigma, rtol=1e-12)
     np.testing.assert_allclose(t.W_dot, -2.0 * sigma * (e / m ** 2)[:, None] - 2.0 * 0.1 * W, rtol=1e-12)
@@ -56,7 +56,7 @@ def test_generic_terms_equal_the_kernels_for_f_zero(dyn, rng):
     zt = z - dyn.state(rng.normal(size=(6, 2)), rng.uniform(-3, 3, 6) if dyn.n == 4 else None)
     W = rng.normal(size=(6, b.eta))
     u = rng.normal(size=(6, 2))
-    p = CriticParams(alpha=1.5, F=0.2, stabiliser=True, stabiliser_margin=0.3)
+    p = CriticParams(alpha=1.5, F=0.2, stabiliser=True, stabiliser_margin=0.3, learning="paper")
     same = dataclasses.replace(dyn, name=dyn.name + "-generic")   # equal f, g, but not the built-in object
     for us in (None, u):
         k, g = critic_terms(b, p, dyn, z, zt, W, us), critic_terms(b, p, same, z, zt, W, us)
@@ -71,7 +71,7 @@ def test_a_generic_robot_type_runs_the_episode_of_the_fast_path(name, tmp_path):
     twin = register_robot(dataclasses.replace(rt, name=f"{name}-generic-twin", kernel_model="generic",
                                               dynamics=dataclasses.replace(rt.dynamics, name=f"{name}-twin")))
     try:
-        kw = dict(robots=4, duration=1.0, seed=2, weight_init_std=0.1, vmax=1.0)
+        kw = dict(robots=4, duration=1.0, seed=2, weight_init_std=0.1, vmax=1.0, learning="paper")   # generic: (23) only
         a = mj_saferl.run_episode(mj_saferl.resolve(dynamics=name, **kw))
         b = mj_saferl.run_episode(mj_saferl.resolve(dynamics=twin.name, **kw))
     finally:

@@ -13,6 +13,7 @@ from ..core import kernel
 from ..safety.audit import NonFiniteError, SafetyViolation, check_finite
 from ..core.basis import QuadraticBasis
 from ..core import generic
+from ..core.critic import CriticParams
 from ..robots import get_robot
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
@@ -86,20 +87,20 @@ class _Run:
         N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
         self.robot, self.basis = robot, QuadraticBasis(n)
         model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
+        learn = cfg.method != "potential-optimal"
+        critic = CriticParams.from_config(cfg).kernel_params(n, learn and model != kernel.GENERIC)
         self.P = kernel.params(
             model=model, has_heading=robot.heading,
-            R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
-            margin=cfg.stabiliser_margin, switch_applied=cfg.stabiliser_switch == "applied",
-            heading_fixed=cfg.heading_mode == "fixed", learn=cfg.method != "potential-optimal",
+            R=cfg.detection_radius, r=cfg.safety_distance,
+            heading_fixed=cfg.heading_mode == "fixed", learn=learn,
             dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
             wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
             removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
-            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached,
-            obstacles=obstacles)
+            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
+            end_when_reached=cfg.end_when_reached, obstacles=obstacles, **critic)
         if cfg.method == "potential-optimal":
-            a, b = np.triu_indices(n)
-            W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
+            W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
         self.C = kernel.counters(sim.time())
