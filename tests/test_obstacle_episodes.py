@@ -37,7 +37,10 @@ def test_obstacles_round_trip_through_toml(tmp_path):
 
 def test_the_critic_stops_before_a_wall_unbounded_and_under_the_guard():
     # potential-optimal: (21) with W* and (10) on the surface distance, no speed limit, 2 ms steps
-    for kw in (dict(method="potential-optimal"), dict(method="critic+guard", vmax=1.0)):
+    # the learned critic (default law) without limits needs finer steps than 2 ms near the barrier: at 0.5 ms it
+    # stops 0.26 m in front (at 2 ms one step jumps it within r_o; see docs/obstacles.md)
+    for kw in (dict(method="potential-optimal"), dict(method="critic+guard", vmax=1.0),
+               dict(method="critic", timestep=0.0005, control_period=0.0005)):
         cfg = mj_saferl.resolve(robots=1, starts=[[-2, 0]], goals=[[2, 0]], obstacles=WALL, duration=10, **kw)
         s = mj_saferl.run_episode(cfg).summary
         assert s["obstacle_violations"] == 0 and s["obstacle_contacts"] == 0 and s["collision_free"], kw
@@ -46,9 +49,10 @@ def test_the_critic_stops_before_a_wall_unbounded_and_under_the_guard():
 
 
 def test_the_audit_sees_a_tunnel_through_a_thin_wall_that_the_samples_miss():
-    # the learned critic without limits: its weights grow against the wall until one 2 ms step jumps it
+    # the paper's learning law without limits: its weights grow against the wall (the stabiliser pushes while
+    # the robot cannot converge) until one 2 ms step jumps it through
     cfg = mj_saferl.resolve(robots=1, starts=[[-2, 0]], goals=[[2, 0]], obstacles=WALL, duration=10,
-                            stop_on_violation=False)
+                            stop_on_violation=False, learning="paper")
     res = mj_saferl.run_episode(cfg)
     s = res.summary
     assert s["obstacle_violations"] >= 1 and not s["collision_free"]
