@@ -8,6 +8,18 @@ from pathlib import Path
 from .config import FIELD_NAMES, PRESETS, ConfigError, resolve, to_toml
 from .scenarios import SCENARIOS
 
+EXIT_EPISODE_ERRORS = 3   # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
+
+
+def _errors_exit(rows, out) -> int:
+    """0, or EXIT_EPISODE_ERRORS with a line saying how many of the rows errored."""
+    errors = sum(bool(r["error"]) for r in rows)
+    if not errors:
+        return 0
+    print(f"mj-saferl: {errors} of {len(rows)} episodes ended in an error (see the `error` column of "
+          f"{out}/results.csv)", file=sys.stderr)
+    return EXIT_EPISODE_ERRORS
+
 
 def _parse_set(items: list[str]) -> dict:
     """--set key=value pairs, values parsed as TOML (so 0.5, true, "bearing", [1, 2] all work)."""
@@ -163,7 +175,7 @@ def cmd_campaign(args) -> int:
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={v}" for k, v in s.items() if not isinstance(v, dict)))
-    return 0
+    return _errors_exit(res.rows, args.out)
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
@@ -212,7 +224,7 @@ def cmd_compare(args) -> int:
     errors = sum(bool(r["error"]) for r in res.rows)
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done, {errors} errors; "
           f"results in {args.out}/results.csv, report in {report}")
-    return 0
+    return _errors_exit(res.rows, args.out)
 
 
 def main(argv: list[str] | None = None) -> int:

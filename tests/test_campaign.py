@@ -3,6 +3,7 @@ import json
 
 import pytest
 
+from mj_saferl import cli
 from mj_saferl.experiments.campaign import COLUMNS, Task, grid, read_results, run_campaign, run_task
 
 TINY = {"dynamics": "integrator", "duration": 0.5, "alpha": 10.0, "stabiliser_margin": 0.25}
@@ -215,3 +216,20 @@ def test_missing_ray_is_a_one_line_error(monkeypatch, tmp_path, capsys):
     assert cli.main(["campaign", "--backend", "ray", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'mj-saferl[ray]'" in err
+
+
+def test_campaign_and_compare_exit_nonzero_and_count_errored_episodes(tmp_path, capsys):
+    # a start pair 0.1001 m apart (r = 0.1): the repulsion of (10) commands ~1e13 m/s, MuJoCo goes unstable
+    bad = ["--set", "close_start=0.1001", "--duration", "0.05", "--no-progress", "--workers", "1"]
+    code = cli.main(["campaign", "--robots", "2", "--seeds", "2", "--out", str(tmp_path / "c"), *bad])
+    assert code == cli.EXIT_EPISODE_ERRORS
+    assert (tmp_path / "c" / "summary.json").exists() and len(read_results(tmp_path / "c")) == 2
+    assert "2 of 2 episodes ended in an error" in capsys.readouterr().err
+    code = cli.main(["compare", "--methods", "critic", "--robots", "2", "--seeds", "1", "--out", str(tmp_path / "m"),
+                     "--set", "close_start=0.1001", "--set", "duration=0.05", "--set", "vmax=1e15",
+                     "--no-progress", "--workers", "1"])
+    assert code == cli.EXIT_EPISODE_ERRORS
+    assert "1 of 1 episodes ended in an error" in capsys.readouterr().err
+    ok = cli.main(["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.05", "--no-progress", "--workers", "1",
+                   "--out", str(tmp_path / "ok")])
+    assert ok == 0
