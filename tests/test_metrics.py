@@ -111,23 +111,57 @@ def stall_log(stall_speed, stall=(1.0, 4.0), T=6.0):
 
 
 def test_deadlock_on_stall_only():
-    log, goals = stall_log(0.0)
+    log, goals = stall_log(0.0, stall=(1.0, 7.0), T=9.0)                # a 6 s stall, window 5 s
     stalled, when = deadlock(log, INTEGRATOR, goals)
-    assert stalled and when == pytest.approx(1.0)
+    # the first window short of 5 s * 0.01 m/s net progress per pending robot starts 0.05 s before the stall
+    assert stalled and 0.95 < when <= 1.0
     m = episode_metrics(log, SUMMARY, INTEGRATOR, goals)
-    assert m["deadlock"] and m["deadlock_time"] == pytest.approx(1.0)
-    stalled, when = deadlock(log, INTEGRATOR, goals, window=3.5)     # the stall lasts 3 s
+    assert m["deadlock"] and m["deadlock_time"] == when
+    stalled, when = deadlock(log, INTEGRATOR, goals, window=6.5)       # the stall lasts 6 s
     assert not stalled and math.isnan(when)
-    for slow_log, slow_goals in (stall_log(0.02),                      # slow but moving
-                                 stall_log(0.0, stall=(1.0, 2.5))):     # 1.5 s < 2 s
+    for slow_log, slow_goals in (stall_log(0.02, stall=(1.0, 7.0), T=9.0),   # slow but moving: 2 cm/s
+                                 stall_log(0.0, stall=(1.0, 4.5), T=9.0)):   # 3.5 s < 5 s
         assert not deadlock(slow_log, INTEGRATOR, slow_goals)[0]
-    log, goals = stall_log(0.0)
+    log, goals = stall_log(0.0, stall=(1.0, 7.0), T=9.0)
     log["positions"][:, 1, 0] = goals[1, 0] - 20.0 + log["time"]     # robot 1 keeps moving at 1 m/s
     assert not deadlock(log, INTEGRATOR, goals)[0]
 
 
+def circling_log(inward, T=30.0, speed=1.0, radius=2.0):
+    """Two robots circling their own goals (+-3, 0) at ``speed`` m/s on circles of ``radius`` m that
+    shrink at ``inward`` m/s: a livelock for small ``inward``, a spiral that gets there for larger."""
+    t = times(T)
+    goals = np.array([[3.0, 0.0], [-3.0, 0.0]])
+    rho = np.maximum(radius - inward * t, 0.0)
+    phase = speed / radius * t
+    ring = np.stack([np.cos(phase), np.sin(phase)], axis=-1)
+    p = goals[None] + rho[:, None, None] * np.stack([ring, -ring], axis=1)
+    return make_log(t, p), goals
+
+
+def test_deadlock_catches_livelock_and_spares_slow_progress():
+    for inward in (0.0, 0.001):      # 1 m/s for 20 s with 0 or 2 cm of progress (the issue's livelock)
+        log, goals = circling_log(inward)
+        assert np.all(path_length(log) > 29.0)                    # they are moving
+        stalled, when = deadlock(log, INTEGRATOR, goals)
+        assert stalled and when == 0.0
+    log, goals = circling_log(0.05, T=38.0)   # the same circling at 1 m/s, but 5 cm/s closer each second
+    assert not deadlock(log, INTEGRATOR, goals)[0]
+    # a slow exponential approach near the goal: 0.1/s from 0.2 m, in the 0.055 m tolerance after 12.9 s;
+    # it moves 2 cm/s at first and 0.6 cm/s at the end, under any absolute speed bar, yet it is progress
+    t = times(20.0)
+    goals = np.array([[1.0, 0.0], [0.0, 2.0], [-1.0, -1.0]])
+    dist = np.stack([0.2 * np.exp(-0.1 * t)] * 3, axis=1)
+    log = make_log(t, along_x(t, goals, dist))
+    assert at_goal(log, INTEGRATOR, goals).all()
+    assert not deadlock(log, INTEGRATOR, goals)[0]
+    assert deadlock(log, INTEGRATOR, goals, fraction=0.5)[0]         # asking for half of what is left per window
+    with pytest.raises(ValueError, match="fraction"):
+        deadlock(log, INTEGRATOR, goals, fraction=0.0)
+
+
 def test_unicycle_arrival_by_active():
-    t = times(6.0)
+    t = times(9.0)
     goals = np.array([[10.0, 0.0], [10.0, 0.0], [10.0, 0.0]])
     dist = np.stack([5.0 - t,                                    # deactivated at t = 2 (3 m out), keeps sliding
                      np.maximum(5.0 - 1.1 * t, 0.5),             # within 1 m from t = 3.64 on, stays active

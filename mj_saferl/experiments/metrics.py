@@ -24,6 +24,9 @@ METRIC_COLUMNS: dict[str, type] = {
 }
 LOG_KEYS = ("time", "positions", "controls", "errors", "active")
 TIME_SLACK = 1e-9  # s, rounding of the sample times when comparing a duration with the deadlock window
+DEADLOCK_WINDOW = 5.0     # s, the window over which pending robots must make net progress toward their goals
+DEADLOCK_SPEED = 0.01     # m/s, the net progress per pending robot the window asks for ...
+DEADLOCK_FRACTION = 0.1   # ... or this fraction of its remaining distance, whichever is less
 
 
 class _Traj(NamedTuple):
@@ -186,27 +189,41 @@ def cost_ratio(log, config) -> np.ndarray:
     return _ratio(cost_J(tr), tr.e[0] ** 2)
 
 
-def deadlock(log, config, goals, window: float = 2.0, speed: float = 0.01) -> tuple[bool, float]:
-    """(deadlocked, start time in s or NaN).
+def deadlock(log, config, goals, window: float = DEADLOCK_WINDOW, speed: float = DEADLOCK_SPEED,
+             fraction: float = DEADLOCK_FRACTION) -> tuple[bool, float]:
+    """(deadlocked, start time in s or NaN): no net progress toward the goals over a window.
 
-    Segment k is stalled when at least one robot is active and not at goal at sample k (at goal
-    as in :func:`time_to_goal`'s per-sample rule) and every such robot moves slower than ``speed``
-    (m/s) over it (||p(t_{k+1}) - p(t_k)|| < speed (t_{k+1} - t_k)). Deadlocked when a run of
-    consecutive stalled segments lasts at least ``window`` seconds; the time is the start of the
-    first such run.
+    A window runs from a sample t_k to the first sample t_k' >= t_k + ``window``. The robots it
+    judges are those pending at t_k (active and not at goal, at goal as in :func:`time_to_goal`'s
+    per-sample rule); each should close its distance d_i to its goal by
+
+        need_i = min(speed (t_k' - t_k), fraction d_i(t_k))
+
+    (``speed`` m/s of net progress, or a ``fraction`` of what is left: an exponential approach at
+    any rate above -ln(1 - fraction) / window is progress, however slow its speed). The window is
+    stalled when sum_i (d_i(t_k) - d_i(t_k')) < sum_i need_i over those robots: a stall (nobody
+    moving) and a livelock (moving, e.g. circling, without getting closer) alike, while a team in
+    which some robots still make progress is not. Deadlocked when some window is stalled; the time is
+    the start of the first one. Windows that would end after the last sample are not judged.
     """
-    if not (window > 0 and speed > 0):
-        raise ValueError(f"deadlock: got window = {window!r}, speed = {speed!r}, expected positive numbers")
+    if not (window > 0 and speed > 0 and 0 < fraction <= 1):
+        raise ValueError(f"deadlock: got window = {window!r}, speed = {speed!r}, fraction = {fraction!r}, "
+                         "expected window, speed > 0 and 0 < fraction <= 1")
     tr = _traj(log)
-    pending = tr.active[:-1] & ~_near_goal(tr, config, goals)[:-1]      # (S-1, N) should still be moving
-    fast = _segments(tr) >= speed * np.diff(tr.t)[:, None]
-    stalled = pending.any(axis=1) & ~(pending & fast).any(axis=1)
-    starts = stalled & ~np.concatenate(([False], stalled[:-1]))
-    run_start = np.maximum.accumulate(np.where(starts, np.arange(len(stalled)), 0))
-    long = stalled & (tr.t[1:] - tr.t[run_start] >= window - TIME_SLACK)
-    if not long.any():
+    dist = _norms(tr.p - _goals(goals, tr.p.shape[1]))                  # (S, N) m
+    pending = tr.active & ~_near_goal(tr, config, goals)                # (S, N) should still be moving
+    end = np.searchsorted(tr.t, tr.t + window - TIME_SLACK)              # first sample >= t_k + window
+    k = np.flatnonzero(end < len(tr.t))
+    if not k.size:
         return False, float("nan")
-    return True, float(tr.t[run_start[np.argmax(long)]])
+    kk = end[k]
+    P = pending[k]
+    need = np.minimum(speed * (tr.t[kk] - tr.t[k])[:, None], fraction * dist[k])
+    progress = np.where(P, dist[k] - dist[kk], 0.0).sum(axis=1)
+    stalled = P.any(axis=1) & (progress < np.where(P, need, 0.0).sum(axis=1))
+    if not stalled.any():
+        return False, float("nan")
+    return True, float(tr.t[k[np.argmax(stalled)]])
 
 
 def wall_per_sim_second(summary: dict) -> float:
@@ -227,8 +244,8 @@ def per_robot_metrics(log, config, goals) -> dict[str, np.ndarray]:
             "cost_ratio": cost_ratio(tr, config)}
 
 
-def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 2.0,
-                    deadlock_speed: float = 0.01) -> dict:
+def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = DEADLOCK_WINDOW,
+                    deadlock_speed: float = DEADLOCK_SPEED) -> dict:
     """One flat row with the keys and types of METRIC_COLUMNS.
 
     success: every robot at goal at the end; fraction_at_goal: the fraction that is (see
