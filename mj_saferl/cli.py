@@ -227,6 +227,26 @@ def cmd_compare(args) -> int:
     return _errors_exit(res.rows, args.out)
 
 
+def _one_line_warnings() -> None:
+    """Show AssumptionWarning as one ``mj-saferl: warning: ...`` line (other warnings as Python shows them)."""
+    import warnings
+
+    from .config import AssumptionWarning
+
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, AssumptionWarning):
+            print(f"mj-saferl: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    show.one_line = True
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -294,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = ap.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)   # the exact command, for reports
+    _one_line_warnings()
     from .viz.render import RenderError
     from .sim import ModelError
 

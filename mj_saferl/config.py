@@ -9,6 +9,7 @@ import dataclasses
 import difflib
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,10 @@ SERVO_LAG = 0.005  # s, m/kv of the shipped robot models; the episode re-checks 
 
 class ConfigError(ValueError):
     """Bad scenario input, reported in one line before anything runs."""
+
+
+class AssumptionWarning(UserWarning):
+    """The episode is well defined but outside a condition of the paper's convergence proof."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,7 @@ class Config:
     orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
     cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
     si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
+    strict_assumptions: bool = False      # goals within R of each other (Assumption 2.4): refuse (true) or warn (false)
 
 
 STABILISER_SWITCHES = ("applied", "goal")
@@ -225,7 +231,7 @@ def _min_pair(points: np.ndarray):
 
     d, nn = cKDTree(points).query(points, k=2)
     i = int(np.argmin(d[:, 1]))
-    j = int(nn[i, 1])
+    j = int(nn[i, 1]) if nn[i, 1] != i else int(nn[i, 0])   # coincident points: either may come first
     return float(d[i, 1]), min(i, j), max(i, j)
 
 
@@ -311,8 +317,13 @@ def validate(cfg: Config) -> None:
     if n > 1:
         d, i, j = _min_pair(goals)
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc
-            raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
-                              f"R = {R:g} (Assumption 2.4)")
+            msg = (f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
+                   f"R = {R:g} (Assumption 2.4)")
+            if cfg.strict_assumptions:
+                raise ConfigError(msg)
+            # a condition of the convergence proof only: safety (the barrier of (10)) does not use it
+            warnings.warn(f"{msg}: running anyway, but the paper's convergence guarantee does not apply "
+                          "(strict_assumptions = true refuses it)", AssumptionWarning, stacklevel=3)
         if cfg.starts is None and cfg.scenario == "paper":
             # the generator must be able to place N starts: rough packing bound
             box = start_box(cfg)

@@ -48,9 +48,9 @@ BAD = [
     (dict(robots=2.5), r"robots: got 2.5, expected an integer"),
     (dict(robots=3, starts=[[0, 0], [0.05, 0], [2, 2]]),
      r"starts: robots 0 and 1 start 0.05 apart, expected > safety_distance r = 0.1 \(Assumption 2.1\)"),
-    (dict(robots=2, goals=[[0, 0], [0.8, 0]]),
+    (dict(robots=2, goals=[[0, 0], [0.8, 0]], strict_assumptions=True),
      r"goals: robots 0 and 1 have goals 0.8 apart, expected > detection_radius R = 1 \(Assumption 2.4\)"),
-    (dict(robots=40, goal_circle_radius=4.0), r"goals: robots .*\(Assumption 2.4\)"),
+    (dict(robots=40, goal_circle_radius=4.0, strict_assumptions=True), r"goals: robots .*\(Assumption 2.4\)"),
     (dict(robots=3, starts=[[0, 0], [1, 1]]), r"starts: got shape \(2, 2\), expected \(3, 2\) for robots = 3"),
     (dict(robots=2, goals=[[0, 0], [5, "a"]]), r"goals: got .* expected a list of numbers"),
     (dict(robots=2, goals=[[0, 0], [5, float("nan")]]), r"goals: contains a non-finite number"),
@@ -120,3 +120,31 @@ def test_example_scenario_file_resolves():
 def test_optional_number_rejects_a_string():
     with pytest.raises(ConfigError, match=r"vmax: got 'none', expected a number"):
         resolve(vmax="none")
+
+
+def test_goals_closer_than_R_warn_once_and_run(capsys):
+    """Assumption 2.4 is a condition of the convergence proof, not of safety: by default a warning."""
+    import warnings
+
+    from mj_saferl import cli, run_episode
+    from mj_saferl.config import AssumptionWarning
+
+    shared = dict(robots=2, goals=[[0.0, 0.0], [0.0, 0.0]], starts=[[-1.0, 0.0], [1.0, 0.0]], duration=0.2)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cfg = resolve(**shared)                                 # shared goals, as in crowd examples
+    msgs = [str(w.message) for w in caught if issubclass(w.category, AssumptionWarning)]
+    assert len(msgs) == 1 and "robots 0 and 1 have goals 0 apart" in msgs[0] and "convergence guarantee does not apply" in msgs[0]
+    res = run_episode(cfg)
+    assert res.summary["collision_free"] and res.summary["min_distance"] > cfg.safety_distance
+    with pytest.raises(ConfigError, match=r"Assumption 2.4"):
+        resolve(**shared, strict_assumptions=True)
+    with pytest.raises(ConfigError, match=r"Assumption 2.1"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", AssumptionWarning)
+        resolve(**{**shared, "starts": [[0.0, 0.5], [0.05, 0.5]]})   # starts within r are still refused
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert cli.main(["config", "--set", "goals=[[0, 0], [0.5, 0]]", "--robots", "2"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("mj-saferl: warning: goals: robots 0 and 1 have goals 0.5 apart") == 1 and "\n" == err[-1]
+    assert "Traceback" not in err and err.count("\n") == 1
