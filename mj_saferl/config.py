@@ -75,6 +75,8 @@ class Config:
     orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
     cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
     si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
+    saturation_aware: bool = False        # critic with the bounded-input cost U(u) (Abu-Khalaf & Lewis; needs vmax)
+    rotation_gain: float = 0.0            # k of the gyroscopic term u_rot = -k J dV_ii/dp (unicycle: in omega)
     strict_assumptions: bool = False      # goals within R of each other (Assumption 2.4): refuse (true) or warn (false)
 
 
@@ -179,6 +181,8 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     from .methods import METHODS
     if values.get("method") in METHODS:   # e.g. "critic+guard" implies guard = true
         values.update(METHODS[values["method"]].implies)
+        for k, v in METHODS[values["method"]].defaults.items():   # e.g. "critic-sat": rotation_gain unless given
+            values.setdefault(k, v)
     for k in list(values):
         values[k] = _coerce(k, values[k])
     cfg = Config(**values)
@@ -270,6 +274,10 @@ def validate(cfg: Config) -> None:
         v = getattr(cfg, k)
         if v is not None and v <= 0:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
+    if cfg.saturation_aware and cfg.vmax is None:
+        raise ConfigError("saturation_aware: true needs vmax (the bound lambda of the input cost U(u)), got vmax = None")
+    if cfg.rotation_gain < 0:
+        raise ConfigError(f"rotation_gain: got {cfg.rotation_gain!r}, expected >= 0")
     if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":
         raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
     if cfg.guard:

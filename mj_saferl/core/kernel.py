@@ -31,23 +31,27 @@ K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I,
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 # flags fl[...]
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
- N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED) = range(13)
+ N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED, SATURATE) = range(14)
 # parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX = range(11)
+R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, K_ROT = range(12)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
-         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None):
-    """The (prm, fl) arrays the kernel functions read (units: m, s)."""
-    fl = np.zeros(13, np.int64)
+         external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None,
+         saturate=False, rotation_gain=0.0):
+    """The (prm, fl) arrays the kernel functions read (units: m, s). saturate: the saturation-aware
+    critic (bounds vmax, turn_rate_max as its lambda); rotation_gain: k of the gyroscopic term."""
+    fl = np.zeros(14, np.int64)
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
     fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
     fl[SUBSTEPS], fl[LOG_EVERY], fl[N_CTRL], fl[EXTERNAL], fl[DRIVE_UNICYCLE] = (substeps, log_every, n_ctrl,
                                                                                 external, drive_unicycle)
     fl[END_WHEN_REACHED] = end_when_reached
-    prm = np.zeros(11)
+    fl[SATURATE] = saturate
+    prm = np.zeros(12)
+    prm[K_ROT] = rotation_gain
     prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
     prm[REACH_TOL] = reach_tolerance
     prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
@@ -182,26 +186,219 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
     return -0.5 * (C * g0 + S * g1), -0.5 * (C * g3 - S * g2)
 
 
+# -- the saturation-aware critic (Abu-Khalaf & Lewis 2005) and the gyroscopic term --------------
+#
+# Input cost U(u) = 2 int_0^u lam atanh(v / lam) dv per channel instead of u^T u (docs/saturation.md):
+# the minimiser of U(u) + a^T u, a = g^T dV/dz~, is u = -lam tanh(a / (2 lam))  (the saturated (21)),
+# and the minimum is -2 lam^2 ln cosh(a / (2 lam)), so the Bellman residual (22) becomes
+#   e = z~^T z~ + dV^T f - 2 sum_c lam_c^2 ln cosh(a_c / (2 lam_c))                      (22s)
+# with de/dW = dphi (f + g u^)  (the paper's sigma, at the saturated u^) for law (23).
+# The integrator's disc ||u|| <= lam uses the radial form: U depends on ||u|| only, u = -lam tanh(||a|| /
+# (2 lam)) a / ||a||, minimum -2 lam^2 ln cosh(||a|| / (2 lam)). lam = inf gives the paper's terms.
+# Every function takes (state, W, lam) and nothing of the loop, so other learning laws can call them.
+
+@nb.njit(cache=True, inline="always")
+def _lncosh(x):
+    """ln cosh x without overflow (large |x|) or cancellation (small |x|: log1p(2 sinh^2(x / 2)))."""
+    ax = abs(x)
+    if ax < 1.0:
+        sh = np.sinh(0.5 * ax)
+        return np.log1p(2.0 * sh * sh)
+    return ax + np.log1p(np.exp(-2.0 * ax)) - np.log(2.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _sat1(a, lam):
+    """One channel of the saturated (21): -lam tanh(a / (2 lam)); -a / 2 for lam = inf."""
+    if lam == np.inf:
+        return -0.5 * a
+    return -lam * np.tanh(a / (2.0 * lam))
+
+
+@nb.njit(cache=True, inline="always")
+def _hmin1(a, lam):
+    """min_u U(u) + a u of one channel: -2 lam^2 ln cosh(a / (2 lam)); -a^2 / 4 for lam = inf."""
+    if lam == np.inf:
+        return -0.25 * a * a
+    return -2.0 * lam * lam * _lncosh(a / (2.0 * lam))
+
+
+@nb.njit(cache=True, inline="always")
+def _sat_radial(a0, a1, lam):
+    """The radial saturated (21) on the disc ||u|| <= lam: -lam tanh(||a|| / (2 lam)) a / ||a||."""
+    n = np.sqrt(a0 * a0 + a1 * a1)
+    if lam == np.inf:
+        return -0.5 * a0, -0.5 * a1
+    if n == 0.0:
+        return 0.0, 0.0
+    c = -lam * np.tanh(n / (2.0 * lam)) / n
+    return c * a0, c * a1
+
+
+@nb.njit(cache=True, inline="always")
+def _sat_radial_jac(a0, a1, lam):
+    """M = -d u / d a of _sat_radial (symmetric 2x2 as m00, m01, m11): 1/2 sech^2(rho) a^ a^T +
+    (lam tanh(rho) / ||a||) (I - a^ a^T), rho = ||a|| / (2 lam); 1/2 I for lam = inf or a = 0."""
+    n = np.sqrt(a0 * a0 + a1 * a1)
+    if lam == np.inf or n == 0.0:
+        return 0.5, 0.0, 0.5
+    rho = n / (2.0 * lam)
+    th = np.tanh(rho)
+    radial, tangential = 0.5 * (1.0 - th * th), lam * th / n
+    h0, h1 = a0 / n, a1 / n
+    return (radial * h0 * h0 + tangential * h1 * h1, (radial - tangential) * h0 * h1,
+            radial * h1 * h1 + tangential * h0 * h0)
+
+
+@nb.njit(cache=True)
+def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """terms_integrator for the input cost U (radial, ||u|| <= lam): (22s), (23), the stabiliser.
+
+    (x, y) = z~; (u0, u1) = the control the switch judges. Writes sigma, W_dot (3,); returns (e, m, Upsilon)."""
+    a0, a1 = _grad2(W, i, x, y)                               # a = g^T dphi^T W (g = I)
+    e = x * x + y * y + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)   # (22s), f = 0
+    s0, s1 = _sat_radial(a0, a1, lam)                         # u^ = the saturated goal control
+    sg = _dphi_v2(x, y, s0, s1)                               # sigma = de/dW = dphi (f + g u^)
+    m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
+    sigma[0], sigma[1], sigma[2] = sg
+    _learn(W, i, sigma, e, m, alpha, F, wdot)                 # (23)
+    ups = 0.0
+    if stabiliser:   # as terms_integrator; -d(dK^T g u^)/dW = dphi g M g^T dK
+        if 2.0 * (x * u0 + y * u1) + margin * 4.0 * (x * x + y * y) >= 0.0:
+            ups = 1.0
+            m00, m01, m11 = _sat_radial_jac(a0, a1, lam)
+            b0, b1 = 2.0 * x, 2.0 * y                         # g^T dK
+            st = _dphi_v2(x, y, m00 * b0 + m01 * b1, m01 * b0 + m11 * b1)
+            for k in range(3):
+                wdot[k] += alpha * st[k]                      # lam = inf: M = I/2, the paper's term
+    return e, m, ups
+
+
+@nb.njit(cache=True)
+def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w); sigma, W_dot (10,)."""
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
+    a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
+    e = x * x + y * y + c * c + s * s + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)   # (22s), f = 0
+    v, w = _sat1(a0, lam_v), _sat1(a1, lam_w)                 # u^
+    sg = _dphi_v4(x, y, c, s, C * v, S * v, -S * w, C * w)    # sigma = dphi g u^
+    m = 1.0
+    for k in range(10):
+        sigma[k] = sg[k]
+        m += sg[k] * sg[k]
+    _learn(W, i, sigma, e, m, alpha, F, wdot)
+    ups = 0.0
+    if stabiliser:
+        decay = 2.0 * ((x * C + y * S) * u0 + (s * C - c * S) * u1)
+        if decay + margin * 4.0 * (x * x + y * y + c * c + s * s) >= 0.0:
+            ups = 1.0
+            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)   # g^T dK
+            # -du_c/da_c = 1/2 sech^2(a_c / (2 lam_c)) per channel (1/2 for lam = inf)
+            t0 = 0.0 if lam_v == np.inf else np.tanh(a0 / (2.0 * lam_v))
+            t1 = 0.0 if lam_w == np.inf else np.tanh(a1 / (2.0 * lam_w))
+            b0 *= 0.5 * (1.0 - t0 * t0)
+            b1 *= 0.5 * (1.0 - t1 * t1)
+            st = _dphi_v4(x, y, c, s, C * b0, S * b0, -S * b1, C * b1)
+            for k in range(10):
+                wdot[k] += alpha * st[k]
+    return e, m, ups
+
+
+@nb.njit(cache=True, inline="always")
+def rotation2(gvx, gvy, lam, k):
+    """The gyroscopic term u_rot = -k J dV_ii/dp (J the +90 deg rotation; the same sense for every robot):
+    perpendicular to dV_ii/dp, so it adds nothing to dV/dt = sum_i dV_ii/dp_i . u_i. With a bound lam
+    its length is 2 k lam tanh(||dV_ii/dp|| / (2 lam)) (the unbounded k ||dV_ii/dp|| as lam -> inf)."""
+    if k == 0.0:
+        return 0.0, 0.0
+    if lam == np.inf:
+        return k * gvy, -k * gvx
+    n = np.sqrt(gvx * gvx + gvy * gvy)
+    if n == 0.0:
+        return 0.0, 0.0
+    c = 2.0 * k * lam * np.tanh(n / (2.0 * lam)) / n
+    return c * gvy, -c * gvx
+
+
+@nb.njit(cache=True, inline="always")
+def _control2_sat(W, i, x, y, gvx, gvy, lam, k):
+    """The saturated (21) on the disc plus the gyroscopic term, shortened to stay in the disc:
+    u = u_s + t u_rot with the largest t in [0, 1] such that ||u|| <= lam. u_rot is perpendicular to
+    dV_ii/dp, so dV_ii/dp . u = dV_ii/dp . u_s whatever t is."""
+    a0, a1 = _grad2(W, i, x, y)
+    s0, s1 = _sat_radial(a0 + gvx, a1 + gvy, lam)
+    r0, r1 = rotation2(gvx, gvy, lam, k)
+    rr = r0 * r0 + r1 * r1
+    if rr == 0.0:
+        return s0, s1
+    t = 1.0
+    if lam != np.inf:
+        sr, ss = s0 * r0 + s1 * r1, s0 * s0 + s1 * s1
+        if ss + 2.0 * sr + rr > lam * lam:    # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
+            t = (-sr + np.sqrt(max(sr * sr - rr * (ss - lam * lam), 0.0))) / rr
+    return s0 + t * r0, s1 + t * r1
+
+
+@nb.njit(cache=True, inline="always")
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k):
+    """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k sat(h . dV_ii/dp)
+    (h = (C, S); turn right when the repulsion's gradient points ahead), added to omega and clipped to
+    lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier nothing."""
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
+    g0 += gvx
+    g1 += gvy
+    v = _sat1(C * g0 + S * g1, lam_v)
+    w = _sat1(C * g3 - S * g2, lam_w)
+    if k != 0.0:
+        w += k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
+        if lam_w != np.inf:
+            w = min(lam_w, max(-lam_w, w))
+    return v, w
+
+
 @nb.njit(cache=True)
 def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
-           margin, learn, dt, sigma, wdot):
+           margin, learn, dt, sigma, wdot, sat=False, lam_v=np.inf, lam_w=np.inf, krot=0.0):
     """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
-    Returns u_i = (u0, u1)."""
+    sat: the saturation-aware critic with bounds lam_v (integrator: ||u||; unicycle: |v|) and lam_w (|omega|);
+    krot: the gyroscopic term's gain (0: none). Returns u_i = (u0, u1)."""
     x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
+    lv, lw = (lam_v, lam_w) if sat else (np.inf, np.inf)
+    plain = not sat and krot == 0.0
     if n == 2:
-        u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
-        terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        if plain:
+            u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
+        else:
+            u0, u1 = (_control2_sat(W, i, x, y, gvx, gvy, lv, krot) if applied
+                      else _control2_sat(W, i, x, y, 0.0, 0.0, lv, 0.0))
+        if sat:
+            terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        else:
+            terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     else:
-        u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
-                  else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-        terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        if plain:
+            u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
+                      else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
+        else:
+            u0, u1 = (_control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot) if applied
+                      else _control4_sat(W, i, x, y, c, s, C, S, 0.0, 0.0, lv, lw, 0.0))
+        if sat:
+            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+        else:
+            terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
     if n == 2:                                                 # line 4: (21) with the updated W^
-        u0, u1 = _control2(W, i, x, y, gvx, gvy)
+        if plain:
+            u0, u1 = _control2(W, i, x, y, gvx, gvy)
+        else:
+            u0, u1 = _control2_sat(W, i, x, y, gvx, gvy, lv, krot)
     else:
-        u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+        if plain:
+            u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+        else:
+            u0, u1 = _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot)
     return u0, u1
 
 
@@ -412,7 +609,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
                                            fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
                                            prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
-                                           sigma, wdot)
+                                           sigma, wdot, fl[SATURATE] == 1, prm[VMAX], prm[WMAX], prm[K_ROT])
     return RUNNING
 
 

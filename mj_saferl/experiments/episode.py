@@ -97,7 +97,8 @@ class _Run:
                               stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every,
                               n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
                               end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
-                              turn_rate_max=cfg.turn_rate_max)
+                              turn_rate_max=cfg.turn_rate_max, saturate=cfg.saturation_aware,
+                              rotation_gain=cfg.rotation_gain)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed

@@ -27,6 +27,9 @@ from typing import Any, Callable
 import numpy as np
 
 
+ROTATION_GAIN = 0.5   # critic-sat's k of the gyroscopic term (the unbounded term is k J dV_ii/dp)
+
+
 @dataclass(frozen=True)
 class MethodSetup:
     """Everything a method may know before the episode starts (units: m, s, rad)."""
@@ -49,12 +52,19 @@ class MethodInfo:
     needs_vmax: bool = False
     extra: str | None = None           # the optional dependency group that provides it
     implies: dict = field(default_factory=dict)   # Config fields the method sets
+    defaults: dict = field(default_factory=dict)  # Config fields the method sets unless they are given
 
 
 METHODS: dict[str, MethodInfo] = {
     "critic": MethodInfo("the paper's safe critic: (21) with online learning (23) and the Section IV stabiliser", None),
     "critic+guard": MethodInfo("the critic with the sampled-data safety guard between (21) and the actuators "
                                "(beyond the paper; mj_saferl.guard)", None, needs_vmax=True, implies={"guard": True}),
+    "critic-sat": MethodInfo("the saturation-aware critic (beyond the paper): input cost U(u) = 2 int lambda "
+                             "atanh(v/lambda) dv with lambda = vmax (and turn_rate_max), u = -lambda tanh(g^T dV/(2 "
+                             "lambda)), its Bellman residual and law (23); the gyroscopic term (integrator) or the "
+                             "turn-rate roundabout (unicycle); the sampled-data guard after it",
+                             None, needs_vmax=True, implies={"guard": True, "saturation_aware": True},
+                             defaults={"rotation_gain": ROTATION_GAIN}),
     "potential-optimal": MethodInfo("(21) with the optimal unconstrained value ||z~||^2 and no learning "
                                     "(integrator: u = -z~ - dV_ii/dp / 2)", None),
     "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
@@ -62,7 +72,7 @@ METHODS: dict[str, MethodInfo] = {
     "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
                       "the goal controller", "mj_saferl.baselines:CbfMethod", needs_vmax=True, extra="baselines"),
 }
-KERNEL_METHODS = ("critic", "critic+guard", "potential-optimal")
+KERNEL_METHODS = ("critic", "critic+guard", "critic-sat", "potential-optimal")
 
 
 def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False) -> None:

@@ -1,0 +1,249 @@
+"""The saturation-aware critic's terms (22s)/(23) and the gyroscopic term, against finite differences,
+brute-force minimisation, the unsaturated terms as lambda -> inf, and symmetric swaps in MuJoCo."""
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from mj_saferl.core import kernel as K
+from mj_saferl.core.potential import potential_and_gradient
+
+ALPHA, F, MARGIN = 2.0, 0.1, 0.25
+
+
+def U_channel(u, lam):
+    """U(u) = 2 int_0^u lam atanh(v / lam) dv, by quadrature (the definition, not the closed form)."""
+    return 2.0 * quad(lambda v: lam * np.arctanh(v / lam), 0.0, u)[0]
+
+
+def int_terms(x, y, W, lam, u=(0.3, -0.2), stabiliser=True):
+    sig, wd = np.zeros(3), np.zeros(3)
+    e, m, ups = K.terms_integrator_sat(x, y, W, 0, lam, u[0], u[1], ALPHA, F, stabiliser, MARGIN, sig, wd)
+    return e, m, ups, sig, wd
+
+
+def uni_terms(z, W, lams, u=(0.3, -0.2), stabiliser=True):
+    x, y, c, s, C, S = z
+    sig, wd = np.zeros(10), np.zeros(10)
+    e, m, ups = K.terms_unicycle_sat(x, y, c, s, C, S, W, 0, lams[0], lams[1], u[0], u[1], ALPHA, F, stabiliser,
+                                     MARGIN, sig, wd)
+    return e, m, ups, sig, wd
+
+
+def random_unicycle_state(rng):
+    th, thd = rng.uniform(-np.pi, np.pi, 2)
+    x, y = rng.normal(size=2)
+    C, S = np.cos(th), np.sin(th)
+    return (x, y, C - np.cos(thd), S - np.sin(thd), C, S)
+
+
+@pytest.mark.parametrize("lam", [0.3, 1.0, 4.0])
+def test_integrator_saturated_control_minimises_the_hamiltonian(lam, rng):
+    """u = -lam tanh(||a||/(2 lam)) a^ is the minimiser of U(||u||) + a.u on the disc, and e = ||z~||^2 + that
+    minimum (22s); checked by quadrature of U's definition and a dense polar grid."""
+    for _ in range(3):
+        x, y = rng.normal(size=2) * lam    # ||a|| / (2 lam) of order 1: inside the saturating range
+        W = rng.normal(size=(1, 3)) + np.array([[2.0, 0.0, 2.0]])
+        a = np.array(K._grad2(W, 0, x, y))
+        u = np.array(K._sat_radial(a[0], a[1], lam))
+        assert np.linalg.norm(u) < lam
+        H = lambda q: U_channel(np.linalg.norm(q), lam) + a @ q   # noqa: E731
+        rho = np.linspace(0, lam * (1 - 1e-9), 400)[:, None]
+        ang = np.linspace(-np.pi, np.pi, 721)[None, :]
+        grid = np.stack([rho * np.cos(ang), rho * np.sin(ang)], -1).reshape(-1, 2)
+        # radial cost in closed form for the grid; quadrature checks the closed form at the optimum
+        nr = np.linalg.norm(grid, axis=1)
+        Ug = 2 * lam * nr * np.arctanh(nr / lam) + lam ** 2 * np.log1p(-(nr / lam) ** 2)
+        assert U_channel(np.linalg.norm(u), lam) == pytest.approx(
+            2 * lam * np.linalg.norm(u) * np.arctanh(np.linalg.norm(u) / lam)
+            + lam ** 2 * np.log1p(-(np.linalg.norm(u) / lam) ** 2), rel=1e-7, abs=1e-12)
+        assert H(u) <= np.min(Ug + grid @ a) + 1e-9
+        e = int_terms(x, y, W, lam)[0]
+        assert e == pytest.approx(x * x + y * y + H(u), rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("lams", [(1.0, 4.0), (0.5, 1.0)])
+def test_unicycle_saturated_control_minimises_per_channel(lams, rng):
+    for _ in range(3):
+        z = random_unicycle_state(rng)
+        W = rng.normal(size=(1, 10))
+        g = K._grad4(W, 0, *z[:4])
+        C, S = z[4], z[5]
+        a = np.array([C * g[0] + S * g[1], C * g[3] - S * g[2]])
+        u = np.array([K._sat1(a[0], lams[0]), K._sat1(a[1], lams[1])])
+        hmin = 0.0
+        for c in range(2):
+            grid = np.linspace(-lams[c], lams[c], 20001)[1:-1]
+            Hc = [U_channel(q, lams[c]) + a[c] * q for q in (u[c], )]
+            Ug = 2 * lams[c] * grid * np.arctanh(grid / lams[c]) + lams[c] ** 2 * np.log1p(-(grid / lams[c]) ** 2)
+            assert Hc[0] <= np.min(Ug + a[c] * grid) + 1e-9 and abs(u[c]) < lams[c]
+            hmin += Hc[0]
+        e = uni_terms(z, W, lams)[0]
+        assert e == pytest.approx(sum(q * q for q in z[:4]) + hmin, rel=1e-7, abs=1e-9)
+
+
+def fd(fun, W, h=1e-6):
+    out = np.zeros(W.shape[1])
+    for k in range(W.shape[1]):
+        d = np.zeros_like(W)
+        d[0, k] = h
+        out[k] = (fun(W + d) - fun(W - d)) / (2 * h)
+    return out
+
+
+@pytest.mark.parametrize("lam", [0.5, 1.0, 3.0])
+def test_integrator_sigma_and_stabiliser_against_finite_differences(lam, rng):
+    for _ in range(4):
+        x, y = rng.normal(size=2) * 1.5
+        W = rng.normal(size=(1, 3)) + np.array([[1.0, 0.0, 1.0]])
+        e, m, ups, sig, wd = int_terms(x, y, W, lam, u=(x, y))     # u along z~: the switch fires
+        assert ups == 1.0
+        np.testing.assert_allclose(sig, fd(lambda V: int_terms(x, y, V, lam)[0], W), rtol=1e-6, atol=1e-8)  # de/dW
+        assert m == pytest.approx(1 + sig @ sig)
+        wd_learn = -ALPHA * sig * e / m ** 2 - ALPHA * F * W[0]                                         # (23)
+        np.testing.assert_allclose(int_terms(x, y, W, lam, stabiliser=False)[4], wd_learn, rtol=1e-12, atol=1e-14)
+        # the stabiliser: W' += -alpha d(dK^T g u^(W))/dW, dK = 2 z~, u^ the saturated goal control
+
+        def decay(V):
+            u = K._sat_radial(*K._grad2(V, 0, x, y), lam)
+            return 2 * x * u[0] + 2 * y * u[1]
+        np.testing.assert_allclose(wd - wd_learn, -ALPHA * fd(decay, W), rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("lams", [(1.0, 4.0), (0.7, 2.0)])
+def test_unicycle_sigma_and_stabiliser_against_finite_differences(lams, rng):
+    for _ in range(4):
+        z = random_unicycle_state(rng)
+        x, y, c, s, C, S = z
+        W = rng.normal(size=(1, 10))
+        e, m, ups, sig, wd = uni_terms(z, W, lams, u=(1e3, 1e3) if (x * C + y * S) + (s * C - c * S) > 0
+                                       else (-1e3, -1e3))
+        np.testing.assert_allclose(sig, fd(lambda V: uni_terms(z, V, lams)[0], W), rtol=1e-6, atol=1e-8)
+        wd_learn = -ALPHA * sig * e / m ** 2 - ALPHA * F * W[0]
+        assert ups == 1.0
+
+        def decay(V):
+            g = K._grad4(V, 0, x, y, c, s)
+            v, w = K._sat1(C * g[0] + S * g[1], lams[0]), K._sat1(C * g[3] - S * g[2], lams[1])
+            return 2 * ((x * C + y * S) * v + (s * C - c * S) * w)
+        np.testing.assert_allclose(wd - wd_learn, -ALPHA * fd(decay, W), rtol=1e-6, atol=1e-8)
+
+
+def test_saturated_terms_tend_to_the_papers_as_lambda_grows(rng):
+    for _ in range(5):
+        x, y = rng.normal(size=2)
+        W = rng.normal(size=(1, 3))
+        u = rng.normal(size=2)
+        ref_s, ref_w = np.zeros(3), np.zeros(3)
+        ref = K.terms_integrator(x, y, W, 0, u[0], u[1], ALPHA, F, True, MARGIN, ref_s, ref_w)
+        for lam, tol in ((1e3, 1e-5), (1e5, 1e-9)):
+            e, m, ups, sig, wd = int_terms(x, y, W, lam, u=u)
+            np.testing.assert_allclose([e, m, ups], ref, rtol=tol, atol=tol)
+            np.testing.assert_allclose(sig, ref_s, rtol=tol, atol=tol)
+            np.testing.assert_allclose(wd, ref_w, rtol=tol, atol=tol)
+        assert int_terms(x, y, W, np.inf, u=u)[0] == pytest.approx(ref[0], rel=1e-14)
+        gv = rng.normal(size=2)
+        np.testing.assert_allclose(K._control2_sat(W, 0, x, y, gv[0], gv[1], 1e6, 0.0),
+                                   K._control2(W, 0, x, y, gv[0], gv[1]), rtol=1e-9, atol=1e-12)
+        z = random_unicycle_state(rng)
+        W4 = rng.normal(size=(1, 10))
+        ref_s, ref_w = np.zeros(10), np.zeros(10)
+        ref = K.terms_unicycle(*z, W4, 0, u[0], u[1], ALPHA, F, True, MARGIN, ref_s, ref_w)
+        e, m, ups, sig, wd = uni_terms(z, W4, (1e5, 1e5), u=u)
+        np.testing.assert_allclose([e, m, ups], ref, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(sig, ref_s, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(wd, ref_w, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(K._control4_sat(W4, 0, *z, gv[0], gv[1], 1e6, 1e6, 0.0),
+                                   K._control4(W4, 0, *z, gv[0], gv[1]), rtol=1e-9, atol=1e-12)
+
+
+def test_saturated_commands_stay_in_their_bounds(rng):
+    for _ in range(200):
+        x, y = rng.normal(size=2) * 10
+        W = rng.normal(size=(1, 3)) * 10
+        gv = rng.normal(size=2) * 10 ** rng.uniform(-3, 6)
+        lam, k = rng.uniform(0.1, 3), rng.uniform(0, 3)
+        u = K._control2_sat(W, 0, x, y, gv[0], gv[1], lam, k)
+        assert np.hypot(*u) <= lam * (1 + 1e-12)
+        z = random_unicycle_state(rng)
+        v, w = K._control4_sat(rng.normal(size=(1, 10)) * 10, 0, *z, gv[0], gv[1], lam, 2 * lam, k)
+        assert abs(v) <= lam and abs(w) <= 2 * lam
+
+
+def random_team(rng, N, R=1.0, r=0.1):
+    """N positions with every pair farther than r apart, packed so that many pairs are within R."""
+    p = []
+    while len(p) < N:
+        q = rng.uniform(-0.5, 0.5, 2) * np.sqrt(N)
+        if all(np.linalg.norm(q - o) > 1.5 * r for o in p):
+            p.append(q)
+    return np.array(p)
+
+
+@pytest.mark.parametrize("lam", [np.inf, 1.0, 0.3])
+def test_gyroscopic_term_leaves_the_total_potential_derivative_unchanged(lam, rng):
+    """d/dt sum_{pairs} V_ij = sum_i dV_ii/dp_i . u_i: the same with and without u_rot (round-off)."""
+    R, r = 1.0, 0.1
+    for trial in range(20):
+        N = int(rng.integers(2, 12))
+        p = random_team(rng, N)
+        while np.min(np.linalg.norm(p[:, None] - p[None], axis=2) + 9 * np.eye(N)) > 0.9 * R:
+            p = random_team(rng, N)
+        goals = rng.normal(size=(N, 2)) * 3
+        W = rng.normal(size=(N, 3)) + np.array([1.0, 0.0, 1.0])
+        _, G = potential_and_gradient(p, R, r)
+        assert np.any(G != 0)
+        k = rng.uniform(0.1, 3.0)
+        u0 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, 0.0) for i in range(N)])
+        u1 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, k) for i in range(N)])
+        assert np.max(np.abs(u1 - u0)) > 1e-3                           # the term acts ...
+        dV0, dV1 = np.einsum("ij,ij->", G, u0), np.einsum("ij,ij->", G, u1)
+        scale = np.einsum("ij,ij->i", np.abs(G), np.abs(u1)).sum()
+        assert abs(dV1 - dV0) <= 1e-12 * scale                          # ... and adds nothing to dV/dt
+        rot = np.array([K.rotation2(*G[i], lam, k) for i in range(N)])
+        np.testing.assert_allclose(np.einsum("ij,ij->i", G, rot), 0.0, atol=1e-12 * np.abs(G).max() * np.abs(rot).max())
+        if lam == np.inf:                                               # the issue's u_rot = -k J G
+            np.testing.assert_allclose(rot, -k * G @ np.array([[0.0, -1.0], [1.0, 0.0]]).T, rtol=1e-15)
+
+
+# -- symmetric swaps in MuJoCo: the plain critic stalls, the gyroscopic term resolves them ------------------
+
+SWAP = dict(dynamics="integrator", vmax=1.0, control_period=0.01, duration=40.0, end_when_reached=True,
+            stop_on_violation=True)
+
+
+def swap_config(n, **kw):
+    import mj_saferl
+
+    if n == 2:
+        starts, goals = [[-2.0, 0.0], [2.0, 0.0]], [[2.0, 0.0], [-2.0, 0.0]]
+    else:
+        starts = [[2.0, 2.0], [-2.0, 2.0], [-2.0, -2.0], [2.0, -2.0]]
+        goals = [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]]
+    return mj_saferl.resolve(robots=n, starts=starts, goals=goals, **SWAP, **kw)
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_gyroscopic_term_resolves_symmetric_swaps_the_critic_deadlocks_in(n):
+    import mj_saferl
+    from mj_saferl.experiments.metrics import deadlock
+
+    plain = mj_saferl.run_episode(swap_config(n))
+    assert plain.summary["reached"] == 0 and plain.summary["collision_free"]
+    assert deadlock(plain.log, plain.config, np.asarray(plain.config.goals))[0]
+    for cfg in (swap_config(n, rotation_gain=0.5), swap_config(n, method="critic-sat")):
+        res = mj_saferl.run_episode(cfg)
+        assert res.summary["all_reached"] and res.summary["collision_free"], (cfg.method, res.summary["reached"])
+        assert res.summary["sim_seconds"] < 20.0
+        speeds = np.linalg.norm(res.log["controls"], axis=2)
+        assert speeds.max() <= cfg.vmax * (1 + 1e-6)            # bounded commands never exceed their limit
+
+
+def test_unicycle_saturated_commands_within_limits_in_the_log():
+    import mj_saferl
+
+    cfg = mj_saferl.resolve(dynamics="unicycle", robots=6, scenario="antipodal", method="critic-sat", vmax=1.0,
+                            turn_rate_max=4.0, control_period=0.01, duration=5.0)
+    res = mj_saferl.run_episode(cfg)
+    u = res.log["controls"]
+    assert np.abs(u[..., 0]).max() <= 1.0 * (1 + 1e-6) and np.abs(u[..., 1]).max() <= 4.0 * (1 + 1e-6)
+    assert np.abs(u[..., 1]).max() > 0.5 and res.summary["collision_free"]
