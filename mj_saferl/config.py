@@ -76,6 +76,8 @@ class Config:
     cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
     si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
     saturation_aware: bool = False        # critic with the bounded-input cost U(u) (Abu-Khalaf & Lewis; needs vmax)
+    state_weight: float = 1.0             # saturation-aware critic: state cost q ||z~||^2 (the paper's Q = I: 1)
+    weight_init_optimal: bool = False     # W^(0) = sqrt(q) x the weights of ||z~||^2 (plus weight_init_std noise)
     rotation_gain: float = 0.0            # k of the gyroscopic term u_rot = -k J dV_ii/dp (unicycle: in omega)
     strict_assumptions: bool = False      # goals within R of each other (Assumption 2.4): refuse (true) or warn (false)
 
@@ -276,6 +278,11 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
     if cfg.saturation_aware and cfg.vmax is None:
         raise ConfigError("saturation_aware: true needs vmax (the bound lambda of the input cost U(u)), got vmax = None")
+    if cfg.state_weight != 1.0 and not cfg.saturation_aware:
+        raise ConfigError(f"state_weight: got {cfg.state_weight!r} without saturation_aware, expected 1.0 (the paper's "
+                          "Q = I) or saturation_aware = true")
+    if cfg.state_weight <= 0:
+        raise ConfigError(f"state_weight: got {cfg.state_weight!r}, expected > 0")
     if cfg.rotation_gain < 0:
         raise ConfigError(f"rotation_gain: got {cfg.rotation_gain!r}, expected >= 0")
     if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":

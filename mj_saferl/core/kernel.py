@@ -33,16 +33,18 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 (DYN_N, STABILISER, SWITCH_APPLIED, HEADING_FIXED, LEARN, REMOVES, STOP_ON_VIOLATION, SUBSTEPS, LOG_EVERY,
  N_CTRL, EXTERNAL, DRIVE_UNICYCLE, END_WHEN_REACHED, SATURATE) = range(14)
 # parameters prm[...]
-R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, K_ROT = range(12)
+R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, K_ROT, Q_W = range(13)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
+ROT_FADE = 0.1   # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,
          goal_radius=0.0, vmax=None, removes=False, stop_on_violation=False, substeps=1, log_every=1, n_ctrl=0,
          external=False, drive_unicycle=False, end_when_reached=False, reach_tolerance=0.0, turn_rate_max=None,
-         saturate=False, rotation_gain=0.0):
+         saturate=False, rotation_gain=0.0, state_weight=1.0):
     """The (prm, fl) arrays the kernel functions read (units: m, s). saturate: the saturation-aware
-    critic (bounds vmax, turn_rate_max as its lambda); rotation_gain: k of the gyroscopic term."""
+    critic (bounds vmax, turn_rate_max as its lambda; state cost state_weight ||z~||^2); rotation_gain: k of the
+    gyroscopic term."""
     fl = np.zeros(14, np.int64)
     fl[DYN_N], fl[STABILISER], fl[SWITCH_APPLIED], fl[HEADING_FIXED] = n, stabiliser, switch_applied, heading_fixed
     fl[LEARN], fl[REMOVES], fl[STOP_ON_VIOLATION] = learn, removes, stop_on_violation
@@ -50,8 +52,8 @@ def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, l
                                                                                 external, drive_unicycle)
     fl[END_WHEN_REACHED] = end_when_reached
     fl[SATURATE] = saturate
-    prm = np.zeros(12)
-    prm[K_ROT] = rotation_gain
+    prm = np.zeros(13)
+    prm[K_ROT], prm[Q_W] = rotation_gain, state_weight
     prm[R_], prm[SMALL_R], prm[ALPHA], prm[F_], prm[MARGIN] = R, r, alpha, F, margin
     prm[REACH_TOL] = reach_tolerance
     prm[DT], prm[TIMESTEP], prm[GOAL_RADIUS] = dt, timestep, goal_radius
@@ -251,12 +253,13 @@ def _sat_radial_jac(a0, a1, lam):
 
 
 @nb.njit(cache=True)
-def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
-    """terms_integrator for the input cost U (radial, ||u|| <= lam): (22s), (23), the stabiliser.
+def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q=1.0):
+    """terms_integrator for the input cost U (radial, ||u|| <= lam) and state cost q ||z~||^2: (22s), (23),
+    the stabiliser.
 
     (x, y) = z~; (u0, u1) = the control the switch judges. Writes sigma, W_dot (3,); returns (e, m, Upsilon)."""
     a0, a1 = _grad2(W, i, x, y)                               # a = g^T dphi^T W (g = I)
-    e = x * x + y * y + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)   # (22s), f = 0
+    e = q * (x * x + y * y) + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)   # (22s), f = 0
     s0, s1 = _sat_radial(a0, a1, lam)                         # u^ = the saturated goal control
     sg = _dphi_v2(x, y, s0, s1)                               # sigma = de/dW = dphi (f + g u^)
     m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
@@ -275,11 +278,13 @@ def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, 
 
 
 @nb.njit(cache=True)
-def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
-    """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w); sigma, W_dot (10,)."""
+def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot,
+                       q=1.0):
+    """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w) and state cost
+    q ||z~||^2; sigma, W_dot (10,)."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
-    e = x * x + y * y + c * c + s * s + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)   # (22s), f = 0
+    e = q * (x * x + y * y + c * c + s * s) + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)   # (22s), f = 0
     v, w = _sat1(a0, lam_v), _sat1(a1, lam_w)                 # u^
     sg = _dphi_v4(x, y, c, s, C * v, S * v, -S * w, C * w)    # sigma = dphi g u^
     m = 1.0
@@ -305,6 +310,24 @@ def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, s
 
 
 @nb.njit(cache=True, inline="always")
+def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
+    """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
+    critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
+    faded out linearly once the goal lies to the left of them by more than eps (d^ . t^ < -eps, t^ =
+    -J G^ the roundabout's direction). A fixed-sense rotation that opposes a goal on the left balances
+    the goal's tangential pull in a new, stable standoff; gated, the robot passes on the side of its
+    goal and the symmetric standoff (goal straight behind the neighbours) still turns right."""
+    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
+    if nd == 0.0 or ng == 0.0:
+        return 1.0 if ng > 0.0 else 0.0
+    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
+    if cphi <= 0.0:
+        return 0.0
+    tau = (d0 * gvy - d1 * gvx) / (nd * ng)               # d^ . (-J G^), -J G = (G_y, -G_x)
+    return cphi * min(1.0, max(0.0, 1.0 + tau / eps))
+
+
+@nb.njit(cache=True, inline="always")
 def rotation2(gvx, gvy, lam, k):
     """The gyroscopic term u_rot = -k J dV_ii/dp (J the +90 deg rotation; the same sense for every robot):
     perpendicular to dV_ii/dp, so it adds nothing to dV/dt = sum_i dV_ii/dp_i . u_i. With a bound lam
@@ -321,13 +344,17 @@ def rotation2(gvx, gvy, lam, k):
 
 
 @nb.njit(cache=True, inline="always")
-def _control2_sat(W, i, x, y, gvx, gvy, lam, k):
-    """The saturated (21) on the disc plus the gyroscopic term, shortened to stay in the disc:
+def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
+    """The saturated (21) on the disc plus the gyroscopic term (times rotation_gate unless gate is False),
+    shortened to stay in the disc:
     u = u_s + t u_rot with the largest t in [0, 1] such that ||u|| <= lam. u_rot is perpendicular to
     dV_ii/dp, so dV_ii/dp . u = dV_ii/dp . u_s whatever t is."""
     a0, a1 = _grad2(W, i, x, y)
     s0, s1 = _sat_radial(a0 + gvx, a1 + gvy, lam)
     r0, r1 = rotation2(gvx, gvy, lam, k)
+    if gate:
+        q = rotation_gate(-a0, -a1, gvx, gvy)
+        r0, r1 = q * r0, q * r1
     rr = r0 * r0 + r1 * r1
     if rr == 0.0:
         return s0, s1
@@ -340,7 +367,7 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k):
 
 
 @nb.njit(cache=True, inline="always")
-def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k):
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k sat(h . dV_ii/dp)
     (h = (C, S); turn right when the repulsion's gradient points ahead), added to omega and clipped to
     lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier nothing."""
@@ -350,7 +377,9 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k):
     v = _sat1(C * g0 + S * g1, lam_v)
     w = _sat1(C * g3 - S * g2, lam_w)
     if k != 0.0:
-        w += k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
+        gd0, gd1 = g0 - gvx, g1 - gvy                         # the critic's own position gradient
+        q = rotation_gate(-gd0, -gd1, gvx, gvy) if gate else 1.0
+        w += q * k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
         if lam_w != np.inf:
             w = min(lam_w, max(-lam_w, w))
     return v, w
@@ -358,10 +387,10 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k):
 
 @nb.njit(cache=True)
 def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, gvy, applied, alpha, F, stabiliser,
-           margin, learn, dt, sigma, wdot, sat=False, lam_v=np.inf, lam_w=np.inf, krot=0.0):
+           margin, learn, dt, sigma, wdot, sat=False, lam_v=np.inf, lam_w=np.inf, krot=0.0, q=1.0):
     """Algorithm 1, lines 3-4, for robot i: the error z~, (23) on W^_i (Euler step dt when learn), then (21).
     sat: the saturation-aware critic with bounds lam_v (integrator: ||u||; unicycle: |v|) and lam_w (|omega|);
-    krot: the gyroscopic term's gain (0: none). Returns u_i = (u0, u1)."""
+    krot: the gyroscopic term's gain (0: none); q: its state cost weight. Returns u_i = (u0, u1)."""
     x, y, c, s, C, S = _error(n, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed)   # z~ = z - z^d
     lv, lw = (lam_v, lam_w) if sat else (np.inf, np.inf)
     plain = not sat and krot == 0.0
@@ -372,7 +401,7 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
             u0, u1 = (_control2_sat(W, i, x, y, gvx, gvy, lv, krot) if applied
                       else _control2_sat(W, i, x, y, 0.0, 0.0, lv, 0.0))
         if sat:
-            terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+            terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q)
         else:
             terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     else:
@@ -383,7 +412,7 @@ def _robot(n, i, px, py, th, gx_goal, gy_goal, goal_th, heading_fixed, W, gvx, g
             u0, u1 = (_control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot) if applied
                       else _control4_sat(W, i, x, y, c, s, C, S, 0.0, 0.0, lv, lw, 0.0))
         if sat:
-            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
+            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q)
         else:
             terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot)
     if learn:
@@ -609,7 +638,7 @@ def _critic_pairs(p, th, active, goals, goal_th, W, u, prm, fl, gV, V, ist, fst,
         u[i, 0], u[i, 1] = _robot(fl[DYN_N], i, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i],
                                            fl[HEADING_FIXED], W, gV[i, 0], gV[i, 1], fl[SWITCH_APPLIED] == 1,
                                            prm[ALPHA], prm[F_], fl[STABILISER], prm[MARGIN], fl[LEARN], prm[DT],
-                                           sigma, wdot, fl[SATURATE] == 1, prm[VMAX], prm[WMAX], prm[K_ROT])
+                                           sigma, wdot, fl[SATURATE] == 1, prm[VMAX], prm[WMAX], prm[K_ROT], prm[Q_W])
     return RUNNING
 
 

@@ -87,12 +87,15 @@ class _Run:
                               n_ctrl=n_ctrl, external=external, drive_unicycle=sim.robot.drive == "unicycle",
                               end_when_reached=cfg.end_when_reached, reach_tolerance=cfg.reach_tolerance,
                               turn_rate_max=cfg.turn_rate_max, saturate=cfg.saturation_aware,
-                              rotation_gain=cfg.rotation_gain)
+                              rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
+            if cfg.weight_init_optimal:   # sqrt(q) ||z~||^2, the unconstrained optimum for Q = q I (integrator)
+                a, b = np.triu_indices(n)
+                W += np.sqrt(cfg.state_weight) * (a == b).astype(float)[None, :]
         ist, fst = kernel.state(sim.time())
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
