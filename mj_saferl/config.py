@@ -183,7 +183,7 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     from .methods import METHODS
     if values.get("method") in METHODS:   # e.g. "critic+guard" implies guard = true
         values.update(METHODS[values["method"]].implies)
-        for k, v in METHODS[values["method"]].defaults.items():   # e.g. "critic-sat": rotation_gain unless given
+        for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():   # "critic-sat": its gains unless given
             values.setdefault(k, v)
     for k in list(values):
         values[k] = _coerce(k, values[k])

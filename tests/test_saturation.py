@@ -183,6 +183,7 @@ def random_team(rng, N, R=1.0, r=0.1):
 def test_gyroscopic_term_leaves_the_total_potential_derivative_unchanged(lam, rng):
     """d/dt sum_{pairs} V_ij = sum_i dV_ii/dp_i . u_i: the same with and without u_rot (round-off)."""
     R, r = 1.0, 0.1
+    acted = 0
     for trial in range(20):
         N = int(rng.integers(2, 12))
         p = random_team(rng, N)
@@ -194,15 +195,20 @@ def test_gyroscopic_term_leaves_the_total_potential_derivative_unchanged(lam, rn
         assert np.any(G != 0)
         k = rng.uniform(0.1, 3.0)
         u0 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, 0.0) for i in range(N)])
-        u1 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, k) for i in range(N)])
-        assert np.max(np.abs(u1 - u0)) > 1e-3                           # the term acts ...
-        dV0, dV1 = np.einsum("ij,ij->", G, u0), np.einsum("ij,ij->", G, u1)
-        scale = np.einsum("ij,ij->i", np.abs(G), np.abs(u1)).sum()
-        assert abs(dV1 - dV0) <= 1e-12 * scale                          # ... and adds nothing to dV/dt
+        for gate in (False, True):          # the issue's fixed-sense term, and critic-sat's gated one
+            u1 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, k, gate) for i in range(N)])
+            change = np.max(np.abs(u1 - u0))
+            if not gate:
+                assert change > 1e-3                                    # the term acts ...
+            acted += change > 1e-3
+            dV0, dV1 = np.einsum("ij,ij->", G, u0), np.einsum("ij,ij->", G, u1)
+            scale = np.einsum("ij,ij->i", np.abs(G), np.abs(u1)).sum()
+            assert abs(dV1 - dV0) <= 1e-12 * scale                      # ... and adds nothing to dV/dt
         rot = np.array([K.rotation2(*G[i], lam, k) for i in range(N)])
         np.testing.assert_allclose(np.einsum("ij,ij->i", G, rot), 0.0, atol=1e-12 * np.abs(G).max() * np.abs(rot).max())
         if lam == np.inf:                                               # the issue's u_rot = -k J G
             np.testing.assert_allclose(rot, -k * G @ np.array([[0.0, -1.0], [1.0, 0.0]]).T, rtol=1e-15)
+    assert acted > 25                   # all 20 ungated and some of the gated teams
 
 
 # -- symmetric swaps in MuJoCo: the plain critic stalls, the gyroscopic term resolves them ------------------
@@ -247,3 +253,24 @@ def test_unicycle_saturated_commands_within_limits_in_the_log():
     u = res.log["controls"]
     assert np.abs(u[..., 0]).max() <= 1.0 * (1 + 1e-6) and np.abs(u[..., 1]).max() <= 4.0 * (1 + 1e-6)
     assert np.abs(u[..., 1]).max() > 0.5 and res.summary["collision_free"]
+
+
+def test_rotation_gate_removes_the_standoff_a_fixed_sense_rotation_makes():
+    """The jam measured on dense-random seed 0 (integrator, Q = 25 I): the goal lies left of the neighbours,
+    the fixed-sense roundabout pushes right and cancels the saturated goal pull (u = 0, a stable standoff);
+    gated, the robot goes round on its goal's side at full speed."""
+    W = np.array([[16.18, 16.38, 32.96]])
+    # z~ solving dphi^T W = a_goal = (-78.18, -194.23) for this W
+    A = np.array([[2 * W[0, 0], W[0, 1]], [W[0, 1], 2 * W[0, 2]]])
+    z = np.linalg.solve(A, [-78.18, -194.23])
+    G = (66.6, -3.93)
+    stuck = K._control2_sat(W, 0, *z, *G, 1.0, 0.5, False)
+    free = K._control2_sat(W, 0, *z, *G, 1.0, 0.5, True)
+    assert np.hypot(*stuck) < 1e-3 and np.hypot(*free) > 0.99
+    d = -np.array(K._grad2(W, 0, *z))
+    assert np.dot(free, d) > 0                                      # towards the goal's side
+    assert abs(np.dot(free, G) - np.dot(K._control2_sat(W, 0, *z, *G, 1.0, 0.0), G)) < 1e-9 * np.hypot(*G)
+    # a symmetric standoff (goal straight behind the neighbour) keeps the whole roundabout
+    assert K.rotation_gate(1.0, 0.0, 5.0, 0.0) == 1.0 and K.rotation_gate(-1.0, 0.0, 5.0, 0.0) == 0.0
+    # G along +x: the roundabout runs along -y (right); a goal to the right keeps it, one to the left drops it
+    assert K.rotation_gate(1.0, -1.0, 5.0, 0.0) > 0.7 and K.rotation_gate(1.0, 1.0, 5.0, 0.0) == 0.0

@@ -35,7 +35,7 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 # parameters prm[...]
 R_, SMALL_R, ALPHA, F_, MARGIN, DT, TIMESTEP, GOAL_RADIUS, VMAX, REACH_TOL, WMAX, K_ROT, Q_W = range(13)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
-ROT_FADE = 0.1   # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
+ROT_FADE = 0.3   # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
 
 
 def pack(n, R, r, alpha, F, stabiliser, margin, switch_applied, heading_fixed, learn, dt, timestep=0.0,

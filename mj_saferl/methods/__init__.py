@@ -27,7 +27,13 @@ from typing import Any, Callable
 import numpy as np
 
 
-ROTATION_GAIN = 0.5   # critic-sat's k of the gyroscopic term (the unbounded term is k J dV_ii/dp)
+# critic-sat's own settings per dynamics, unless given (measured in docs/comparison.md): integrator Q = 25 I
+# (full speed until ~0.2 m from the goal, as ORCA's preferred velocity), W^(0) its unconstrained optimum
+# 5 ||z~||^2, the gyroscopic gain k = 1; unicycle the paper's Q = I and W^(0), the roundabout at k = 2
+CRITIC_SAT_DEFAULTS = {
+    "integrator": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 1.0},
+    "unicycle": {"rotation_gain": 2.0},
+}
 
 
 @dataclass(frozen=True)
@@ -52,7 +58,7 @@ class MethodInfo:
     needs_vmax: bool = False
     extra: str | None = None           # the optional dependency group that provides it
     implies: dict = field(default_factory=dict)   # Config fields the method sets
-    defaults: dict = field(default_factory=dict)  # Config fields the method sets unless they are given
+    defaults: dict = field(default_factory=dict)  # {dynamics: {Config field: value}} set unless given
 
 
 METHODS: dict[str, MethodInfo] = {
@@ -64,7 +70,7 @@ METHODS: dict[str, MethodInfo] = {
                              "lambda)), its Bellman residual and law (23); the gyroscopic term (integrator) or the "
                              "turn-rate roundabout (unicycle); the sampled-data guard after it",
                              None, needs_vmax=True, implies={"guard": True, "saturation_aware": True},
-                             defaults={"rotation_gain": ROTATION_GAIN}),
+                             defaults=CRITIC_SAT_DEFAULTS),
     "potential-optimal": MethodInfo("(21) with the optimal unconstrained value ||z~||^2 and no learning "
                                     "(integrator: u = -z~ - dV_ii/dp / 2)", None),
     "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
