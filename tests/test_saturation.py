@@ -8,6 +8,7 @@ from mj_saferl.core import kernel as K
 from mj_saferl.core.potential import potential_and_gradient
 
 ALPHA, F, MARGIN = 2.0, 0.1, 0.25
+PAPER = K.params(alpha=ALPHA, F=F, stabiliser=True, margin=MARGIN)   # the unsaturated terms' constants
 
 
 def U_channel(u, lam):
@@ -134,7 +135,7 @@ def test_saturated_terms_tend_to_the_papers_as_lambda_grows(rng):
         W = rng.normal(size=(1, 3))
         u = rng.normal(size=2)
         ref_s, ref_w = np.zeros(3), np.zeros(3)
-        ref = K.terms_integrator(x, y, W, 0, u[0], u[1], ALPHA, F, True, MARGIN, ref_s, ref_w)
+        ref = K.terms_integrator(x, y, W, 0, u[0], u[1], PAPER, ref_s, ref_w)
         for lam, tol in ((1e3, 1e-5), (1e5, 1e-9)):
             e, m, ups, sig, wd = int_terms(x, y, W, lam, u=u)
             np.testing.assert_allclose([e, m, ups], ref, rtol=tol, atol=tol)
@@ -147,7 +148,7 @@ def test_saturated_terms_tend_to_the_papers_as_lambda_grows(rng):
         z = random_unicycle_state(rng)
         W4 = rng.normal(size=(1, 10))
         ref_s, ref_w = np.zeros(10), np.zeros(10)
-        ref = K.terms_unicycle(*z, W4, 0, u[0], u[1], ALPHA, F, True, MARGIN, ref_s, ref_w)
+        ref = K.terms_unicycle(*z, W4, 0, u[0], u[1], PAPER, ref_s, ref_w)
         e, m, ups, sig, wd = uni_terms(z, W4, (1e5, 1e5), u=u)
         np.testing.assert_allclose([e, m, ups], ref, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(sig, ref_s, rtol=1e-9, atol=1e-9)
