@@ -235,7 +235,8 @@ class SafetyGuard:
         self.a = math.exp(-self.T / self.tau) if self.tau > 0 else 0.0
         self.b = self.tau * (1.0 - self.a)
         self._v: np.ndarray | None = None
-        self.stats = {"calls": 0, "modified_steps": 0, "modified": 0, "infeasible": 0, "max_change": 0.0}
+        self.stats = {"calls": 0, "modified_steps": 0, "modified": 0, "constrained": 0, "infeasible": 0,
+                      "max_change": 0.0}
 
     def reset(self, velocities=None) -> None:
         """Forget the predicted velocities (or set them, (N, 2) m/s)."""
@@ -343,10 +344,12 @@ class SafetyGuard:
         st["calls"] += 1
         st["modified_steps"] += info["modified"] > 0
         st["modified"] += info["modified"]
+        st["constrained"] += info["constrained"]   # changed by a pair constraint (not only the speed bound)
         st["infeasible"] += infeasible
         st["max_change"] = max(st["max_change"], info["max_change"])
         return u, info
 
     def summary(self) -> dict:
-        """Totals over the calls so far: calls, modified_steps, modified (robot-steps), infeasible, max_change."""
+        """Totals over the calls so far: calls, modified_steps, modified (robot-steps), constrained (robot-steps
+        a pair constraint changed), infeasible, max_change."""
         return dict(self.stats, margin=self.margin)
