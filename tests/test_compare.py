@@ -85,7 +85,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference):
 
 
 @pytest.mark.parametrize("extra, expect", [
-    (["--methods", "critic,orcaa"], "--methods: got 'orcaa', expected one of ['cbf', 'critic', 'critic+guard', 'orca'"),
+    (["--methods", "critic,orcaa"], "--methods: got 'orcaa', expected one of ['cbf', 'critic', 'critic+guard', 'critic-sat', 'orca'"),
     (["--scenarios", "paper,foo"], "--scenarios: got 'foo', expected one of ['antipodal', 'crossing'"),
     (["--dynamics", "bicycle"], "--dynamics: got 'bicycle', expected one of ['integrator', 'unicycle']"),
     (["--set", "robts=3"], "unknown key 'robts' (did you mean 'robots'?)"),
