@@ -44,7 +44,7 @@ def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
-                progress: bool | None = None) -> EpisodeResult:
+                progress: bool | None = None, live=None) -> EpisodeResult:
     """Run one episode of ``config``; if ``out`` is given, write the run directory there.
 
     The directory is filled under a temporary name and renamed when complete, so it is either
@@ -53,12 +53,13 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
     ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
     :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr
-    is a terminal and the run is long).
+    is a terminal and the run is long). live: called as ``live(sim, t)`` about 30 times per simulated second
+    (e.g. :class:`mj_saferl.viz.viewer.LiveView`); returning False stops the calls, not the episode.
     """
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
-        result, sim, stopped = _simulate(config, progress, t_start)
+        result, sim, stopped = _simulate(config, progress, t_start, live)
         if tmp is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out), overwrite)
@@ -73,11 +74,15 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         raise
 
 
+_ENSURED: set = set()   # (model, has_heading, external) whose kernel functions this process compiled or loaded
+
+
 class _Run:
     """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
-    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool):
+    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool,
+                 obstacles=None):
         N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
         self.robot, self.basis = robot, QuadraticBasis(n)
         model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
@@ -91,7 +96,8 @@ class _Run:
             removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
             external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached,
-            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight)
+            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight,
+            obstacles=obstacles)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
@@ -121,6 +127,20 @@ class _Run:
 
     def run(self, k_end: int) -> int:
         return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
+
+    def ensure_compiled(self) -> float:
+        """Compile (or load from numba's cache) the kernel functions this episode calls, now."""
+        from ..core.compiled import ensure_compiled
+
+        key = (self.P.model, self.P.has_heading, self.P.external)
+        if key in _ENSURED:   # the argument types depend on these only: typing them again costs ~50 ms
+            return 0.0
+        _ENSURED.add(key)
+        calls = [(kernel.run, (self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L))]
+        if self.P.external:
+            calls += [(kernel.critic_step, (self.P, self.st, self.C, self.ws)),
+                      (kernel.read_and_arrive, (self.P, self.M, self.st, self.C))]
+        return ensure_compiled(calls)
 
     def critic_step(self) -> int:
         """Algorithm 1 for every robot, once: the kernel's own step, or for a generic robot type (22)/(23) and
@@ -154,40 +174,135 @@ class _Run:
         return float(self.fst[kernel.TIME])
 
 
-def _simulate(cfg: Config, progress, t_start: float):
-    """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
+@dataclass
+class Built:
+    """One episode ready to step: the scenario draw, the MuJoCo world, the guard and method (or None), the
+    kernel's arrays (``run``) and the loop sizes. Built by :func:`build_episode`; the episode loop and
+    :mod:`mj_saferl.envs` step it."""
+
+    cfg: Config
+    robot: object
+    dyn: object
+    ep: object
+    sim: object
+    guard: SafetyGuard | None
+    method: object
+    run: _Run
+    n_ctrl: int
+    substeps: int
+    dt: float
+
+
+def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None) -> Built:
+    """Scenario, scene, guard, method and kernel arrays of one episode of ``cfg``.
+
+    external: Python gives the commands once per control step (default: when there is a guard or a
+    Python method); guard: build the safety guard (default ``cfg.guard``)."""
     from ..sim import Sim   # MuJoCo is imported only when an episode runs
+    from ..viz.render import robot_colors
 
     robot = get_robot(cfg.dynamics)
     dyn = robot.dynamics
     ep = make_episode(cfg, robot.basis_size)
+    obstacles = obstacle_pack(cfg, ep.obstacles)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
+    if ep.obstacles:   # the floor covers the obstacles too
+        extent = max(extent, *(float(np.max(np.abs(v))) + R for v in obstacle_polygons(ep.obstacles)))
     limits = robot.ctrl_limits(cfg.vmax, cfg.turn_rate_max)
     sim = Sim(robot, N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
-              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits)
+              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
+              starts=ep.starts, goals=ep.goals, colors=robot_colors(N), obstacles=ep.obstacles)
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
-    guard = None
-    if cfg.guard:   # (Config.method "critic+guard" implies it)
+    sg = None
+    if cfg.guard if guard is None else guard:   # (Config.method "critic+guard" implies it)
         reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
                                  cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
-        guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                            dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+        sg = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
+                         dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep,
+                         obstacles=obstacles)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
-                                                     cfg.vmax, cfg.turn_rate_max))
+                                                     cfg.vmax, cfg.turn_rate_max, ep.obstacles))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every,
-               external=guard is not None or method is not None)   # Python controls once per control step
+    if external is None:
+        external = sg is not None or method is not None   # Python controls once per control step
+    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles)
+    return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt)
+
+
+def episode_log(run: _Run, has_heading: bool) -> dict:
+    """The log rows written so far (views into the preallocated buffers)."""
+    n_log = int(run.ist[kernel.NLOG])
+    log = {k: v[:n_log] for k, v in run.logs.items()}
+    if not has_heading:
+        del log["headings"]
+    return log
+
+
+def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: float) -> dict:
+    """summary.json's fields for the episode so far (the audit, MuJoCo's contacts, arrivals, guard, method)."""
+    cfg, run, sim, ep = b.cfg, b.run, b.sim, b.ep
+    N = cfg.robots
+    audit = _audit_summary(run)
+    arrival = run.arrival
+    removes = bool(run.P.removes)
+    steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
+    p_final = sim.positions()
+    final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
+    if removes:
+        reached = int(np.count_nonzero(~np.isnan(arrival)))
+    else:
+        reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
+    return {
+        "dynamics": cfg.dynamics,
+        "robots": N,
+        "seed": cfg.seed,
+        "preset": cfg.preset,
+        "scenario": cfg.scenario,
+        "scenario_version": cfg.scenario_version,
+        "sim_seconds": sim.time(),
+        "steps": steps,
+        "control_steps": run.k,
+        "safety_distance": cfg.safety_distance,
+        "detection_radius": cfg.detection_radius,
+        **audit,
+        "robot_contacts": contacts - audit["obstacle_contacts"],   # robot-robot (obstacles counted apart)
+        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
+        "status": "safety_violation" if stopped else "completed",
+        "reached": reached,
+        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
+                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
+        "all_reached": reached == N,
+        "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
+        "final_max_error": float(log["max_error"][-1]) if len(log["max_error"]) else None,   # the last iteration always logs
+        "final_max_goal_distance": float(np.max(final_dist)),
+        "wall_seconds": wall,
+        "startup_seconds": startup,
+        "mujoco_warnings": sim.warnings(),
+        "speed_limit": cfg.vmax,
+        "guard": b.guard.summary() if b.guard is not None else None,
+        "method": cfg.method,
+        "method_info": b.method.summary() if hasattr(b.method, "summary") else None,
+    }
+
+
+def _simulate(cfg: Config, progress, t_start: float, live=None):
+    """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
+    b = build_episode(cfg)
+    robot, dyn, sim, guard, method, run, n_ctrl = b.robot, b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
+    r = cfg.safety_distance
+    run.ensure_compiled()   # before the clock: a first compile says so and counts as startup, not loop time
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
+    frame = max(1, round(1 / (30 * b.dt)))   # control steps per live frame
     status = kernel.RUNNING
     while status == kernel.RUNNING:
         if run.P.external:
@@ -214,13 +329,15 @@ def _simulate(cfg: Config, progress, t_start: float):
                                                headings=run.th if sim.has_heading else None)
             status = run.run(run.k + 1)
         else:
-            status = run.run(run.k + 2000)
+            status = run.run(run.k + (2000 if live is None else frame))
         bad = sim.diverged()
         if bad:
             raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
                                  f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
         if bar is not None:
             bar.update(min(run.k, n_ctrl) - bar.n)
+        if live is not None and (not run.P.external or run.k % frame == 0) and live(sim, run.time()) is False:
+            live = None   # the viewer was closed: the episode goes on
     if status == kernel.NONFINITE:
         _raise_nonfinite(run, dyn, sim)
     if status == kernel.UNDEFINED:
@@ -229,57 +346,13 @@ def _simulate(cfg: Config, progress, t_start: float):
     audit = _audit_summary(run)
     if status == kernel.VIOLATION:
         fv = audit["first_violation"]
-        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
-    k = run.k
-    logs, n_log = run.logs, int(run.ist[kernel.NLOG])
-    active, arrival = run.active, run.arrival
-    removes = run.P.removes
-    steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
+        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"],
+                                  fv.get("safety_distance", r))
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
-    log = {k: v[:n_log] for k, v in logs.items()}   # views: no second copy of a large log
-    del logs
-    if not sim.has_heading:
-        del log["headings"]
-    p_final = sim.positions()
-    final_dist = np.linalg.norm(p_final - ep.goals, axis=1)
-    if removes:
-        reached = int(np.count_nonzero(~np.isnan(arrival)))
-    else:
-        reached = int(np.count_nonzero(final_dist <= cfg.reach_tolerance))
-    warnings = sim.warnings()
-    summary = {
-        "dynamics": cfg.dynamics,
-        "robots": N,
-        "seed": cfg.seed,
-        "preset": cfg.preset,
-        "scenario": cfg.scenario,
-        "scenario_version": cfg.scenario_version,
-        "sim_seconds": sim.time(),
-        "steps": steps,
-        "control_steps": k,
-        "safety_distance": r,
-        "detection_radius": R,
-        **audit,
-        "robot_contacts": contacts,
-        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
-        "status": "safety_violation" if stopped is not None else "completed",
-        "reached": reached,
-        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
-                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
-        "all_reached": reached == N,
-        "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
-        "final_max_error": float(log["max_error"][-1]),   # the last iteration always logs
-        "final_max_goal_distance": float(np.max(final_dist)),
-        "wall_seconds": wall,
-        "startup_seconds": startup,
-        "mujoco_warnings": warnings,
-        "speed_limit": cfg.vmax,
-        "guard": guard.summary() if guard is not None else None,
-        "method": cfg.method,
-        "method_info": method.summary() if hasattr(method, "summary") else None,
-    }
+    log = episode_log(run, sim.has_heading)   # views: no second copy of a large log
+    summary = episode_summary(b, log, stopped is not None, wall, startup)
     return EpisodeResult(cfg, summary, log), sim, stopped
 
 
@@ -289,10 +362,36 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+    O = run.P.obstacles
+    if ist[kernel.OBS_FIRST_I] >= 0 and (first is None or fst[kernel.OBS_FIRST_T] < first["time"]):
+        k = int(ist[kernel.OBS_FIRST_K])
+        first = {"time": float(fst[kernel.OBS_FIRST_T]), "pair": [int(ist[kernel.OBS_FIRST_I]), k],
+                 "distance": float(fst[kernel.OBS_FIRST_D]), "kind": "obstacle",
+                 "how": "centre" if ist[kernel.OBS_FIRST_KIND] == 0 else "swept", "safety_distance": float(O.safe[k])}
     # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
     return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
             "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
-            "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+            "violations": int(ist[kernel.NVIOL] + ist[kernel.OBS_NVIOL]),
+            "violating_steps": int(ist[kernel.NVSTEPS] + ist[kernel.OBS_NVSTEPS]), "first_violation": first,
+            # static obstacles (robot centre to surface): counted apart, and in the totals above
+            "obstacles": len(O.kind), "obstacle_violations": int(ist[kernel.OBS_NVIOL]),
+            "min_obstacle_distance": _finite_or_none(fst[kernel.OBS_MIN_DIST]),
+            "min_obstacle_swept_distance": _finite_or_none(fst[kernel.OBS_MIN_SWEPT]),
+            "obstacle_contacts": int(ist[kernel.OBS_CONTACTS])}
+
+
+def obstacle_pack(cfg: Config, obstacles):
+    """The kernel's obstacle arrays and grid for this config (r_o default: obstacle_safety_distance or r)."""
+    from ..core.obstacles import pack
+    from ..scenarios import obstacle_safety_distance
+
+    return pack(tuple(obstacles), obstacle_safety_distance(cfg), cfg.detection_radius)
+
+
+def obstacle_polygons(obstacles):
+    from ..core.obstacles import polygon
+
+    return [np.asarray(polygon(o)) for o in obstacles]
 
 
 def _finite_or_none(x) -> float | None:
