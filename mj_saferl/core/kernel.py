@@ -44,6 +44,7 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6   # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
+ROT_FADE = 0.3   # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
 
 
 class Params(NamedTuple):
@@ -77,6 +78,9 @@ class Params(NamedTuple):
     extrapolation: np.ndarray  # (P, 6) the learning law "extrapolated"'s states (extrapolation_set); (0, 6): "paper"
     alpha_ext: float         # their learning rate, alpha * extrapolation_gain
     extrap_q: int            # how many of them each control step evaluates, in turn
+    saturate: bool           # the saturation-aware critic: input cost U(u) with lambda = vmax (, wmax)
+    rotation_gain: float     # k of the gyroscopic term (integrator) / the turn-rate roundabout (unicycle); 0: none
+    state_weight: float      # the saturation-aware critic's state cost q ||z~||^2
     obstacles: _ob.Packed    # static obstacles and their grid (obstacles.pack; empty: none)
 
 
@@ -88,6 +92,7 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
            stop_on_violation: bool = False, substeps: int = 1, log_every: int = 1, n_ctrl: int = 0,
            external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False,
            extrapolation=None, extrapolation_gain: float = 1.0, extrapolation_per_step: int | None = None,
+           saturate: bool = False, rotation_gain: float = 0.0, state_weight: float = 1.0,
            obstacles: _ob.Packed | None = None) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model.
@@ -112,6 +117,7 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
                   substeps=int(substeps), log_every=int(log_every), n_ctrl=int(n_ctrl), external=bool(external),
                   drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached),
                   extrapolation=ext, alpha_ext=float(alpha) * float(extrapolation_gain), extrap_q=int(q),
+                  saturate=bool(saturate), rotation_gain=float(rotation_gain), state_weight=float(state_weight),
                   obstacles=_ob.pack((), r, R) if obstacles is None else obstacles)
 
 
@@ -385,22 +391,239 @@ def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabilise
     return e2 * inv
 
 
+# -- the saturation-aware critic (Abu-Khalaf & Lewis 2005) and the gyroscopic term --------------
+#
+# Input cost U(u) = 2 int_0^u lam atanh(v / lam) dv per channel instead of u^T u (docs/saturation.md):
+# the minimiser of U(u) + a^T u, a = g^T dV/dz~, is u = -lam tanh(a / (2 lam))  (the saturated (21)),
+# and the minimum is -2 lam^2 ln cosh(a / (2 lam)), so the Bellman residual (22) becomes
+#   e = z~^T z~ + dV^T f - 2 sum_c lam_c^2 ln cosh(a_c / (2 lam_c))                      (22s)
+# with de/dW = dphi (f + g u^)  (the paper's sigma, at the saturated u^) for law (23).
+# The integrator's disc ||u|| <= lam uses the radial form: U depends on ||u|| only, u = -lam tanh(||a|| /
+# (2 lam)) a / ||a||, minimum -2 lam^2 ln cosh(||a|| / (2 lam)). lam = inf gives the paper's terms.
+# Every function takes (state, W, lam) and nothing of the loop, so other learning laws can call them.
+
+@nb.njit(cache=True, inline="always")
+def _lncosh(x):
+    """ln cosh x without overflow (large |x|) or cancellation (small |x|: log1p(2 sinh^2(x / 2)))."""
+    ax = abs(x)
+    if ax < 1.0:
+        sh = np.sinh(0.5 * ax)
+        return np.log1p(2.0 * sh * sh)
+    return ax + np.log1p(np.exp(-2.0 * ax)) - np.log(2.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _sat1(a, lam):
+    """One channel of the saturated (21): -lam tanh(a / (2 lam)); -a / 2 for lam = inf."""
+    if lam == np.inf:
+        return -0.5 * a
+    return -lam * np.tanh(a / (2.0 * lam))
+
+
+@nb.njit(cache=True, inline="always")
+def _hmin1(a, lam):
+    """min_u U(u) + a u of one channel: -2 lam^2 ln cosh(a / (2 lam)); -a^2 / 4 for lam = inf."""
+    if lam == np.inf:
+        return -0.25 * a * a
+    return -2.0 * lam * lam * _lncosh(a / (2.0 * lam))
+
+
+@nb.njit(cache=True, inline="always")
+def _sat_radial(a0, a1, lam):
+    """The radial saturated (21) on the disc ||u|| <= lam: -lam tanh(||a|| / (2 lam)) a / ||a||."""
+    n = np.sqrt(a0 * a0 + a1 * a1)
+    if lam == np.inf:
+        return -0.5 * a0, -0.5 * a1
+    if n == 0.0:
+        return 0.0, 0.0
+    c = -lam * np.tanh(n / (2.0 * lam)) / n
+    return c * a0, c * a1
+
+
+@nb.njit(cache=True, inline="always")
+def _sat_radial_jac(a0, a1, lam):
+    """M = -d u / d a of _sat_radial (symmetric 2x2 as m00, m01, m11): 1/2 sech^2(rho) a^ a^T +
+    (lam tanh(rho) / ||a||) (I - a^ a^T), rho = ||a|| / (2 lam); 1/2 I for lam = inf or a = 0."""
+    n = np.sqrt(a0 * a0 + a1 * a1)
+    if lam == np.inf or n == 0.0:
+        return 0.5, 0.0, 0.5
+    rho = n / (2.0 * lam)
+    th = np.tanh(rho)
+    radial, tangential = 0.5 * (1.0 - th * th), lam * th / n
+    h0, h1 = a0 / n, a1 / n
+    return (radial * h0 * h0 + tangential * h1 * h1, (radial - tangential) * h0 * h1,
+            radial * h1 * h1 + tangential * h0 * h0)
+
+
+@nb.njit(cache=True)
+def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q=1.0):
+    """terms_integrator for the input cost U (radial, ||u|| <= lam) and state cost q ||z~||^2: (22s), (23),
+    the stabiliser.
+
+    (x, y) = z~; (u0, u1) = the control the switch judges. Writes sigma, W_dot (3,); returns (e, m, Upsilon)."""
+    a0, a1 = _grad2(W, i, x, y)                               # a = g^T dphi^T W (g = I)
+    e = q * (x * x + y * y) + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)   # (22s), f = 0
+    s0, s1 = _sat_radial(a0, a1, lam)                         # u^ = the saturated goal control
+    sg = _dphi_v2(x, y, s0, s1)                               # sigma = de/dW = dphi (f + g u^)
+    m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
+    sigma[0], sigma[1], sigma[2] = sg
+    _learn(W, i, sigma, e, m, alpha, F, wdot)                 # (23)
+    ups = 0.0
+    if stabiliser:   # as terms_integrator; -d(dK^T g u^)/dW = dphi g M g^T dK
+        if 2.0 * (x * u0 + y * u1) + margin * 4.0 * (x * x + y * y) >= 0.0:
+            ups = 1.0
+            m00, m01, m11 = _sat_radial_jac(a0, a1, lam)
+            b0, b1 = 2.0 * x, 2.0 * y                         # g^T dK
+            st = _dphi_v2(x, y, m00 * b0 + m01 * b1, m01 * b0 + m11 * b1)
+            for k in range(3):
+                wdot[k] += alpha * st[k]                      # lam = inf: M = I/2, the paper's term
+    return e, m, ups
+
+
+@nb.njit(cache=True)
+def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot,
+                       q=1.0):
+    """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w) and state cost
+    q ||z~||^2; sigma, W_dot (10,)."""
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
+    a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
+    e = q * (x * x + y * y + c * c + s * s) + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)   # (22s), f = 0
+    v, w = _sat1(a0, lam_v), _sat1(a1, lam_w)                 # u^
+    sg = _dphi_v4(x, y, c, s, C * v, S * v, -S * w, C * w)    # sigma = dphi g u^
+    m = 1.0
+    for k in range(10):
+        sigma[k] = sg[k]
+        m += sg[k] * sg[k]
+    _learn(W, i, sigma, e, m, alpha, F, wdot)
+    ups = 0.0
+    if stabiliser:
+        decay = 2.0 * ((x * C + y * S) * u0 + (s * C - c * S) * u1)
+        if decay + margin * 4.0 * (x * x + y * y + c * c + s * s) >= 0.0:
+            ups = 1.0
+            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)   # g^T dK
+            # -du_c/da_c = 1/2 sech^2(a_c / (2 lam_c)) per channel (1/2 for lam = inf)
+            t0 = 0.0 if lam_v == np.inf else np.tanh(a0 / (2.0 * lam_v))
+            t1 = 0.0 if lam_w == np.inf else np.tanh(a1 / (2.0 * lam_w))
+            b0 *= 0.5 * (1.0 - t0 * t0)
+            b1 *= 0.5 * (1.0 - t1 * t1)
+            st = _dphi_v4(x, y, c, s, C * b0, S * b0, -S * b1, C * b1)
+            for k in range(10):
+                wdot[k] += alpha * st[k]
+    return e, m, ups
+
+
+@nb.njit(cache=True, inline="always")
+def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
+    """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
+    critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
+    faded out linearly once the goal lies to the left of them by more than eps (d^ . t^ < -eps, t^ =
+    -J G^ the roundabout's direction). A fixed-sense rotation that opposes a goal on the left balances
+    the goal's tangential pull in a new, stable standoff; gated, the robot passes on the side of its
+    goal and the symmetric standoff (goal straight behind the neighbours) still turns right."""
+    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
+    if nd == 0.0 or ng == 0.0:
+        return 1.0 if ng > 0.0 else 0.0
+    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
+    if cphi <= 0.0:
+        return 0.0
+    tau = (d0 * gvy - d1 * gvx) / (nd * ng)               # d^ . (-J G^), -J G = (G_y, -G_x)
+    return cphi * min(1.0, max(0.0, 1.0 + tau / eps))
+
+
+@nb.njit(cache=True, inline="always")
+def rotation2(gvx, gvy, lam, k):
+    """The gyroscopic term u_rot = -k J dV_ii/dp (J the +90 deg rotation; the same sense for every robot):
+    perpendicular to dV_ii/dp, so it adds nothing to dV/dt = sum_i dV_ii/dp_i . u_i. With a bound lam
+    its length is 2 k lam tanh(||dV_ii/dp|| / (2 lam)) (the unbounded k ||dV_ii/dp|| as lam -> inf)."""
+    if k == 0.0:
+        return 0.0, 0.0
+    if lam == np.inf:
+        return k * gvy, -k * gvx
+    n = np.sqrt(gvx * gvx + gvy * gvy)
+    if n == 0.0:
+        return 0.0, 0.0
+    c = 2.0 * k * lam * np.tanh(n / (2.0 * lam)) / n
+    return c * gvy, -c * gvx
+
+
+@nb.njit(cache=True, inline="always")
+def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
+    """The saturated (21) on the disc plus the gyroscopic term (times rotation_gate unless gate is False),
+    shortened to stay in the disc:
+    u = u_s + t u_rot with the largest t in [0, 1] such that ||u|| <= lam. u_rot is perpendicular to
+    dV_ii/dp, so dV_ii/dp . u = dV_ii/dp . u_s whatever t is."""
+    a0, a1 = _grad2(W, i, x, y)
+    s0, s1 = _sat_radial(a0 + gvx, a1 + gvy, lam)
+    r0, r1 = rotation2(gvx, gvy, lam, k)
+    if gate:
+        q = rotation_gate(-a0, -a1, gvx, gvy)
+        r0, r1 = q * r0, q * r1
+    rr = r0 * r0 + r1 * r1
+    if rr == 0.0:
+        return s0, s1
+    t = 1.0
+    if lam != np.inf:
+        sr, ss = s0 * r0 + s1 * r1, s0 * s0 + s1 * s1
+        if ss + 2.0 * sr + rr > lam * lam:    # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
+            t = (-sr + np.sqrt(max(sr * sr - rr * (ss - lam * lam), 0.0))) / rr
+    return s0 + t * r0, s1 + t * r1
+
+
+@nb.njit(cache=True, inline="always")
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
+    """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k sat(h . dV_ii/dp)
+    (h = (C, S); turn right when the repulsion's gradient points ahead), added to omega and clipped to
+    lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier nothing."""
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
+    g0 += gvx
+    g1 += gvy
+    v = _sat1(C * g0 + S * g1, lam_v)
+    w = _sat1(C * g3 - S * g2, lam_w)
+    if k != 0.0:
+        gd0, gd1 = g0 - gvx, g1 - gvy                         # the critic's own position gradient
+        q = rotation_gate(-gd0, -gd1, gvx, gvy) if gate else 1.0
+        w += q * k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
+        if lam_w != np.inf:
+            w = min(lam_w, max(-lam_w, w))
+    return v, w
+
+
 @nb.njit(cache=True)
 def _robot(P, st, i, sigma, wdot, k0, sig_k, w_k):
     """Algorithm 1, lines 3-4, for robot i of RobotState st: the error z~, (23) on W^_i (Euler step dt when
     learn), then (21) with st.gV[i] = dV_ii/dp_i. With P.extrapolation, (23) also averages over P.extrap_q of
-    its states from k0 on (``extrapolate``). Returns u_i = (u0, u1)."""
+    its states from k0 on (``extrapolate``). Returns u_i = (u0, u1).
+    P.saturate: the saturation-aware critic (lambda = P.vmax, P.wmax; state cost P.state_weight);
+    P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none)."""
     W, applied, learn, dt = st.W, P.switch_applied, P.learn, P.dt
     gvx, gvy = st.gV[i, 0], st.gV[i, 1]
     x, y, c, s, C, S = _error(P, st.p[i, 0], st.p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1],
                               st.goal_th[i])   # z~ = z - z^d
+    sat, krot, q = P.saturate, P.rotation_gain, P.state_weight
+    lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
+    plain = not sat and krot == 0.0
     if P.model == INTEGRATOR:
-        u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
-        terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot)
+        if plain:
+            u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
+        else:
+            u0, u1 = (_control2_sat(W, i, x, y, gvx, gvy, lv, krot) if applied
+                      else _control2_sat(W, i, x, y, 0.0, 0.0, lv, 0.0))
+        if sat:
+            terms_integrator_sat(x, y, W, i, lv, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot, q)
+        else:
+            terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot)
     else:
-        u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
-                  else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-        terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot)
+        if plain:
+            u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
+                      else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
+        else:
+            u0, u1 = (_control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot) if applied
+                      else _control4_sat(W, i, x, y, c, s, C, S, 0.0, 0.0, lv, lw, 0.0))
+        if sat:
+            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma,
+                               wdot, q)
+        else:
+            terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot)
     if P.extrapolation.shape[0] > 0:
         hf = P.heading_fixed and P.model != INTEGRATOR
         cdf, sdf = (np.cos(st.goal_th[i]), np.sin(st.goal_th[i])) if hf else (1.0, 0.0)
@@ -410,9 +633,15 @@ def _robot(P, st, i, sigma, wdot, k0, sig_k, w_k):
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
     if P.model == INTEGRATOR:                                  # line 4: (21) with the updated W^
-        u0, u1 = _control2(W, i, x, y, gvx, gvy)
+        if plain:
+            u0, u1 = _control2(W, i, x, y, gvx, gvy)
+        else:
+            u0, u1 = _control2_sat(W, i, x, y, gvx, gvy, lv, krot)
     else:
-        u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+        if plain:
+            u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+        else:
+            u0, u1 = _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot)
     return u0, u1
 
 

@@ -98,11 +98,15 @@ class _Run:
             removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
             external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
-            end_when_reached=cfg.end_when_reached, obstacles=obstacles, **critic)
+            end_when_reached=cfg.end_when_reached, obstacles=obstacles,
+            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight, **critic)
         if cfg.method == "potential-optimal":
             W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
+            if cfg.weight_init_optimal:   # sqrt(q) ||z~||^2, the unconstrained optimum for Q = q I (integrator)
+                a, b = np.triu_indices(n)
+                W += np.sqrt(cfg.state_weight) * (a == b).astype(float)[None, :]
         self.C = kernel.counters(sim.time())
         self.ist, self.fst = self.C
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
