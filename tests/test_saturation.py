@@ -234,10 +234,11 @@ def test_gyroscopic_term_resolves_symmetric_swaps_the_critic_deadlocks_in(n):
     import mj_saferl
     from mj_saferl.experiments.metrics import deadlock
 
-    plain = mj_saferl.run_episode(swap_config(n))
+    # the paper's learning law (the extrapolated default resolves these swaps too: 2 and 4 robots arrive in 6.5 s)
+    plain = mj_saferl.run_episode(swap_config(n, learning="paper"))
     assert plain.summary["reached"] == 0 and plain.summary["collision_free"]
     assert deadlock(plain.log, plain.config, np.asarray(plain.config.goals))[0]
-    for cfg in (swap_config(n, rotation_gain=0.5), swap_config(n, method="critic-sat")):
+    for cfg in (swap_config(n, rotation_gain=0.5, learning="paper"), swap_config(n, method="critic-sat")):
         res = mj_saferl.run_episode(cfg)
         assert res.summary["all_reached"] and res.summary["collision_free"], (cfg.method, res.summary["reached"])
         assert res.summary["sim_seconds"] < 20.0
