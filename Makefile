@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test paper campaign compare bench clean
+.PHONY: demo test lint paper campaign compare bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -40,7 +40,13 @@ bench: $(STAMP)
 	$(PY) scripts/bench_speed.py
 	$(PY) scripts/bench_render.py
 
-test: $(DEV_STAMP)
+# lint: ruff's lint rules (no `ruff format --check`: the tree is not ruff-formatted, see pyproject.toml) and
+# mypy over the modules outside the numba kernel
+lint: $(DEV_STAMP)
+	$(VENV)/bin/ruff check mj_saferl tests scripts examples
+	$(VENV)/bin/mypy
+
+test: lint
 	$(PY) -m pytest -q
 
 clean:

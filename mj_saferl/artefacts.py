@@ -67,7 +67,8 @@ def atomic_path(path: str | Path, check=None) -> Iterator[Path]:
     try:
         yield tmp
         if not tmp.is_file() or tmp.stat().st_size == 0:
-            raise WriteError(f"cannot write {path}: the writer produced {'an empty file' if tmp.exists() else 'no file'}")
+            what = "an empty file" if tmp.exists() else "no file"
+            raise WriteError(f"cannot write {path}: the writer produced {what}")
         if check is not None:
             problem = check(tmp)
             if problem:

@@ -9,7 +9,7 @@ import dataclasses
 import difflib
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +92,8 @@ def _suggest(key: str, options) -> str:
 def _check_keys(d: dict, where: str) -> None:
     for k in d:
         if k not in FIELD_NAMES:
-            raise ConfigError(f"{where}: unknown key {k!r}{_suggest(k, FIELD_NAMES)}; expected one of the Config fields")
+            raise ConfigError(f"{where}: unknown key {k!r}{_suggest(k, FIELD_NAMES)}; "
+                              "expected one of the Config fields")
 
 
 def _coerce(name: str, value: Any) -> Any:
@@ -298,7 +299,8 @@ def validate(cfg: Config) -> None:
     if cfg.heading_mode not in HEADING_MODES:
         raise ConfigError(f"heading_mode: got {cfg.heading_mode!r}, expected one of {HEADING_MODES}")
     if cfg.close_start is not None and not r < cfg.close_start:
-        raise ConfigError(f"close_start: got {cfg.close_start!r}, expected > safety_distance r = {r!r} (Assumption 2.1)")
+        raise ConfigError(f"close_start: got {cfg.close_start!r}, expected > safety_distance r = {r!r} "
+                          "(Assumption 2.1)")
     if cfg.start_separation <= r and cfg.starts is None:
         raise ConfigError(f"start_separation: got {cfg.start_separation!r}, expected > safety_distance r = {r!r}")
     n = cfg.robots

@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .robots import MODELS_DIR, ROBOTS
+from .robots import MODELS_DIR, ROBOTS, RobotType
 from .robots.registry import ROBOT_PREFIX, robot_name
 
 
@@ -57,7 +57,7 @@ def _parse(path: Path) -> ET.Element:
         raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
 
 
-def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
+def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float, half_extent: float,
                     robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
@@ -155,8 +155,9 @@ class Sim:
     MuJoCo's silent reset of a diverged state is disabled: divergence shows in ``warnings()``.
     """
 
-    def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
-                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None):
+    def __init__(self, robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float,
+                 half_extent: float = 8.0, robot_file: Path | None = None, arena_file: Path | None = None,
+                 ctrl_limits=None):
         self.robot, self.n = robot, n
         self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits)
         try:
@@ -205,7 +206,8 @@ class Sim:
             inertia = float(m.body_inertia[b, 2] if hinge else m.body_mass[b])
             lag = inertia / kv if kv > 0 else float("inf")
             if not lag <= MAX_SERVO_LAG:
-                raise ModelError(f"model file {path}: actuator {m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))!r} has servo "
+                act = m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))
+                raise ModelError(f"model file {path}: actuator {act!r} has servo "
                                  f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
                                  f"expected <= {MAX_SERVO_LAG:g} s")
 
@@ -291,8 +293,10 @@ class Sim:
         qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
         bad = np.array([int(getattr(mujoco.mjtWarning, "mjWARN_" + w)) for w in _DIVERGED], dtype=np.int64)
         return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
-                    contact_adr=self.contact_adr, warnings=d.warning.number, bad_warnings=bad, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
-                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64), qth=np.ascontiguousarray(qth, dtype=np.int64),
+                    contact_adr=self.contact_adr, warnings=d.warning.number, bad_warnings=bad,
+                    qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64),
+                    qth=np.ascontiguousarray(qth, dtype=np.int64),
                     act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
                     geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)
 

@@ -15,12 +15,9 @@ import numpy as np
 from .config import resolve
 from .methods import Method, MethodSetup
 from .robots import get_robot
-from .scenarios import make_episode
+from .scenarios import Episode, make_episode
 
-DYNAMICS_M = {"integrator": 2, "unicycle": 2}
-
-
-def _setup(dynamics: str, robots: int, seed: int) -> MethodSetup:
+def _setup(dynamics: str, robots: int, seed: int) -> tuple[MethodSetup, Episode]:
     cfg = resolve(dynamics=dynamics, robots=robots, seed=seed, vmax=1.0,
                   turn_rate_max=4.0 if get_robot(dynamics).heading else None)
     ep = make_episode(cfg, 3)
@@ -38,9 +35,10 @@ def check_method(factory, dynamics=("integrator", "unicycle"), robots: int = 6, 
         setup, ep = _setup(dyn, robots, seed)
         rng = np.random.default_rng(seed)
         a, b = factory(setup), factory(setup)
-        assert isinstance(a, Method), f"{dyn}: {type(a).__name__} has no control(t, positions, headings, velocities, active)"
-        p = np.array(ep.starts, dtype=float)
-        th = None if ep.headings is None else np.array(ep.headings, dtype=float)
+        assert isinstance(a, Method), \
+            f"{dyn}: {type(a).__name__} has no control(t, positions, headings, velocities, active)"
+        p = np.array(ep.starts, dtype=np.float64)
+        th = None if ep.headings is None else np.array(ep.headings, dtype=np.float64)
         active = np.ones(robots, dtype=bool)
         active[-1] = False
         history = []
@@ -50,7 +48,8 @@ def check_method(factory, dynamics=("integrator", "unicycle"), robots: int = 6, 
             args = (p.copy(), None if th is None else th.copy(), v.copy(), active.copy())
             history.append((t, args))
             u = np.asarray(a.control(t, *_copy(args)))
-            assert u.shape == (robots, DYNAMICS_M[dyn]), f"{dyn}: u has shape {u.shape}, expected {(robots, 2)}"
+            m = get_robot(dyn).dynamics.m
+            assert u.shape == (robots, m), f"{dyn}: u has shape {u.shape}, expected {(robots, m)}"
             assert np.isfinite(u[active]).all(), f"{dyn}: u of active robots is not finite at t = {t:g}: {u}"
             u2 = np.asarray(b.control(t, *_copy(args)))
             assert np.array_equal(u[active], u2[active]), f"{dyn}: two instances gave different u for the same input"

@@ -10,7 +10,6 @@ import pytest
 
 import mj_saferl
 from mj_saferl.config import ConfigError
-from mj_saferl.core import generic
 from mj_saferl.core.basis import QuadraticBasis
 from mj_saferl.core.critic import CriticParams, critic_terms
 from mj_saferl.core.dynamics import INTEGRATOR, UNICYCLE, Dynamics

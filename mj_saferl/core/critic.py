@@ -1,7 +1,8 @@
 """One critic per robot: Bellman residual (22), learning law (23) and the stabilising term of Section IV.
 
 NumPy-facing API over the compiled kernel (``mj_saferl.kernel``, the paper's two models: integrator
-and unicycle, both with f = 0; any other Dynamics: the generic NumPy form, ``core.generic``); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
+and unicycle, both with f = 0; any other Dynamics: the generic NumPy form, ``core.generic``); row i is
+robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
 z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
 from __future__ import annotations

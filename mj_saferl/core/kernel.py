@@ -34,7 +34,8 @@ RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 # the model ids the kernel dispatches on (Params.model)
 INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2   # GENERIC: u comes from Python (core.generic)
 # integer counters Counters.ints[...]
-K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
+(K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND,
+ AUDITED) = range(13)
 # float counters Counters.floats[...]
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3

@@ -50,7 +50,8 @@ def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
 def undefined_error(ist, fst, r: float) -> PotentialUndefined:
     """The error for a kernel status UNDEFINED: the pair it left in ist / fst."""
     return PotentialUndefined(f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
-                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} <= r = {r:g}")
+                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} "
+                              f"<= r = {r:g}")
 
 
 def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:

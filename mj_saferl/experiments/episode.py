@@ -59,7 +59,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
         result, sim, stopped = _simulate(config, progress, t_start)
-        if tmp is not None:
+        if tmp is not None and out is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
@@ -90,7 +90,8 @@ class _Run:
             wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
             removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
-            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle", end_when_reached=cfg.end_when_reached)
+            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
+            end_when_reached=cfg.end_when_reached)
         if cfg.method == "potential-optimal":
             a, b = np.triu_indices(n)
             W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
@@ -171,8 +172,9 @@ def _simulate(cfg: Config, progress, t_start: float):
                                  cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
+        assert cfg.vmax is not None   # validate(): the guard needs vmax
         guard = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                            dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+                            dynamics=str(robot.guard), turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
@@ -214,7 +216,8 @@ def _simulate(cfg: Config, progress, t_start: float):
         bad = sim.diverged()
         if bad:
             raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
+                                 "the commands were too large for the timestep "
+                                 f"(max |u| = {np.max(np.abs(run.u)):.4g})")
         if bar is not None:
             bar.update(min(run.k, n_ctrl) - bar.n)
     if status == kernel.NONFINITE:
@@ -228,7 +231,7 @@ def _simulate(cfg: Config, progress, t_start: float):
         stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
     k = run.k
     logs, n_log = run.logs, int(run.ist[kernel.NLOG])
-    active, arrival = run.active, run.arrival
+    arrival = run.arrival
     removes = run.P.removes
     steps, contacts = int(run.ist[kernel.STEPS]), int(run.ist[kernel.CONTACTS])
     wall = time.perf_counter() - t_loop
@@ -274,7 +277,7 @@ def _simulate(cfg: Config, progress, t_start: float):
         "speed_limit": cfg.vmax,
         "guard": guard.summary() if guard is not None else None,
         "method": cfg.method,
-        "method_info": method.summary() if hasattr(method, "summary") else None,
+        "method_info": method.summary() if method is not None and hasattr(method, "summary") else None,
     }
     return EpisodeResult(cfg, summary, log), sim, stopped
 

@@ -92,7 +92,7 @@ def _pid_alive(pid: int) -> bool:
 def clean_stale(parent: Path, name: str) -> list[Path]:
     """Remove ``.NAME.incomplete-PID`` / ``.NAME.replaced-PID`` directories in ``parent`` whose process is
     gone and which carry the marker (so: written by this tool). Returns what was removed."""
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(parent).iterdir())
     except OSError:

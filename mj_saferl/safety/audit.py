@@ -16,6 +16,8 @@ Arrays: ``positions (N, 2)`` metres, one row per robot; ``active (N,)`` bool.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..core import kernel
@@ -23,7 +25,10 @@ from ..core.potential import DENSE_LIMIT
 
 
 class SafetyViolation(RuntimeError):
-    """Two robots came within r of each other (at a sample, or between samples)."""
+    """Two robots came within r of each other (at a sample, or between samples). ``result``: the recorded run
+    up to the violation, when run_episode raised it."""
+
+    result: Any = None
 
     def __init__(self, time: float, pair: tuple[int, int], distance: float, kind: str, r: float):
         self.time, self.pair, self.distance, self.kind, self.r = float(time), (int(pair[0]), int(pair[1])), \
@@ -117,6 +122,7 @@ class Auditor:
         nbad, _ = kernel.audit_step(p0, p1, act, float(time), self._P, self._C, self._ws, n <= self.dense_limit)
         if nbad and self.stop_on_violation:   # then this is the first violation
             fv = self._first()
+            assert fv is not None
             raise SafetyViolation(time, fv["pair"], fv["distance"], fv["kind"], self.r)
         return int(nbad)
 

@@ -104,7 +104,8 @@ def check_step_size(r: float, R: float, control_period: float, servo_lag: float,
     if reach > fraction * room:
         return (f"step too large: relative motion per control period plus servo stopping distance "
                 f"2*vmax*(control_period + servo_lag) = 2*{vmax:g}*({T:g} + {tau:g}) = {reach:.4g} m exceeds "
-                f"{fraction:g}*(R - r - margin) = {fraction:g}*({R:g} - {r:g} - {margin:.4g}) = {fraction * room:.4g} m; "
+                f"{fraction:g}*(R - r - margin) = {fraction:g}*({R:g} - {r:g} - {margin:.4g}) = "
+                f"{fraction * room:.4g} m; "
                 f"lower vmax or control_period, or raise detection_radius")
     if timestep is not None and margin < 2.0 * vmax * timestep:
         return (f"margin: got {margin:.4g} m, below the servo integration error 2*vmax*timestep = "
@@ -190,9 +191,9 @@ def solve_speed_interval(v0: float, alpha: np.ndarray, c: np.ndarray, vmax: floa
                 v = (c[k] - c[l]) / (alpha[k] - alpha[l])
                 if -vmax <= v <= vmax:
                     cand.append(v)
-    cand = np.asarray(cand)
-    slack = np.min(alpha[None, :] * cand[:, None] - c[None, :], axis=1)
-    return float(cand[int(np.argmax(slack))]), False
+    cands = np.asarray(cand)
+    slack = np.min(alpha[None, :] * cands[:, None] - c[None, :], axis=1)
+    return float(cands[int(np.argmax(slack))]), False
 
 
 # -- the guard ----------------------------------------------------------------------------------

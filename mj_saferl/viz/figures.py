@@ -154,7 +154,8 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
         handles += [Line2D([], [], color="0.3", ls=styles[j], label=rf"component $\hat W_{{i,{j + 1}}}$")
                     for j in range(eta)]
     if run.goal_regions:
-        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2, label="arrival time of robot i\n(vertical, its colour)"))
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2,
+                              label="arrival time of robot i\n(vertical, its colour)"))
     if run.n <= 20:
         handles += [Line2D([], [], color=colors[i], lw=2, label=f"robot {i}") for i in range(run.n)]
     ax.legend(handles=handles, fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)

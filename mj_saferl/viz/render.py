@@ -123,7 +123,7 @@ def gl_backend() -> str:
     platform = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
     if "OpenGL" in sys.modules and platform:
         # PyOpenGL is already bound to a platform in this process: only that one can work
-        candidates = (platform,) if platform in _BACKENDS else ()
+        candidates: tuple[str, ...] = (platform,) if platform in _BACKENDS else ()
     else:
         candidates = _BACKENDS
     reasons = []
