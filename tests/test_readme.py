@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 SNIPPETS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
-SLOW = {0, 3}   # a 20 s unicycle episode; a video, a campaign and a comparison (they take minutes)
+SLOW = {0, 3, 4}   # a 20 s unicycle episode; a video, a campaign and a comparison; a whole env episode
 
 
 def _env(extra=()):
@@ -41,7 +41,7 @@ def test_every_mj_saferl_name_in_the_readme_imports():
 
 
 def test_readme_has_the_snippets_this_test_knows():
-    assert len(SNIPPETS) == 4
+    assert len(SNIPPETS) == 5
 
 
 @pytest.mark.parametrize("k", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW else k
