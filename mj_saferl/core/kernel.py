@@ -27,6 +27,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from . import obstacles as _ob
+
 DENSE_MAX = 64
 
 # status codes of run()
@@ -34,11 +36,14 @@ RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 # the model ids the kernel dispatches on (Params.model)
 INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2   # GENERIC: u comes from Python (core.generic)
 # integer counters Counters.ints[...]
-(K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND,
- AUDITED) = range(13)
-# float counters Counters.floats[...]
+K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
+# ... and the obstacle audit's (obstacles.audit_obstacles' ost = ints[OBS_NVIOL:OBS_CONTACTS]), robot-obstacle contacts
+OBS_NVIOL, OBS_NVSTEPS, OBS_FIRST_I, OBS_FIRST_K, OBS_FIRST_KIND, OBS_CONTACTS = range(13, 19)
+# float counters Counters.floats[...] (obstacles.audit_obstacles' ofs = floats[OBS_MIN_DIST:])
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
+OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
+EXTRAP_W = 6   # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 
 
 class Params(NamedTuple):
@@ -69,6 +74,10 @@ class Params(NamedTuple):
     external: bool           # u comes from Python: run() does one control step per call
     drive_unicycle: bool     # (v, omega) -> the x/y servos along the heading and the yaw servo
     end_when_reached: bool   # end when every active robot is within reach_tol of its goal
+    extrapolation: np.ndarray  # (P, 6) the learning law "extrapolated"'s states (extrapolation_set); (0, 6): "paper"
+    alpha_ext: float         # their learning rate, alpha * extrapolation_gain
+    extrap_q: int            # how many of them each control step evaluates, in turn
+    obstacles: _ob.Packed    # static obstacles and their grid (obstacles.pack; empty: none)
 
 
 def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float = np.inf, r: float = 0.0,
@@ -77,9 +86,23 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
            timestep: float = 0.0, goal_radius: float = 0.0, vmax: float | None = None,
            wmax: float | None = None, reach_tol: float = 0.0, removes: bool = False,
            stop_on_violation: bool = False, substeps: int = 1, log_every: int = 1, n_ctrl: int = 0,
-           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False) -> Params:
+           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False,
+           extrapolation=None, extrapolation_gain: float = 1.0, extrapolation_per_step: int | None = None,
+           obstacles: _ob.Packed | None = None) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
-    has_heading None: from the model."""
+    has_heading None: from the model.
+
+    extrapolation: None for the paper's learning law (23) on the trajectory only, or the (P, 6) states of
+    ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
+    learning rate alpha * extrapolation_gain; extrapolation_per_step (1 .. P, None = P) of them per control step,
+    in turn (control step k evaluates states k q .. k q + q - 1 mod P): the average over P / q steps is the
+    average over all P at a fraction of the cost."""
+    ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.ascontiguousarray(extrapolation, dtype=float)
+    if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
+        raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
+    q = len(ext) if extrapolation_per_step is None else int(extrapolation_per_step)
+    if len(ext) and not 1 <= q <= len(ext):
+        raise ValueError(f"extrapolation_per_step: got {extrapolation_per_step!r}, expected 1 .. {len(ext)}")
     return Params(model=int(model), has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
                   R=float(R), r=float(r), alpha=float(alpha), F=float(F), stabiliser=bool(stabiliser),
                   margin=float(margin), switch_applied=bool(switch_applied), heading_fixed=bool(heading_fixed),
@@ -87,7 +110,9 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
                   vmax=np.inf if vmax is None else float(vmax), wmax=np.inf if wmax is None else float(wmax),
                   reach_tol=float(reach_tol), removes=bool(removes), stop_on_violation=bool(stop_on_violation),
                   substeps=int(substeps), log_every=int(log_every), n_ctrl=int(n_ctrl), external=bool(external),
-                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached))
+                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached),
+                  extrapolation=ext, alpha_ext=float(alpha) * float(extrapolation_gain), extrap_q=int(q),
+                  obstacles=_ob.pack((), r, R) if obstacles is None else obstacles)
 
 
 class MjViews(NamedTuple):
@@ -100,6 +125,7 @@ class MjViews(NamedTuple):
     ctrl: np.ndarray
     sensordata: np.ndarray
     contact_adr: int              # the contact sensor's entry in sensordata
+    obstacle_contact_adr: int     # the robot-obstacle contact sensor's entry (-1: no obstacles)
     warnings: np.ndarray          # mjData.warning.number
     bad_warnings: np.ndarray      # the instability warnings that stop the episode
     qx: np.ndarray                # qpos address of each robot's x, y, yaw
@@ -148,9 +174,9 @@ class Counters(NamedTuple):
 
 def counters(t0: float = 0.0) -> Counters:
     """Fresh counters: no violation yet, running minima at inf, time t0."""
-    ist, fst = np.zeros(13, np.int64), np.zeros(6)
-    ist[FIRST_I] = -1
-    fst[TIME], fst[MIN_DIST], fst[MIN_SWEPT] = t0, np.inf, np.inf
+    ist, fst = np.zeros(19, np.int64), np.zeros(10)
+    ist[FIRST_I] = ist[OBS_FIRST_I] = ist[OBS_FIRST_K] = -1
+    fst[TIME], fst[MIN_DIST], fst[MIN_SWEPT], fst[OBS_MIN_DIST], fst[OBS_MIN_SWEPT] = t0, np.inf, np.inf, np.inf, np.inf
     return Counters(ist, fst)
 
 
@@ -227,12 +253,17 @@ def _learn(W, i, sig, e, m, alpha, F, wdot):
         wdot[k] = c * sig[k] - alpha * F * W[i, k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
     """Robot i's Bellman residual (22), learning law (23) and Section IV stabiliser; returns (e, m, Upsilon).
 
     (x, y) = z~; (u0, u1) = u^, the control the switch judges; P: Params. Writes sigma and W_dot (3,)."""
-    alpha, F, stabiliser, margin = P.alpha, P.F, P.stabiliser, P.margin
+    return state_terms_integrator(x, y, W, i, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot)
+
+
+@nb.njit(cache=True, inline="always")
+def state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """terms_integrator at one state with the rates given as scalars (the trajectory's and the extrapolation's)."""
     gx, gy = _grad2(W, i, x, y)                               # dphi^T W  (= g^T dphi^T W, g = I)
     e = x * x + y * y - 0.25 * (gx * gx + gy * gy)            # (22) with f = 0
     sg = _dphi_v2(x, y, -0.5 * gx, -0.5 * gy)                 # sigma = dphi (f - 1/2 g g^T dphi^T W)
@@ -249,10 +280,15 @@ def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
     return e, m, ups
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot):
     """As terms_integrator for the unicycle: z~ = (x, y, c, s), heading cos/sin (C, S); sigma, W_dot (10,)."""
-    alpha, F, stabiliser, margin = P.alpha, P.F, P.stabiliser, P.margin
+    return state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot)
+
+
+@nb.njit(cache=True, inline="always")
+def state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
+    """terms_unicycle at one state with the rates given as scalars."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)                 # dphi^T W
     a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
     e = x * x + y * y + c * c + s * s - 0.25 * (a0 * a0 + a1 * a1)   # (22) with f = 0
@@ -289,10 +325,71 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
     return -0.5 * (C * g0 + S * g1), -0.5 * (C * g3 - S * g2)
 
 
+# -- Bellman-error extrapolation (concurrent learning; Kamalapurkar, Walters & Dixon, Automatica 2016) ----
+#
+# On a straight path sigma(s v) = s^2 sigma(v): the on-trajectory information int sigma sigma^T / m^2 has rank 1
+# and W^ freezes wherever the transient left it. With its own model only (f_i = 0, g_i, its own goal), robot i
+# also evaluates the residual (22), the gradient term of (23) and the stabiliser at fixed states z_k around its
+# own goal and adds their average. The stabiliser is judged on the goal controller (20) at z_k (no neighbour is
+# sensed there). The Bellman term alone has spurious equilibria: at W^ = [a, 0, 0] (integrator) the policy never
+# acts in y, so sigma = dphi(-1/2 g g^T dphi^T W^) has no y^2 component and w_2 never moves; the stabiliser
+# at the z_k, where (20) fails to decrease K, is what pushes W^ out of them.
+
+EXTRAP_GOLDEN = np.pi * (3.0 - np.sqrt(5.0))   # rad, the unicycle's heading step between extrapolation states
+
+
+def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
+    """The (P, 6) extrapolation states of a robot, relative to its own goal: rows (x, y, C, S, cb, sb) with
+    (x, y) = p_k - p^d (m), (C, S) = cos, sin of the heading, (cb, sb) the unit vector from p_k to the goal
+    (the bearing q^d of heading_mode "bearing").
+
+    integrator (n = 2): (x, y) = radius (cos a_k, sin a_k), a_k = k pi / P (half a circle: phi(-z) = phi(z)).
+    unicycle (n = 4): a_k = 2 pi k / P and headings th_k = k * EXTRAP_GOLDEN (the golden angle, so that
+    every P gives headings spread over the circle and not aligned with the positions)."""
+    if points < 1 or not radius > 0:
+        raise ValueError(f"extrapolation: got points = {points!r}, radius = {radius!r}, expected points >= 1 and "
+                         "radius > 0")
+    k = np.arange(points)
+    a = k * np.pi / points if n == 2 else 2 * np.pi * k / points
+    th = np.zeros(points) if n == 2 else k * EXTRAP_GOLDEN
+    return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.cos(th), np.sin(th), -np.cos(a), -np.sin(a)])
+
+
+@nb.njit(cache=True, inline="always")
+def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
+    """wdot += (1/q) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
+    and the Section IV stabiliser) over the q states k = k0 .. k0 + q - 1 (mod P) of X (P, 6), Upsilon_k judged on
+    the goal controller (20) at z_k; alpha: the extrapolation's rate (Params.alpha_ext).
+
+    Reads only robot i's weights W[i] and its own model (the per-state terms functions); (cdf, sdf) is the
+    fixed goal heading's cos, sin (heading_fixed). sig_k, w_k: (eta,) scratch. Returns the mean e_k^2."""
+    P = X.shape[0]
+    inv = 1.0 / q
+    e2 = 0.0
+    for j in range(q):
+        k = (k0 + j) % P
+        x, y = X[k, 0], X[k, 1]
+        if model == INTEGRATOR:
+            u0, u1 = _control2(W, i, x, y, 0.0, 0.0)                          # (20) at z_k
+            e, _, _ = state_terms_integrator(x, y, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
+        else:
+            C, S = X[k, 2], X[k, 3]
+            cd, sd = (cdf, sdf) if heading_fixed else (X[k, 4], X[k, 5])
+            c, s = C - cd, S - sd                                             # z~_k = z_k - z^d
+            u0, u1 = _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
+            e, _, _ = state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin,
+                                           sig_k, w_k)
+        e2 += e * e
+        for j2 in range(len(w_k)):
+            wdot[j2] += inv * w_k[j2]
+    return e2 * inv
+
+
 @nb.njit(cache=True)
-def _robot(P, st, i, sigma, wdot):
+def _robot(P, st, i, sigma, wdot, k0, sig_k, w_k):
     """Algorithm 1, lines 3-4, for robot i of RobotState st: the error z~, (23) on W^_i (Euler step dt when
-    learn), then (21) with st.gV[i] = dV_ii/dp_i. Returns u_i = (u0, u1)."""
+    learn), then (21) with st.gV[i] = dV_ii/dp_i. With P.extrapolation, (23) also averages over P.extrap_q of
+    its states from k0 on (``extrapolate``). Returns u_i = (u0, u1)."""
     W, applied, learn, dt = st.W, P.switch_applied, P.learn, P.dt
     gvx, gvy = st.gV[i, 0], st.gV[i, 1]
     x, y, c, s, C, S = _error(P, st.p[i, 0], st.p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1],
@@ -304,6 +401,11 @@ def _robot(P, st, i, sigma, wdot):
         u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
                   else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
         terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot)
+    if P.extrapolation.shape[0] > 0:
+        hf = P.heading_fixed and P.model != INTEGRATOR
+        cdf, sdf = (np.cos(st.goal_th[i]), np.sin(st.goal_th[i])) if hf else (1.0, 0.0)
+        extrapolate(P.model, i, W, P.extrapolation, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, P.stabiliser,
+                    P.margin, sig_k, w_k, wdot)
     if learn:
         for k in range(W.shape[1]):
             W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
@@ -315,14 +417,17 @@ def _robot(P, st, i, sigma, wdot):
 
 
 @nb.njit(cache=True)
-def critic_terms_all(P, z, zt, W, u_switch, use_switch):
+def critic_terms_all(P, z, zt, W, u_switch, use_switch, goal_th):
     """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
 
-    P: Params (model, alpha, F, stabiliser, margin); z (N, n) states, zt (N, n) errors, W (N, eta);
-    u_switch (N, 2) is judged when use_switch, else the goal controller (20)."""
+    P: Params (model, alpha, F, stabiliser, margin, and the extrapolation: all P.extrapolation states are
+    averaged, whatever P.extrap_q); z (N, n) states, zt (N, n) errors, W (N, eta); u_switch (N, 2) is judged
+    when use_switch, else the goal controller (20); goal_th (N,) rad: the fixed goal headings (P.heading_fixed)."""
     N, eta = W.shape
     e, m, ups = np.empty(N), np.empty(N), np.empty(N)
     sigma, wdot = np.empty((N, eta)), np.empty((N, eta))
+    sig_k, w_k = np.empty(eta), np.empty(eta)
+    n_ext = P.extrapolation.shape[0]
     for i in range(N):
         if P.model == INTEGRATOR:
             x, y = zt[i, 0], zt[i, 1]
@@ -333,6 +438,11 @@ def critic_terms_all(P, z, zt, W, u_switch, use_switch):
             u0, u1 = ((u_switch[i, 0], u_switch[i, 1]) if use_switch
                       else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
             e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma[i], wdot[i])
+        if n_ext > 0:
+            hf = P.heading_fixed and P.model != INTEGRATOR
+            cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
+            extrapolate(P.model, i, W, P.extrapolation, 0, n_ext, cdf, sdf, hf, P.alpha_ext, P.stabiliser, P.margin,
+                        sig_k, w_k, wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -514,12 +624,23 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
+    O = P.obstacles
+    if len(O.kind):   # static obstacles within R: (10) on the surface distance, the robot's term alone
+        bad = np.empty(2)
+        i = _ob.obstacle_potential(p, active, P.R, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items,
+                                   st.V, st.gV, bad)
+        if i >= 0:   # FIRST_J = -1 - obstacle index marks an obstacle
+            C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = i, -1 - int(bad[0]), bad[1]
+            return UNDEFINED
     sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
+    sig_k, w_k = np.empty(W.shape[1]), np.empty(W.shape[1])
+    n_ext = P.extrapolation.shape[0]
+    k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0   # this control step's extrapolation states, in turn
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
             continue
-        u[i, 0], u[i, 1] = _robot(P, st, i, sigma, wdot)
+        u[i, 0], u[i, 1] = _robot(P, st, i, sigma, wdot, k0, sig_k, w_k)
     return RUNNING
 
 
@@ -739,6 +860,8 @@ def run(k_end, mj_step, P, M, st, C, L):
             fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
             ist[CONTACTS] += int(M.sensordata[M.contact_adr])
+            if M.obstacle_contact_adr >= 0:
+                ist[OBS_CONTACTS] += int(M.sensordata[M.obstacle_contact_adr])
             for w in M.bad_warnings:
                 if M.warnings[w] > 0:
                     ist[K] += 1
@@ -749,6 +872,11 @@ def run(k_end, mj_step, P, M, st, C, L):
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
             nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P, C, ws, dense)
+            O = P.obstacles
+            if len(O.kind):   # every robot's step against the static obstacles
+                nbad += _ob.audit_obstacles(p_prev, p, active, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy,
+                                            O.start, O.items, O.reach, ist[OBS_NVIOL:OBS_CONTACTS], fst[OBS_MIN_DIST:],
+                                            fst[TIME])
             if nbad and P.stop_on_violation:
                 ist[STOPPED] = 1
                 break

@@ -13,6 +13,7 @@ from ..core import kernel
 from ..safety.audit import NonFiniteError, SafetyViolation, check_finite
 from ..core.basis import QuadraticBasis
 from ..core import generic
+from ..core.critic import CriticParams
 from ..robots import get_robot
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
@@ -81,24 +82,25 @@ class _Run:
     """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
-    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool):
+    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool,
+                 obstacles=None):
         N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
         self.robot, self.basis = robot, QuadraticBasis(n)
         model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
+        learn = cfg.method != "potential-optimal"
+        critic = CriticParams.from_config(cfg).kernel_params(n, learn and model != kernel.GENERIC)
         self.P = kernel.params(
             model=model, has_heading=robot.heading,
-            R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=cfg.stabiliser,
-            margin=cfg.stabiliser_margin, switch_applied=cfg.stabiliser_switch == "applied",
-            heading_fixed=cfg.heading_mode == "fixed", learn=cfg.method != "potential-optimal",
+            R=cfg.detection_radius, r=cfg.safety_distance,
+            heading_fixed=cfg.heading_mode == "fixed", learn=learn,
             dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
             wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
             removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
             external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
-            end_when_reached=cfg.end_when_reached)
+            end_when_reached=cfg.end_when_reached, obstacles=obstacles, **critic)
         if cfg.method == "potential-optimal":
-            a, b = np.triu_indices(n)
-            W = (a == b).astype(float)[None, :].repeat(N, 0)   # W*^T phi(z~) = ||z~||^2, fixed
+            W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
         self.C = kernel.counters(sim.time())
@@ -199,12 +201,15 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     robot = get_robot(cfg.dynamics)
     dyn = robot.dynamics
     ep = make_episode(cfg, robot.basis_size)
+    obstacles = obstacle_pack(cfg, ep.obstacles)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
+    if ep.obstacles:   # the floor covers the obstacles too
+        extent = max(extent, *(float(np.max(np.abs(v))) + R for v in obstacle_polygons(ep.obstacles)))
     limits = robot.ctrl_limits(cfg.vmax, cfg.turn_rate_max)
     sim = Sim(robot, N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
               robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
-              starts=ep.starts, goals=ep.goals, colors=robot_colors(N))
+              starts=ep.starts, goals=ep.goals, colors=robot_colors(N), obstacles=ep.obstacles)
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
@@ -215,16 +220,17 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
         sg = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                         dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep)
+                         dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep,
+                         obstacles=obstacles)
     method = None
     if cfg.method not in KERNEL_METHODS:
         method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
-                                                     cfg.vmax, cfg.turn_rate_max))
+                                                     cfg.vmax, cfg.turn_rate_max, ep.obstacles))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
     if external is None:
         external = sg is not None or method is not None   # Python controls once per control step
-    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external)
+    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles)
     return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt)
 
 
@@ -264,7 +270,7 @@ def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: fl
         "safety_distance": cfg.safety_distance,
         "detection_radius": cfg.detection_radius,
         **audit,
-        "robot_contacts": contacts,
+        "robot_contacts": contacts - audit["obstacle_contacts"],   # robot-robot (obstacles counted apart)
         "collision_free": bool(contacts == 0 and audit["violations"] == 0),
         "status": "safety_violation" if stopped else "completed",
         "reached": reached,
@@ -339,7 +345,8 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
     audit = _audit_summary(run)
     if status == kernel.VIOLATION:
         fv = audit["first_violation"]
-        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
+        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"],
+                                  fv.get("safety_distance", r))
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
@@ -354,10 +361,36 @@ def _audit_summary(run: _Run) -> dict:
     if ist[kernel.FIRST_I] >= 0:
         first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
                  "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+    O = run.P.obstacles
+    if ist[kernel.OBS_FIRST_I] >= 0 and (first is None or fst[kernel.OBS_FIRST_T] < first["time"]):
+        k = int(ist[kernel.OBS_FIRST_K])
+        first = {"time": float(fst[kernel.OBS_FIRST_T]), "pair": [int(ist[kernel.OBS_FIRST_I]), k],
+                 "distance": float(fst[kernel.OBS_FIRST_D]), "kind": "obstacle",
+                 "how": "centre" if ist[kernel.OBS_FIRST_KIND] == 0 else "swept", "safety_distance": float(O.safe[k])}
     # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
     return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
             "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
-            "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+            "violations": int(ist[kernel.NVIOL] + ist[kernel.OBS_NVIOL]),
+            "violating_steps": int(ist[kernel.NVSTEPS] + ist[kernel.OBS_NVSTEPS]), "first_violation": first,
+            # static obstacles (robot centre to surface): counted apart, and in the totals above
+            "obstacles": len(O.kind), "obstacle_violations": int(ist[kernel.OBS_NVIOL]),
+            "min_obstacle_distance": _finite_or_none(fst[kernel.OBS_MIN_DIST]),
+            "min_obstacle_swept_distance": _finite_or_none(fst[kernel.OBS_MIN_SWEPT]),
+            "obstacle_contacts": int(ist[kernel.OBS_CONTACTS])}
+
+
+def obstacle_pack(cfg: Config, obstacles):
+    """The kernel's obstacle arrays and grid for this config (r_o default: obstacle_safety_distance or r)."""
+    from ..core.obstacles import pack
+    from ..scenarios import obstacle_safety_distance
+
+    return pack(tuple(obstacles), obstacle_safety_distance(cfg), cfg.detection_radius)
+
+
+def obstacle_polygons(obstacles):
+    from ..core.obstacles import polygon
+
+    return [np.asarray(polygon(o)) for o in obstacles]
 
 
 def _finite_or_none(x) -> float | None:
