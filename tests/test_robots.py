@@ -169,18 +169,3 @@ def test_a_robot_type_is_checked_when_declared():
     with pytest.raises(ValueError, match="joints"):
         RobotType("x", UNICYCLE, "unicycle.xml", ("x", "y"), ("vx", "vy"))
 
-
-def test_the_numpy_controller_uses_f_of_any_dynamics(rng):
-    from mj_saferl.core.controller import SafeCriticController
-
-    goals = np.array([[4.0, 0.0], [-4.0, 0.0], [0.0, 4.0]])
-    z = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, -0.7]])
-    W0 = rng.normal(0, 0.3, (3, 3))
-    p = CriticParams(alpha=10.0, F=0.0, stabiliser_margin=0.25)
-    twin = dataclasses.replace(INTEGRATOR, name="integrator-twin")   # f = 0: the kernel's integrator again
-    a, b = (SafeCriticController(d, goals, W0=W0.copy(), R=1.0, r=0.1, params=p) for d in (INTEGRATOR, twin))
-    np.testing.assert_allclose(b.step(z, np.ones(3, bool), 0.01), a.step(z, np.ones(3, bool), 0.01), atol=1e-12)
-    np.testing.assert_allclose(b.W, a.W, atol=1e-12)
-    c = SafeCriticController(_drift([0.5, 0.5]), goals, W0=W0.copy(), R=1.0, r=0.1, params=p)
-    c.step(z, np.ones(3, bool), 0.01)
-    assert np.max(np.abs(c.W - a.W)) > 1e-6          # the drift reaches the learning law (22)/(23)

@@ -10,7 +10,7 @@ import numpy as np
 from . import kernel
 from .basis import QuadraticBasis
 from .critic import CriticParams, check_kernel_model
-from .dynamics import INTEGRATOR, UNICYCLE, Dynamics
+from .dynamics import Dynamics
 from .potential import undefined_error
 
 HEADING_MODES = ("bearing", "fixed")
@@ -72,27 +72,8 @@ class SafeCriticController:
         gh = self.goal_headings if hasattr(self, "goal_headings") else None
         st = kernel.robot_state(goals=self.goals, W=self.W, goal_th=gh, active=np.asarray(active, dtype=bool),
                                 p=p, th=np.ascontiguousarray(th, dtype=float))
-        if self.dynamics in (INTEGRATOR, UNICYCLE):
-            status = kernel.critic_step(KP, st, C, kernel.workspace(N))
-        else:   # any other f, g: the generic (22)/(23), (21) with the kernel's neighbours and (10)
-            status = self._generic_step(KP, st, C, z, dt)
+        status = kernel.critic_step(KP, st, C, kernel.workspace(N))
         if status == kernel.UNDEFINED:
             raise undefined_error(C.ints, C.floats, self.r)
         self.last_potential = st.V
         return st.u
-
-    def _generic_step(self, KP, st, C, z, dt) -> int:
-        from . import generic
-
-        ws, cnt = kernel.pairs_within(st.p, st.active, KP.R, len(st.p) <= kernel.DENSE_MAX, kernel.workspace(len(st.p)))
-        _, pi, pj, pd = ws
-        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, KP.R, KP.r, st.V, st.gV)   # (10)
-        if k >= 0:
-            C.ints[kernel.FIRST_I], C.ints[kernel.FIRST_J], C.floats[kernel.BAD_D] = pi[k], pj[k], pd[k]
-            return kernel.UNDEFINED
-        _, zt = generic.errors(self.dynamics, st.p, st.th if self.dynamics.n == 4 else None, st.goals, st.goal_th,
-                               KP.heading_fixed)
-        st.u[:] = generic.critic_step(self.basis, self.dynamics, z, zt, st.W, st.gV, st.active, alpha=KP.alpha,
-                                      F=KP.F, stabiliser=KP.stabiliser, margin=KP.margin,
-                                      switch_applied=KP.switch_applied, learn=True, dt=dt)
-        return kernel.RUNNING
