@@ -266,7 +266,8 @@ def _print_estimate(tasks, args, what: str) -> None:
 
 
 def cell_name(dynamics: str, robots: int, scenario: str, mode: str) -> str:
-    """A campaign cell's name, each word once: integrator-N10-paper (scenario = mode = paper), unicycle-N10-paper-guard."""
+    """A campaign cell's name, each word once: integrator-N10-paper (scenario = mode = paper),
+    unicycle-N10-paper-guard."""
     return "-".join(dict.fromkeys([dynamics, f"N{robots}", scenario, mode]))
 
 

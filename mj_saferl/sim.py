@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .robots import MODELS_DIR, ROBOTS
+from .robots import MODELS_DIR, ROBOTS, RobotType
 from .robots.registry import ROBOT_PREFIX, robot_name
 
 
@@ -93,7 +93,7 @@ def _add_obstacles(world: ET.Element, sensor: ET.Element, obstacles, z: float) -
     ET.SubElement(sensor, "contact", name=OBSTACLE_SENSOR, body1=OBSTACLE_BODY, data="found", num="1")
 
 
-def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float,
+def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float, half_extent: float,
                     robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
                     starts=None, goals=None, colors=None, obstacles=()) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
@@ -214,7 +214,8 @@ def build_scene_xml(robot: RobotModel, n: int, hull_radius: float, timestep: flo
         bodies += "".join(
             f'<site name="{ROBOT_PREFIX.format(i)}goal" type="cylinder" size="{gs:.6g} 0.001" '
             f'pos="{g[0]:.17g} {g[1]:.17g} 0.001" '
-            f'rgba="{" ".join(f"{v:.4g}" for v in (list(colors[i][:3]) if colors is not None else [0.2, 0.4, 0.9]))} 0.5"'
+            f'rgba="{" ".join(f"{v:.4g}" for v in (list(colors[i][:3]) if colors is not None else [0.2, 0.4, 0.9]))}'
+            f' 0.5"'
             f' group="2"/>' for i, g in enumerate(goals))
     actuators = "".join(act_xml.replace(pre, ROBOT_PREFIX.format(i)) for i in range(n))
     return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
@@ -227,7 +228,8 @@ class Sim:
     MuJoCo's silent reset of a diverged state is disabled: divergence shows in ``warnings()``.
     """
 
-    def __init__(self, robot: RobotModel, n: int, hull_radius: float, timestep: float, half_extent: float = 8.0,
+    def __init__(self, robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float,
+                 half_extent: float = 8.0,
                  robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
                  starts=None, goals=None, colors=None, obstacles=()):
         """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`);
@@ -284,7 +286,8 @@ class Sim:
             inertia = float(m.body_inertia[b, 2] if hinge else m.body_mass[b])
             lag = inertia / kv if kv > 0 else float("inf")
             if not lag <= MAX_SERVO_LAG:
-                raise ModelError(f"model file {path}: actuator {m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))!r} has servo "
+                act = m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))
+                raise ModelError(f"model file {path}: actuator {act!r} has servo "
                                  f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
                                  f"expected <= {MAX_SERVO_LAG:g} s")
 

@@ -10,7 +10,6 @@ import pytest
 
 import mj_saferl
 from mj_saferl.config import ConfigError
-from mj_saferl.core import generic
 from mj_saferl.core.basis import QuadraticBasis
 from mj_saferl.core.critic import CriticParams, critic_terms
 from mj_saferl.core.dynamics import INTEGRATOR, UNICYCLE, Dynamics
@@ -169,3 +168,4 @@ def test_a_robot_type_is_checked_when_declared():
         RobotType("x", INTEGRATOR, "integrator.xml", ("x", "y"), ("vx", "vy"), kernel_model="fast")
     with pytest.raises(ValueError, match="joints"):
         RobotType("x", UNICYCLE, "unicycle.xml", ("x", "y"), ("vx", "vy"))
+

@@ -54,7 +54,8 @@ def undefined_error(ist, fst, r: float) -> PotentialUndefined:
                                   f"distance {float(fst[kernel.BAD_D]):.6g} from obstacle {-1 - int(ist[kernel.FIRST_J])}, "
                                   "within its safety distance r_o")
     return PotentialUndefined(f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
-                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} <= r = {r:g}")
+                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} "
+                              f"<= r = {r:g}")
 
 
 def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:

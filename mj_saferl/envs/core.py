@@ -268,7 +268,7 @@ class EnvCore:
 
     def observe(self) -> np.ndarray:
         """obs (N, obs_dim) float32 of the current state (rows of finished robots: their last state)."""
-        run, cfg = self.b.run, self.cfg
+        run = self.b.run
         st = run.st
         self._ws = self._f_observe(run.P, st.p, st.th, self.b.sim.velocities(), st.active, st.goals, st.goal_th,
                                    self.z, self._ws, self._radius, self.K, self._nb_d, self._nb_j, self._nbr,

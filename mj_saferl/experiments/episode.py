@@ -282,7 +282,8 @@ def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: fl
                        else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
         "all_reached": reached == N,
         "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
-        "final_max_error": float(log["max_error"][-1]) if len(log["max_error"]) else None,   # the last iteration always logs
+        # the last iteration always logs
+        "final_max_error": float(log["max_error"][-1]) if len(log["max_error"]) else None,
         "final_max_goal_distance": float(np.max(final_dist)),
         "wall_seconds": wall,
         "startup_seconds": startup,
@@ -334,7 +335,8 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
         bad = sim.diverged()
         if bad:
             raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
+                                 "the commands were too large for the timestep "
+                                 f"(max |u| = {np.max(np.abs(run.u)):.4g})")
         if bar is not None:
             bar.update(min(run.k, n_ctrl) - bar.n)
         if live is not None and (not run.P.external or run.k % frame == 0) and live(sim, run.time()) is False:

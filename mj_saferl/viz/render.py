@@ -124,7 +124,7 @@ def gl_backend() -> str:
     platform = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
     if "OpenGL" in sys.modules and platform:
         # PyOpenGL is already bound to a platform in this process: only that one can work
-        candidates = (platform,) if platform in _BACKENDS else ()
+        candidates: tuple[str, ...] = (platform,) if platform in _BACKENDS else ()
     else:
         candidates = _BACKENDS
     reasons = []
@@ -627,7 +627,8 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     source: a run directory (summary.json, config.toml, log.npz, model.xml) or an EpisodeResult.
     The video has round(video_seconds * fps) frames spread evenly over the logged time up to shortly after the
     robots stop moving (:func:`quiet_end`), each showing the last logged state at or before its time (default
-    video_seconds: real time up to 20 s, else a 20 s time-lapse); the last frame shows every robot's whole path. progress: tqdm bar (default: when stderr is a terminal). crf: x264 quality
+    video_seconds: real time up to 20 s, else a 20 s time-lapse); the last frame shows every robot's whole path.
+    progress: tqdm bar (default: when stderr is a terminal). crf: x264 quality
     (lower is better, 18-28 sensible). Raises RenderError when no OpenGL backend works.
     """
     import imageio.v2 as imageio

@@ -19,7 +19,7 @@ KEY_SPACE, KEY_MINUS, KEY_EQUAL, KEY_KP_ADD, KEY_KP_SUBTRACT, KEY_BACKSPACE = 32
 SPEEDS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 
 
-from .render import RenderError
+from .render import RenderError  # noqa: E402  (after the constants, as its author placed it)
 
 
 class NoDisplayError(RenderError):
