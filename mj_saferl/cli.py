@@ -348,7 +348,7 @@ def _one_line_warnings() -> None:
         else:
             shown(message, category, filename, lineno, file, line)
 
-    show.one_line = True
+    show.one_line = True  # type: ignore[attr-defined]
     warnings.showwarning = show
 
 

@@ -10,7 +10,7 @@ import difflib
 import math
 import tomllib
 import warnings
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -297,7 +297,8 @@ def validate(cfg: Config) -> None:
         if v is not None and v <= 0:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
     if cfg.saturation_aware and cfg.vmax is None:
-        raise ConfigError("saturation_aware: true needs vmax (the bound lambda of the input cost U(u)), got vmax = None")
+        raise ConfigError("saturation_aware: true needs vmax (the bound lambda of the input cost U(u)), "
+                          "got vmax = None")
     if cfg.state_weight != 1.0 and not cfg.saturation_aware:
         raise ConfigError(f"state_weight: got {cfg.state_weight!r} without saturation_aware, expected 1.0 (the paper's "
                           "Q = I) or saturation_aware = true")

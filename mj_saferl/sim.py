@@ -375,8 +375,11 @@ class Sim:
         qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
         bad = np.array([int(getattr(mujoco.mjtWarning, "mjWARN_" + w)) for w in _DIVERGED], dtype=np.int64)
         return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
-                    contact_adr=self.contact_adr, obstacle_contact_adr=self.obstacle_contact_adr, warnings=d.warning.number, bad_warnings=bad, qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
-                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64), qth=np.ascontiguousarray(qth, dtype=np.int64),
+                    contact_adr=self.contact_adr, obstacle_contact_adr=self.obstacle_contact_adr,
+                    warnings=d.warning.number, bad_warnings=bad,
+                    qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64),
+                    qth=np.ascontiguousarray(qth, dtype=np.int64),
                     act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
                     geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)
 

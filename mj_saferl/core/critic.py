@@ -56,7 +56,8 @@ class CriticParams:
         the weights do not move anyway)."""
         return {"alpha": self.alpha, "F": self.F, "stabiliser": self.stabiliser, "margin": self.stabiliser_margin,
                 "switch_applied": self.stabiliser_switch == "applied",
-                "extrapolation": self.extrapolation(n) if learn else None, "extrapolation_gain": self.extrapolation_gain,
+                "extrapolation": self.extrapolation(n) if learn else None,
+                "extrapolation_gain": self.extrapolation_gain,
                 "extrapolation_per_step": self.extrapolation_per_step if learn and self.learning != "paper" else None}
 
     def extrapolation(self, n: int):

@@ -36,7 +36,8 @@ RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 # the model ids the kernel dispatches on (Params.model)
 INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2   # GENERIC: u comes from Python (core.generic)
 # integer counters Counters.ints[...]
-K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED = range(13)
+(K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND,
+ AUDITED) = range(13)
 # ... and the obstacle audit's (obstacles.audit_obstacles' ost = ints[OBS_NVIOL:OBS_CONTACTS]), robot-obstacle contacts
 OBS_NVIOL, OBS_NVSTEPS, OBS_FIRST_I, OBS_FIRST_K, OBS_FIRST_KIND, OBS_CONTACTS = range(13, 19)
 # float counters Counters.floats[...] (obstacles.audit_obstacles' ofs = floats[OBS_MIN_DIST:])

@@ -121,8 +121,8 @@ def parse(value, where: str = "obstacles") -> tuple[Obstacle, ...]:
             a, b = _pt(w, "a", o["a"]), _pt(w, "b", o["b"])
             if a == b:
                 raise ObstacleError(f"{w}: a = b = {list(a)}, expected a segment of positive length")
-            ob = Obstacle("segment", a=a, b=b, thickness=_num(w, "thickness", o.get("thickness", DEFAULT_WALL_THICKNESS),
-                                                               True), safety_distance=sd)
+            th = _num(w, "thickness", o.get("thickness", DEFAULT_WALL_THICKNESS), True)
+            ob = Obstacle("segment", a=a, b=b, thickness=th, safety_distance=sd)
         out.append(ob)
     return tuple(out)
 
@@ -431,7 +431,8 @@ def audit_obstacles(p0, p1, active, kind, geo, safe, origin, h, gx, gy, start, i
             ofs[0] = min(ofs[0], dc)
             if dc - step > safe[k] and dc - step >= ofs[1]:
                 continue   # the distance is 1-Lipschitz: the step stays above dc - step, no news
-            ds = min(dc, _sw(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5], p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
+            ds = min(dc, _sw(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5],
+                             p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
             ofs[1] = min(ofs[1], ds)
             if ds <= safe[k]:
                 nbad += 1
@@ -495,8 +496,8 @@ def polygon(o: Obstacle, inflate: float = 0.0, sides: int = 16) -> list[tuple[fl
     rectangle along the segment (which contains the capsule)."""
     if o.kind == "disc":
         rad = (o.radius + inflate) / math.cos(math.pi / sides)
-        return [(o.centre[0] + rad * math.cos(2 * math.pi * k / sides), o.centre[1] + rad * math.sin(2 * math.pi * k / sides))
-                for k in range(sides)]
+        ang = [2 * math.pi * k / sides for k in range(sides)]
+        return [(o.centre[0] + rad * math.cos(a), o.centre[1] + rad * math.sin(a)) for a in ang]
     if o.kind == "box":
         c, s = math.cos(o.yaw), math.sin(o.yaw)
         hx, hy = o.half_sizes[0] + inflate, o.half_sizes[1] + inflate

@@ -50,8 +50,9 @@ def pair_potential(d: np.ndarray, R: float, r: float) -> np.ndarray:
 def undefined_error(ist, fst, r: float) -> PotentialUndefined:
     """The error for a kernel status UNDEFINED: the pair (or robot and obstacle) it left in ist / fst."""
     if int(ist[kernel.FIRST_J]) < 0:
+        k = -1 - int(ist[kernel.FIRST_J])
         return PotentialUndefined(f"repulsive potential (10) undefined: robot {int(ist[kernel.FIRST_I])} at surface "
-                                  f"distance {float(fst[kernel.BAD_D]):.6g} from obstacle {-1 - int(ist[kernel.FIRST_J])}, "
+                                  f"distance {float(fst[kernel.BAD_D]):.6g} from obstacle {k}, "
                                   "within its safety distance r_o")
     return PotentialUndefined(f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
                               f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} "

@@ -264,7 +264,8 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
 
     success: every robot at goal at the end; fraction_at_goal: the fraction that is (see
     :func:`at_goal`). violations, min_distance, min_swept_distance (m), robot_contacts: copied from
-    the summary; obstacle_violations, obstacle_contacts, min_obstacle_swept_distance likewise. makespan: max time_to_goal (s), NaN unless every robot reached; mean_time_to_goal:
+    the summary; obstacle_violations, obstacle_contacts, min_obstacle_swept_distance likewise.
+    makespan: max time_to_goal (s), NaN unless every robot reached; mean_time_to_goal:
     mean over the robots that reached. path_length, path_ratio, control_effort, cost_J, cost_ratio:
     means over the robots where defined (see :func:`per_robot_metrics`). deadlock, deadlock_time:
     :func:`deadlock` with ``deadlock_window`` (s) and ``deadlock_speed`` (m/s).

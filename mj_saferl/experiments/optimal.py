@@ -140,6 +140,7 @@ def unicycle_optimal_cost(start, heading, goal, goal_radius: float = 1.0, horizo
                        options={"maxiter": maxiter, "maxcor": 30, "ftol": 1e-10, "gtol": 1e-6})
         if best is None or res.fun < best.fun:
             best = res
+    assert best is not None   # inits holds at least the two turn-then-go guesses
     u = best.x.reshape(K, 2)
     return {"J": float(best.fun), "u": u, "reached": _reached(best.x, x0, y0, float(heading), goal_radius, steps, dt),
             "starts": len(inits)}

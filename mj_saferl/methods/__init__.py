@@ -19,8 +19,9 @@ against the :class:`Method` protocol.
 
 ``critic``, ``critic+guard`` and ``potential-optimal`` are the paper's controller (21)/(23), run by the
 compiled episode kernel (``mj_saferl.kernel``) rather than through ``control``: ``critic+guard`` adds the
-safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the weights fixed at W^T phi = ||z~||^2 and learning
-off: the optimal value of the unconstrained problem for the integrator, a heuristic for the unicycle.
+safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the weights fixed at
+W^T phi = ||z~||^2 and learning off: the optimal value of the unconstrained problem for the integrator, a
+heuristic for the unicycle.
 """
 from __future__ import annotations
 

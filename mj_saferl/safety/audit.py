@@ -34,8 +34,9 @@ class SafetyViolation(RuntimeError):
         self.time, self.pair, self.distance, self.kind, self.r = float(time), (int(pair[0]), int(pair[1])), \
             float(distance), kind, float(r)
         if kind == "obstacle":
-            super().__init__(f"safety violation at t = {self.time:.6g} s: robot {self.pair[0]} came {self.distance:.6g} m "
-                             f"from the surface of obstacle {self.pair[1]}, <= its r_o = {self.r:g} (kind 'obstacle')")
+            super().__init__(f"safety violation at t = {self.time:.6g} s: robot {self.pair[0]} came "
+                             f"{self.distance:.6g} m from the surface of obstacle {self.pair[1]}, <= its r_o = "
+                             f"{self.r:g} (kind 'obstacle')")
             return
         where = "at the sample" if kind == "centre" else "between samples (swept segments)"
         super().__init__(f"safety violation at t = {self.time:.6g} s: robots {self.pair[0]} and {self.pair[1]} "
