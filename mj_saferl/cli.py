@@ -22,6 +22,9 @@ def _parse_set(items: list[str]) -> dict:
             out[k.strip()] = tomllib.loads(f"v = {v}")["v"]
         except tomllib.TOMLDecodeError:
             out[k.strip()] = v  # a bare string
+        except RecursionError:
+            raise ConfigError(f"--set {k.strip()}: the value nests too deeply, expected a number, string or "
+                              "list") from None
     return out
 
 
@@ -49,7 +52,17 @@ def _overrides(args) -> dict:
 
 
 def _config(args):
-    return resolve(dynamics=getattr(args, "dynamics", None), preset=args.preset, file=args.config, **_overrides(args))
+    over = _overrides(args)
+    named = {"dynamics": getattr(args, "dynamics", None), "preset": args.preset}
+    for k in named:   # --set dynamics=... / --set preset=... mean the same as the flags
+        if k in over:
+            v = over.pop(k)
+            if named[k] is not None and v != named[k]:
+                raise ConfigError(f"--set {k}: got {v!r} and --{k} {named[k]!r}, expected one of them")
+            named[k] = v
+    if "file" in over:
+        raise ConfigError("--set file: unknown key 'file', expected --config FILE")
+    return resolve(file=args.config, **named, **over)
 
 
 def _add_video_args(p: argparse.ArgumentParser) -> None:
@@ -95,21 +108,30 @@ def _metres(v) -> str:
 
 
 def cmd_run(args) -> int:
-    from .safety.audit import SafetyViolation
+    from .core.potential import PotentialUndefined
     from .experiments.episode import run_episode
+    from .safety.audit import NonFiniteError, SafetyViolation
 
     cfg = _config(args)
     if args.video:
         _check_video_args(args)
-    if args.out is None and (args.video or not args.no_figures):
-        args.no_figures, args.video = True, False   # nothing to write them into
+    if args.out is None and args.video:
+        raise ConfigError("--video: given without --out, expected --out DIR to write video.mp4 into")
+    if args.out is None:
+        args.no_figures = True   # nothing to write them into
     code = 0
     try:
         res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None)
-    except SafetyViolation as exc:
-        res, code = exc.result, 4
+    except (SafetyViolation, NonFiniteError, PotentialUndefined) as exc:
+        if getattr(exc, "result", None) is None:
+            raise
+        res, code = exc.result, exit_code(exc)
         print(f"mj-saferl: {exc}", file=sys.stderr)
     s = res.summary
+    if s["status"] in ("non_finite",) and res.out is not None:
+        print(f"wrote {res.out}/ (summary.json with status {s['status']!r}, log.npz up to the failure, config.toml, "
+              "model.xml); no figures or video of a non-finite run")
+        return code
     print(f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
           f"{s['wall_seconds']:.2f} s; min distance {_metres(s['min_distance'])}, "
           f"min swept {_metres(s['min_swept_distance'])} "
@@ -220,8 +242,129 @@ def cmd_compare(args) -> int:
     return 0
 
 
+EXIT_CODES = {
+    0: "success",
+    1: "internal error (a bug; rerun with --debug and report the traceback)",
+    2: "bad input: arguments, configuration, robot file, run directory, or an output directory that may not "
+       "be used (or is being written by another process)",
+    3: "the run stopped on a non-finite state or an undefined potential (run directory written with that status)",
+    4: "safety violation (run directory written with status \"safety_violation\")",
+    5: "an output could not be written (disk full, permissions, file-size limit); no partial file is left",
+    6: "the environment: a missing optional package, no usable OpenGL backend or MUJOCO_GL, an unreachable Ray "
+       "cluster, not enough memory",
+    130: "interrupted (Ctrl-C or SIGTERM)",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def exit_code(exc: BaseException) -> int:
+    """The documented exit code (EXIT_CODES) of an exception that ended a command."""
+    name = type(exc).__name__
+    mods = sys.modules
+    audit, pot = mods.get("mj_saferl.safety.audit"), mods.get("mj_saferl.core.potential")
+    if audit is not None and isinstance(exc, audit.SafetyViolation):
+        return 4
+    if (audit is not None and isinstance(exc, audit.NonFiniteError)) or (
+            pot is not None and isinstance(exc, pot.PotentialUndefined)):
+        return 3
+    if isinstance(exc, ConfigError):
+        return 2
+    sim, render, art, camp = (mods.get(m) for m in ("mj_saferl.sim", "mj_saferl.viz.render", "mj_saferl.artefacts",
+                                                     "mj_saferl.experiments.campaign"))
+    if (sim is not None and isinstance(exc, sim.ModelError)) or (
+            camp is not None and isinstance(exc, camp.DirectoryLocked)):
+        return 2
+    if render is not None and isinstance(exc, render.RenderError):
+        return 6
+    if art is not None and isinstance(exc, art.WriteError):
+        return 5
+    if isinstance(exc, (ImportError, MemoryError)) or "MUJOCO_GL" in str(exc) or name in _ENV_ERRORS:
+        return 6
+    if isinstance(exc, OSError):
+        return 5
+    return 1
+
+
+_ENV_ERRORS = ("ConnectionError", "RaySystemError", "BackendError", "EnvironmentProblem")
+
+
+class EnvironmentProblem(RuntimeError):
+    """The machine, not the input: an invalid MUJOCO_GL, an unreachable cluster (exit code 6)."""
+
+
+def _message(exc: BaseException, code: int) -> str:
+    text = " ".join(str(exc).split())
+    if code == 1:
+        return f"internal error: {type(exc).__name__}: {text[:300]} (rerun with --debug for the traceback)"
+    if isinstance(exc, ImportError) and not text.startswith("backend"):
+        missing = getattr(exc, "name", None) or text
+        return f"a required package is missing ({missing}): {text[:200]}"
+    if isinstance(exc, MemoryError):
+        return f"not enough memory ({text[:200] or 'MemoryError'}); lower robots, duration or raise log_interval"
+    if isinstance(exc, OSError) and not isinstance(exc, ConfigError) and code == 5 and exc.strerror:
+        where = f" {exc.filename}" if exc.filename else ""
+        return f"cannot write{where}: {exc.strerror}"
+    return text[:500] or type(exc).__name__
+
+
+def _debug_flag(argv: list[str]) -> tuple[list[str], bool]:
+    """--debug anywhere before a bare '--' (or MJ_SAFERL_DEBUG=1): tracebacks are shown."""
+    import os
+
+    debug = os.environ.get("MJ_SAFERL_DEBUG", "") not in ("", "0")
+    out = []
+    for i, a in enumerate(argv):
+        if a == "--":
+            out += argv[i:]
+            break
+        if a == "--debug":
+            debug = True
+        else:
+            out.append(a)
+    return out, debug
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.")
+    """The CLI. Every failure is one line on stderr and a documented exit code (EXIT_CODES); --debug (or
+    MJ_SAFERL_DEBUG=1) shows the traceback instead."""
+    argv, debug = _debug_flag(list(sys.argv[1:] if argv is None else argv))
+    try:
+        return _main(argv)
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("mj-saferl: interrupted; nothing partial was kept (a campaign keeps its finished rows: rerun to "
+              "resume)", file=sys.stderr)
+        return 130
+    except BaseException as exc:  # noqa: BLE001 - the one place that turns every failure into one line
+        if debug:
+            raise
+        code = exit_code(exc)
+        print(f"mj-saferl: error: {_message(exc, code)}", file=sys.stderr)
+        return code
+
+
+def _main(argv: list[str]) -> int:
+    import os
+    import signal
+
+    if os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa", "glfw"):
+        if argv[:1] in (["run"], ["render"]):   # mujoco refuses to import with it (config, campaign... do not need it)
+            raise EnvironmentProblem(f"MUJOCO_GL: got {os.environ['MUJOCO_GL']!r}, expected egl, osmesa or glfw "
+                                     "(or unset)")
+    if threading_main():
+        signal.signal(signal.SIGTERM, _sigterm)   # SIGTERM ends a command like Ctrl-C: one line, exit 130
+    ap = _Parser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.",
+                 epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+                 + ". --debug (anywhere) shows a traceback instead of the one-line error.")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("run", help="run one episode and write a run directory")
@@ -286,15 +429,18 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)   # the exact command, for reports
-    from .viz.render import RenderError
-    from .sim import ModelError
+    args.argv = list(argv)   # the exact command, for reports
+    return args.func(args)
 
-    try:
-        return args.func(args)
-    except (ConfigError, ModelError, RenderError) as exc:
-        print(f"mj-saferl: error: {exc}", file=sys.stderr)
-        return 2
+
+def threading_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 if __name__ == "__main__":

@@ -153,12 +153,16 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     overrides = {k: v for k, v in overrides.items() if v is not None}
     _check_keys(overrides, "override")
     if preset is None:
-        preset = overrides.pop("preset", None) or file_values.get("preset")
+        preset = overrides.pop("preset", None)
+        if preset is None:
+            preset = file_values.get("preset")
+    if preset is not None and not isinstance(preset, str):
+        raise ConfigError(f"preset: got {preset!r}, expected one of {sorted(PRESETS)}")
     if preset is not None and preset not in PRESETS:
         raise ConfigError(f"preset: got {preset!r}{_suggest(preset, PRESETS)}, expected one of {sorted(PRESETS)}")
-    dyn = dynamics or overrides.get("dynamics") or file_values.get("dynamics") or (
-        PRESETS[preset].get("dynamics") if preset else None) or "integrator"
-    if dyn not in DYNAMICS:
+    dyn = next((d for d in (dynamics, overrides.get("dynamics"), file_values.get("dynamics"),
+                            PRESETS[preset].get("dynamics") if preset else None) if d is not None), "integrator")
+    if not isinstance(dyn, str) or dyn not in DYNAMICS:
         raise ConfigError(f"dynamics: got {dyn!r}{_suggest(str(dyn), DYNAMICS)}, expected one of {sorted(DYNAMICS)}")
     layers.append(("dynamics defaults", DYNAMICS_DEFAULTS[dyn]))
     if preset:
@@ -180,16 +184,32 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     return cfg
 
 
+MAX_CONFIG_BYTES = 16 * 2**20   # a config file larger than this is refused (explicit starts of 100,000 robots fit)
+
+
 def load_toml(path: str | Path) -> dict:
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.is_dir():
+            raise ConfigError(f"config: {path} is a directory, expected a TOML file")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)   # never more (e.g. --config /dev/zero)
     except OSError as exc:
-        raise ConfigError(f"config: cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(f"config: cannot read {path}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"config {path}: larger than {MAX_CONFIG_BYTES // 2**20} MiB, expected a TOML file of "
+                          "at most that size")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config {path}: not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}), "
+                          "expected a TOML file") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config {path}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"config {path}: nests too deeply, expected a flat TOML table of Config fields") from None
     _check_keys(data, f"config {path}")
     return data
 

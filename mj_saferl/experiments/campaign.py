@@ -15,6 +15,8 @@ The results table's columns are :data:`COLUMNS` unless a ``columns`` dict (name 
 from __future__ import annotations
 
 import csv
+import errno
+import io
 import json
 import math
 import os
@@ -22,11 +24,16 @@ import re
 import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+from ..artefacts import write_text
+from ..config import ConfigError
+
 RESULTS = "results.csv"
+LOCK = ".mj_saferl.lock"   # held (flock, exclusive) by the one process writing a campaign / comparison directory
 
 # row columns, in CSV order, with their types (for reading back)
 COLUMNS: dict[str, type] = {
@@ -102,7 +109,7 @@ def run_task(task, metrics: Callable | None = None) -> dict:
 
 
 def _flatten(row: dict, s: dict) -> None:
-    row.update(collision_free=bool(s["collision_free"]), min_distance=_num(s["min_distance"]),
+    row.update(collision_free=_num(s["collision_free"]), min_distance=_num(s["min_distance"]),
                robot_contacts=int(s["robot_contacts"]), reached=int(s["reached"]),
                all_reached=bool(s["all_reached"]), sim_seconds=float(s["sim_seconds"]),
                violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")),
@@ -147,6 +154,38 @@ class SerialBackend:
         pass
 
 
+PR_SET_PDEATHSIG = 1   # linux/prctl.h
+
+
+def _worker_init(parent: int) -> None:
+    """In each worker process: die with the parent (a SIGKILLed campaign leaves no workers running queued
+    episodes): Linux prctl(PR_SET_PDEATHSIG, SIGKILL), elsewhere a thread that watches the parent's pid. Ctrl-C
+    is the parent's to handle (it ends the workers), so the workers ignore SIGINT."""
+    import sys
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:       # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+        def watch():
+            while True:
+                if os.getppid() != parent:
+                    os._exit(1)
+                time.sleep(1.0)
+
+        threading.Thread(target=watch, name="mj_saferl-parent-watch", daemon=True).start()
+
+
 class LocalBackend:
     """Processes on this machine (``ProcessPoolExecutor``, spawn start method: no forked MuJoCo state).
 
@@ -161,7 +200,8 @@ class LocalBackend:
     def map(self, fn: Callable, tasks: Iterable) -> Iterator:
         import multiprocessing
 
-        ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_worker_init, initargs=(os.getpid(),))
         it = iter(tasks)
         pending = set()
         try:
@@ -272,6 +312,72 @@ def get_backend(backend=None, workers: int | None = None, address: str | None = 
     raise ValueError(f"backend: got {backend!r}, expected one of {list(BACKENDS)} or an object with map(fn, tasks)")
 
 
+# -- one writer per directory ------------------------------------------------------------------
+
+class DirectoryLocked(RuntimeError):
+    """Another process is writing this campaign / comparison directory."""
+
+
+_HELD: dict[str, list] = {}   # realpath -> [fd, depth]: this process's locks (re-entrant: compare -> campaign)
+
+
+@contextmanager
+def lock_dir(out_dir: str | Path):
+    """Hold an exclusive lock on ``out_dir`` (created if missing) for the block: ``flock`` on ``out_dir/.mj_saferl.lock``.
+    A second writer (another process) is refused at once with :class:`DirectoryLocked` naming the holder's pid.
+    The lock goes with the process (a killed campaign frees it)."""
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create {out_dir}: {exc.strerror or exc}") from None
+    key = os.path.realpath(out_dir)
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield
+        finally:
+            _HELD[key][1] -= 1
+        return
+    path = out_dir / LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create the lock file {path}: {exc.strerror or exc}") from None
+    try:
+        _flock(fd)
+    except BlockingIOError:
+        try:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+        except OSError:
+            holder = "?"
+        os.close(fd)
+        raise DirectoryLocked(f"--out: {out_dir} is being written by another mj-saferl process (pid {holder}); "
+                              "expected one writer per directory (wait for it, or use another --out)") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        _HELD[key] = [fd, 1]
+        yield
+    finally:
+        _HELD.pop(key, None)
+        os.close(fd)            # releases the lock
+
+
+def _flock(fd: int) -> None:
+    try:
+        import fcntl
+    except ImportError:        # not POSIX: a lock byte via msvcrt
+        import msvcrt
+
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError:
+            raise BlockingIOError from None
+        return
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
 # -- results file -----------------------------------------------------------------------------
 
 def _fmt(v) -> str:
@@ -297,20 +403,18 @@ def _parse(col: str, s: str, columns: dict = COLUMNS):
     return s
 
 
-def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
-    """Rows of ``out_dir/results.csv`` (typed; a task id repeated keeps its last row; torn rows skipped)."""
-    path = Path(out_dir) / RESULTS
+def _read_results(path: Path, columns: dict) -> list[dict]:
     if not path.exists():
         return []
     rows: dict[str, dict] = {}
-    with path.open(newline="") as fh:
+    with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
         if header is None:
             return []
         if header != list(columns):
-            raise ValueError(f"{path}: header {header} differs from the expected columns {list(columns)}; "
-                             "use a new out_dir")
+            raise ConfigError(f"{path}: header {header[:4]}... differs from the expected columns "
+                              f"{list(columns)[:4]}...; expected a results table this command wrote (or a new --out)")
         for rec in reader:
             if len(rec) != len(header):
                 continue
@@ -322,20 +426,51 @@ def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
     return list(rows.values())
 
 
+def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
+    """Rows of ``out_dir/results.csv`` (typed; a task id repeated keeps its last row; torn rows skipped).
+    A file that is not such a table raises ConfigError naming it."""
+    path = Path(out_dir) / RESULTS
+    try:
+        return _read_results(path, columns)
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError(f"{path}: not a results table ({type(exc).__name__}: {exc}); expected a CSV this command "
+                          "wrote (or a new --out)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+
+
+class _RowAppender:
+    """Appends whole CSV rows to results.csv: each row is one ``write`` on an O_APPEND descriptor (never
+    interleaved with another writer's bytes), then flushed to the OS at once."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+
+    def writerow(self, values) -> None:
+        buf = io.StringIO()
+        csv.writer(buf).writerow(values)
+        data = buf.getvalue().encode("utf-8")
+        n = os.write(self.fd, data)
+        if n != len(data):   # a short write (disk full): cut it off again, report it
+            os.ftruncate(self.fd, os.lseek(self.fd, 0, os.SEEK_END) - n)
+            raise OSError(errno.ENOSPC, "short write to results.csv (disk full?)")
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
 def _open_results(path: Path, columns: dict = COLUMNS):
-    """Append handle on results.csv: header written if new; a torn last line (crash mid-write) removed."""
+    """Appender on results.csv: header written if new; a torn last line (crash mid-write) removed."""
     if path.exists() and path.stat().st_size > 0:
         with path.open("rb+") as fh:
             data = fh.read()
             if not data.endswith(b"\n"):
                 fh.truncate(data.rfind(b"\n") + 1)
-        fh = path.open("a", newline="")
-        return fh, csv.writer(fh)
-    fh = path.open("w", newline="")
-    w = csv.writer(fh)
+        w = _RowAppender(path)
+        return w, w
+    w = _RowAppender(path)
     w.writerow(list(columns))
-    fh.flush()
-    return fh, w
+    return w, w
 
 
 # -- summaries --------------------------------------------------------------------------------
@@ -388,8 +523,8 @@ def write_summaries(out_dir: str | Path, rows: list[dict]) -> dict:
     for c, s in summaries.items():
         d = out_dir / "cells" / _slug(c)
         d.mkdir(parents=True, exist_ok=True)
-        (d / "summary.json").write_text(json.dumps(_json_safe({"cell": c, **s}), indent=2) + "\n")
-    (out_dir / "summary.json").write_text(json.dumps(_json_safe(summaries), indent=2) + "\n")
+        write_text(d / "summary.json", json.dumps(_json_safe({"cell": c, **s}), indent=2, allow_nan=False) + "\n")
+    write_text(out_dir / "summary.json", json.dumps(_json_safe(summaries), indent=2, allow_nan=False) + "\n")
     return summaries
 
 
@@ -422,7 +557,8 @@ def _sigterm_as_interrupt():
 
 def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
                  runner: Callable | None = None, backend=None, retry_errors: bool = False,
-                 columns: dict = COLUMNS, address: str | None = None) -> CampaignResult:
+                 columns: dict = COLUMNS, address: str | None = None,
+                 owner_files: tuple = (RESULTS,)) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
     tasks: Tasks or dicts (see :class:`Task`); ids must be unique. workers: processes of the default
@@ -432,7 +568,22 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     error. columns: the results table's columns (name -> type; default :data:`COLUMNS`, a superset of it).
     address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs).
     A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
+    One process at a time writes ``out_dir`` (:func:`lock_dir`); a second is refused with
+    :class:`DirectoryLocked`. A non-empty ``out_dir`` must hold one of ``owner_files`` (a campaign's
+    results.csv): the campaign never writes its files over someone else's.
     """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out: {out_dir} exists and is not a directory, expected a campaign directory")
+    with lock_dir(out_dir):
+        entries = [e.name for e in out_dir.iterdir() if e.name != LOCK]
+        if entries and not any(f in entries for f in owner_files):
+            raise ConfigError(f"--out: {out_dir} is not empty and has no {' or '.join(owner_files)}, expected a new "
+                              "directory or one this command wrote (to resume)")
+        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address)
+
+
+def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address):
     tasks = [Task.from_any(t) for t in tasks]
     seen: set[str] = set()
     for t in tasks:
@@ -459,7 +610,6 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         if todo:
             for row in be.map(_Guarded(runner or run_task, columns), todo):
                 writer.writerow([_fmt(row[c]) for c in columns])
-                fh.flush()
                 ran.append(row["id"])
                 errors += bool(row["error"])
                 if bar is not None:

@@ -20,7 +20,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .campaign import COLUMNS, RESULTS, UNICYCLE_TURN_RATE_MAX, Task, run_campaign, run_task
+from ..artefacts import atomic_path, write_text
+from .campaign import COLUMNS, RESULTS, UNICYCLE_TURN_RATE_MAX, LOCK, Task, lock_dir, run_campaign, run_task
 from ..config import Config, ConfigError, resolve
 from ..scenarios import SCENARIOS
 
@@ -120,7 +121,7 @@ def check_out_dir(out: Path, settings_: dict, cols: dict) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out: {out} exists and is not a directory, expected a comparison directory")
-    if not out.is_dir() or not any(out.iterdir()):
+    if not out.is_dir() or not any(e.name != LOCK for e in out.iterdir()):
         return
     manifest = out / MANIFEST
     if not manifest.exists():
@@ -193,14 +194,19 @@ def run_compare(methods, scenarios, robots, dynamics, seeds: int = 20, seed_star
     tasks = validate(methods, scenarios, robots, dynamics, seed_list, overrides, out)
     out = Path(out)
     command = command or command_line(methods, scenarios, robots, dynamics, seed_list, overrides, out)
-    out.mkdir(parents=True, exist_ok=True)
+    with lock_dir(out):   # one writer per directory, from the manifest to the report
+        check_out_dir(out, settings(overrides), columns())   # again, under the lock
+        return _run_compare(tasks, out, command, overrides, workers, backend, address, progress, runner, retry_errors)
+
+
+def _run_compare(tasks, out, command, overrides, workers, backend, address, progress, runner, retry_errors):
     manifest = out / MANIFEST
     commands = json.loads(manifest.read_text()).get("commands", []) if manifest.exists() else []
-    manifest.write_text(json.dumps({"settings": settings(overrides), "commands": commands + [command]}, indent=2)
-                        + "\n")
+    write_text(manifest, json.dumps({"settings": settings(overrides), "commands": commands + [command]}, indent=2)
+               + "\n")
     res = run_campaign(tasks, out, workers=workers, progress=progress, runner=runner or run_compare_task,
                        backend=None if backend == "local" else backend, address=address, columns=columns(),
-                       retry_errors=retry_errors)
+                       retry_errors=retry_errors, owner_files=(RESULTS, MANIFEST))
     report = write_report(out, res.rows, tasks, command, settings(overrides))
     return res, report
 
@@ -281,7 +287,7 @@ def write_report(out, rows, tasks, command: str, common: dict) -> Path:
             lines += ["", "Errors: " + "; ".join(f"`{e}`" for e in errs[:5])]
         lines.append("")
     path = out / REPORT
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     r = common.get("safety_distance", Config.safety_distance)
     _plot(out / PLOTS[0], groups, methods, "success rate",
           lambda rs: _count(rs, lambda x: x.get("success") is True) / len(rs), bars=True)
@@ -327,7 +333,8 @@ def _plot(path: Path, groups, methods, ylabel: str, values: Callable, bars: bool
         ax.grid(axis="y", alpha=0.3)
     for ax in axes[len(groups):]:
         ax.set_visible(False)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
 
 
 __all__ = ["run_compare", "compare_tasks", "run_compare_task", "write_report", "columns", "DEFAULTS", "WALL_COLUMNS"]

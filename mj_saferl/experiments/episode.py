@@ -15,7 +15,7 @@ from ..core.basis import QuadraticBasis
 from ..core.dynamics import get_dynamics
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
-from ..core.potential import undefined_error
+from ..core.potential import PotentialUndefined, undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
 from ..artefacts import dumps
@@ -51,7 +51,9 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     with ``config.stop_on_violation`` the first violation ends the episode, the run directory is
     written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
     ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
-    :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr
+    :class:`NonFiniteError` naming the robot, a pair within r at a control step (with
+    ``stop_on_violation = false``) raises :class:`PotentialUndefined`; both carry ``result`` too, and the
+    run directory is written with ``status`` "non_finite" / "potential_undefined" (see :data:`STATUSES`). progress: show a progress bar (default: when stderr
     is a terminal and the run is long).
     """
     t_start = time.perf_counter()
@@ -63,7 +65,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
             _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
-            stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
+            stopped.result = result   # the recorded run up to the stop (written with its status, see STATUSES)
             raise stopped
         return result
     except BaseException:
@@ -176,42 +178,46 @@ def _simulate(cfg: Config, progress, t_start: float):
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
     status = kernel.RUNNING
-    while status == kernel.RUNNING:
-        if run.fl[kernel.EXTERNAL]:
-            # one control step: the controller in Python (a baseline, or the critic with the guard after it)
-            if not run.arrivals():
-                status = kernel.NONFINITE
-                break
-            if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
-                if method is None:
-                    if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
-                        status = kernel.UNDEFINED
-                        break
-                else:
-                    run.u[:] = method.control(run.time(), run.p.copy(), run.th.copy() if sim.has_heading else None,
-                                              sim.velocities(), run.active.copy())
-                    run.u[~run.active] = 0.0
-                check_finite("control", run.u, run.time())
-                check_finite("weights", run.W, run.time())
-                if guard is not None:   # beyond the paper: keep pairs apart between samples
-                    run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
-                                               headings=run.th if sim.has_heading else None)
-            status = run.run(run.k + 1)
-        else:
-            status = run.run(run.k + 2000)
-        bad = sim.diverged()
-        if bad:
-            raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                 f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
-        if bar is not None:
-            bar.update(min(run.k, n_ctrl) - bar.n)
-    if status == kernel.NONFINITE:
-        _raise_nonfinite(run, dyn, sim)
-    if status == kernel.UNDEFINED:
-        raise undefined_error(run.ist, run.fst, r)
-    stopped = None
+    failure = None   # a NonFiniteError / PotentialUndefined: the run is recorded up to it, then it is raised
+    try:
+        while status == kernel.RUNNING:
+            if run.fl[kernel.EXTERNAL]:
+                # one control step: the controller in Python (a baseline, or the critic with the guard after it)
+                if not run.arrivals():
+                    status = kernel.NONFINITE
+                    break
+                if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
+                    if method is None:
+                        if kernel.critic_step(*run.critic_args) == kernel.UNDEFINED:
+                            status = kernel.UNDEFINED
+                            break
+                    else:
+                        run.u[:] = method.control(run.time(), run.p.copy(), run.th.copy() if sim.has_heading else None,
+                                                  sim.velocities(), run.active.copy())
+                        run.u[~run.active] = 0.0
+                    check_finite("control", run.u, run.time())
+                    check_finite("weights", run.W, run.time())
+                    if guard is not None:   # beyond the paper: keep pairs apart between samples
+                        run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
+                                                   headings=run.th if sim.has_heading else None)
+                status = run.run(run.k + 1)
+            else:
+                status = run.run(run.k + 2000)
+            bad = sim.diverged()
+            if bad:
+                raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
+                                     f"the commands were too large for the timestep (max |u| = {np.max(np.abs(run.u)):.4g})")
+            if bar is not None:
+                bar.update(min(run.k, n_ctrl) - bar.n)
+        if status == kernel.NONFINITE:
+            _raise_nonfinite(run, dyn, sim)
+        if status == kernel.UNDEFINED:
+            raise undefined_error(run.ist, run.fst, r)
+    except (NonFiniteError, PotentialUndefined) as exc:
+        failure = exc
+    stopped = failure
     audit = _audit_summary(run)
-    if status == kernel.VIOLATION:
+    if failure is None and status == kernel.VIOLATION:
         fv = audit["first_violation"]
         stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], r)
     k = run.k
@@ -245,14 +251,16 @@ def _simulate(cfg: Config, progress, t_start: float):
         "detection_radius": R,
         **audit,
         "robot_contacts": contacts,
-        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
-        "status": "safety_violation" if stopped is not None else "completed",
+        # false once a violation or contact was seen; null (unknown) for a run stopped by a non-finite state
+        "collision_free": False if contacts or audit["violations"] else (
+            None if isinstance(failure, NonFiniteError) else True),
+        "status": _status(stopped),
         "reached": reached,
         "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
                        else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
         "all_reached": reached == N,
         "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
-        "final_max_error": float(log["max_error"][-1]),   # the last iteration always logs
+        "final_max_error": _finite_or_none(log["max_error"][-1]) if n_log else None,   # the last iteration logs
         "final_max_goal_distance": float(np.max(final_dist)),
         "wall_seconds": wall,
         "startup_seconds": startup,
@@ -275,6 +283,22 @@ def _audit_summary(run: _Run) -> dict:
     return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
             "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
             "violations": int(ist[kernel.NVIOL]), "violating_steps": int(ist[kernel.NVSTEPS]), "first_violation": first}
+
+
+STATUSES = {"completed": "ran to its end (duration, or every robot at its goal)",
+            "safety_violation": "stopped at the first safety violation (stop_on_violation)",
+            "non_finite": "stopped: a state, control or weight became non-finite, or MuJoCo diverged",
+            "potential_undefined": "stopped: a pair came within r, where the potential (10) is undefined"}
+
+
+def _status(stopped) -> str:
+    if stopped is None:
+        return "completed"
+    if isinstance(stopped, SafetyViolation):
+        return "safety_violation"
+    if isinstance(stopped, PotentialUndefined):
+        return "potential_undefined"
+    return "non_finite"
 
 
 def _finite_or_none(x) -> float | None:

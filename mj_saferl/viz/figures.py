@@ -9,10 +9,12 @@ Robot colours are :func:`mj_saferl.render.robot_colors`, the same as in the vide
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
+from ..artefacts import WriteError, partial_name, png_problem
 from .render import _Run, robot_colors
 
 __all__ = ["write_figures", "FIGURE_FILES"]
@@ -59,13 +61,37 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     colors = robot_colors(run.n)
     t = run.time
     arrivals = _arrivals(run) if run.unicycle else None
-    written = []
+    written: list[Path] = []
+    parts: list[Path] = []
 
     def save(fig, name):
+        # each figure under a temporary name; all four are renamed at the end (never 1 of 4 after a Ctrl-C)
         p = out_dir / name
-        fig.savefig(p, dpi=dpi, bbox_inches="tight")
-        plt.close(fig)
+        tmp = partial_name(p)
+        parts.append(tmp)
+        try:
+            fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        except OSError as exc:
+            raise WriteError(f"cannot write {p}: {exc.strerror or exc}") from None
+        finally:
+            plt.close(fig)
+        problem = png_problem(tmp)
+        if problem:
+            raise WriteError(f"cannot write {p}: {problem}")
         written.append(p)
+
+    try:
+        _draw(run, plt, colors, t, arrivals, save)
+        for tmp, p in zip(parts, written):
+            os.replace(tmp, p)
+    finally:
+        for tmp in parts:
+            tmp.unlink(missing_ok=True)
+    return written
+
+
+def _draw(run, plt, colors, t, arrivals, save) -> None:
+    """The four figures, each handed to save(fig, name)."""
 
     # (1) max formation error, log y (Figs 1 / 5)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
@@ -164,4 +190,3 @@ def write_figures(run_dir, out_dir=None, dpi: int = 130) -> list[Path]:
     ax.set_title(_title(run, f"Critic weights, {eta} per robot (colour = robot, {what})"), fontsize=10)
     ax.grid(True, alpha=0.3)
     save(fig, "fig_weights.png")
-    return written

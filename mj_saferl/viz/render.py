@@ -31,6 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..artefacts import atomic_path, mp4_problem, partial_name
+from ..config import ConfigError
+
 __all__ = ["RenderError", "robot_colors", "gl_backend", "ReplayRenderer", "render_video", "frame_times"]
 
 
@@ -163,14 +166,13 @@ class _Run:
         if isinstance(source, (str, os.PathLike)):
             d = Path(source)
             if not d.is_dir():
-                raise FileNotFoundError(f"run directory: {d} does not exist or is not a directory")
+                raise RunDirError(f"run directory: {d} does not exist or is not a directory")
             for f in ("log.npz", "config.toml", "summary.json"):
                 if not (d / f).is_file():
-                    raise FileNotFoundError(f"run directory {d}: no {f}; expected a directory written by run_episode")
+                    raise RunDirError(f"run directory {d}: no {f}; expected a directory written by mj-saferl run")
             self.cfg = resolve(file=d / "config.toml")
-            self.summary = json.loads((d / "summary.json").read_text())
-            with np.load(d / "log.npz") as z:
-                self.log = {k: z[k] for k in z.files}
+            self.summary = _read_summary(d / "summary.json")
+            self.log = _read_log(d / "log.npz")
             self.model_path = d / "model.xml" if (d / "model.xml").is_file() else None
             self.name = d.name
         elif hasattr(source, "log") and hasattr(source, "config"):
@@ -181,11 +183,9 @@ class _Run:
             self.name = Path(out).name if out is not None else f"{self.cfg.dynamics}-x{self.cfg.robots}"
         else:
             raise TypeError(f"source: got {type(source).__name__}, expected a run directory path or an EpisodeResult")
+        _check_log(self.log, self.cfg, getattr(self, "name", "run"))
         self.time = np.asarray(self.log["time"], dtype=float)
         self.positions = np.asarray(self.log["positions"], dtype=float)
-        if self.positions.ndim != 3 or self.positions.shape[2] != 2 or len(self.time) != len(self.positions):
-            raise ValueError(f"log: positions shape {self.positions.shape} with {len(self.time)} times, "
-                             "expected (T, N, 2)")
         self.n = self.positions.shape[1]
         self.headings = np.asarray(self.log["headings"], dtype=float) if "headings" in self.log else None
         self.active = np.asarray(self.log["active"], dtype=bool) if "active" in self.log else \
@@ -201,7 +201,13 @@ class _Run:
         import mujoco
 
         if self.model_path is not None:
-            return mujoco.MjSpec.from_file(str(self.model_path))
+            try:
+                spec = mujoco.MjSpec.from_file(str(self.model_path))
+                spec.compile()
+                return spec
+            except Exception as exc:  # noqa: BLE001 - MuJoCo's parse / compile errors
+                raise RunDirError(f"run directory: {self.model_path} does not load in MuJoCo "
+                                  f"({' '.join(str(exc).split())[:200]}); expected the model.xml mj-saferl run wrote") from None
         from ..sim import ROBOT_MODELS, build_scene_xml
 
         xml = build_scene_xml(ROBOT_MODELS[self.cfg.dynamics], self.n, self.r / 2, self.cfg.timestep, 8.0,
@@ -211,6 +217,68 @@ class _Run:
     def index_at(self, t):
         """Index of the last logged sample at or before time(s) t."""
         return np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1)
+
+
+class RunDirError(ConfigError):
+    """A run directory (or its files) that cannot be replayed: named, with what is wrong."""
+
+
+LOG_KEYS = ("time", "positions", "min_distance", "max_error", "weights")   # what replays and figures read
+
+
+def _read_summary(path: Path) -> dict:
+    def bad_constant(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    try:
+        s = json.loads(path.read_text(encoding="utf-8"), parse_constant=bad_constant)
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise RunDirError(f"run directory: {path} is not valid JSON ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:120]})") from None
+    if not isinstance(s, dict):
+        raise RunDirError(f"run directory: {path} holds a {type(s).__name__}, expected a JSON object")
+    return s
+
+
+def _read_log(path: Path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - zipfile / zlib / numpy format errors of a damaged file
+        raise RunDirError(f"run directory: {path} cannot be read ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:120]}); expected the log.npz mj-saferl run wrote") from None
+
+
+def _check_log(log: dict, cfg, name: str) -> None:
+    """Keys, shapes and finiteness of a replayed log (one line naming what is wrong)."""
+    missing = [k for k in LOG_KEYS if k not in log]
+    if missing:
+        raise RunDirError(f"log of {name}: no {', '.join(missing)}; expected the arrays {list(LOG_KEYS)}")
+    t, P = np.asarray(log["time"]), np.asarray(log["positions"])
+    T = len(t) if t.ndim == 1 else -1
+    if T < 1:
+        raise RunDirError(f"log of {name}: time has shape {t.shape}, expected (T,) with T >= 1")
+    N = cfg.robots
+    want = {"positions": (T, N, 2), "min_distance": (T,), "max_error": (T,), "active": (T, N),
+            "headings": (T, N)}
+    for k, shape in want.items():
+        if k in log and np.shape(log[k]) != shape:
+            raise RunDirError(f"log of {name}: {k} has shape {np.shape(log[k])}, expected {shape} "
+                              f"(T = {T} samples, robots = {N})")
+    W = np.asarray(log["weights"])
+    if W.ndim != 3 or W.shape[:2] != (T, N):
+        raise RunDirError(f"log of {name}: weights has shape {W.shape}, expected ({T}, {N}, eta)")
+    for k in ("time", "positions") + (("headings",) if "headings" in log else ()):
+        a = np.asarray(log[k])
+        if a.dtype.kind not in "fiu":
+            raise RunDirError(f"log of {name}: {k} has dtype {a.dtype}, expected numbers")
+        bad = ~np.isfinite(a.reshape(T, -1)).all(axis=1)
+        if bad.any():
+            k0 = int(np.argmax(bad))
+            raise RunDirError(f"log of {name}: {k} is not finite from sample {k0} on; expected finite values "
+                              "(a run that stopped non-finite has nothing to draw after that)")
+    if np.any(np.diff(t) < 0):
+        raise RunDirError(f"log of {name}: time decreases, expected non-decreasing sample times")
 
 
 def frame_times(log_time: np.ndarray, fps: float, video_seconds: float | None) -> np.ndarray:
@@ -583,8 +651,11 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
         from tqdm import tqdm
 
         bar = tqdm(total=len(times), unit="frame", desc=f"video {out_path.name}", disable=not progress, leave=False)
+        # written under a temporary name, checked (the encoder closed cleanly, the MP4's boxes tile the file and
+        # include the moov index), then renamed: a full disk never leaves a video.mp4 that does not play
+        part = partial_name(out_path)
         try:
-            writer = imageio.get_writer(str(out_path), format="FFMPEG", mode="I", fps=fps, codec="libx264",
+            writer = imageio.get_writer(str(part), format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                         quality=None, pixelformat="yuv420p", macro_block_size=2,
                                         ffmpeg_log_level="error",
                                         output_params=["-preset", "veryfast", "-crf", str(int(crf)),
@@ -593,13 +664,13 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
             raise RenderError(f"cannot start the H.264 encoder for {out_path} ({exc}); expected imageio-ffmpeg "
                               "installed (pip install imageio-ffmpeg)") from None
         try:
-            with writer:
-                for t in times:
-                    writer.append_data(rr.render(t))
-                    bar.update(1)
-        except BaseException:
-            out_path.unlink(missing_ok=True)
-            raise
+            with atomic_path(out_path, check=mp4_problem) as tmp:
+                assert tmp == part
+                with writer:
+                    for t in times:
+                        writer.append_data(rr.render(t))
+                        bar.update(1)
         finally:
             bar.close()
+            part.unlink(missing_ok=True)
     return out_path
