@@ -86,14 +86,9 @@ def _video(run_dir: Path, args, out: Path | None = None) -> Path:
 
 
 def _check_video_args(args) -> None:
-    for k in ("width", "height"):
-        v = getattr(args, k)
-        if v < 16 or v > 4096:
-            raise ConfigError(f"--{k}: got {v}, expected 16 to 4096 pixels")
-    if not args.fps > 0:
-        raise ConfigError(f"--fps: got {args.fps}, expected > 0")
-    if args.video_seconds is not None and not args.video_seconds > 0:
-        raise ConfigError(f"--video-seconds: got {args.video_seconds}, expected > 0")
+    from .viz.render import check_video_size
+
+    check_video_size(args.width, args.height, args.fps, args.video_seconds, prefix="--")
 
 
 def _figures(run_dir: Path) -> None:
@@ -159,25 +154,55 @@ def cmd_figures(args) -> int:
     return 0
 
 
-def _csv(kind, values: str) -> list:
+def _csv(kind, values: str, flag: str = "") -> list:
+    where = f"{flag}: " if flag else ""
     try:
-        return [kind(v.strip()) for v in values.split(",") if v.strip()]
+        out = [kind(v.strip()) for v in values.split(",") if v.strip()]
     except ValueError:
-        raise ConfigError(f"got {values!r}, expected a comma-separated list of {kind.__name__}") from None
+        raise ConfigError(f"{where}got {values!r}, expected a comma-separated list of {kind.__name__}") from None
+    if flag and not out:
+        raise ConfigError(f"{where}got {values!r}, expected one or more comma-separated values")
+    return out
+
+
+_CAMPAIGN_AXES = ("dynamics", "robots", "scenario", "seed")   # what the campaign's own flags vary per cell
 
 
 def cmd_campaign(args) -> int:
     from .experiments.campaign import grid, mode_overrides, run_campaign
 
-    common = _overrides(args)
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds: got {args.seeds}, expected >= 1")
+    if args.first_seed < 0:
+        raise ConfigError(f"--first-seed: got {args.first_seed}, expected >= 0")
+    for k in _CAMPAIGN_AXES:
+        if k in _parse_set(args.set):
+            flag = {"scenario": "--scenarios", "seed": "--first-seed/--seeds"}.get(k, f"--{k}")
+            raise ConfigError(f"--set {k}: the campaign sets {k} per cell, expected {flag} instead")
+    common = {k: v for k, v in _overrides(args).items() if k not in _CAMPAIGN_AXES}   # (the axes: from the flags)
+    base = None
     if args.config is not None or args.preset is not None:
         base = resolve(preset=args.preset, file=args.config)
-        common = {**{k: v for k, v in base.__dict__.items() if v is not None}, **common}
+        common = {**{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
+                  **common}
+        if args.preset is not None:
+            common["preset"] = args.preset
+    # --dynamics / --robots / --scenarios default to the preset's or config file's value, else the usual ones
+    def pick(flag, from_base, default):
+        return flag if flag is not None else (from_base if base is not None else default)
+
+    dynamics = pick(args.dynamics, base and base.dynamics, "integrator")
+    robots = pick(args.robots, base and str(base.robots), "10")
+    scenarios = pick(args.scenarios, base and base.scenario, "paper")
+    if base is not None and base.preset is not None and args.dynamics is not None and \
+            _csv(str, args.dynamics, "--dynamics") != [base.dynamics]:
+        raise ConfigError(f"--dynamics: got {args.dynamics!r} with preset {base.preset!r} (dynamics "
+                          f"{base.dynamics!r}), expected the preset's dynamics or no --dynamics")
     cells = {}
-    for dyn in _csv(str, args.dynamics):
-        for n in _csv(int, args.robots):
-            for sc in _csv(str, args.scenarios):
-                for mode in _csv(str, args.modes):
+    for dyn in _csv(str, dynamics, "--dynamics"):
+        for n in _csv(int, robots, "--robots"):
+            for sc in _csv(str, scenarios, "--scenarios"):
+                for mode in _csv(str, args.modes, "--modes"):
                     try:
                         over = mode_overrides(mode, dyn)
                     except ValueError as exc:
@@ -225,11 +250,10 @@ def cmd_compare(args) -> int:
     from .experiments.compare import run_compare
 
     def flag(name, kind=str):
-        try:
-            return _csv(kind, getattr(args, name))
-        except ConfigError as exc:
-            raise ConfigError(f"--{name}: {exc}") from None
+        return _csv(kind, getattr(args, name), f"--{name}")
 
+    if args.seed_start < 0:
+        raise ConfigError(f"--seed-start: got {args.seed_start}, expected >= 0")
     be = _backend(args)
     res, report = run_compare(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
@@ -302,9 +326,8 @@ def _message(exc: BaseException, code: int) -> str:
     text = " ".join(str(exc).split())
     if code == 1:
         return f"internal error: {type(exc).__name__}: {text[:300]} (rerun with --debug for the traceback)"
-    if isinstance(exc, ImportError) and not text.startswith("backend"):
-        missing = getattr(exc, "name", None) or text
-        return f"a required package is missing ({missing}): {text[:200]}"
+    if isinstance(exc, ImportError) and "pip install" not in text:
+        return f"a required package is missing: {text[:200]}"
     if isinstance(exc, MemoryError):
         return f"not enough memory ({text[:200] or 'MemoryError'}); lower robots, duration or raise log_interval"
     if isinstance(exc, OSError) and not isinstance(exc, ConfigError) and code == 5 and exc.strerror:
@@ -333,7 +356,10 @@ def _debug_flag(argv: list[str]) -> tuple[list[str], bool]:
 def main(argv: list[str] | None = None) -> int:
     """The CLI. Every failure is one line on stderr and a documented exit code (EXIT_CODES); --debug (or
     MJ_SAFERL_DEBUG=1) shows the traceback instead."""
+    import signal
+
     argv, debug = _debug_flag(list(sys.argv[1:] if argv is None else argv))
+    previous = signal.signal(signal.SIGTERM, _sigterm) if threading_main() else None   # SIGTERM ends it like Ctrl-C
     try:
         return _main(argv)
     except SystemExit:
@@ -350,18 +376,18 @@ def main(argv: list[str] | None = None) -> int:
         code = exit_code(exc)
         print(f"mj-saferl: error: {_message(exc, code)}", file=sys.stderr)
         return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _main(argv: list[str]) -> int:
     import os
-    import signal
 
     if os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa", "glfw"):
         if argv[:1] in (["run"], ["render"]):   # mujoco refuses to import with it (config, campaign... do not need it)
             raise EnvironmentProblem(f"MUJOCO_GL: got {os.environ['MUJOCO_GL']!r}, expected egl, osmesa or glfw "
                                      "(or unset)")
-    if threading_main():
-        signal.signal(signal.SIGTERM, _sigterm)   # SIGTERM ends a command like Ctrl-C: one line, exit 130
     ap = _Parser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.",
                  epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
                  + ". --debug (anywhere) shows a traceback instead of the one-line error.")
@@ -397,9 +423,11 @@ def _main(argv: list[str]) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, e.g. integrator,unicycle")
-    p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
-    p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(sorted(SCENARIOS))}")
+    p.add_argument("--dynamics", default=None, help="comma-separated, e.g. integrator,unicycle (default: the "
+                                                     "preset's / config's, else integrator)")
+    p.add_argument("--robots", default=None, help="comma-separated N, e.g. 10,50 (default: the config's, else 10)")
+    p.add_argument("--scenarios", default=None, help=f"comma-separated, of {', '.join(sorted(SCENARIOS))} "
+                                                     "(default: the config's, else paper)")
     p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
                                                      "vmax (speed limit), guard (speed limit + safety layer)")
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")

@@ -133,14 +133,32 @@ def _coerce(name: str, value: Any) -> Any:
             raise ConfigError(f"{name}: got {value!r}, expected a string")
         return value
     if t.startswith("list"):
+        if not isinstance(value, (list, tuple, np.ndarray)) or _has_non_number(value):
+            raise ConfigError(f"{name}: got {_short(value)}, expected a list of numbers (not booleans or strings)")
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ConfigError(f"{name}: got {value!r}, expected a list of numbers") from None
+            raise ConfigError(f"{name}: got {_short(value)}, expected a list of numbers") from None
         if not np.all(np.isfinite(arr)):
             raise ConfigError(f"{name}: contains a non-finite number, expected finite numbers")
         return arr.tolist()
     return value
+
+
+def _has_non_number(v, depth: int = 0) -> bool:
+    """True if a nested list holds anything but ints and floats (booleans count as not numbers)."""
+    if depth > 3:
+        return True
+    if isinstance(v, np.ndarray):
+        return v.dtype.kind not in "iuf"
+    if isinstance(v, (list, tuple)):
+        return any(_has_non_number(x, depth + 1) for x in v)
+    return isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def resolve(dynamics: str | None = None, preset: str | None = None, file: str | Path | None = None,
@@ -149,6 +167,8 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     layers: list[tuple[str, dict]] = []
     file_values: dict = {}
     if file is not None:
+        if not isinstance(file, (str, Path)):
+            raise ConfigError(f"file: got {file!r}, expected a path to a TOML file")
         file_values = load_toml(file)
     overrides = {k: v for k, v in overrides.items() if v is not None}
     _check_keys(overrides, "override")
@@ -196,6 +216,8 @@ def load_toml(path: str | Path) -> dict:
             raw = fh.read(MAX_CONFIG_BYTES + 1)   # never more (e.g. --config /dev/zero)
     except OSError as exc:
         raise ConfigError(f"config: cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:    # e.g. an embedded NUL in the path
+        raise ConfigError(f"config: cannot read {str(path)!r}: {exc}") from None
     if len(raw) > MAX_CONFIG_BYTES:
         raise ConfigError(f"config {path}: larger than {MAX_CONFIG_BYTES // 2**20} MiB, expected a TOML file of "
                           "at most that size")
@@ -257,10 +279,60 @@ def _check_points(name: str, value, n: int, width: int | None) -> np.ndarray:
     return arr
 
 
-def validate(cfg: Config) -> None:
-    """Checks that need no simulation: ranges, shapes, and the paper's Assumptions 2.1 and 2.4."""
+# size limits, checked before anything is allocated or built (each refused with the number)
+MAX_ROBOTS = 10_000            # the largest scene measured to build and run here (docs/performance.md); MuJoCo's
+                               # broad-phase arena grows with N^2 (~0.5 GB at 10,000)
+MAX_LOG_BYTES = 4 * 2**30      # the preallocated log (raise log_interval for long or large runs)
+MAX_LENGTH = 1e6               # m: any length (radii, boxes, separations, margins)
+MAX_DURATION = 1e8             # s simulated
+MIN_TIMESTEP = 1e-6            # s
+MAX_SEED = 2**63 - 1
+_LENGTHS = ("detection_radius", "safety_distance", "goal_circle_radius", "start_box", "start_separation",
+            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin")
+
+
+def _check_limits(cfg: Config) -> None:
     if cfg.robots < 1:
         raise ConfigError(f"robots: got {cfg.robots}, expected >= 1")
+    if cfg.robots > MAX_ROBOTS:
+        raise ConfigError(f"robots: got {cfg.robots}, expected 1 to {MAX_ROBOTS:,} (the largest scene measured to "
+                          "build and run; MuJoCo's broad-phase memory grows with N^2)")
+    if not 0 <= cfg.seed <= MAX_SEED:
+        raise ConfigError(f"seed: got {cfg.seed}, expected 0 to 2**63 - 1")
+    for k in _LENGTHS:
+        v = getattr(cfg, k)
+        if v is not None and abs(v) > MAX_LENGTH:
+            raise ConfigError(f"{k}: got {v!r}, expected at most {MAX_LENGTH:g} m")
+    for k in ("duration", "timestep", "control_period", "log_interval"):
+        if getattr(cfg, k) > MAX_DURATION:
+            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected at most {MAX_DURATION:g} s")
+    if 0 < cfg.timestep < MIN_TIMESTEP:   # (<= 0: the positivity check below says so)
+        raise ConfigError(f"timestep: got {cfg.timestep!r}, expected >= {MIN_TIMESTEP:g} s")
+    for k in ("starts", "goals", "headings", "goal_headings"):
+        v = getattr(cfg, k)
+        if v is not None and np.abs(np.asarray(v, dtype=float)).max(initial=0.0) > MAX_LENGTH:
+            raise ConfigError(f"{k}: a coordinate exceeds {MAX_LENGTH:g}, expected at most that")
+
+
+def _check_log_size(cfg: Config) -> None:
+    from .experiments.episode import log_bytes, log_samples
+
+    dt = round(cfg.control_period / cfg.timestep) * cfg.timestep
+    n_ctrl = round(cfg.duration / dt)
+    if cfg.log_interval > max(cfg.duration, dt):
+        raise ConfigError(f"log_interval: got {cfg.log_interval!r}, expected at most duration = {cfg.duration!r} s")
+    log_every = max(1, round(cfg.log_interval / dt))
+    n = DYNAMICS[cfg.dynamics].n
+    need = log_bytes(cfg.robots, n, n * (n + 1) // 2, log_samples(n_ctrl, log_every))
+    if need > MAX_LOG_BYTES:
+        raise ConfigError(f"duration: {cfg.duration:g} s of {cfg.robots} robots logged every {log_every * dt:g} s needs "
+                          f"{need / 2**30:.3g} GiB of log, expected at most {MAX_LOG_BYTES / 2**30:g} GiB; raise "
+                          "log_interval or shorten the run")
+
+
+def validate(cfg: Config) -> None:
+    """Checks that need no simulation: ranges, sizes, shapes, and the paper's Assumptions 2.1 and 2.4."""
+    _check_limits(cfg)
     from .scenarios import SCENARIOS, goal_positions, start_box
 
     positive = ["duration", "timestep", "control_period", "safety_distance", "alpha", "goal_circle_radius",
@@ -286,13 +358,13 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
     if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":
         raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+    if not 0 < cfg.guard_gamma <= 1:    # checked with the guard off too: a value that would be wrong when on
+        raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
+    if cfg.guard_margin is not None and cfg.guard_margin < 0:
+        raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
     if cfg.guard:
         if cfg.vmax is None:
             raise ConfigError("guard: true needs vmax (the guard bounds ||u|| <= vmax), got vmax = None")
-        if not 0 < cfg.guard_gamma <= 1:
-            raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
-        if cfg.guard_margin is not None and cfg.guard_margin < 0:
-            raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
         reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period, SERVO_LAG, cfg.vmax,
                                  cfg.guard_margin, cfg.timestep,
                                  cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
@@ -310,6 +382,7 @@ def validate(cfg: Config) -> None:
     if not cfg.duration >= cfg.control_period:
         raise ConfigError(f"duration: got {cfg.duration!r} with control_period {cfg.control_period!r}, expected "
                           ">= control_period (at least one control step)")
+    _check_log_size(cfg)
     if cfg.stabiliser_switch not in STABILISER_SWITCHES:
         raise ConfigError(f"stabiliser_switch: got {cfg.stabiliser_switch!r}, expected one of {STABILISER_SWITCHES}")
     if cfg.stabiliser_margin < 0:

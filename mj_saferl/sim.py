@@ -55,7 +55,7 @@ class ModelError(ValueError):
 def _parse(path: Path) -> ET.Element:
     try:
         return ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
+    except (ET.ParseError, OSError, ValueError) as exc:   # (ValueError: e.g. a NUL in the path)
         raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
 
 

@@ -74,6 +74,17 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
         raise
 
 
+def log_samples(n_ctrl: int, log_every: int) -> int:
+    """Rows preallocated for the log of n_ctrl control steps logged every log_every."""
+    return n_ctrl // log_every + 2
+
+
+def log_bytes(N: int, n: int, eta: int, samples: int) -> int:
+    """Bytes of the preallocated log (the arrays of _Run.logs) for N robots of state size n."""
+    per = 8 + N * 2 * 8 + (N * 8 if n == 4 else 0) + N * eta * 4 + N * 2 * 4 + 8 + 8 + N * 4 + N * 1
+    return samples * per
+
+
 class _Run:
     """The arrays of one episode that mj_saferl.kernel.run reads and writes (see its docstring)."""
 
@@ -97,7 +108,7 @@ class _Run:
         ist, fst = kernel.state(sim.time())
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
-        S = n_ctrl // log_every + 2
+        S = log_samples(n_ctrl, log_every)
         self.logs = {"time": np.zeros(S), "positions": np.zeros((S, N, 2)),
                      "headings": np.zeros((S, N) if n == 4 else (S, 0)),
                      "weights": np.zeros((S, N, eta), np.float32), "controls": np.zeros((S, N, 2), np.float32),

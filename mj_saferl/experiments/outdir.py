@@ -117,7 +117,10 @@ def _oserror(what: str, path: Path, exc: OSError) -> ConfigError:
 def check_out(out: Path, overwrite: bool) -> Path:
     """Every objection to writing a run directory at ``out``, before anything runs. Returns the absolute path."""
     p = _abs(out)
-    why = forbidden_reason(p)
+    try:
+        why = forbidden_reason(p)
+    except OSError as exc:       # e.g. a name longer than the filesystem allows
+        raise _oserror("create", p, exc) from None
     if why:
         raise ConfigError(f"out: {out} {why}; expected a new directory (or a run directory mj-saferl wrote)")
     try:
@@ -132,7 +135,7 @@ def check_out(out: Path, overwrite: bool) -> Path:
             if why:
                 raise ConfigError(f"out: {out} {why}; refusing to replace it even with --overwrite")
     except OSError as exc:
-        raise _oserror("read", p, exc) from None
+        raise _oserror("create", p, exc) from None
     return p
 
 

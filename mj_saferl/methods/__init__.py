@@ -85,4 +85,8 @@ def make_method(name: str, setup: MethodSetup):
         except ImportError as exc:
             hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
             raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None
-    return factory(setup)
+    try:
+        return factory(setup)
+    except ImportError as exc:   # a factory that imports its package on construction (e.g. orca: pyrvo)
+        hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
+        raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None

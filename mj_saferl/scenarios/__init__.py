@@ -114,13 +114,24 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
 
 def random_starts(n: int, half_box: float, separation: float, rng: np.random.Generator,
                   max_tries: int = 200, what: str = "starts") -> np.ndarray:
-    """n points uniform in [-half_box, half_box]^2, pairwise > separation apart (sequential rejection)."""
+    """n points uniform in [-half_box, half_box]^2, pairwise > separation apart (sequential rejection).
+
+    O(n): a candidate is tested only against the points in its 3 x 3 block of grid cells of side >= separation,
+    which holds every point within separation of it, so the accepted points (and the draws) are exactly those
+    of testing against all points."""
     pts = np.empty((n, 2))
+    cell = separation * (1.0 + 1e-9) if separation > 0 else 1.0
+    grid: dict[tuple[int, int], list[tuple[float, float]]] = {}
     for i in range(n):
         for _ in range(max_tries):
             c = rng.uniform(-half_box, half_box, size=2)
-            if i == 0 or np.min(np.linalg.norm(pts[:i] - c, axis=1)) > separation:
+            x, y = float(c[0]), float(c[1])
+            cx, cy = math.floor(x / cell), math.floor(y / cell)
+            # sqrt(dx*dx + dy*dy): the same float operations as np.linalg.norm(..., axis=1) of a pair
+            if all(math.sqrt((px - x) * (px - x) + (py - y) * (py - y)) > separation
+                   for gx in (cx - 1, cx, cx + 1) for gy in (cy - 1, cy, cy + 1) for px, py in grid.get((gx, gy), ())):
                 pts[i] = c
+                grid.setdefault((cx, cy), []).append((x, y))
                 break
         else:
             raise ConfigError(f"start_box: could not place {n} {what} {separation:g} apart in "

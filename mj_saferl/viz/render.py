@@ -281,6 +281,28 @@ def _check_log(log: dict, cfg, name: str) -> None:
         raise RunDirError(f"log of {name}: time decreases, expected non-decreasing sample times")
 
 
+MAX_SIDE = 4096          # pixels, width and height (even: H.264 with yuv420p)
+MAX_FPS = 240.0
+MAX_VIDEO_SECONDS = 3600.0
+MAX_FRAMES = 100_000     # ~1 h at 30 fps
+
+
+def check_video_size(width, height, fps, video_seconds=None, prefix: str = "") -> None:
+    """The video's size limits, before anything renders (ConfigError naming the argument and the number)."""
+    for k, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= MAX_SIDE or v % 2:
+            raise ConfigError(f"{prefix}{k}: got {v!r}, expected an even number of pixels from 16 to {MAX_SIDE}")
+    if not 0 < fps <= MAX_FPS:
+        raise ConfigError(f"{prefix}fps: got {fps!r}, expected > 0 and <= {MAX_FPS:g}")
+    if video_seconds is not None:
+        k = f"{prefix}video-seconds" if prefix else "video_seconds"
+        if not 0 < video_seconds <= MAX_VIDEO_SECONDS:
+            raise ConfigError(f"{k}: got {video_seconds!r}, expected > 0 and <= {MAX_VIDEO_SECONDS:g} s")
+        if round(video_seconds * fps) > MAX_FRAMES:
+            raise ConfigError(f"{k}: {video_seconds:g} s at {fps:g} fps is {round(video_seconds * fps):,} frames, "
+                              f"expected at most {MAX_FRAMES:,}")
+
+
 def frame_times(log_time: np.ndarray, fps: float, video_seconds: float | None) -> np.ndarray:
     """Simulation times of the video frames: round(video_seconds * fps) frames evenly over the log.
 
@@ -639,6 +661,7 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     """
     import imageio.v2 as imageio
 
+    check_video_size(width, height, fps, video_seconds)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with ReplayRenderer(source, width, height, show_detection=show_detection, shadows=shadows,
