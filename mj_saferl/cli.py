@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from .config import FIELD_NAMES, PRESETS, ConfigError, resolve, to_toml
+from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
 
@@ -32,10 +33,13 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
     if not many:
-        p.add_argument("--dynamics", choices=["integrator", "unicycle"])
+        p.add_argument("--dynamics", help=f"robot type: {', '.join(ROBOTS)} or an import path 'package.module:ROBOT'")
         p.add_argument("--robots", type=int, help="number of robots N")
         p.add_argument("--seed", type=int)
-        p.add_argument("--scenario", choices=sorted(SCENARIOS), help="layout generator")
+        p.add_argument("--scenario", help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
+                                          "'package.module:layout'")
+        p.add_argument("--method", help="controller: a registered name (see 'compare --help') or an import path "
+                                        "'package.module:Factory'")
     p.add_argument("--duration", type=float, help="simulated seconds")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
@@ -43,7 +47,7 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
 
 def _overrides(args) -> dict:
     over = _parse_set(args.set)
-    for k in ("robots", "seed", "duration", "scenario"):
+    for k in ("robots", "seed", "duration", "scenario", "method"):
         if getattr(args, k, None) is not None:
             over[k] = getattr(args, k)
     if getattr(args, "continue_on_violation", False):
@@ -423,8 +427,8 @@ def _main(argv: list[str]) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default=None, help="comma-separated, e.g. integrator,unicycle (default: the "
-                                                     "preset's / config's, else integrator)")
+    p.add_argument("--dynamics", default=None, help=f"comma-separated, of {', '.join(ROBOTS)} or import paths "
+                                                     "(default: the preset's / config's, else integrator)")
     p.add_argument("--robots", default=None, help="comma-separated N, e.g. 10,50 (default: the config's, else 10)")
     p.add_argument("--scenarios", default=None, help=f"comma-separated, of {', '.join(sorted(SCENARIOS))} "
                                                      "(default: the config's, else paper)")
@@ -444,7 +448,7 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(SCENARIOS)}")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
-    p.add_argument("--dynamics", default="integrator", help="comma-separated, of integrator, unicycle")
+    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
     p.add_argument("--seed-start", type=int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -15,12 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from .core.dynamics import DYNAMICS
 from .core.controller import HEADING_MODES
 from .safety.guard import check_step_size
-
-SERVO_LAG = 0.005  # s, m/kv of the shipped robot models; the episode re-checks with the loaded model's own
-
 
 class ConfigError(ValueError):
     """Bad scenario input, reported in one line before anything runs."""
@@ -30,7 +26,7 @@ class ConfigError(ValueError):
 class Config:
     """Every parameter of an episode (units: metres, seconds, radians)."""
 
-    dynamics: str = "integrator"          # "integrator" | "unicycle"
+    dynamics: str = "integrator"          # robot type: see mj_saferl.robots.ROBOTS, or "pkg.mod:ROBOT"
     robots: int = 10                      # N
     seed: int = 0                         # seeds starts, headings and W^(0)
     duration: float = 20.0                # simulated seconds (an episode also ends when every robot has arrived)
@@ -45,6 +41,7 @@ class Config:
     stabiliser_switch: str = "applied"    # control judged by Upsilon: "applied" (21) or "goal" (20)
     weight_init_std: float = 0.0          # W^_i(0) ~ N(0, std^2); 0 gives W^(0) = 0
     scenario: str = "paper"               # layout generator: see SCENARIOS (ignored parts: explicit starts/goals)
+    scenario_version: int | None = None   # the generator's version (None: this mj_saferl's; another one is refused)
     goal_circle_radius: float | None = None  # layout radius, m (None: 4, grown with N to keep Assumption 2.4)
     start_box: float | None = None        # "paper" starts uniform in [-start_box, start_box]^2 (None: = radius)
     start_separation: float = 0.5         # minimum distance between generated starts (> r)
@@ -75,12 +72,7 @@ class Config:
 STABILISER_SWITCHES = ("applied", "goal")
 FIELD_NAMES = tuple(f.name for f in fields(Config))
 
-# defaults that differ by dynamics (Section IV-B: F = 0.1 and W^(0) ~ N(0, 0.1^2) for the unicycle)
-DYNAMICS_DEFAULTS: dict[str, dict[str, Any]] = {
-    "integrator": {},
-    "unicycle": {"F": 0.1, "weight_init_std": 0.1, "stabiliser_margin": 0.0, "duration": 100.0,
-                 "log_interval": 0.02},
-}
+# defaults that differ by robot type live with the type: mj_saferl.robots.<type>.ROBOT.defaults
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
@@ -182,9 +174,10 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
         raise ConfigError(f"preset: got {preset!r}{_suggest(preset, PRESETS)}, expected one of {sorted(PRESETS)}")
     dyn = next((d for d in (dynamics, overrides.get("dynamics"), file_values.get("dynamics"),
                             PRESETS[preset].get("dynamics") if preset else None) if d is not None), "integrator")
-    if not isinstance(dyn, str) or dyn not in DYNAMICS:
-        raise ConfigError(f"dynamics: got {dyn!r}{_suggest(str(dyn), DYNAMICS)}, expected one of {sorted(DYNAMICS)}")
-    layers.append(("dynamics defaults", DYNAMICS_DEFAULTS[dyn]))
+    if not isinstance(dyn, str):
+        raise ConfigError(f"dynamics: got {dyn!r}, expected a robot type name or import path")
+    from .robots import get_robot
+    layers.append(("dynamics defaults", get_robot(dyn).defaults))   # ConfigError (did you mean) if unknown
     if preset:
         layers.append((f"preset {preset}", PRESETS[preset]))
     layers.append((str(file), file_values))
@@ -199,6 +192,9 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
         values.update(METHODS[values["method"]].implies)
     for k in list(values):
         values[k] = _coerce(k, values[k])
+    if values.get("scenario_version") is None:   # recorded, so that config.toml pins the generator
+        from .scenarios import get_scenario
+        values["scenario_version"] = get_scenario(values.get("scenario", Config.scenario)).version
     cfg = Config(**values)
     validate(cfg)
     return cfg
@@ -322,8 +318,10 @@ def _check_log_size(cfg: Config) -> None:
     if cfg.log_interval > max(cfg.duration, dt):
         raise ConfigError(f"log_interval: got {cfg.log_interval!r}, expected at most duration = {cfg.duration!r} s")
     log_every = max(1, round(cfg.log_interval / dt))
-    n = DYNAMICS[cfg.dynamics].n
-    need = log_bytes(cfg.robots, n, n * (n + 1) // 2, log_samples(n_ctrl, log_every))
+    from .robots import get_robot
+
+    robot = get_robot(cfg.dynamics)
+    need = log_bytes(cfg.robots, robot.dynamics.n, robot.basis_size, log_samples(n_ctrl, log_every))
     if need > MAX_LOG_BYTES:
         raise ConfigError(f"duration: {cfg.duration:g} s of {cfg.robots} robots logged every {log_every * dt:g} s needs "
                           f"{need / 2**30:.3g} GiB of log, expected at most {MAX_LOG_BYTES / 2**30:g} GiB; raise "
@@ -333,17 +331,16 @@ def _check_log_size(cfg: Config) -> None:
 def validate(cfg: Config) -> None:
     """Checks that need no simulation: ranges, sizes, shapes, and the paper's Assumptions 2.1 and 2.4."""
     _check_limits(cfg)
-    from .scenarios import SCENARIOS, goal_positions, start_box
+    from .scenarios import get_scenario, goal_positions
 
     positive = ["duration", "timestep", "control_period", "safety_distance", "alpha", "goal_circle_radius",
                 "start_box", "goal_radius", "reach_tolerance", "log_interval"]
-    if cfg.scenario not in SCENARIOS:
-        raise ConfigError(f"scenario: got {cfg.scenario!r}{_suggest(cfg.scenario, SCENARIOS)}, "
-                          f"expected one of {sorted(SCENARIOS)}")
-    from .methods import METHODS
-    if cfg.method not in METHODS:
-        raise ConfigError(f"method: got {cfg.method!r}{_suggest(cfg.method, METHODS)}, expected one of {sorted(METHODS)}")
-    if METHODS[cfg.method].needs_vmax and cfg.vmax is None:
+    scenario = get_scenario(cfg.scenario)   # ConfigError (did you mean) if unknown
+    if cfg.scenario_version is not None and cfg.scenario_version != scenario.version:
+        raise ConfigError(f"scenario_version: got {cfg.scenario_version} for scenario {cfg.scenario!r}, expected "
+                          f"{scenario.version} (this mj_saferl's generator: the same seeds give other layouts)")
+    from .methods import method_info
+    if method_info(cfg.method).needs_vmax and cfg.vmax is None:
         raise ConfigError(f"vmax: got None with method {cfg.method!r}, expected a speed limit in m/s (the method plans "
                           "velocities up to it)")
     for k in ("orca_time_horizon", "cbf_gamma", "si_projection"):
@@ -356,18 +353,26 @@ def validate(cfg: Config) -> None:
         v = getattr(cfg, k)
         if v is not None and v <= 0:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
-    if cfg.turn_rate_max is not None and cfg.dynamics != "unicycle":
-        raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+    from .robots import get_robot
+    robot = get_robot(cfg.dynamics)
+    if cfg.turn_rate_max is not None and not robot.heading:
+        raise ConfigError(f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with a robot type "
+                          "with a heading (e.g. 'unicycle')")
     if not 0 < cfg.guard_gamma <= 1:    # checked with the guard off too: a value that would be wrong when on
         raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
     if cfg.guard_margin is not None and cfg.guard_margin < 0:
         raise ConfigError(f"guard_margin: got {cfg.guard_margin!r}, expected >= 0")
     if cfg.guard:
+        if robot.guard is None:
+            raise ConfigError(f"guard: true with dynamics {cfg.dynamics!r}, which the guard does not support; "
+                              "expected guard = false")
         if cfg.vmax is None:
             raise ConfigError("guard: true needs vmax (the guard bounds ||u|| <= vmax), got vmax = None")
-        reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period, SERVO_LAG, cfg.vmax,
+        # the robot file's own servo lag m/kv (the episode re-checks on the scene it builds)
+        reason = check_step_size(cfg.safety_distance, cfg.detection_radius, cfg.control_period,
+                                 robot.servo_lag(cfg.robot_file), cfg.vmax,
                                  cfg.guard_margin, cfg.timestep,
-                                 cfg.turn_rate_max if cfg.dynamics == "unicycle" else None)
+                                 cfg.turn_rate_max if robot.guard == "unicycle" else None)
         if reason:
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
     if cfg.weight_init_std < 0:
@@ -400,22 +405,19 @@ def validate(cfg: Config) -> None:
         _check_points("goals", cfg.goals, n, 2)
     for name in ("headings", "goal_headings"):
         if getattr(cfg, name) is not None:
-            if cfg.dynamics != "unicycle":
-                raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with 'unicycle'")
+            if not robot.heading:
+                raise ConfigError(f"{name}: given for dynamics {cfg.dynamics!r}, expected only with a robot type "
+                                  "with a heading (e.g. 'unicycle')")
             _check_points(name, getattr(cfg, name), n, None)
+    if scenario.check is not None:   # the scenario's own preconditions (e.g. room for the starts)
+        scenario.check(cfg)
     goals = goal_positions(cfg)
     if n > 1:
         d, i, j = _min_pair(goals)
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc
             raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
                               f"R = {R:g} (Assumption 2.4)")
-        if cfg.starts is None and cfg.scenario == "paper":
-            # the generator must be able to place N starts: rough packing bound
-            box = start_box(cfg)
-            if n * (cfg.start_separation ** 2) * 0.9 > (2 * box) ** 2:
-                raise ConfigError(f"start_box: got {box!r}, too small to place {n} starts "
-                                  f"{cfg.start_separation:g} apart; expected >= {math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}")
-        elif cfg.starts is not None:
+        if cfg.starts is not None:
             d, i, j = _min_pair(np.asarray(cfg.starts, dtype=float))
             if d <= r:  # Assumption 2.1: p(0) in Theta
                 raise ConfigError(f"starts: robots {i} and {j} start {d:.4g} apart, expected > safety_distance "

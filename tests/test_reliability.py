@@ -636,3 +636,11 @@ def test_bad_input_table_names_real_tests():
     for path, name in sorted(named):
         src = (ROOT / path).read_text()
         assert re.search(rf"^def {name}\(", src, re.M), f"docs/safety.md names {path}::{name}, which does not exist"
+
+
+def test_render_never_replaces_a_file_that_is_not_a_video(run_dir, tmp_path):
+    thesis = tmp_path / "thesis.tex"
+    thesis.write_text("years of work")
+    r = main("render", str(run_dir), "--out", str(thesis), "--width", "64", "--height", "64")
+    assert r.returncode == 2 and "exists and is not an MP4 video" in one_line(r)
+    assert thesis.read_text() == "years of work"

@@ -1,7 +1,8 @@
 """Continuous-time safety audit of a sampled trajectory (the arithmetic: ``kernel.audit_step``).
 
 A per-sample distance check misses a pair that jumps across the unsafe disc between two samples
-(DESIGN.md: the potential (10) is 0 again inside r, so a tunnelling pair feels nothing). The audit
+(the potential (10) is 0 again inside r: its min picks 0 when d < r makes both terms of the fraction
+positive, so a pair that tunnels through r in one step feels no repulsion at all). The audit
 here assumes every robot moves on the straight segment between consecutive samples (exact for
 one physics step of a slide-joint robot to first order) and measures the closest approach of each
 pair along those segments:
@@ -93,7 +94,9 @@ class Auditor:
         self.R = None if R is None else float(R)
         self.stop_on_violation = bool(stop_on_violation)
         self.dense_limit = int(dense_limit)
-        self._ist, self._fst = kernel.state()
+        self._C = kernel.counters()
+        self._ist, self._fst = self._C
+        self._P = kernel.params(r=self.r, R=np.inf if self.R is None else self.R)
         self._ws = None
 
     def update(self, time: float, prev_positions, positions, active=None) -> int:
@@ -111,8 +114,7 @@ class Auditor:
             raise ValueError(f"active: got shape {act.shape}, expected ({n},)")
         if self._ws is None or len(self._ws[0]) != n:
             self._ws = kernel.workspace(n)
-        nbad, _ = kernel.audit_step(p0, p1, act, self.r, np.inf if self.R is None else self.R, float(time),
-                                 self._ist, self._fst, self._ws, n <= self.dense_limit)
+        nbad, _ = kernel.audit_step(p0, p1, act, float(time), self._P, self._C, self._ws, n <= self.dense_limit)
         if nbad and self.stop_on_violation:   # then this is the first violation
             fv = self._first()
             raise SafetyViolation(time, fv["pair"], fv["distance"], fv["kind"], self.r)
