@@ -18,11 +18,24 @@ guard), ``experiments`` (episode, campaign, compare, metrics), ``viz`` (video, f
 still import, as aliases of the moved modules.
 """
 from . import _compat
-from .config import Config, ConfigError, PRESETS, resolve, load_toml, to_toml
-from .core.controller import SafeCriticController
-from .core.critic import CriticParams
 
 _compat.install()
+
+# imported on first use (PEP 562), so that ``import mj_saferl`` -- and the CLI's start-up, which installs its
+# Ctrl-C / SIGTERM handling first -- does not pay for numpy, numba and the config schema up front
+_LAZY = {"Config": ".config", "ConfigError": ".config", "PRESETS": ".config", "resolve": ".config",
+         "load_toml": ".config", "to_toml": ".config", "SafeCriticController": ".core.controller",
+         "CriticParams": ".core.critic"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'mj_saferl' has no attribute {name!r}")
 
 
 def run_episode(config, out=None, overwrite=False, progress=None):

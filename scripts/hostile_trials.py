@@ -158,11 +158,13 @@ def trial_configs(n: int, runs: int, work: Path, rng: random.Random) -> None:
         lines = [f"{rng.choice(['alpha', 'F', 'vmax', 'close_start', 'start_box', 'goal_circle_radius', 'weight_init_std', 'control_period', 'timestep', 'guard', 'robots'])} = "
                  f"{rng.choice(['0.5', '1e6', '1e300', '0.11', '0.3', '2.0', '4', 'true', '0.01', '0.05'])}"]
         lines += ["duration = 0.3"]
-        f = work / f"run{i}.toml"
+        d = work / f"run{i}"
+        d.mkdir()
+        f = d / "c.toml"
         f.write_text("\n".join(lines) + "\n")
-        out = work / f"run{i}"
-        code, err = in_process(["run", "--config", str(f), "--no-progress", "--no-figures", "--out", str(out)], 300)
-        v, note = verdict(code, err, work)
+        out = d / "out"
+        code, err = in_process(["run", "--config", str(f), "--no-progress", "--out", str(out)], 300)
+        v, note = verdict(code, err, d)
         record("configs", v, f"{lines}: {note}")
 
 
@@ -209,8 +211,14 @@ def cli_cases(work: Path, run_dir: Path) -> list[list[str]]:
 
 def trial_cli(work: Path, run_dir: Path) -> None:
     for argv in cli_cases(work, run_dir):
+        before = {p for p in work.rglob("*")}
         code, err = in_process(argv, 300)
-        v, note = verdict(code, err, work)
+        v, note = verdict(code, err, None)
+        if v == "clean":    # what this invocation wrote
+            why = next((f"{p}: " + w for p in sorted(set(work.rglob("*")) - before) if p.is_dir()
+                        for w in [check_tree(p)] if w), None)
+            if why:
+                v, note = "wrong", why
         record("cli", v, f"{argv}: {note}")
 
 

@@ -644,3 +644,28 @@ def test_render_never_replaces_a_file_that_is_not_a_video(run_dir, tmp_path):
     r = main("render", str(run_dir), "--out", str(thesis), "--width", "64", "--height", "64")
     assert r.returncode == 2 and "exists and is not an MP4 video" in one_line(r)
     assert thesis.read_text() == "years of work"
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_signal_during_start_up_is_one_line_exit_130(tmp_path, sig):
+    import signal
+
+    p = subprocess.Popen([sys.executable, "-m", "mj_saferl", "run", "--duration", "600", "--no-progress", "--out",
+                          str(tmp_path / "x")], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    def importing_numpy():   # our handlers are in place (numpy comes after them), numba is still to come
+        try:
+            return "numpy" in Path(f"/proc/{p.pid}/maps").read_text()
+        except OSError:
+            return False
+
+    _wait_for(importing_numpy, timeout=60, what="the start-up imports")
+    p.send_signal(getattr(signal, sig))
+    try:
+        _, err = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 130, (p.returncode, err)
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "interrupted" in err
+    assert list(tmp_path.iterdir()) == []
