@@ -589,7 +589,7 @@ def test_ctrl_c_is_one_line_exit_130(tmp_path):
     (["campaign", "--dynamics", ""], "--dynamics: got '', expected one or more"),
     (["campaign", "--first-seed", "-1"], "--first-seed: got -1, expected >= 0"),
     (["campaign", "--set", "robots=5"], "--set robots: the campaign sets robots per cell, expected --robots"),
-    (["compare", "--seed-start", "-5"], "--seed-start: got -5, expected >= 0"),
+    (["compare", "--seed-start", "-5"], "--first-seed: got -5, expected >= 0"),
     (["compare", "--methods", ""], "--methods: got '', expected one or more"),
     (["run", "--video"], "--video: given without --out"),
 ])

@@ -42,7 +42,32 @@ RECORDED = {
     "dense-random-integrator-2": "6eb52cb9b2c03f57",
     "dense-random-unicycle-0": "53ddedbc7e5604ec",
     "dense-random-unicycle-1": "1ae92e7a008474cb",
-    "dense-random-unicycle-2": "5eb1caa8ce32397b"
+    "dense-random-unicycle-2": "5eb1caa8ce32397b",
+    # the obstacle scenarios, recorded when they were added
+    "blocks-integrator-0": "65125ac61aece31c",
+    "blocks-integrator-1": "3e51a853a6e9a055",
+    "blocks-integrator-2": "3931ce47f30bda11",
+    "blocks-unicycle-0": "e2791d0e4b449c2c",
+    "blocks-unicycle-1": "f4b826d49da276bd",
+    "blocks-unicycle-2": "dc0710fd0ded9349",
+    "corridor-integrator-0": "39a133c6d402708e",
+    "corridor-integrator-1": "ff61cc83a9c21951",
+    "corridor-integrator-2": "ca7a81309ebb6720",
+    "corridor-unicycle-0": "45cc4188e59cf0ae",
+    "corridor-unicycle-1": "c9ca848b4889ee2a",
+    "corridor-unicycle-2": "75285e1bfc4d090e",
+    "doorway-integrator-0": "caf368df9b092310",
+    "doorway-integrator-1": "9dbeedce6b648832",
+    "doorway-integrator-2": "981036bd50f417c9",
+    "doorway-unicycle-0": "3918d069f829a8e8",
+    "doorway-unicycle-1": "6860ab2c21864772",
+    "doorway-unicycle-2": "65093f15d66a2032",
+    "warehouse-integrator-0": "ade0894395612665",
+    "warehouse-integrator-1": "fb72d70143e60881",
+    "warehouse-integrator-2": "df20088e1684699e",
+    "warehouse-unicycle-0": "68ad24604ce2e5c1",
+    "warehouse-unicycle-1": "c256d0544e63c997",
+    "warehouse-unicycle-2": "31f681022c567b19"
 }
 
 
@@ -66,7 +91,8 @@ def test_every_built_in_scenario_is_recorded():
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
 def test_every_registered_scenario_compiles_and_steps(scenario):
-    res = mj_saferl.run_episode(mj_saferl.resolve(scenario=scenario, robots=4, duration=0.1, seed=3))
+    # at a physical speed (vmax = 1 m/s): the unbounded (21) jumps through the walls of the obstacle scenarios
+    res = mj_saferl.run_episode(mj_saferl.resolve(scenario=scenario, robots=4, duration=0.1, seed=3, vmax=1.0))
     s = res.summary
     assert s["steps"] == 50 and s["mujoco_warnings"] == {k: 0 for k in s["mujoco_warnings"]}
     assert s["scenario"] == scenario and s["scenario_version"] == SCENARIOS[scenario].version

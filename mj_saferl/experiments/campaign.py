@@ -557,7 +557,7 @@ def _sigterm_as_interrupt():
 
 def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
                  runner: Callable | None = None, backend=None, retry_errors: bool = False,
-                 columns: dict = COLUMNS, address: str | None = None,
+                 columns: dict = COLUMNS, address: str | None = None, label: str = "campaign",
                  owner_files: tuple = (RESULTS,)) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
@@ -566,7 +566,8 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     :func:`run_task`; must be importable for process backends). backend: "local", "serial", "ray" or an
     object with ``map(fn, tasks)`` (closed at the end). retry_errors: rerun tasks whose recorded row has an
     error. columns: the results table's columns (name -> type; default :data:`COLUMNS`, a superset of it).
-    address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs).
+    address: the Ray cluster of backend "ray" (default: a local instance with ``workers`` CPUs). label: the
+    progress bar's name ("campaign", "compare").
     A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
     One process at a time writes ``out_dir`` (:func:`lock_dir`); a second is refused with
     :class:`DirectoryLocked`. A non-empty ``out_dir`` must hold one of ``owner_files`` (a campaign's
@@ -580,10 +581,11 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
         if entries and not any(f in entries for f in owner_files):
             raise ConfigError(f"--out: {out_dir} is not empty and has no {' or '.join(owner_files)}, expected a new "
                               "directory or one this command wrote (to resume)")
-        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address)
+        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address,
+                             label)
 
 
-def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address):
+def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label):
     tasks = [Task.from_any(t) for t in tasks]
     seen: set[str] = set()
     for t in tasks:
@@ -601,7 +603,7 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     if progress and todo:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"campaign {out_dir.name}", unit="ep")
+        bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"{label} {out_dir.name}", unit="ep")
     be = get_backend(backend, workers, address) if todo else None   # (a Ray instance is started only if needed)
     fh, writer = _open_results(out_dir / RESULTS, columns)
     previous = _sigterm_as_interrupt()

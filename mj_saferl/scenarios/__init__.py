@@ -10,15 +10,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, ConfigError
+from ..core.obstacles import Obstacle, arena_walls, pack, parse, surface_distance
 from . import antipodal, crossing, dense_random, head_on, paper  # noqa: F401  (register the built-ins)
+from . import blocks, corridor, doorway, warehouse  # noqa: F401  (the scenarios among obstacles)
 from .common import START_JITTER, layout_radius, random_starts, start_box
 from .dense_random import DENSE_GOAL_SPACING, dense_box
 from .registry import SCENARIOS, Scenario, checked_layout, get_scenario, register_scenario
 
 __all__ = ["SCENARIOS", "Scenario", "register_scenario", "get_scenario", "Episode", "make_episode",
            "goal_positions", "start_positions", "layout_radius", "start_box", "random_starts", "dense_box",
-           "START_JITTER", "DENSE_GOAL_SPACING"]
+           "START_JITTER", "DENSE_GOAL_SPACING", "episode_obstacles", "check_clear_of_obstacles",
+           "obstacle_safety_distance"]
 
 _THROWAWAY = 2   # the stream of a layout whose starts are replaced by explicit ones
 
@@ -58,6 +61,7 @@ class Episode:
     headings: np.ndarray | None  # (N,) unicycle start headings
     goal_headings: np.ndarray | None  # (N,) for heading_mode "fixed"
     W0: np.ndarray              # (N, eta)
+    obstacles: tuple[Obstacle, ...] = ()   # the scenario's, the config's and the arena's walls
 
 
 def make_episode(cfg: Config, eta: int) -> Episode:
@@ -81,4 +85,38 @@ def make_episode(cfg: Config, eta: int) -> Episode:
             goal_headings = np.arctan2(dp[:, 1], dp[:, 0])
     W0 = rng.normal(0.0, cfg.weight_init_std, size=(cfg.robots, eta)) if cfg.weight_init_std > 0 else np.zeros(
         (cfg.robots, eta))
-    return Episode(starts, goals, headings, goal_headings, W0)
+    obstacles = episode_obstacles(cfg)
+    check_clear_of_obstacles(cfg, starts, "start", obstacles)
+    return Episode(starts, goals, headings, goal_headings, W0, obstacles)
+
+
+# -- obstacles --------------------------------------------------------------------------------
+
+def obstacle_safety_distance(cfg: Config) -> float:
+    """r_o of obstacles that do not state their own: obstacle_safety_distance, else r."""
+    return cfg.safety_distance if cfg.obstacle_safety_distance is None else cfg.obstacle_safety_distance
+
+
+def episode_obstacles(cfg: Config) -> tuple[Obstacle, ...]:
+    """Every static obstacle of the episode: the scenario's own, then the config's, then the arena's walls."""
+    sc = get_scenario(cfg.scenario)
+    out: tuple[Obstacle, ...] = tuple(sc.obstacles(cfg)) if sc.obstacles is not None else ()
+    out += parse(cfg.obstacles)
+    if cfg.arena is not None:
+        out += arena_walls(float(cfg.arena[0]), float(cfg.arena[1]))
+    return out
+
+
+def check_clear_of_obstacles(cfg: Config, points: np.ndarray, what: str, obstacles) -> None:
+    """Assumptions 2.1 / 2.4 extended to obstacles: every start (and goal) strictly farther than r_o from
+    every obstacle surface; else a ConfigError naming the robot, the obstacle and the distance."""
+    if not obstacles:
+        return
+    P = pack(tuple(obstacles), obstacle_safety_distance(cfg), 1.0)
+    for k in range(len(P.kind)):
+        for i, (x, y) in enumerate(np.asarray(points, dtype=float)):
+            d = surface_distance(P.kind[k], P.geo[k], x, y)[0]
+            if d <= P.safe[k]:
+                raise ConfigError(f"obstacles: the {obstacles[k].kind} #{k} comes {d:.4g} m from the {what} of robot "
+                                  f"{i} at ({x:.4g}, {y:.4g}), expected > its safety distance r_o = {P.safe[k]:g} "
+                                  f"(Assumption {'2.1' if what == 'start' else '2.4'} extended to obstacles)")
