@@ -553,7 +553,7 @@ def test_potential_undefined_with_continue_on_violation_stops_with_a_status(tmp_
     cfg = tmp_path / "c.toml"
     # head-on, R barely above r and a 50 ms control period: a control step finds the pair inside r
     cfg.write_text("robots = 2\nstarts = [[-1.0, 0.0], [1.0, 0.0]]\ngoals = [[1.0, 0.0], [-1.0, 0.0]]\n"
-                   "detection_radius = 0.12\ncontrol_period = 0.05\nduration = 3.0\n")
+                   "detection_radius = 0.12\ncontrol_period = 0.05\nduration = 3.0\nlearning = \"paper\"\n")
     r = main("run", "--config", str(cfg), "--continue-on-violation", "--no-figures", "--out", str(out))
     assert r.returncode == 3, (r.stdout, r.stderr)
     assert "repulsive potential (10) undefined" in one_line(r)
