@@ -9,6 +9,18 @@ from .config import FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
 from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
+EXIT_EPISODE_ERRORS = 7   # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
+
+
+def _errors_exit(rows, out) -> int:
+    """0, or EXIT_EPISODE_ERRORS with a line saying how many of the rows errored."""
+    errors = sum(bool(r["error"]) for r in rows)
+    if not errors:
+        return 0
+    print(f"mj-saferl: {errors} of {len(rows)} episodes ended in an error (see the `error` column of "
+          f"{out}/results.csv)", file=sys.stderr)
+    return EXIT_EPISODE_ERRORS
+
 
 def _parse_set(items: list[str]) -> dict:
     """--set key=value pairs, values parsed as TOML (so 0.5, true, "bearing", [1, 2] all work)."""
@@ -284,7 +296,7 @@ def cmd_campaign(args) -> int:
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={_round(v)}" for k, v in s.items() if not isinstance(v, dict)))
-    return 0
+    return _errors_exit(res.rows, args.out)
 
 
 def _print_estimate(tasks, args, what: str) -> None:
@@ -362,7 +374,27 @@ def cmd_compare(args) -> int:
     errors = sum(bool(r["error"]) for r in res.rows)
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done, {errors} errors; "
           f"results in {args.out}/results.csv, report in {report}")
-    return 0
+    return _errors_exit(res.rows, args.out)
+
+
+def _one_line_warnings() -> None:
+    """Show AssumptionWarning as one ``mj-saferl: warning: ...`` line (other warnings as Python shows them)."""
+    import warnings
+
+    from .config import AssumptionWarning
+
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, AssumptionWarning):
+            print(f"mj-saferl: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    show.one_line = True
+    warnings.showwarning = show
 
 
 EXIT_CODES = {
@@ -375,6 +407,7 @@ EXIT_CODES = {
     5: "an output could not be written (disk full, permissions, file-size limit); no partial file is left",
     6: "the environment: a missing optional package, no usable OpenGL backend or MUJOCO_GL, an unreachable Ray "
        "cluster, not enough memory",
+    EXIT_EPISODE_ERRORS: "campaign / compare: everything written, but some episodes raised (results.csv `error`)",
     130: "interrupted (Ctrl-C or SIGTERM)",
 }
 
@@ -562,6 +595,7 @@ def _main(argv: list[str]) -> int:
 
     args = ap.parse_args(argv)
     args.argv = list(argv)   # the exact command, for reports
+    _one_line_warnings()
     return args.func(args)
 
 

@@ -9,6 +9,7 @@ import dataclasses
 import difflib
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,10 @@ from .safety.guard import check_step_size
 
 class ConfigError(ValueError):
     """Bad scenario input, reported in one line before anything runs."""
+
+
+class AssumptionWarning(UserWarning):
+    """The episode is well defined but outside a condition of the paper's convergence proof."""
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,11 @@ class Config:
     orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
     cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
     si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
+    saturation_aware: bool = False        # critic with the bounded-input cost U(u) (Abu-Khalaf & Lewis; needs vmax)
+    state_weight: float = 1.0             # saturation-aware critic: state cost q ||z~||^2 (the paper's Q = I: 1)
+    weight_init_optimal: bool = False     # W^(0) = sqrt(q) x the weights of ||z~||^2 (plus weight_init_std noise)
+    rotation_gain: float = 0.0            # k of the gyroscopic term u_rot = -k J dV_ii/dp (unicycle: in omega)
+    strict_assumptions: bool = False      # goals within R of each other (Assumption 2.4): refuse (true) or warn (false)
 
 
 STABILISER_SWITCHES = ("applied", "goal")
@@ -214,6 +224,8 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     from .methods import METHODS
     if values.get("method") in METHODS:   # e.g. "critic+guard" implies guard = true
         values.update(METHODS[values["method"]].implies)
+        for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():   # "critic-sat": its gains unless given
+            values.setdefault(k, v)
     for k in list(values):
         values[k] = _coerce(k, values[k])
     if values.get("scenario_version") is None:   # recorded, so that config.toml pins the generator
@@ -289,7 +301,7 @@ def _min_pair(points: np.ndarray):
 
     d, nn = cKDTree(points).query(points, k=2)
     i = int(np.argmin(d[:, 1]))
-    j = int(nn[i, 1])
+    j = int(nn[i, 1]) if nn[i, 1] != i else int(nn[i, 0])   # coincident points: either may come first
     return float(d[i, 1]), min(i, j), max(i, j)
 
 
@@ -379,6 +391,15 @@ def validate(cfg: Config) -> None:
         v = getattr(cfg, k)
         if v is not None and v <= 0:
             raise ConfigError(f"{k}: got {v!r}, expected > 0 (or leave it out for no limit)")
+    if cfg.saturation_aware and cfg.vmax is None:
+        raise ConfigError("saturation_aware: true needs vmax (the bound lambda of the input cost U(u)), got vmax = None")
+    if cfg.state_weight != 1.0 and not cfg.saturation_aware:
+        raise ConfigError(f"state_weight: got {cfg.state_weight!r} without saturation_aware, expected 1.0 (the paper's "
+                          "Q = I) or saturation_aware = true")
+    if cfg.state_weight <= 0:
+        raise ConfigError(f"state_weight: got {cfg.state_weight!r}, expected > 0")
+    if cfg.rotation_gain < 0:
+        raise ConfigError(f"rotation_gain: got {cfg.rotation_gain!r}, expected >= 0")
     from .robots import get_robot
     robot = get_robot(cfg.dynamics)
     if cfg.turn_rate_max is not None and not robot.heading:
@@ -468,8 +489,13 @@ def validate(cfg: Config) -> None:
     if n > 1:
         d, i, j = _min_pair(goals)
         if d <= R:  # Assumption 2.4: goals outside each other's detection disc
-            raise ConfigError(f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
-                              f"R = {R:g} (Assumption 2.4)")
+            msg = (f"goals: robots {i} and {j} have goals {d:.4g} apart, expected > detection_radius "
+                   f"R = {R:g} (Assumption 2.4)")
+            if cfg.strict_assumptions:
+                raise ConfigError(msg)
+            # a condition of the convergence proof only: safety (the barrier of (10)) does not use it
+            warnings.warn(f"{msg}: running anyway, but the paper's convergence guarantee does not apply "
+                          "(strict_assumptions = true refuses it)", AssumptionWarning, stacklevel=3)
         if cfg.starts is not None:
             d, i, j = _min_pair(np.asarray(cfg.starts, dtype=float))
             if d <= r:  # Assumption 2.1: p(0) in Theta

@@ -31,6 +31,15 @@ from typing import Any, Callable, Protocol, runtime_checkable
 import numpy as np
 
 
+# critic-sat's own settings per dynamics, unless given (measured in docs/comparison.md): integrator Q = 25 I
+# (full speed until ~0.2 m from the goal, as ORCA's preferred velocity), W^(0) its unconstrained optimum
+# 5 ||z~||^2, the gyroscopic gain k = 1; unicycle the paper's Q = I and W^(0), the roundabout at k = 2
+CRITIC_SAT_DEFAULTS = {   # learning: the paper's on-trajectory law, as critic-sat was measured (docs/comparison.md)
+    "integrator": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 1.0, "learning": "paper"},
+    "unicycle": {"rotation_gain": 2.0, "learning": "paper"},
+}
+
+
 @dataclass(frozen=True)
 class MethodSetup:
     """Everything a method may know before the episode starts (units: m, s, rad)."""
@@ -65,12 +74,19 @@ class MethodInfo:
     needs_vmax: bool = False
     extra: str | None = None           # the optional dependency group that provides it
     implies: dict = field(default_factory=dict)   # Config fields the method sets
+    defaults: dict = field(default_factory=dict)  # {dynamics: {Config field: value}} set unless given
 
 
 METHODS: dict[str, MethodInfo] = {
     "critic": MethodInfo("the paper's safe critic: (21) with online learning (23) and the Section IV stabiliser", None),
     "critic+guard": MethodInfo("the critic with the sampled-data safety guard between (21) and the actuators "
                                "(beyond the paper; mj_saferl.guard)", None, needs_vmax=True, implies={"guard": True}),
+    "critic-sat": MethodInfo("the saturation-aware critic (beyond the paper): input cost U(u) = 2 int lambda "
+                             "atanh(v/lambda) dv with lambda = vmax (and turn_rate_max), u = -lambda tanh(g^T dV/(2 "
+                             "lambda)), its Bellman residual and law (23); the gyroscopic term (integrator) or the "
+                             "turn-rate roundabout (unicycle); the sampled-data guard after it",
+                             None, needs_vmax=True, implies={"guard": True, "saturation_aware": True},
+                             defaults=CRITIC_SAT_DEFAULTS),
     "potential-optimal": MethodInfo("(21) with the fixed value ||z~||^2 and no learning: the optimal unconstrained "
                                     "value for the integrator (u = -z~ - dV_ii/dp / 2); for the unicycle only a "
                                     "heuristic (not its optimum, docs/learning.md)", None),
@@ -79,7 +95,7 @@ METHODS: dict[str, MethodInfo] = {
     "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
                       "the goal controller", "mj_saferl.baselines:CbfMethod", needs_vmax=True, extra="baselines"),
 }
-KERNEL_METHODS = ("critic", "critic+guard", "potential-optimal")
+KERNEL_METHODS = ("critic", "critic+guard", "critic-sat", "potential-optimal")
 
 
 def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False) -> None:
