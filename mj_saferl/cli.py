@@ -9,7 +9,7 @@ from .config import FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
 from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
-EXIT_EPISODE_ERRORS = 3   # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
+EXIT_EPISODE_ERRORS = 7   # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
 
 
 def _errors_exit(rows, out) -> int:
@@ -35,6 +35,9 @@ def _parse_set(items: list[str]) -> dict:
             out[k.strip()] = tomllib.loads(f"v = {v}")["v"]
         except tomllib.TOMLDecodeError:
             out[k.strip()] = v  # a bare string
+        except RecursionError:
+            raise ConfigError(f"--set {k.strip()}: the value nests too deeply, expected a number, string or "
+                              "list") from None
     return out
 
 
@@ -71,7 +74,17 @@ def _overrides(args) -> dict:
 
 
 def _config(args):
-    return resolve(dynamics=getattr(args, "dynamics", None), preset=args.preset, file=args.config, **_overrides(args))
+    over = _overrides(args)
+    named = {"dynamics": getattr(args, "dynamics", None), "preset": args.preset}
+    for k in named:   # --set dynamics=... / --set preset=... mean the same as the flags
+        if k in over:
+            v = over.pop(k)
+            if named[k] is not None and v != named[k]:
+                raise ConfigError(f"--set {k}: got {v!r} and --{k} {named[k]!r}, expected one of them")
+            named[k] = v
+    if "file" in over:
+        raise ConfigError("--set file: unknown key 'file', expected --config FILE")
+    return resolve(file=args.config, **named, **over)
 
 
 def _add_video_args(p: argparse.ArgumentParser) -> None:
@@ -95,14 +108,9 @@ def _video(run_dir: Path, args, out: Path | None = None) -> Path:
 
 
 def _check_video_args(args) -> None:
-    for k in ("width", "height"):
-        v = getattr(args, k)
-        if v < 16 or v > 4096:
-            raise ConfigError(f"--{k}: got {v}, expected 16 to 4096 pixels")
-    if not args.fps > 0:
-        raise ConfigError(f"--fps: got {args.fps}, expected > 0")
-    if args.video_seconds is not None and not args.video_seconds > 0:
-        raise ConfigError(f"--video-seconds: got {args.video_seconds}, expected > 0")
+    from .viz.render import check_video_size
+
+    check_video_size(args.width, args.height, args.fps, args.video_seconds, prefix="--")
 
 
 def _figures(run_dir: Path) -> None:
@@ -117,14 +125,17 @@ def _metres(v) -> str:
 
 
 def cmd_run(args) -> int:
-    from .safety.audit import SafetyViolation
+    from .core.potential import PotentialUndefined
     from .experiments.episode import run_episode
+    from .safety.audit import NonFiniteError, SafetyViolation
 
     cfg = _config(args)
     if args.video:
         _check_video_args(args)
-    if args.out is None and (args.video or not args.no_figures):
-        args.no_figures, args.video = True, False   # nothing to write them into
+    if args.out is None and args.video:
+        raise ConfigError("--video: given without --out, expected --out DIR to write video.mp4 into")
+    if args.out is None:
+        args.no_figures = True   # nothing to write them into
     code = 0
     live = _live_view(args)
     try:
@@ -132,10 +143,17 @@ def cmd_run(args) -> int:
                           live=live)
     except ConfigError as exc:   # the library names its keyword argument; here it is the flag
         raise ConfigError(str(exc).replace("overwrite=True", "--overwrite")) from None
-    except SafetyViolation as exc:
-        res, code = exc.result, 4
+    except (SafetyViolation, NonFiniteError, PotentialUndefined) as exc:
+        recorded = getattr(exc, "result", None)   # the recorded run, attached by run_episode
+        if recorded is None:
+            raise
+        res, code = recorded, exit_code(exc)
         print(f"mj-saferl: {exc}", file=sys.stderr)
     s = res.summary
+    if s["status"] in ("non_finite",) and res.out is not None:
+        print(f"wrote {res.out}/ (summary.json with status {s['status']!r}, log.npz up to the failure, config.toml, "
+              "model.xml); no figures or video of a non-finite run")
+        return code
     print(f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
           f"{s['wall_seconds']:.2f} s; min distance {_metres(s['min_distance'])}, "
           f"min swept {_metres(s['min_swept_distance'])} "
@@ -216,25 +234,55 @@ def cmd_figures(args) -> int:
     return 0
 
 
-def _csv(kind, values: str) -> list:
+def _csv(kind, values: str, flag: str = "") -> list:
+    where = f"{flag}: " if flag else ""
     try:
-        return [kind(v.strip()) for v in values.split(",") if v.strip()]
+        out = [kind(v.strip()) for v in values.split(",") if v.strip()]
     except ValueError:
-        raise ConfigError(f"got {values!r}, expected a comma-separated list of {kind.__name__}") from None
+        raise ConfigError(f"{where}got {values!r}, expected a comma-separated list of {kind.__name__}") from None
+    if flag and not out:
+        raise ConfigError(f"{where}got {values!r}, expected one or more comma-separated values")
+    return out
+
+
+_CAMPAIGN_AXES = ("dynamics", "robots", "scenario", "seed")   # what the campaign's own flags vary per cell
 
 
 def cmd_campaign(args) -> int:
     from .experiments.campaign import grid, mode_overrides, run_campaign
 
-    common = _overrides(args)
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds: got {args.seeds}, expected >= 1")
+    if args.first_seed < 0:
+        raise ConfigError(f"--first-seed: got {args.first_seed}, expected >= 0")
+    for k in _CAMPAIGN_AXES:
+        if k in _parse_set(args.set):
+            flag = {"scenario": "--scenarios", "seed": "--first-seed/--seeds"}.get(k, f"--{k}")
+            raise ConfigError(f"--set {k}: the campaign sets {k} per cell, expected {flag} instead")
+    common = {k: v for k, v in _overrides(args).items() if k not in _CAMPAIGN_AXES}   # (the axes: from the flags)
+    base = None
     if args.config is not None or args.preset is not None:
         base = resolve(preset=args.preset, file=args.config)
-        common = {**{k: v for k, v in base.__dict__.items() if v is not None}, **common}
+        common = {**{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
+                  **common}
+        if args.preset is not None:
+            common["preset"] = args.preset
+    # --dynamics / --robots / --scenarios default to the preset's or config file's value, else the usual ones
+    def pick(flag, from_base, default):
+        return flag if flag is not None else (from_base if base is not None else default)
+
+    dynamics = pick(args.dynamics, base and base.dynamics, "integrator")
+    robots = pick(args.robots, base and str(base.robots), "10")
+    scenarios = pick(args.scenarios, base and base.scenario, "paper")
+    if base is not None and base.preset is not None and args.dynamics is not None and \
+            _csv(str, args.dynamics, "--dynamics") != [base.dynamics]:
+        raise ConfigError(f"--dynamics: got {args.dynamics!r} with preset {base.preset!r} (dynamics "
+                          f"{base.dynamics!r}), expected the preset's dynamics or no --dynamics")
     cells = {}
-    for dyn in _csv(str, args.dynamics):
-        for n in _csv(int, args.robots):
-            for sc in _csv(str, args.scenarios):
-                for mode in _csv(str, args.modes):
+    for dyn in _csv(str, dynamics, "--dynamics"):
+        for n in _csv(int, robots, "--robots"):
+            for sc in _csv(str, scenarios, "--scenarios"):
+                for mode in _csv(str, args.modes, "--modes"):
                     try:
                         over = mode_overrides(mode, dyn)
                     except ValueError as exc:
@@ -310,11 +358,10 @@ def cmd_compare(args) -> int:
     from .experiments.compare import run_compare
 
     def flag(name, kind=str):
-        try:
-            return _csv(kind, getattr(args, name))
-        except ConfigError as exc:
-            raise ConfigError(f"--{name}: {exc}") from None
+        return _csv(kind, getattr(args, name), f"--{name}")
 
+    if args.first_seed < 0:
+        raise ConfigError(f"--first-seed: got {args.first_seed}, expected >= 0")
     be = _backend(args)
     from .experiments.compare import compare_tasks
 
@@ -352,8 +399,132 @@ def _one_line_warnings() -> None:
     warnings.showwarning = show
 
 
+EXIT_CODES = {
+    0: "success",
+    1: "internal error (a bug; rerun with --debug and report the traceback)",
+    2: "bad input: arguments, configuration, robot file, run directory, or an output directory that may not "
+       "be used (or is being written by another process)",
+    3: "the run stopped on a non-finite state or an undefined potential (run directory written with that status)",
+    4: "safety violation (run directory written with status \"safety_violation\")",
+    5: "an output could not be written (disk full, permissions, file-size limit); no partial file is left",
+    6: "the environment: a missing optional package, no usable OpenGL backend or MUJOCO_GL, an unreachable Ray "
+       "cluster, not enough memory",
+    EXIT_EPISODE_ERRORS: "campaign / compare: everything written, but some episodes raised (results.csv `error`)",
+    130: "interrupted (Ctrl-C or SIGTERM)",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def exit_code(exc: BaseException) -> int:
+    """The documented exit code (EXIT_CODES) of an exception that ended a command."""
+    name = type(exc).__name__
+    mods = sys.modules
+    audit, pot = mods.get("mj_saferl.safety.audit"), mods.get("mj_saferl.core.potential")
+    if audit is not None and isinstance(exc, audit.SafetyViolation):
+        return 4
+    if (audit is not None and isinstance(exc, audit.NonFiniteError)) or (
+            pot is not None and isinstance(exc, pot.PotentialUndefined)):
+        return 3
+    if isinstance(exc, ConfigError):
+        return 2
+    sim, render, art, camp = (mods.get(m) for m in ("mj_saferl.sim", "mj_saferl.viz.render", "mj_saferl.artefacts",
+                                                     "mj_saferl.experiments.campaign"))
+    if (sim is not None and isinstance(exc, sim.ModelError)) or (
+            camp is not None and isinstance(exc, camp.DirectoryLocked)):
+        return 2
+    if render is not None and isinstance(exc, render.RenderError):
+        return 6
+    if art is not None and isinstance(exc, art.WriteError):
+        return 5
+    if isinstance(exc, (ImportError, MemoryError)) or "MUJOCO_GL" in str(exc) or name in _ENV_ERRORS:
+        return 6
+    if isinstance(exc, OSError):
+        return 5
+    return 1
+
+
+_ENV_ERRORS = ("ConnectionError", "RaySystemError", "BackendError", "EnvironmentProblem")
+
+
+class EnvironmentProblem(RuntimeError):
+    """The machine, not the input: an invalid MUJOCO_GL, an unreachable cluster (exit code 6)."""
+
+
+def _message(exc: BaseException, code: int) -> str:
+    text = " ".join(str(exc).split())
+    if code == 1:
+        return f"internal error: {type(exc).__name__}: {text[:300]} (rerun with --debug for the traceback)"
+    if isinstance(exc, ImportError) and "pip install" not in text:
+        return f"a required package is missing: {text[:200]}"
+    if isinstance(exc, MemoryError):
+        return f"not enough memory ({text[:200] or 'MemoryError'}); lower robots, duration or raise log_interval"
+    if isinstance(exc, OSError) and not isinstance(exc, ConfigError) and code == 5 and exc.strerror:
+        where = f" {exc.filename}" if exc.filename else ""
+        return f"cannot write{where}: {exc.strerror}"
+    return text[:500] or type(exc).__name__
+
+
+def _debug_flag(argv: list[str]) -> tuple[list[str], bool]:
+    """--debug anywhere before a bare '--' (or MJ_SAFERL_DEBUG=1): tracebacks are shown."""
+    import os
+
+    debug = os.environ.get("MJ_SAFERL_DEBUG", "") not in ("", "0")
+    out = []
+    for i, a in enumerate(argv):
+        if a == "--":
+            out += argv[i:]
+            break
+        if a == "--debug":
+            debug = True
+        else:
+            out.append(a)
+    return out, debug
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.")
+    """The CLI. Every failure is one line on stderr and a documented exit code (EXIT_CODES); --debug (or
+    MJ_SAFERL_DEBUG=1) shows the traceback instead."""
+    import signal
+
+    argv, debug = _debug_flag(list(sys.argv[1:] if argv is None else argv))
+    previous = signal.signal(signal.SIGTERM, _sigterm) if threading_main() else None   # SIGTERM ends it like Ctrl-C
+    try:
+        return _main(argv)
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("mj-saferl: interrupted; nothing partial was kept (a campaign keeps its finished rows: rerun to "
+              "resume)", file=sys.stderr)
+        return 130
+    except BaseException as exc:  # noqa: BLE001 - the one place that turns every failure into one line
+        if debug:
+            raise
+        code = exit_code(exc)
+        print(f"mj-saferl: error: {_message(exc, code)}", file=sys.stderr)
+        return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str]) -> int:
+    import os
+
+    if os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa", "glfw"):
+        if argv[:1] in (["run"], ["render"]):   # mujoco refuses to import with it (config, campaign... do not need it)
+            raise EnvironmentProblem(f"MUJOCO_GL: got {os.environ['MUJOCO_GL']!r}, expected egl, osmesa or glfw "
+                                     "(or unset)")
+    ap = _Parser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.",
+                 epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+                 + ". --debug (anywhere) shows a traceback instead of the one-line error.")
     _add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -389,9 +560,11 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
-    p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
-    p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(sorted(SCENARIOS))}")
+    p.add_argument("--dynamics", default=None, help=f"comma-separated, of {', '.join(ROBOTS)} or import paths "
+                                                     "(default: the preset's / config's, else integrator)")
+    p.add_argument("--robots", default=None, help="comma-separated N, e.g. 10,50 (default: the config's, else 10)")
+    p.add_argument("--scenarios", default=None, help=f"comma-separated, of {', '.join(sorted(SCENARIOS))} "
+                                                     "(default: the config's, else paper)")
     p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
                                                      "vmax (speed limit), guard (speed limit + safety layer)")
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
@@ -423,16 +596,19 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)   # the exact command, for reports
+    args.argv = list(argv)   # the exact command, for reports
     _one_line_warnings()
-    from .viz.render import RenderError
-    from .sim import ModelError
+    return args.func(args)
 
-    try:
-        return args.func(args)
-    except (ConfigError, ModelError, RenderError) as exc:
-        print(f"mj-saferl: error: {exc}", file=sys.stderr)
-        return 2
+
+def threading_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ from ..core.critic import CriticParams
 from ..robots import get_robot
 from ..safety.guard import SafetyGuard, check_step_size
 from ..methods import KERNEL_METHODS, MethodSetup, make_method
-from ..core.potential import undefined_error
+from ..core.potential import PotentialUndefined, undefined_error
 from ..config import Config, ConfigError, to_toml
 from ..scenarios import make_episode
 from ..artefacts import dumps
@@ -53,9 +53,12 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     with ``config.stop_on_violation`` the first violation ends the episode, the run directory is
     written with ``status = "safety_violation"`` and :class:`SafetyViolation` is raised (its
     ``result`` attribute holds the recorded run). Non-finite state, control or weights raise
-    :class:`NonFiniteError` naming the robot. progress: show a progress bar (default: when stderr
-    is a terminal and the run is long). live: called as ``live(sim, t)`` about 30 times per simulated second
-    (e.g. :class:`mj_saferl.viz.viewer.LiveView`); returning False stops the calls, not the episode.
+    :class:`NonFiniteError` naming the robot, a pair within r at a control step (with
+    ``stop_on_violation = false``) raises :class:`PotentialUndefined`; both carry ``result`` too, and the
+    run directory is written with ``status`` "non_finite" / "potential_undefined" (see :data:`STATUSES`).
+    progress: show a progress bar (default: when stderr is a terminal and the run is long). live: called as
+    ``live(sim, t)`` about 30 times per simulated second (e.g. :class:`mj_saferl.viz.viewer.LiveView`);
+    returning False stops the calls, not the episode.
     """
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
@@ -66,13 +69,24 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
             _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
-            stopped.result = result   # the recorded run up to the violation (written with status "safety_violation")
+            stopped.result = result   # the recorded run up to the stop (written with its status, see STATUSES)
             raise stopped
         return result
     except BaseException:
         if tmp is not None and tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def log_samples(n_ctrl: int, log_every: int) -> int:
+    """Rows preallocated for the log of n_ctrl control steps logged every log_every."""
+    return n_ctrl // log_every + 2
+
+
+def log_bytes(N: int, n: int, eta: int, samples: int) -> int:
+    """Bytes of the preallocated log (the arrays of _Run.logs) for N robots of state size n."""
+    per = 8 + N * 2 * 8 + (N * 8 if n == 4 else 0) + N * eta * 4 + N * 2 * 4 + 8 + 8 + N * 4 + N * 1
+    return samples * per
 
 
 _ENSURED: set = set()   # (model, has_heading, external) whose kernel functions this process compiled or loaded
@@ -111,7 +125,7 @@ class _Run:
         self.ist, self.fst = self.C
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
-        S = n_ctrl // log_every + 2
+        S = log_samples(n_ctrl, log_every)
         self.L = kernel.Logs(time=np.zeros(S), positions=np.zeros((S, N, 2)),
                              headings=np.zeros((S, N) if n == 4 else (S, 0)),
                              weights=np.zeros((S, N, eta), np.float32), controls=np.zeros((S, N, 2), np.float32),
@@ -247,8 +261,11 @@ def episode_log(run: _Run, has_heading: bool) -> dict:
     return log
 
 
-def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: float) -> dict:
-    """summary.json's fields for the episode so far (the audit, MuJoCo's contacts, arrivals, guard, method)."""
+def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -> dict:
+    """summary.json's fields for the episode so far (the audit, MuJoCo's contacts, arrivals, guard, method).
+
+    stopped: what ended it early -- None / False (nothing), True or a SafetyViolation, a NonFiniteError or a
+    PotentialUndefined (see STATUSES)."""
     cfg, run, sim, ep = b.cfg, b.run, b.sim, b.ep
     N = cfg.robots
     audit = _audit_summary(run)
@@ -275,15 +292,17 @@ def episode_summary(b: Built, log: dict, stopped: bool, wall: float, startup: fl
         "detection_radius": cfg.detection_radius,
         **audit,
         "robot_contacts": contacts - audit["obstacle_contacts"],   # robot-robot (obstacles counted apart)
-        "collision_free": bool(contacts == 0 and audit["violations"] == 0),
-        "status": "safety_violation" if stopped else "completed",
+        # false once a violation or contact was seen; null (unknown) for a run stopped by a non-finite state
+        "collision_free": False if contacts or audit["violations"] else (
+            None if isinstance(stopped, NonFiniteError) else True),
+        "status": _status(stopped),
         "reached": reached,
         "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
                        else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
         "all_reached": reached == N,
         "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
         # the last iteration always logs
-        "final_max_error": float(log["max_error"][-1]) if len(log["max_error"]) else None,
+        "final_max_error": _finite_or_none(log["max_error"][-1]) if len(log["max_error"]) else None,
         "final_max_goal_distance": float(np.max(final_dist)),
         "wall_seconds": wall,
         "startup_seconds": startup,
@@ -306,48 +325,54 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
     t_loop = time.perf_counter()
     frame = max(1, round(1 / (30 * b.dt)))   # control steps per live frame
     status = kernel.RUNNING
-    while status == kernel.RUNNING:
-        if run.P.external:
-            # one control step: the controller in Python (a baseline, or the critic with the guard after it)
-            if not run.arrivals():
-                status = kernel.NONFINITE
-                break
-            if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
-                if method is None:
-                    if run.critic_step() == kernel.UNDEFINED:
-                        status = kernel.UNDEFINED
-                        break
-                else:
-                    run.u[:] = method.control(run.time(), run.p.copy(), run.th.copy() if sim.has_heading else None,
-                                              sim.velocities(), run.active.copy())
-                    run.u[~run.active] = 0.0
-                    if run.P.model == kernel.GENERIC:   # the robot type's own map from u to its servos
-                        z = dyn.state(run.p, run.th if sim.has_heading else None)
-                        run.u[:] = generic.servo_targets(dyn, z, run.u, robot.drive) * run.active[:, None]
-                check_finite("control", run.u, run.time())
-                check_finite("weights", run.W, run.time())
-                if guard is not None:   # beyond the paper: keep pairs apart between samples
-                    run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
-                                               headings=run.th if sim.has_heading else None)
-            status = run.run(run.k + 1)
-        else:
-            status = run.run(run.k + (2000 if live is None else frame))
-        bad = sim.diverged()
-        if bad:
-            raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                 "the commands were too large for the timestep "
-                                 f"(max |u| = {np.max(np.abs(run.u)):.4g})")
-        if bar is not None:
-            bar.update(min(run.k, n_ctrl) - bar.n)
-        if live is not None and (not run.P.external or run.k % frame == 0) and live(sim, run.time()) is False:
-            live = None   # the viewer was closed: the episode goes on
-    if status == kernel.NONFINITE:
-        _raise_nonfinite(run, dyn, sim)
-    if status == kernel.UNDEFINED:
-        raise undefined_error(run.ist, run.fst, r)
-    stopped = None
+    failure = None   # a NonFiniteError / PotentialUndefined: the run is recorded up to it, then it is raised
+    try:
+        while status == kernel.RUNNING:
+            if run.P.external:
+                # one control step: the controller in Python (a baseline, or the critic with the guard after it)
+                if not run.arrivals():
+                    status = kernel.NONFINITE
+                    break
+                if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
+                    if method is None:
+                        if run.critic_step() == kernel.UNDEFINED:
+                            status = kernel.UNDEFINED
+                            break
+                    else:
+                        run.u[:] = method.control(run.time(), run.p.copy(),
+                                                  run.th.copy() if sim.has_heading else None,
+                                                  sim.velocities(), run.active.copy())
+                        run.u[~run.active] = 0.0
+                        if run.P.model == kernel.GENERIC:   # the robot type's own map from u to its servos
+                            z = dyn.state(run.p, run.th if sim.has_heading else None)
+                            run.u[:] = generic.servo_targets(dyn, z, run.u, robot.drive) * run.active[:, None]
+                    check_finite("control", run.u, run.time())
+                    check_finite("weights", run.W, run.time())
+                    if guard is not None:   # beyond the paper: keep pairs apart between samples
+                        run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
+                                                   headings=run.th if sim.has_heading else None)
+                status = run.run(run.k + 1)
+            else:
+                status = run.run(run.k + (2000 if live is None else frame))
+            bad = sim.diverged()
+            if bad:
+                raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
+                                     "the commands were too large for the timestep "
+                                     f"(max |u| = {np.max(np.abs(run.u)):.4g})")
+            if bar is not None:
+                bar.update(min(run.k, n_ctrl) - bar.n)
+            if (live is not None and (not run.P.external or run.k % frame == 0)
+                    and live(sim, run.time()) is False):
+                live = None   # the viewer was closed: the episode goes on
+        if status == kernel.NONFINITE:
+            _raise_nonfinite(run, dyn, sim)
+        if status == kernel.UNDEFINED:
+            raise undefined_error(run.ist, run.fst, r)
+    except (NonFiniteError, PotentialUndefined) as exc:
+        failure = exc
+    stopped = failure
     audit = _audit_summary(run)
-    if status == kernel.VIOLATION:
+    if failure is None and status == kernel.VIOLATION:
         fv = audit["first_violation"]
         stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"],
                                   fv.get("safety_distance", r))
@@ -355,7 +380,7 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
     if bar is not None:
         bar.close()
     log = episode_log(run, sim.has_heading)   # views: no second copy of a large log
-    summary = episode_summary(b, log, stopped is not None, wall, startup)
+    summary = episode_summary(b, log, stopped, wall, startup)
     return EpisodeResult(cfg, summary, log), sim, stopped
 
 
@@ -395,6 +420,22 @@ def obstacle_polygons(obstacles):
     from ..core.obstacles import polygon
 
     return [np.asarray(polygon(o)) for o in obstacles]
+
+
+STATUSES = {"completed": "ran to its end (duration, or every robot at its goal)",
+            "safety_violation": "stopped at the first safety violation (stop_on_violation)",
+            "non_finite": "stopped: a state, control or weight became non-finite, or MuJoCo diverged",
+            "potential_undefined": "stopped: a pair came within r, where the potential (10) is undefined"}
+
+
+def _status(stopped) -> str:
+    if stopped is None or stopped is False:
+        return "completed"
+    if stopped is True or isinstance(stopped, SafetyViolation):
+        return "safety_violation"
+    if isinstance(stopped, PotentialUndefined):
+        return "potential_undefined"
+    return "non_finite"
 
 
 def _finite_or_none(x) -> float | None:

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..artefacts import atomic_path, mp4_problem, partial_name
+from ..config import ConfigError
 from ..robots.registry import robot_name
 
 __all__ = ["RenderError", "robot_colors", "gl_backend", "ReplayRenderer", "render_video", "frame_times"]
@@ -166,14 +168,13 @@ class _Run:
         if isinstance(source, (str, os.PathLike)):
             d = Path(source)
             if not d.is_dir():
-                raise FileNotFoundError(f"run directory: {d} does not exist or is not a directory")
+                raise RunDirError(f"run directory: {d} does not exist or is not a directory")
             for f in ("log.npz", "config.toml", "summary.json"):
                 if not (d / f).is_file():
-                    raise FileNotFoundError(f"run directory {d}: no {f}; expected a directory written by run_episode")
+                    raise RunDirError(f"run directory {d}: no {f}; expected a directory written by mj-saferl run")
             self.cfg = resolve(file=d / "config.toml")
-            self.summary = json.loads((d / "summary.json").read_text())
-            with np.load(d / "log.npz") as z:
-                self.log = {k: z[k] for k in z.files}
+            self.summary = _read_summary(d / "summary.json")
+            self.log = _read_log(d / "log.npz")
             self.model_path = d / "model.xml" if (d / "model.xml").is_file() else None
             self.name = d.name
         elif hasattr(source, "log") and hasattr(source, "config"):
@@ -184,11 +185,9 @@ class _Run:
             self.name = Path(out).name if out is not None else f"{self.cfg.dynamics}-x{self.cfg.robots}"
         else:
             raise TypeError(f"source: got {type(source).__name__}, expected a run directory path or an EpisodeResult")
+        _check_log(self.log, self.cfg, getattr(self, "name", "run"))
         self.time = np.asarray(self.log["time"], dtype=float)
         self.positions = np.asarray(self.log["positions"], dtype=float)
-        if self.positions.ndim != 3 or self.positions.shape[2] != 2 or len(self.time) != len(self.positions):
-            raise ValueError(f"log: positions shape {self.positions.shape} with {len(self.time)} times, "
-                             "expected (T, N, 2)")
         self.n = self.positions.shape[1]
         self.headings = np.asarray(self.log["headings"], dtype=float) if "headings" in self.log else None
         self.active = np.asarray(self.log["active"], dtype=bool) if "active" in self.log else \
@@ -208,7 +207,14 @@ class _Run:
         import mujoco
 
         if self.model_path is not None:
-            return mujoco.MjSpec.from_file(str(self.model_path))
+            try:
+                spec = mujoco.MjSpec.from_file(str(self.model_path))
+                spec.compile()
+                return spec
+            except Exception as exc:  # noqa: BLE001 - MuJoCo's parse / compile errors
+                raise RunDirError(f"run directory: {self.model_path} does not load in MuJoCo "
+                                  f"({' '.join(str(exc).split())[:200]}); expected the model.xml mj-saferl run "
+                                  "wrote") from None
         from ..sim import build_scene_xml
 
         from ..scenarios import episode_obstacles
@@ -221,6 +227,90 @@ class _Run:
     def index_at(self, t):
         """Index of the last logged sample at or before time(s) t."""
         return np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1)
+
+
+class RunDirError(ConfigError):
+    """A run directory (or its files) that cannot be replayed: named, with what is wrong."""
+
+
+LOG_KEYS = ("time", "positions", "min_distance", "max_error", "weights")   # what replays and figures read
+
+
+def _read_summary(path: Path) -> dict:
+    def bad_constant(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    try:
+        s = json.loads(path.read_text(encoding="utf-8"), parse_constant=bad_constant)
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise RunDirError(f"run directory: {path} is not valid JSON ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:120]})") from None
+    if not isinstance(s, dict):
+        raise RunDirError(f"run directory: {path} holds a {type(s).__name__}, expected a JSON object")
+    return s
+
+
+def _read_log(path: Path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - zipfile / zlib / numpy format errors of a damaged file
+        raise RunDirError(f"run directory: {path} cannot be read ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:120]}); expected the log.npz mj-saferl run wrote") from None
+
+
+def _check_log(log: dict, cfg, name: str) -> None:
+    """Keys, shapes and finiteness of a replayed log (one line naming what is wrong)."""
+    missing = [k for k in LOG_KEYS if k not in log]
+    if missing:
+        raise RunDirError(f"log of {name}: no {', '.join(missing)}; expected the arrays {list(LOG_KEYS)}")
+    t = np.asarray(log["time"])
+    T = len(t) if t.ndim == 1 else -1
+    if T < 1:
+        raise RunDirError(f"log of {name}: time has shape {t.shape}, expected (T,) with T >= 1")
+    N = cfg.robots
+    want = {"positions": (T, N, 2), "min_distance": (T,), "max_error": (T,), "active": (T, N),
+            "headings": (T, N)}
+    for k, shape in want.items():
+        if k in log and np.shape(log[k]) != shape:
+            raise RunDirError(f"log of {name}: {k} has shape {np.shape(log[k])}, expected {shape} "
+                              f"(T = {T} samples, robots = {N})")
+    W = np.asarray(log["weights"])
+    if W.ndim != 3 or W.shape[:2] != (T, N):
+        raise RunDirError(f"log of {name}: weights has shape {W.shape}, expected ({T}, {N}, eta)")
+    for k in ("time", "positions") + (("headings",) if "headings" in log else ()):
+        a = np.asarray(log[k])
+        if a.dtype.kind not in "fiu":
+            raise RunDirError(f"log of {name}: {k} has dtype {a.dtype}, expected numbers")
+        bad = ~np.isfinite(a.reshape(T, -1)).all(axis=1)
+        if bad.any():
+            k0 = int(np.argmax(bad))
+            raise RunDirError(f"log of {name}: {k} is not finite from sample {k0} on; expected finite values "
+                              "(a run that stopped non-finite has nothing to draw after that)")
+    if np.any(np.diff(t) < 0):
+        raise RunDirError(f"log of {name}: time decreases, expected non-decreasing sample times")
+
+
+MAX_SIDE = 4096          # pixels, width and height (even: H.264 with yuv420p)
+MAX_FPS = 240.0
+MAX_VIDEO_SECONDS = 3600.0
+MAX_FRAMES = 100_000     # ~1 h at 30 fps
+
+
+def check_video_size(width, height, fps, video_seconds=None, prefix: str = "") -> None:
+    """The video's size limits, before anything renders (ConfigError naming the argument and the number)."""
+    for k, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= MAX_SIDE or v % 2:
+            raise ConfigError(f"{prefix}{k}: got {v!r}, expected an even number of pixels from 16 to {MAX_SIDE}")
+    if not 0 < fps <= MAX_FPS:
+        raise ConfigError(f"{prefix}fps: got {fps!r}, expected > 0 and <= {MAX_FPS:g}")
+    if video_seconds is not None:
+        k = f"{prefix}video-seconds" if prefix else "video_seconds"
+        if not 0 < video_seconds <= MAX_VIDEO_SECONDS:
+            raise ConfigError(f"{k}: got {video_seconds!r}, expected > 0 and <= {MAX_VIDEO_SECONDS:g} s")
+        if round(video_seconds * fps) > MAX_FRAMES:
+            raise ConfigError(f"{k}: {video_seconds:g} s at {fps:g} fps is {round(video_seconds * fps):,} frames, "
+                              f"expected at most {MAX_FRAMES:,}")
 
 
 MAX_ID_LABELS = 40      # robots labelled with their index in video frames (more would clutter)
@@ -633,7 +723,11 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     """
     import imageio.v2 as imageio
 
+    check_video_size(width, height, fps, video_seconds)
     out_path = Path(out_path)
+    if out_path.is_symlink() or out_path.is_dir() or (out_path.exists() and mp4_problem(out_path)):
+        raise ConfigError(f"out: {out_path} exists and is not an MP4 video, expected a new file name (or a video "
+                          "to replace)")   # never write a video over someone's file
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with ReplayRenderer(source, width, height, show_detection=show_detection, shadows=shadows,
                         trail_seconds=trail_seconds, antialias=antialias) as rr:
@@ -646,8 +740,11 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
         from tqdm import tqdm
 
         bar = tqdm(total=len(times), unit="frame", desc=f"video {out_path.name}", disable=not progress, leave=False)
+        # written under a temporary name, checked (the encoder closed cleanly, the MP4's boxes tile the file and
+        # include the moov index), then renamed: a full disk never leaves a video.mp4 that does not play
+        part = partial_name(out_path)
         try:
-            writer = imageio.get_writer(str(out_path), format="FFMPEG", mode="I", fps=fps, codec="libx264",
+            writer = imageio.get_writer(str(part), format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                         quality=None, pixelformat="yuv420p", macro_block_size=2,
                                         ffmpeg_log_level="error",
                                         output_params=["-preset", "veryfast", "-crf", str(int(crf)),
@@ -656,13 +753,13 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
             raise RenderError(f"cannot start the H.264 encoder for {out_path} ({exc}); expected imageio-ffmpeg "
                               "installed (pip install imageio-ffmpeg)") from None
         try:
-            with writer:
-                for j, t in enumerate(times):
-                    writer.append_data(rr.render(t, full_trail=j == len(times) - 1))
-                    bar.update(1)
-        except BaseException:
-            out_path.unlink(missing_ok=True)
-            raise
+            with atomic_path(out_path, check=mp4_problem) as tmp:
+                assert tmp == part
+                with writer:
+                    for j, t in enumerate(times):
+                        writer.append_data(rr.render(t, full_trail=j == len(times) - 1))
+                        bar.update(1)
         finally:
             bar.close()
+            part.unlink(missing_ok=True)
     return out_path
