@@ -363,11 +363,15 @@ def cmd_compare(args) -> int:
     if args.first_seed < 0:
         raise ConfigError(f"--first-seed: got {args.first_seed}, expected >= 0")
     be = _backend(args)
-    from .experiments.compare import compare_tasks
+    from .experiments.compare import validate
 
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds: got {args.seeds!r}, expected an integer >= 1")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    _print_estimate(compare_tasks(flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds,
-                                  _parse_set(args.set)), args, "compare")
+    # every flag checked (one line naming it) before the estimate's calibration episodes run
+    tasks = validate(flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds,
+                     _parse_set(args.set), args.out)
+    _print_estimate(tasks, args, "compare")
     res, report = run_compare(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
         seeds=args.seeds, seed_start=args.first_seed, overrides=_parse_set(args.set), out=args.out,
