@@ -34,12 +34,12 @@ def test_view_refuses_cleanly_without_display(run_dir, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")
-    assert cli.main(["view", str(run_dir)]) == 2
+    assert cli.main(["view", str(run_dir)]) == 6   # EXIT_CODES: the environment (no display)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no display" in err[0] and "Traceback" not in err[0]
     # run --view refuses before anything runs (no run directory appears)
     out = run_dir.parent / "never"
-    assert cli.main(["run", "--robots", "2", "--duration", "0.1", "--view", "--out", str(out)]) == 2
+    assert cli.main(["run", "--robots", "2", "--duration", "0.1", "--view", "--out", str(out)]) == 6
     assert "no display" in capsys.readouterr().err and not out.exists()
 
 
