@@ -589,7 +589,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     return v, w
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")   # once per robot: no call, no refcounts of P's and st's arrays
 def _robot(P, st, i, sigma, wdot, k0, sig_k, w_k):
     """Algorithm 1, lines 3-4, for robot i of RobotState st: the error z~, (23) on W^_i (Euler step dt when
     learn), then (21) with st.gV[i] = dV_ii/dp_i. With P.extrapolation, (23) also averages over P.extrap_q of
