@@ -116,14 +116,22 @@ def test_compile_notice_before_a_real_compile():
 
 
 
-def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys):
+def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypatch):
+    import types
+
+    import mj_saferl.experiments.episode as episode
     from mj_saferl.experiments.estimate import estimate_seconds
 
     tasks = [{"id": f"s{s}", "cell": "c", "robots": 2, "duration": 1.0, "seed": s} for s in range(4)]
-    one, cells = estimate_seconds(tasks[:1])
-    four, _ = estimate_seconds(tasks)
-    assert cells == 1 and one > 0 and four == pytest.approx(4 * one, rel=0.5)
-    assert estimate_seconds(tasks, workers=2)[0] == pytest.approx(four / 2, rel=0.5)
+    one, cells = estimate_seconds(tasks[:1])          # a real calibration episode
+    assert cells == 1 and one > 0
+    # the arithmetic on a fixed calibration (0.2 s of wall per 0.5 s simulated, 0.1 s startup): no timing compared
+    fake = types.SimpleNamespace(summary={"wall_seconds": 0.2, "sim_seconds": 0.5, "startup_seconds": 0.1})
+    monkeypatch.setattr(episode, "run_episode", lambda cfg, progress=False: fake)
+    four, cells = estimate_seconds(tasks)
+    assert cells == 1 and four == pytest.approx(4 * (0.1 + 0.4 * 1.0))
+    assert estimate_seconds(tasks, workers=2)[0] == pytest.approx(four / 2)
+    monkeypatch.undo()
     assert cli.main(["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--workers", "1",
                      "--no-progress", "--out", str(tmp_path / "c")]) == 0
     out = capsys.readouterr().out.splitlines()
