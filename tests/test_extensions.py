@@ -2,6 +2,7 @@
 into mj_saferl/), named by import path, run through run_episode, spawn campaigns, Ray and the CLI."""
 import functools
 import os
+import pathlib
 import subprocess
 import sys
 import textwrap
@@ -15,24 +16,8 @@ from mj_saferl.experiments.campaign import run_campaign
 from mj_saferl.methods import METHODS, make_method
 from mj_saferl.testing import check_method
 
-MY_METHOD = '''
-import numpy as np
-
-class Brake:
-    """stands still: u = 0 (a user's method, outside the package)"""
-    needs_vmax = False
-
-    def __init__(self, setup):
-        self.n = len(setup.goals)
-        self.calls = 0
-
-    def control(self, t, positions, headings, velocities, active):
-        self.calls += 1
-        return np.zeros((self.n, 2))
-
-    def summary(self):
-        return {"calls": self.calls}
-'''
+# the shipped example method (examples/userext/brake.py), copied into a package of the test's own outside mj_saferl
+MY_METHOD = (pathlib.Path(__file__).resolve().parent.parent / "examples" / "userext" / "brake.py").read_text()
 
 
 @pytest.fixture
