@@ -88,6 +88,8 @@ class Config:
     weight_init_optimal: bool = False     # W^(0) = sqrt(q) x the weights of ||z~||^2 (plus weight_init_std noise)
     rotation_gain: float = 0.0            # k of the gyroscopic term u_rot = -k J dV_ii/dp (unicycle: in omega)
     strict_assumptions: bool = False      # goals within R of each other (Assumption 2.4): refuse (true) or warn (false)
+    repulsion_radius: float | None = None  # range of the repulsion (10), r < . <= R (None: = R, the paper's); sensing
+                                           # and the guard still use R
 
 
 STABILISER_SWITCHES = ("applied", "goal")
@@ -323,7 +325,7 @@ MAX_DURATION = 1e8             # s simulated
 MIN_TIMESTEP = 1e-6            # s
 MAX_SEED = 2**63 - 1
 _LENGTHS = ("detection_radius", "safety_distance", "goal_circle_radius", "start_box", "start_separation",
-            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin")
+            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin", "repulsion_radius")
 
 
 def _check_limits(cfg: Config) -> None:
@@ -430,6 +432,9 @@ def validate(cfg: Config) -> None:
     R, r = cfg.detection_radius, cfg.safety_distance
     if not R > r:
         raise ConfigError(f"detection_radius: got R = {R!r} with safety_distance r = {r!r}, expected R > r > 0")
+    if cfg.repulsion_radius is not None and not r < cfg.repulsion_radius <= R:
+        raise ConfigError(f"repulsion_radius: got {cfg.repulsion_radius!r}, expected safety_distance r = {r!r} < it "
+                          f"<= detection_radius R = {R!r} (or None: = R)")
     ratio = cfg.control_period / cfg.timestep
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         raise ConfigError(f"control_period: got {cfg.control_period!r} with timestep {cfg.timestep!r}, "

@@ -276,3 +276,50 @@ def test_rotation_gate_removes_the_standoff_a_fixed_sense_rotation_makes():
     assert K.rotation_gate(1.0, 0.0, 5.0, 0.0) == 1.0 and K.rotation_gate(-1.0, 0.0, 5.0, 0.0) == 0.0
     # G along +x: the roundabout runs along -y (right); a goal to the right keeps it, one to the left drops it
     assert K.rotation_gate(1.0, -1.0, 5.0, 0.0) > 0.7 and K.rotation_gate(1.0, 1.0, 5.0, 0.0) == 0.0
+
+
+def test_unicycle_roundabout_turns_to_the_goal_side_where_the_gate_would_stop():
+    """The head-on standoff measured on dense-random seed 103 (tuning seeds): a unicycle facing its goal with
+    a neighbour ahead and slightly right. rotation_gate fades the right turn to 0 there (the goal lies left of
+    the neighbour) and a unicycle has no tangential goal pull to slide past (v = omega = 0 was logged);
+    rotation_side turns it left, to its goal's side, and leaves v (hence dV/dt = v h . G) as it was."""
+    p, th, goal, nbr = np.array([0.30, 0.26]), -0.07, np.array([1.93, 0.15]), np.array([0.82, -0.07])
+    _, g = potential_and_gradient(np.array([p, nbr]), 1.0, 0.1)
+    G = g[0]
+    W = np.zeros((1, 10))
+    a, b = np.triu_indices(4)
+    W[0] = 5.0 * (a == b)                                            # sqrt(q) ||z~||^2, q = 25
+    C, S = np.cos(th), np.sin(th)
+    bearing = (goal - p) / np.linalg.norm(goal - p)
+    z = (p[0] - goal[0], p[1] - goal[1], C - bearing[0], S - bearing[1], C, S)
+    d = -np.array(K._grad4(W, 0, *z[:4])[:2])                        # the critic's goal direction
+    assert K.rotation_gate(*d, *G) == 0.0                            # the integrator's gate: no turn
+    assert K.rotation_side(*d, *G) < -0.5                            # signed: turn left
+    v0, w0 = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 0.0)
+    v, w = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0)
+    assert w - w0 > 1.0 and abs(w) <= 4.0 and v == v0
+    # a neighbour dead ahead with the goal straight behind it: the common right turn, whole
+    assert K.rotation_side(1.0, 0.0, 5.0, 0.0) == 1.0 and K.rotation_side(-1.0, 0.0, 5.0, 0.0) == 0.0
+    assert K.rotation_side(1.0, -1.0, 5.0, 0.0) > 0.7 and K.rotation_side(1.0, 1.0, 5.0, 0.0) < -0.7
+
+
+def test_repulsion_radius_sets_the_range_of_10_and_nothing_else():
+    """repulsion_radius R_rep <= R: a pair 0.7 m apart feels (10) with R = 1 and not with R_rep = 0.5; the
+    potential with R_rep is (10) with R replaced by R_rep; the Config refuses R_rep outside (r, R]."""
+    import mj_saferl
+    from mj_saferl.config import ConfigError
+
+    p = np.array([[0.0, 0.0], [0.7, 0.0], [0.0, 0.3]])
+    for R_rep in (None, 0.5):
+        P = K.params(R=1.0, r=0.1, repulsion_radius=R_rep)
+        st = K.robot_state(goals=np.zeros((3, 2)), W=np.zeros((3, 3)), p=p.copy())
+        assert K.critic_step(P, st, K.counters(), K.workspace(3)) == K.RUNNING
+        Rr = 1.0 if R_rep is None else R_rep
+        d2 = ((p[:, None] - p[None]) ** 2).sum(-1) + np.diag([9.0] * 3)   # (no self pair)
+        V = np.where(d2 < Rr ** 2, ((d2 - Rr ** 2) / (d2 - 0.01)) ** 2, 0.0).sum(1)   # (10), R_rep for R, by hand
+        np.testing.assert_allclose(st.V, V, rtol=1e-12)
+        np.testing.assert_allclose(st.gV, potential_and_gradient(p, Rr, 0.1)[1], rtol=1e-12, atol=1e-12)
+        assert (V[1] > 0) == (R_rep is None) and V[2] > 0
+    for bad in (0.05, 1.5):
+        with pytest.raises(ConfigError, match="repulsion_radius: got"):
+            mj_saferl.resolve(repulsion_radius=bad)

@@ -82,6 +82,7 @@ class Params(NamedTuple):
     saturate: bool           # the saturation-aware critic: input cost U(u) with lambda = vmax (, wmax)
     rotation_gain: float     # k of the gyroscopic term (integrator) / the turn-rate roundabout (unicycle); 0: none
     state_weight: float      # the saturation-aware critic's state cost q ||z~||^2
+    R_rep: float             # range of the repulsion (10) (R: the paper's; sensing stays within R)
     obstacles: _ob.Packed    # static obstacles and their grid (obstacles.pack; empty: none)
 
 
@@ -94,7 +95,7 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
            external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False,
            extrapolation=None, extrapolation_gain: float = 1.0, extrapolation_per_step: int | None = None,
            saturate: bool = False, rotation_gain: float = 0.0, state_weight: float = 1.0,
-           obstacles: _ob.Packed | None = None) -> Params:
+           obstacles: _ob.Packed | None = None, repulsion_radius: float | None = None) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model.
 
@@ -102,7 +103,7 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
     ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
     learning rate alpha * extrapolation_gain; extrapolation_per_step (1 .. P, None = P) of them per control step,
     in turn (control step k evaluates states k q .. k q + q - 1 mod P): the average over P / q steps is the
-    average over all P at a fraction of the cost."""
+    average over all P at a fraction of the cost. repulsion_radius: the R of (10) (None: R, the paper's)."""
     ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.ascontiguousarray(extrapolation, dtype=float)
     if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
         raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
@@ -119,6 +120,7 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
                   drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached),
                   extrapolation=ext, alpha_ext=float(alpha) * float(extrapolation_gain), extrap_q=int(q),
                   saturate=bool(saturate), rotation_gain=float(rotation_gain), state_weight=float(state_weight),
+                  R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
                   obstacles=_ob.pack((), r, R) if obstacles is None else obstacles)
 
 
@@ -571,10 +573,28 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
 
 
 @nb.njit(cache=True, inline="always")
+def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
+    """The unicycle's signed rotation_gate, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
+    clip(1 + tau / eps, -1, 1): +1 (turn right, the common sense) unless the goal direction (d0, d1) lies to
+    the left of the neighbours by more than eps (tau < -eps), then turning left, to the goal's side. A unicycle
+    facing its goal with a neighbour ahead has no tangential goal pull to slide past it (the integrator has), so
+    fading the turn to 0 there (rotation_gate) leaves a standoff (measured: dense-random seed 103)."""
+    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
+    if nd == 0.0 or ng == 0.0:
+        return 1.0 if ng > 0.0 else 0.0
+    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
+    if cphi <= 0.0:
+        return 0.0
+    tau = (d0 * gvy - d1 * gvx) / (nd * ng)               # d^ . (-J G^), -J G = (G_y, -G_x)
+    return cphi * min(1.0, max(-1.0, 1.0 + tau / eps))
+
+
+@nb.njit(cache=True, inline="always")
 def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
-    """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k sat(h . dV_ii/dp)
-    (h = (C, S); turn right when the repulsion's gradient points ahead), added to omega and clipped to
-    lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier nothing."""
+    """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k side sat(h . dV_ii/dp)
+    (h = (C, S); turn right when the repulsion's gradient points ahead, left when the goal lies left of the
+    neighbours: side = rotation_side), added to omega and clipped to lam_w. omega does not enter
+    dV/dt = v h . dV_ii/dp, so it costs the barrier nothing at the instant it acts."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     g0 += gvx
     g1 += gvy
@@ -582,7 +602,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     w = _sat1(C * g3 - S * g2, lam_w)
     if k != 0.0:
         gd0, gd1 = g0 - gvx, g1 - gvy                         # the critic's own position gradient
-        q = rotation_gate(-gd0, -gd1, gvx, gvy) if gate else 1.0
+        q = rotation_side(-gd0, -gd1, gvx, gvy) if gate else 1.0
         w += q * k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
         if lam_w != np.inf:
             w = min(lam_w, max(-lam_w, w))
@@ -850,7 +870,7 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     """critic_step on given candidate pairs (a superset of the active pairs within R)."""
     p, active, u, W = st.p, st.active, st.u, st.W
     N = p.shape[0]
-    k = potential_gradient(p, active, pi, pj, pd, cnt, P.R, P.r, st.V, st.gV)
+    k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)   # (10) with range R_rep <= R
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED

@@ -113,7 +113,8 @@ class _Run:
             stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
             external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
             end_when_reached=cfg.end_when_reached, obstacles=obstacles,
-            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight, **critic)
+            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight,
+            repulsion_radius=cfg.repulsion_radius, **critic)
         if cfg.method == "potential-optimal":
             W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
         else:
@@ -165,7 +166,7 @@ class _Run:
         P, st, dyn = self.P, self.st, self.robot.dynamics
         self.ws, cnt = kernel.pairs_within(st.p, st.active, P.R, len(st.p) <= kernel.DENSE_MAX, self.ws)
         _, pi, pj, pd = self.ws
-        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, P.R, P.r, st.V, st.gV)   # (10)
+        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)   # (10)
         if k >= 0:
             self.ist[kernel.FIRST_I], self.ist[kernel.FIRST_J], self.fst[kernel.BAD_D] = pi[k], pj[k], pd[k]
             return kernel.UNDEFINED

@@ -35,9 +35,15 @@ import numpy as np
 # critic-sat's own settings per dynamics, unless given (measured in docs/comparison.md): integrator Q = 25 I
 # (full speed until ~0.2 m from the goal, as ORCA's preferred velocity), W^(0) its unconstrained optimum
 # 5 ||z~||^2, the gyroscopic gain k = 1; unicycle the paper's Q = I and W^(0), the roundabout at k = 2
-CRITIC_SAT_DEFAULTS = {   # learning: the paper's on-trajectory law, as critic-sat was measured (docs/comparison.md)
-    "integrator": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 1.0, "learning": "paper"},
-    "unicycle": {"rotation_gain": 2.0, "learning": "paper"},
+# learning: the paper's on-trajectory law (23) at alpha = 0.1 from the unconstrained optimum sqrt(q) ||z~||^2: at the
+# default alpha = 10 (23) on the saturated residual drags W^ away from it (the quadratic basis cannot hold the
+# saturated value, which grows linearly far out; measured: unicycle heading weights 5 -> 0.01 in a standoff,
+# docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md).
+CRITIC_SAT_DEFAULTS = {
+    "integrator": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 1.0, "learning": "paper",
+                   "alpha": 0.1},
+    "unicycle": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 2.0, "learning": "paper",
+                 "alpha": 0.1},
 }
 
 
