@@ -325,7 +325,8 @@ MAX_DURATION = 1e8             # s simulated
 MIN_TIMESTEP = 1e-6            # s
 MAX_SEED = 2**63 - 1
 _LENGTHS = ("detection_radius", "safety_distance", "goal_circle_radius", "start_box", "start_separation",
-            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin", "repulsion_radius")
+            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin",
+            "repulsion_radius")
 
 
 def _check_limits(cfg: Config) -> None:
