@@ -589,61 +589,75 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     return v, w
 
 
-@nb.njit(cache=True, inline="always")   # once per robot: no call, no refcounts of P's and st's arrays
-def _robot(P, st, i, sigma, wdot, k0, sig_k, w_k):
-    """Algorithm 1, lines 3-4, for robot i of RobotState st: the error z~, (23) on W^_i (Euler step dt when
-    learn), then (21) with st.gV[i] = dV_ii/dp_i. With P.extrapolation, (23) also averages over P.extrap_q of
-    its states from k0 on (``extrapolate``). Returns u_i = (u0, u1).
+@nb.njit(cache=True, inline="always")
+def _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
+    """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
+    else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
+    if model == INTEGRATOR:
+        if plain:
+            return _control2(W, i, x, y, gvx, gvy)
+        return _control2_sat(W, i, x, y, gvx, gvy, lam_v, krot)
+    if plain:
+        return _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+    return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
+
+
+@nb.njit(cache=True)
+def _robots(P, st, k0, wd, z6):
+    """Algorithm 1, lines 3-4, for every active robot of RobotState st (st.gV = dV_ii/dp_i already computed):
+    the error z~, (22)-(23) on W^_i (Euler step dt when learn), then (21). With P.extrapolation, (23) also
+    averages over P.extrap_q of its states from k0 on (``extrapolate``). Inactive rows get u = 0 and keep W.
     P.saturate: the saturation-aware critic (lambda = P.vmax, P.wmax; state cost P.state_weight);
-    P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none)."""
-    W, applied, learn, dt = st.W, P.switch_applied, P.learn, P.dt
-    gvx, gvy = st.gV[i, 0], st.gV[i, 1]
-    x, y, c, s, C, S = _error(P, st.p[i, 0], st.p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1],
-                              st.goal_th[i])   # z~ = z - z^d
+    P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none). wd (N, eta), z6 (N, 6): scratch.
+
+    Three passes over the robots with every constant read from P and st once, before them: the per-robot
+    arithmetic sees scalars and plain arrays only (no tuple of arrays inside the loop; measured ~5x faster at
+    N = 1000 than one pass taking P and st per robot, docs/performance.md)."""
+    model, has_h, hfix = P.model, P.has_heading, P.heading_fixed
+    applied, learn, dt = P.switch_applied, P.learn, P.dt
+    alpha, F, stab, margin = P.alpha, P.F, P.stabiliser, P.margin
     sat, krot, q = P.saturate, P.rotation_gain, P.state_weight
     lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
     plain = not sat and krot == 0.0
-    if P.model == INTEGRATOR:
-        if plain:
-            u0, u1 = _control2(W, i, x, y, gvx, gvy) if applied else _control2(W, i, x, y, 0.0, 0.0)  # u^: (21) or (20)
+    krot_hat = krot if applied else 0.0          # the judged control: (21) itself, or the goal controller (20)
+    W, gV, p, th, goals, goal_th, active, u = st.W, st.gV, st.p, st.th, st.goals, st.goal_th, st.active, st.u
+    N, eta = W.shape
+    sigma = np.empty(eta)
+    for i in range(N):                                         # (22)-(23) at the robot's own state
+        if not active[i]:
+            continue
+        x, y, c, s, C, S = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S   # z~ = z - z^d
+        gvx, gvy = (gV[i, 0], gV[i, 1]) if applied else (0.0, 0.0)
+        u0, u1 = _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)   # u^: (21) or (20)
+        wdi = wd[i]
+        if model == INTEGRATOR:
+            if sat:
+                terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
+            else:
+                state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
+        elif sat:
+            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
         else:
-            u0, u1 = (_control2_sat(W, i, x, y, gvx, gvy, lv, krot) if applied
-                      else _control2_sat(W, i, x, y, 0.0, 0.0, lv, 0.0))
-        if sat:
-            terms_integrator_sat(x, y, W, i, lv, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot, q)
-        else:
-            terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot)
-    else:
-        if plain:
-            u0, u1 = (_control4(W, i, x, y, c, s, C, S, gvx, gvy) if applied
-                      else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
-        else:
-            u0, u1 = (_control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot) if applied
-                      else _control4_sat(W, i, x, y, c, s, C, S, 0.0, 0.0, lv, lw, 0.0))
-        if sat:
-            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma,
-                               wdot, q)
-        else:
-            terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot)
-    if P.extrapolation.shape[0] > 0:
-        hf = P.heading_fixed and P.model != INTEGRATOR
-        cdf, sdf = (np.cos(st.goal_th[i]), np.sin(st.goal_th[i])) if hf else (1.0, 0.0)
-        extrapolate(P.model, i, W, P.extrapolation, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, P.stabiliser,
-                    P.margin, sig_k, w_k, wdot)
-    if learn:
-        for k in range(W.shape[1]):
-            W[i, k] += dt * wdot[k]                            # line 3: Euler step of (23)
-    if P.model == INTEGRATOR:                                  # line 4: (21) with the updated W^
-        if plain:
-            u0, u1 = _control2(W, i, x, y, gvx, gvy)
-        else:
-            u0, u1 = _control2_sat(W, i, x, y, gvx, gvy, lv, krot)
-    else:
-        if plain:
-            u0, u1 = _control4(W, i, x, y, c, s, C, S, gvx, gvy)
-        else:
-            u0, u1 = _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot)
-    return u0, u1
+            state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
+    X = P.extrapolation
+    if X.shape[0] > 0:                                         # (22)-(23) at the extrapolation states
+        hf = hfix and model != INTEGRATOR
+        sig_k, w_k = np.empty(eta), np.empty(eta)
+        for i in range(N):
+            if active[i]:
+                cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
+                extrapolate(model, i, W, X, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, stab, margin, sig_k, w_k,
+                            wd[i])
+    for i in range(N):
+        if not active[i]:
+            u[i, 0] = u[i, 1] = 0.0
+            continue
+        if learn:
+            for k in range(eta):
+                W[i, k] += dt * wd[i, k]                       # line 3: Euler step of (23)
+        u[i, 0], u[i, 1] = _control(model, plain, W, i, z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5],
+                                    gV[i, 0], gV[i, 1], lv, lw, krot)   # line 4: (21) with the updated W^
 
 
 @nb.njit(cache=True)
@@ -820,12 +834,12 @@ def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
 
 
 @nb.njit(cache=True, inline="always")
-def _error(P, px, py, th, gx, gy, goal_th):
+def _error_s(has_heading, heading_fixed, px, py, th, gx, gy, goal_th):
     """z~ = z - z^d of one robot as (x, y, c, s) (c = s = 0 for the integrator) and its heading's (C, S).
     Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
-    if not P.has_heading:
+    if not has_heading:
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
-    if P.heading_fixed:
+    if heading_fixed:
         cd, sd = np.cos(goal_th), np.sin(goal_th)
     else:   # the unit vector to the goal (= cos, sin of its bearing; (1, 0) at the goal, as atan2(0, 0) = 0)
         dx, dy = gx - px, gy - py
@@ -848,7 +862,7 @@ def critic_step(P, st, C, ws):
 @nb.njit(cache=True)
 def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     """critic_step on given candidate pairs (a superset of the active pairs within R)."""
-    p, active, u, W = st.p, st.active, st.u, st.W
+    p, active, W = st.p, st.active, st.W
     N = p.shape[0]
     k = potential_gradient(p, active, pi, pj, pd, cnt, P.R, P.r, st.V, st.gV)
     if k >= 0:
@@ -862,15 +876,9 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
         if i >= 0:   # FIRST_J = -1 - obstacle index marks an obstacle
             C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = i, -1 - int(bad[0]), bad[1]
             return UNDEFINED
-    sigma, wdot = np.empty(W.shape[1]), np.empty(W.shape[1])
-    sig_k, w_k = np.empty(W.shape[1]), np.empty(W.shape[1])
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0   # this control step's extrapolation states, in turn
-    for i in range(N):
-        if not active[i]:
-            u[i, 0] = u[i, 1] = 0.0
-            continue
-        u[i, 0], u[i, 1] = _robot(P, st, i, sigma, wdot, k0, sig_k, w_k)
+    _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)))
     return RUNNING
 
 
@@ -1008,6 +1016,7 @@ def _log(P, L, C, st, t, pi, pj, pd, cnt):
     p, th, W, u, active, goals, goal_th = st.p, st.th, st.W, st.u, st.active, st.goals, st.goal_th
     s = ist[NLOG]
     N = p.shape[0]
+    has_h, hfix = P.has_heading, P.heading_fixed
     L.time[s] = t
     worst = 0.0
     for i in range(N):
@@ -1018,7 +1027,7 @@ def _log(P, L, C, st, t, pi, pj, pd, cnt):
             L.weights[s, i, c] = W[i, c]
         L.controls[s, i, 0], L.controls[s, i, 1] = u[i, 0], u[i, 1]
         L.active[s, i] = active[i]
-        x, y, c, s_, _, _ = _error(P, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        x, y, c, s_, _, _ = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
         e2 = x * x + y * y + c * c + s_ * s_
         L.errors[s, i] = np.sqrt(e2)
         if active[i]:
@@ -1122,10 +1131,11 @@ def run(k_end, mj_step, P, M, st, C, L):
 def error_vectors(P, p, th, goals, goal_th, out):
     """z~_i = z_i - z^d_i of every robot into out (N, 2) integrator (x, y) / (N, 4) unicycle (x, y,
     cos th - cos th^d, sin th - sin th^d), the error the critic sees (Section IV-B)."""
+    has_h, hfix, uni = P.has_heading, P.heading_fixed, P.model == UNICYCLE
     for i in range(p.shape[0]):
-        x, y, c, s, _, _ = _error(P, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        x, y, c, s, _, _ = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
         out[i, 0], out[i, 1] = x, y
-        if P.model == UNICYCLE:
+        if uni:
             out[i, 2], out[i, 3] = c, s
 
 
@@ -1133,14 +1143,15 @@ def error_vectors(P, p, th, goals, goal_th, out):
 def repulsive_control(P, st, out):
     """The potential's part of (21), -1/2 g^T dV_ii/dz~ (st.gV = dV_ii/dp_i from critic_step), of every active
     robot into out (N, 2); 0 for inactive rows. The weight part of (21) is left out (W^ = 0)."""
-    W0 = np.zeros((1, 3 if P.model == INTEGRATOR else 10))
-    p, gV = st.p, st.gV
+    integ, has_h, hfix = P.model == INTEGRATOR, P.has_heading, P.heading_fixed
+    W0 = np.zeros((1, 3 if integ else 10))
+    p, gV, th, goals, goal_th, active = st.p, st.gV, st.th, st.goals, st.goal_th, st.active
     for i in range(p.shape[0]):
-        if not st.active[i]:
+        if not active[i]:
             out[i, 0] = out[i, 1] = 0.0
             continue
-        x, y, c, s, C, S = _error(P, p[i, 0], p[i, 1], st.th[i], st.goals[i, 0], st.goals[i, 1], st.goal_th[i])
-        if P.model == INTEGRATOR:
+        x, y, c, s, C, S = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        if integ:
             out[i, 0], out[i, 1] = _control2(W0, 0, x, y, gV[i, 0], gV[i, 1])
         else:
             out[i, 0], out[i, 1] = _control4(W0, 0, x, y, c, s, C, S, gV[i, 0], gV[i, 1])
