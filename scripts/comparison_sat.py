@@ -1,11 +1,8 @@
 """The critic-sat vs ORCA table of docs/comparison.md from comparison runs (markdown on stdout).
 
-    python scripts/comparison_sat.py runs/compare-sat-n10 runs/compare-sat-n50
+    python scripts/comparison_sat.py runs/sat-uni-n10 runs/sat-int-n10 runs/sat-n50:5 runs/sat-n100 runs/sat-n250
 
-The runs come from (see docs/comparison.md, "critic-sat"):
-
-    mj-saferl compare --methods critic-sat,orca --scenarios paper,antipodal,crossing,dense-random \\
-        --robots 10 --dynamics integrator,unicycle --seeds 20 --set control_period=0.01 --out runs/compare-sat-n10
+(RUN:K keeps the seeds below K of RUN.) The runs come from the commands of docs/comparison.md, "critic-sat".
 
 Per dynamics x N x scenario: each method's success, episodes with a violation, MuJoCo contacts, deadlocks,
 errors, worst swept distance, mean makespan (over successful episodes) and its ratio to ORCA's, mean J, and
@@ -31,7 +28,10 @@ def _mean(xs):
 
 
 def main(runs) -> None:
-    rows = [r for run in runs for r in read_results(run, columns())]
+    rows = []
+    for run in runs:   # RUN or RUN:K (only seeds below K, e.g. a comparison resumed with fewer --seeds)
+        path, _, k = run.rpartition(":") if run.rpartition(":")[2].isdigit() else (run, "", "")
+        rows += [r for r in read_results(path, columns()) if not k or int(r["seed"]) < int(k)]
     cells = defaultdict(lambda: defaultdict(list))
     for r in rows:
         cells[(r["dynamics"], r["robots"], r["scenario"])][r["method"]].append(r)
