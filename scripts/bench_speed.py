@@ -88,7 +88,7 @@ def _t_scan(reps, p, active, radius, dense, ws):
 def _t_audit(reps, p0, p1, active, P, C, ws, dense):
     c = 0
     for _ in range(reps):
-        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, 0.0, P, C, ws, dense)
+        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, 0.0, P.r, P.R, C, ws, dense)
         c += cnt
     return c
 
@@ -105,7 +105,7 @@ def _t_critic(reps, P, st, C, pi, pj, pd, cnt):
 @nb.njit
 def _t_io(reps, P, M, p, th, u):
     for _ in range(reps):
-        kernel._read(P, M, p, th)
+        kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th)
         kernel.limit(P, u)
         kernel.write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)
     return p[0, 0]
@@ -122,7 +122,7 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
                       switch_applied=True, heading_fixed=False, learn=True, dt=cfg.control_period, vmax=VMAX, wmax=4.0,
                       drive_unicycle=dyn == "unicycle")
     p, th = np.zeros((n, 2)), np.zeros(n)
-    kernel._read(P, M, p, th)
+    kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th)
     active = np.ones(n, dtype=bool)
     dense = n <= kernel.DENSE_MAX
     reach = 2 * VMAX * cfg.timestep

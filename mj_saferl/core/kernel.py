@@ -885,8 +885,8 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
 # -- the audit: centre and swept distance of every pair, every physics step --------------------
 
 @nb.njit(cache=True)
-def audit_step(p0, p1, active, t, P, C, ws, dense):
-    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t against P.r (candidate pairs within P.R);
+def audit_step(p0, p1, active, t, r, R, C, ws, dense):
+    """Audit the step p0 -> p1 (positions (N, 2)) ending at time t against r (candidate pairs within R);
     C: Counters (running minima, violation counts, the first violation).
 
     Returns (violation count, (ws, count)): the candidate pairs at p1 it used, which are every active
@@ -896,7 +896,7 @@ def audit_step(p0, p1, active, t, P, C, ws, dense):
     R + reach (reach = twice the largest displacement): no other pair can violate or lower the running
     minima while they are below R (a pair's swept distance is at least its end distance - reach).
     """
-    r, R, ist, fst = P.r, P.R, C.ints, C.floats
+    ist, fst = C.ints, C.floats
     N = p1.shape[0]
     first = ist[AUDITED] == 0
     ist[AUDITED] += 1
@@ -945,13 +945,13 @@ def audit_step(p0, p1, active, t, P, C, ws, dense):
 # -- the loop ------------------------------------------------------------------------------
 
 @nb.njit(cache=True)
-def _read(P, M, p, th):
-    """p (N, 2), th (N,) from M.qpos; False if not finite."""
-    qpos, qx, qy, qth = M.qpos, M.qx, M.qy, M.qth
+def _read(qpos, qx, qy, qth, has_heading, p, th):
+    """p (N, 2), th (N,) (has_heading) from qpos at the robots' addresses qx, qy, qth; False if not finite.
+    Arrays and a flag, not P and M: it runs every physics step."""
     ok = True
     for i in range(len(qx)):
         p[i, 0], p[i, 1] = qpos[qx[i]], qpos[qy[i]]
-        if P.has_heading:
+        if has_heading:
             th[i] = qpos[qth[i]]
             ok = ok and np.isfinite(th[i])
         ok = ok and np.isfinite(p[i, 0]) and np.isfinite(p[i, 1])
@@ -962,7 +962,7 @@ def _read(P, M, p, th):
 def read_and_arrive(P, M, st, C):
     """Read st.p, st.th from qpos (False if not finite); with P.removes (Section IV-B) robots inside their goal
     region leave the scene: inactive, no contacts, commands 0."""
-    if not _read(P, M, st.p, st.th):
+    if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th):
         return False
     if P.removes:
         p, goals, active, u = st.p, st.goals, st.active, st.u
@@ -1057,9 +1057,12 @@ def run(k_end, mj_step, P, M, st, C, L):
     p, th, p_prev, u, W, active, goals = st.p, st.th, st.p_prev, st.u, st.W, st.active, st.goals
     N = len(M.qx)
     dense = N <= DENSE_MAX
-    _read(P, M, p, th)
+    qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
+    _read(qpos, qx, qy, qth, has_heading, p, th)
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
+    O = P.obstacles
+    has_obstacles = len(O.kind) > 0
     while ist[K] < k_end:
         k = ist[K]
         if not read_and_arrive(P, M, st, C):
@@ -1106,13 +1109,12 @@ def run(k_end, mj_step, P, M, st, C, L):
                     ist[K] += 1
                     ist[BAD_WHAT] = BAD_MUJOCO
                     return NONFINITE
-            if not _read(P, M, p, th):
+            if not _read(qpos, qx, qy, qth, has_heading, p, th):
                 ist[K] += 1
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
-            nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P, C, ws, dense)
-            O = P.obstacles
-            if len(O.kind):   # every robot's step against the static obstacles
+            nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P.r, P.R, C, ws, dense)
+            if has_obstacles:   # every robot's step against the static obstacles
                 nbad += _ob.audit_obstacles(p_prev, p, active, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy,
                                             O.start, O.items, O.reach, ist[OBS_NVIOL:OBS_CONTACTS], fst[OBS_MIN_DIST:],
                                             fst[TIME])

@@ -106,7 +106,7 @@ class Auditor:
         self.dense_limit = int(dense_limit)
         self._C = kernel.counters()
         self._ist, self._fst = self._C
-        self._P = kernel.params(r=self.r, R=np.inf if self.R is None else self.R)
+        self._R = np.inf if self.R is None else float(self.R)
         self._ws = None
 
     def update(self, time: float, prev_positions, positions, active=None) -> int:
@@ -124,7 +124,7 @@ class Auditor:
             raise ValueError(f"active: got shape {act.shape}, expected ({n},)")
         if self._ws is None or len(self._ws[0]) != n:
             self._ws = kernel.workspace(n)
-        nbad, _ = kernel.audit_step(p0, p1, act, float(time), self._P, self._C, self._ws, n <= self.dense_limit)
+        nbad, _ = kernel.audit_step(p0, p1, act, float(time), self.r, self._R, self._C, self._ws, n <= self.dense_limit)
         if nbad and self.stop_on_violation:   # then this is the first violation
             fv = self._first()
             assert fv is not None
