@@ -31,13 +31,24 @@ def _parse_set(items: list[str]) -> dict:
         if "=" not in item:
             raise ConfigError(f"--set: got {item!r}, expected key=value")
         k, v = item.split("=", 1)
+        k = k.strip()
         try:
-            out[k.strip()] = tomllib.loads(f"v = {v}")["v"]
+            value = tomllib.loads(f"v = {v}")["v"]
         except tomllib.TOMLDecodeError:
-            out[k.strip()] = v  # a bare string
+            value = v  # a bare string
         except RecursionError:
-            raise ConfigError(f"--set {k.strip()}: the value nests too deeply, expected a number, string or "
+            raise ConfigError(f"--set {k}: the value nests too deeply, expected a number, string or "
                               "list") from None
+        if k.startswith("method."):   # --set method.KEY=VALUE: an option of the method ([method] table)
+            key = k.split(".", 1)[1]
+            if key == "name":
+                out["method"] = value
+            elif not key:
+                raise ConfigError(f"--set: got {item!r}, expected method.KEY=VALUE")
+            else:
+                out.setdefault("method_options", {})[key] = value
+        else:
+            out[k] = value
     return out
 
 
@@ -55,7 +66,8 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
                                         f"'package.module:Factory' (default {Config.method}: the paper's critic)")
     p.add_argument("--duration", type=float, help=_duration_help())
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help=f"any Config field, e.g. --set alpha=0.5 (fields: {', '.join(FIELD_NAMES)})")
+                   help="any Config field, e.g. --set alpha=0.5, or an option of the method, e.g. "
+                        f"--set method.time_horizon=3 (fields: {', '.join(FIELD_NAMES)})")
 
 
 def _duration_help() -> str:
@@ -264,7 +276,8 @@ def cmd_campaign(args) -> int:
     if args.config is not None or args.preset is not None:
         base = resolve(preset=args.preset, file=args.config)
         common = {**{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
-                  **common}
+                  **common, **({"method_options": {**(base.method_options or {}), **common["method_options"]}}
+                               if "method_options" in common else {})}   # the options merge, key by key
         if args.preset is not None:
             common["preset"] = args.preset
     # --dynamics / --robots / --scenarios default to the preset's or config file's value, else the usual ones
@@ -384,17 +397,19 @@ def cmd_compare(args) -> int:
 
 
 def _one_line_warnings() -> None:
-    """Show AssumptionWarning as one ``mj-saferl: warning: ...`` line (other warnings as Python shows them)."""
+    """Show AssumptionWarning and ConfigDeprecationWarning as one ``mj-saferl: warning: ...`` line (other
+    warnings as Python shows them)."""
     import warnings
 
     from .config import AssumptionWarning
+    from .methods import ConfigDeprecationWarning
 
     shown = warnings.showwarning
     if getattr(shown, "one_line", False):
         return
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, AssumptionWarning):
+        if issubclass(category, (AssumptionWarning, ConfigDeprecationWarning)):
             print(f"mj-saferl: warning: {message}", file=sys.stderr)
         else:
             shown(message, category, filename, lineno, file, line)
@@ -592,7 +607,7 @@ def _main(argv: list[str]) -> int:
                    help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0; --seed-start is the old name)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a Config field for every episode (default vmax=1.0, and turn_rate_max=4.0 on unicycles, "
-                        "stop_on_violation=false)")
+                        "stop_on_violation=false), or method.KEY=VALUE: an option given to each method that has it")
     _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="comparison directory (rerun to resume)")
     p.add_argument("--retry-errors", action="store_true", help="on resume, also rerun the episodes that raised")

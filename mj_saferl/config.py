@@ -80,9 +80,8 @@ class Config:
     obstacle_safety_distance: float | None = None  # r_o, robot centre to obstacle surface (None: = r)
     preset: str | None = None             # name of the preset this config started from (informational)
     method: str = "critic"                # controller: see mj_saferl.methods.METHODS
-    orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
-    cbf_gamma: float = 10.0               # "cbf": class-K gain of the barrier condition h' >= -gamma h, 1/s
-    si_projection: float = 0.05           # "orca"/"cbf" on unicycles: look-ahead distance l of the si->unicycle map, m
+    method_options: dict | None = None    # the method's own options: the [method] table, --set method.KEY=VALUE;
+                                          # checked by its Options dataclass (mj_saferl.methods.build_options)
     saturation_aware: bool = False        # critic with the bounded-input cost U(u) (Abu-Khalaf & Lewis; needs vmax)
     state_weight: float = 1.0             # saturation-aware critic: state cost q ||z~||^2 (the paper's Q = I: 1)
     weight_init_optimal: bool = False     # W^(0) = sqrt(q) x the weights of ||z~||^2 (plus weight_init_std noise)
@@ -115,8 +114,10 @@ def _suggest(key: str, options) -> str:
 
 
 def _check_keys(d: dict, where: str) -> None:
+    from .methods import flat_aliases
+
     for k in d:
-        if k not in FIELD_NAMES:
+        if k not in FIELD_NAMES and k not in flat_aliases():   # (the flat method keys of 0.1: resolve maps them)
             raise ConfigError(f"{where}: unknown key {k!r}{_suggest(k, FIELD_NAMES)}; "
                               "expected one of the Config fields")
 
@@ -218,17 +219,26 @@ def resolve(dynamics: str | None = None, preset: str | None = None, file: str | 
     layers.append((str(file), file_values))
     layers.append(("override", overrides))
     values: dict[str, Any] = {}
-    for _, layer in layers:
+    given_options: dict = {}   # the method's options merge across the layers, key by key
+    for where, layer in layers:
+        layer = dict(layer)
+        opts = layer.pop("method_options", None)
+        if opts is not None and not isinstance(opts, dict):
+            raise ConfigError(f"method_options ({where}): got {_short(opts)}, expected a table of the method's "
+                              "options")
+        given_options.update(opts or {})
         values.update(layer)
     values["dynamics"] = dyn
     values["preset"] = preset
-    from .methods import METHODS
+    from .methods import METHODS, flat_aliases, resolve_options
+    flat = {k: values.pop(k) for k in sorted(flat_aliases()) if k in values}
     if values.get("method") in METHODS:   # e.g. "critic+guard" implies guard = true
         values.update(METHODS[values["method"]].implies)
         for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():   # "critic-sat": its gains unless given
             values.setdefault(k, v)
     for k in list(values):
         values[k] = _coerce(k, values[k])
+    values["method_options"] = resolve_options(values.get("method", Config.method), given_options, flat)
     if values.get("scenario_version") is None:   # recorded, so that config.toml pins the generator
         from .scenarios import get_scenario
         values["scenario_version"] = get_scenario(values.get("scenario", Config.scenario)).version
@@ -265,6 +275,18 @@ def load_toml(path: str | Path) -> dict:
         raise ConfigError(f"config {path}: malformed TOML: {exc}") from None
     except RecursionError:
         raise ConfigError(f"config {path}: nests too deeply, expected a flat TOML table of Config fields") from None
+    table = data.get("method")
+    if isinstance(table, dict):   # [method] name = "orca", then the method's own options
+        table = dict(table)
+        name = table.pop("name", None)
+        if name is None:
+            data.pop("method")
+        else:
+            data["method"] = name
+        if "method_options" in data and not isinstance(data["method_options"], dict):
+            raise ConfigError(f"config {path}: method_options: got {_short(data['method_options'])}, expected a "
+                              "table")
+        data["method_options"] = {**data.get("method_options", {}), **table}
     _check_keys(data, f"config {path}")
     return data
 
@@ -289,8 +311,11 @@ def to_toml(cfg: Config) -> str:
     """The fully resolved config; ``resolve(file=...)`` of this text gives back ``cfg``."""
     lines = ["# mj_saferl resolved configuration: mj-saferl run --config THIS_FILE repeats the run"]
     for k, v in dataclasses.asdict(cfg).items():
-        if v is not None:
+        if v is not None and k not in ("method", "method_options"):
             lines.append(f"{k} = {_toml_value(v)}")
+    # the method and its own options: a table, after every top-level key
+    lines += ["", "[method]", f"name = {_toml_value(cfg.method)}"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in (cfg.method_options or {}).items() if v is not None]
     return "\n".join(lines) + "\n"
 
 
@@ -323,7 +348,7 @@ MAX_DURATION = 1e8             # s simulated
 MIN_TIMESTEP = 1e-6            # s
 MAX_SEED = 2**63 - 1
 _LENGTHS = ("detection_radius", "safety_distance", "goal_circle_radius", "start_box", "start_separation",
-            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "si_projection", "stabiliser_margin")
+            "close_start", "goal_radius", "reach_tolerance", "guard_margin", "stabiliser_margin")
 
 
 def _check_limits(cfg: Config) -> None:
@@ -383,9 +408,8 @@ def validate(cfg: Config) -> None:
     if method_info(cfg.method).needs_vmax and cfg.vmax is None:
         raise ConfigError(f"vmax: got None with method {cfg.method!r}, expected a speed limit in m/s (the method plans "
                           "velocities up to it)")
-    for k in ("orca_time_horizon", "cbf_gamma", "si_projection"):
-        if getattr(cfg, k) <= 0:
-            raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")
+    from .methods import build_options
+    build_options(cfg.method, cfg.method_options)   # its own dataclass: unknown keys, types, ranges
     for k in positive:
         if getattr(cfg, k) is not None and getattr(cfg, k) <= 0:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected > 0")

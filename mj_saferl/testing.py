@@ -17,22 +17,26 @@ from .methods import Method, MethodSetup
 from .robots import get_robot
 from .scenarios import Episode, make_episode
 
-def _setup(dynamics: str, robots: int, seed: int) -> tuple[MethodSetup, Episode]:
+def _setup(dynamics: str, robots: int, seed: int, options=None) -> tuple[MethodSetup, Episode]:
     cfg = resolve(dynamics=dynamics, robots=robots, seed=seed, vmax=1.0,
                   turn_rate_max=4.0 if get_robot(dynamics).heading else None)
     ep = make_episode(cfg, 3)
     return MethodSetup(cfg, dynamics, ep.goals, ep.goal_headings, cfg.detection_radius, cfg.safety_distance,
-                       cfg.control_period, cfg.vmax, cfg.turn_rate_max), ep
+                       cfg.control_period, cfg.vmax, cfg.turn_rate_max, options=options), ep
 
 
 def _copy(args):
     return tuple(None if a is None else a.copy() for a in args)
 
 
-def check_method(factory, dynamics=("integrator", "unicycle"), robots: int = 6, steps: int = 5, seed: int = 0) -> None:
-    """Check ``factory(setup) -> Method`` for each dynamics; AssertionError on the first failure."""
+def check_method(factory, dynamics=("integrator", "unicycle"), robots: int = 6, steps: int = 5, seed: int = 0,
+                 options=None) -> None:
+    """Check ``factory(setup) -> Method`` for each dynamics; AssertionError on the first failure.
+    ``options``: ``setup.options`` (default: ``factory.Options()``, the defaults of its options dataclass)."""
+    if options is None and isinstance(getattr(factory, "Options", None), type):
+        options = factory.Options()
     for dyn in dynamics:
-        setup, ep = _setup(dyn, robots, seed)
+        setup, ep = _setup(dyn, robots, seed, options)
         rng = np.random.default_rng(seed)
         a, b = factory(setup), factory(setup)
         assert isinstance(a, Method), \

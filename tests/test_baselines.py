@@ -17,8 +17,7 @@ R, r, DT, VMAX = 1.0, 0.1, 0.002, 1.0
 
 
 def make_setup(goals, dynamics="integrator", turn_rate_max=None, **cfg):
-    config = SimpleNamespace(**{"orca_time_horizon": 2.0, "cbf_gamma": 10.0, "si_projection": 0.05,
-                                "vmax": VMAX, "turn_rate_max": turn_rate_max, **cfg})
+    config = SimpleNamespace(**{"vmax": VMAX, "turn_rate_max": turn_rate_max, **cfg})   # options: the defaults
     return MethodSetup(config, dynamics, np.asarray(goals, float), None, R, r, DT, VMAX, turn_rate_max)
 
 

@@ -56,7 +56,43 @@ def task_config(method: str, dynamics: str, scenario: str, robots: int, seed: in
 
     if get_robot(dynamics).heading:   # the same turn-rate limit for every robot type with a heading
         over = {"turn_rate_max": UNICYCLE_TURN_RATE_MAX, **over}
+    if "method_options" in over:   # (--set method.KEY=VALUE) each method gets the options it declares
+        over = {**over, "method_options": method_options_for(method, over["method_options"])}
     return {**over, "method": method, "dynamics": dynamics, "scenario": scenario, "robots": robots, "seed": seed}
+
+
+def method_options_for(method: str, options) -> dict | None:
+    """Of the options common to a comparison, those that ``method``'s own options dataclass declares."""
+    import dataclasses
+
+    from ..methods import options_type
+
+    cls = options_type(method)
+    if not isinstance(options, dict):
+        return options   # (resolve says what is wrong with it)
+    known = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
+    return {k: v for k, v in options.items() if k in known}
+
+
+def _check_method_options(methods, options) -> None:
+    """Every option of ``--set method.KEY=VALUE`` is declared by at least one of the compared methods."""
+    import dataclasses
+
+    from ..methods import options_type
+
+    if not isinstance(options, dict):
+        raise ConfigError(f"method_options: got {options!r}, expected a table of options")
+    known: dict[str, list[str]] = {}
+    for m in methods:
+        cls = options_type(m)
+        for f in dataclasses.fields(cls) if cls is not None else ():
+            known.setdefault(f.name, []).append(m)
+    from ..config import _suggest
+
+    for k in options:
+        if k not in known:
+            raise ConfigError(f"--set method.{k}: no compared method has this option{_suggest(k, known)}, expected "
+                              f"one of {sorted(known)} ({', '.join(f'{o}: {m}' for o, m in known.items())})")
 
 
 def compare_tasks(methods, scenarios, robots, dynamics, seeds, overrides=None) -> list[Task]:
@@ -158,6 +194,8 @@ def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> lis
     json.dumps(settings(overrides))   # the manifest must hold them
     for m in methods:
         _check_method_available(m)
+    if "method_options" in (overrides or {}):
+        _check_method_options(methods, overrides["method_options"])
     tasks = compare_tasks(methods, scenarios, robots, dynamics, seeds, overrides)
     for t in tasks[:: len(seeds)]:    # one Config per cell: bad --set keys and values, layouts, vmax...
         resolve(**t.config)
@@ -174,7 +212,10 @@ def command_line(methods, scenarios, robots, dynamics, seeds, overrides, out) ->
              "--robots", ",".join(map(str, robots)), "--dynamics", ",".join(dynamics),
              "--seeds", str(len(s)), "--seed-start", str(s[0] if s else 0)]
     for k, v in (overrides or {}).items():
-        parts += ["--set", f"{k}={json.dumps(v)}"]
+        if k == "method_options" and isinstance(v, dict):
+            parts += [x for o, ov in v.items() for x in ("--set", f"method.{o}={json.dumps(ov)}")]
+        else:
+            parts += ["--set", f"{k}={json.dumps(v)}"]
     return shlex.join(parts + ["--out", str(out)])
 
 

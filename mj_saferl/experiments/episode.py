@@ -310,6 +310,7 @@ def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -
         "speed_limit": cfg.vmax,
         "guard": b.guard.summary() if b.guard is not None else None,
         "method": cfg.method,
+        "method_options": cfg.method_options,   # the method's own options, defaults filled ([method] table)
         "method_info": b.method.summary() if hasattr(b.method, "summary") else None,
     }
 

@@ -11,6 +11,13 @@ decentralised method reads only neighbours inside R):
 
 u is what the actuators of the dynamics take: integrator (v_x, v_y) m/s; unicycle (forward speed m/s,
 turn rate rad/s). Rows of inactive robots (arrived unicycles that left the scene) are ignored.
+Options: a factory may carry ``Options = SomeDataclass`` (or ``register_method(..., options=...)``); the
+``[method]`` TOML table (``[method] name = "orca"  time_horizon = 3.0``), ``--set method.KEY=VALUE`` and
+``Config(method=..., method_options={...})`` give its fields, checked by :func:`build_options` (unknown keys
+with "did you mean", types from the annotations, ranges by the dataclass's ``__post_init__``, which raises
+``ValueError("KEY: got ..., expected ...")``; :func:`check_range` writes such lines); the method reads them as
+``setup.options``. The resolved options (defaults filled) are ``Config.method_options``, recorded in
+config.toml and summary.json.
 Register a new one with :func:`register_method`, or name it by import path: ``method = "mypkg.mymod:MyMethod"``
 (TOML, ``--set``, ``--method``, ``compare --methods``) imports it wherever the episode runs, also in
 spawn and Ray workers, where a registration made at runtime in the parent process is unknown. A class
@@ -25,7 +32,11 @@ heuristic for the unicycle.
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import types
+import typing
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol, runtime_checkable
 
@@ -55,6 +66,7 @@ class MethodSetup:
     vmax: float | None                # speed limit (also the actuators' ctrlrange)
     turn_rate_max: float | None       # unicycle turn-rate limit
     obstacles: tuple = ()             # mj_saferl.core.obstacles.Obstacle's of the episode (static)
+    options: Any = None               # the method's Options instance (None: its defaults, or it has none)
 
 
 @runtime_checkable
@@ -76,6 +88,8 @@ class MethodInfo:
     extra: str | None = None           # the optional dependency group that provides it
     implies: dict = field(default_factory=dict)   # Config fields the method sets
     defaults: dict = field(default_factory=dict)  # {dynamics: {Config field: value}} set unless given
+    options: type | None = None        # its options dataclass (None: the factory's ``Options`` attribute, if any)
+    aliases: dict = field(default_factory=dict)   # deprecated flat Config keys of release 0.1 -> option names
 
 
 METHODS: dict[str, MethodInfo] = {
@@ -92,21 +106,27 @@ METHODS: dict[str, MethodInfo] = {
                                     "value for the integrator (u = -z~ - dV_ii/dp / 2); for the unicycle only a "
                                     "heuristic (not its optimum, docs/learning.md)", None),
     "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
-                       "mj_saferl.baselines:OrcaMethod", needs_vmax=True, extra="baselines"),
+                       "mj_saferl.methods.orca:OrcaMethod", needs_vmax=True, extra="baselines",
+                       aliases={"orca_time_horizon": "time_horizon", "si_projection": "si_projection"}),
     "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
-                      "the goal controller", "mj_saferl.baselines:CbfMethod", needs_vmax=True, extra="baselines"),
+                      "the goal controller", "mj_saferl.methods.cbf:CbfMethod", needs_vmax=True, extra="baselines",
+                      aliases={"cbf_gamma": "gamma", "si_projection": "si_projection"}),
 }
 KERNEL_METHODS = ("critic", "critic+guard", "critic-sat", "potential-optimal")
 
 
-def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False) -> None:
+def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False,
+                    options: type | None = None) -> None:
     """Add a method: factory(setup) -> object with ``control``; ``Config(method=name)`` then runs it in this
-    process (workers started by spawn or Ray do not see it: name the factory by import path there)."""
+    process (workers started by spawn or Ray do not see it: name the factory by import path there).
+    ``options``: its options dataclass (default: the factory's ``Options`` attribute, if any)."""
     if name in KERNEL_METHODS:
         raise ValueError(f"method: {name!r} is built in and cannot be replaced")
     if is_import_path(name):
         raise ValueError(f"method: {name!r} looks like an import path; register it under a plain name")
-    METHODS[name] = MethodInfo(description or name, factory, needs_vmax)
+    if options is not None and not dataclasses.is_dataclass(options):
+        raise ValueError(f"options: got {options!r}, expected a dataclass (the method's options)")
+    METHODS[name] = MethodInfo(description or name, factory, needs_vmax, options=options)
 
 
 def is_import_path(name: str) -> bool:
@@ -161,8 +181,139 @@ def make_method(name: str, setup: MethodSetup):
         except ImportError as exc:
             hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
             raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None
+    if setup.options is None:   # the options of setup.config (a Config's method_options), else the defaults
+        opts = build_options(name, getattr(setup.config, "method_options", None))
+        if opts is not None:
+            setup = dataclasses.replace(setup, options=opts)
     try:
         return factory(setup)
     except ImportError as exc:   # a factory that imports its package on construction (e.g. orca: pyrvo)
         hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
         raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None
+
+
+# -- per-method options ----------------------------------------------------------------------------------
+
+def check_range(options, name: str, low: float, high: float | None = None, unit: str = "") -> None:
+    """For an options dataclass's ``__post_init__``: ValueError("name: got v, expected > low [unit]") unless
+    low < v (<= high)."""
+    v = getattr(options, name)
+    unit = f" {unit}" if unit else ""
+    if not v > low:
+        raise ValueError(f"{name}: got {v!r}, expected > {low:g}{unit}")
+    if high is not None and v > high:
+        raise ValueError(f"{name}: got {v!r}, expected at most {high:g}{unit}")
+
+
+def options_type(name: str) -> type | None:
+    """The options dataclass of method ``name`` (registered or an import path), or None if it takes none."""
+    info = method_info(name)
+    if info.options is not None:
+        return info.options
+    factory = info.factory
+    if isinstance(factory, str):
+        from ..config import ConfigError
+
+        module, _, attr = factory.partition(":")
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
+            raise ConfigError(f"method: {name!r} cannot be imported ({factory}): {exc}{hint}") from None
+    cls = getattr(factory, "Options", None) if factory is not None else None
+    if cls is not None and not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        from ..config import ConfigError
+        raise ConfigError(f"method: {name!r} declares Options = {cls!r}, expected a dataclass")
+    return cls
+
+
+def _coerce_option(label: str, hint: Any, value: Any) -> Any:
+    """One option checked against its annotation (float, int, bool, str, X | None; other types: as given)."""
+    from ..config import ConfigError, _short
+
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        if value is None:
+            return None
+        rest = [a for a in args if a is not type(None)]
+        hint = rest[0] if len(rest) == 1 else hint
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            raise ConfigError(f"{label}: got {_short(value)}, expected a number")
+        if not np.isfinite(value):
+            raise ConfigError(f"{label}: got {value!r}, expected a finite number")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not (isinstance(value, (int, np.integer))
+                                           or isinstance(value, float) and value.is_integer()):
+            raise ConfigError(f"{label}: got {_short(value)}, expected an integer")
+        return int(value)
+    if hint is bool and not isinstance(value, bool):
+        raise ConfigError(f"{label}: got {_short(value)}, expected true or false")
+    if hint is str and not isinstance(value, str):
+        raise ConfigError(f"{label}: got {_short(value)}, expected a string")
+    return value
+
+
+def build_options(name: str, given: dict | None = None):
+    """The options instance of method ``name`` from ``given`` ({option: value}, the ``[method]`` table), or
+    None for a method without options. ConfigError in one line naming ``method.KEY`` for an unknown key (with
+    "did you mean"), a wrong type or a value out of range."""
+    from ..config import ConfigError, _short, _suggest
+
+    if given is None:
+        given = {}
+    if not isinstance(given, dict):
+        raise ConfigError(f"method_options: got {_short(given)}, expected a table of method {name!r}'s options")
+    cls = options_type(name)
+    if cls is None:
+        if given:
+            k = next(iter(given))
+            where = " (the critic's settings are Config fields, e.g. alpha)" if method_info(name).factory is None \
+                else ""
+            raise ConfigError(f"method.{k}: method {name!r} takes no options{where}, expected no [method] keys "
+                              "but name")
+        return None
+    known = [f.name for f in dataclasses.fields(cls) if f.init]
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for k, v in given.items():
+        if k not in known:
+            raise ConfigError(f"method.{k}: unknown option of method {name!r}{_suggest(k, known)}, expected one of "
+                              f"{known}")
+        values[k] = _coerce_option(f"method.{k}", hints.get(k), v)
+    try:
+        return cls(**values)
+    except (ValueError, TypeError) as exc:   # the dataclass's own range checks: "KEY: got ..., expected ..."
+        msg = str(exc)
+        head = msg.split(":", 1)[0]
+        raise ConfigError(f"method.{msg}" if head in known else f"method options of {name!r}: {msg}") from None
+
+
+class ConfigDeprecationWarning(FutureWarning):
+    """A spelling of release 0.1 that still works (shown to users of the CLI and of scripts alike)."""
+
+
+def flat_aliases() -> set[str]:
+    """The deprecated flat Config keys of every registered method (e.g. ``orca_time_horizon``)."""
+    return {k for info in METHODS.values() for k in info.aliases}
+
+
+def resolve_options(name: str, given: dict | None = None, flat: dict | None = None) -> dict | None:
+    """``Config.method_options`` of method ``name``: ``given`` plus the deprecated flat keys ``flat`` that
+    the method maps (one ConfigDeprecationWarning each), checked by :func:`build_options`, defaults filled."""
+    if given is not None and not isinstance(given, dict):
+        build_options(name, given)   # raises: names what was expected
+    given = dict(given or {})
+    aliases = METHODS[name].aliases if name in METHODS else {}
+    for k, v in (flat or {}).items():
+        target = aliases.get(k) or next(info.aliases[k] for info in METHODS.values() if k in info.aliases)
+        if k in aliases:
+            given.setdefault(target, v)   # the new spelling wins where both are given
+            what = "mapped to it"
+        else:
+            what = f"ignored: method {name!r} has no such option"
+        warnings.warn(f"{k}: a flat key of release 0.1, write method.{target} instead ([method] table in TOML, "
+                      f"--set method.{target}=...); {what}", ConfigDeprecationWarning, stacklevel=4)
+    opts = build_options(name, given)
+    return None if opts is None else dataclasses.asdict(opts)
