@@ -18,8 +18,10 @@ from .robots import get_robot
 from .scenarios import Episode, make_episode
 
 def _setup(dynamics: str, robots: int, seed: int, options=None) -> tuple[MethodSetup, Episode]:
-    cfg = resolve(dynamics=dynamics, robots=robots, seed=seed, vmax=1.0,
-                  turn_rate_max=4.0 if get_robot(dynamics).heading else None)
+    from .experiments.compare import DEFAULTS, UNICYCLE_TURN_RATE_MAX   # the comparison's limits
+
+    cfg = resolve(dynamics=dynamics, robots=robots, seed=seed, vmax=DEFAULTS["vmax"],
+                  turn_rate_max=UNICYCLE_TURN_RATE_MAX if get_robot(dynamics).heading else None)
     ep = make_episode(cfg, 3)
     return MethodSetup(cfg, dynamics, ep.goals, ep.goal_headings, cfg.detection_radius, cfg.safety_distance,
                        cfg.control_period, cfg.vmax, cfg.turn_rate_max, options=options), ep

@@ -63,13 +63,21 @@ class Replay:
             self.times = np.asarray(z["time"], dtype=float)
             self.positions = np.asarray(z["positions"], dtype=float)
             self.headings = np.asarray(z["headings"], dtype=float) if "headings" in z.files else None
+        from ..config import load_toml
+        from ..robots import get_robot
+        from ..robots.registry import robot_name
+
+        # the robot type's joint names (x, y[, heading]) and the scene's name prefix, from the registry
+        dyn = load_toml(d / "config.toml").get("dynamics", "integrator") if (d / "config.toml").is_file() \
+            else ("integrator" if self.headings is None else "unicycle")
+        joints = get_robot(dyn).joints
         m = self.model
         n = self.positions.shape[1]
         self.n = n
-        self.qx = np.array([m.jnt_qposadr[m.joint(f"robot{i}_x").id] for i in range(n)])
-        self.qy = np.array([m.jnt_qposadr[m.joint(f"robot{i}_y").id] for i in range(n)])
-        self.qth = (np.array([m.jnt_qposadr[m.joint(f"robot{i}_yaw").id] for i in range(n)])
-                    if self.headings is not None else None)
+        self.qx = np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[0])).id] for i in range(n)])
+        self.qy = np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[1])).id] for i in range(n)])
+        self.qth = (np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[2])).id] for i in range(n)])
+                    if self.headings is not None and len(joints) > 2 else None)
         self.q0 = m.key_qpos[0].copy() if m.nkey else m.qpos0.copy()
 
     def qpos(self, k: int) -> np.ndarray:
