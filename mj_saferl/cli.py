@@ -362,6 +362,9 @@ def _backend(args) -> dict:
         return {"backend": None}   # local processes (in-process for --workers 1)
     if importlib.util.find_spec("ray") is None:
         raise ConfigError(RAY_MISSING)
+    from .experiments.campaign import check_ray_address
+
+    check_ray_address(args.address)   # before the estimate and the episodes
     return {"backend": "ray", "address": args.address}
 
 

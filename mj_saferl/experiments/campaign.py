@@ -256,6 +256,7 @@ class RayBackend:
         self.ray = ray
         self.owned = not ray.is_initialized()
         if self.owned:
+            check_ray_address(address)   # an unreachable cluster: one line now, not minutes of retries
             ray.init(address=address, num_cpus=None if address else workers,
                      include_dashboard=False, log_to_driver=False, logging_level="ERROR")
         self.workers = max(1, int(workers or ray.cluster_resources().get("CPU", 1)))
@@ -290,6 +291,35 @@ class RayBackend:
         if self.owned and self.ray.is_initialized():
             self.ray.shutdown()
         self.owned = False
+
+
+RAY_CONNECT_TIMEOUT = 3.0   # s: how long check_ray_address waits for the cluster's port to answer
+
+
+def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """A Ray address "host:port" or "ray://host:port" must accept a TCP connection within ``timeout``
+    (ray.init would otherwise retry for minutes); ConfigError in one line if not. None and "auto" (Ray finds
+    its own cluster) pass unchecked."""
+    import socket
+
+    if address is None or address in ("auto", "local"):
+        return
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    host = host.strip("[]")   # [::1]:6379
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(f"--address: got {address!r}, expected host:port or ray://host:port of a running Ray "
+                          "cluster, or auto")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        if isinstance(exc, TimeoutError):
+            why = f"no answer in {timeout:g} s"
+        else:
+            why = exc.strerror or type(exc).__name__
+        raise ConfigError(f"--address: cannot reach a Ray cluster at {address!r} ({why}), expected a running one "
+                          "(ray start --head), or no --address for a local instance") from None
 
 
 BACKENDS = ("local", "serial", "ray")
