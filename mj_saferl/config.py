@@ -18,6 +18,7 @@ import numpy as np
 
 from .core.controller import HEADING_MODES
 from .core.critic import CRITIC_DEFAULTS, LEARNING_LAWS
+from .robots.registry import MAX_SERVO_LAG
 from .safety.guard import check_step_size
 
 class ConfigError(ValueError):
@@ -346,6 +347,7 @@ MAX_LOG_BYTES = 4 * 2**30      # the preallocated log (raise log_interval for lo
 MAX_LENGTH = 1e6               # m: any length (radii, boxes, separations, margins)
 MAX_DURATION = 1e8             # s simulated
 MIN_TIMESTEP = 1e-6            # s
+MAX_TIMESTEP = MAX_SERVO_LAG   # s: a physics step resolves the robots' velocity servos (time constant <= this)
 MAX_SEED = 2**63 - 1
 _LENGTHS = ("detection_radius", "safety_distance", "goal_circle_radius", "start_box", "start_separation",
             "close_start", "goal_radius", "reach_tolerance", "guard_margin", "stabiliser_margin")
@@ -368,6 +370,10 @@ def _check_limits(cfg: Config) -> None:
             raise ConfigError(f"{k}: got {getattr(cfg, k)!r}, expected at most {MAX_DURATION:g} s")
     if 0 < cfg.timestep < MIN_TIMESTEP:   # (<= 0: the positivity check below says so)
         raise ConfigError(f"timestep: got {cfg.timestep!r}, expected >= {MIN_TIMESTEP:g} s")
+    if cfg.timestep > MAX_TIMESTEP:
+        raise ConfigError(f"timestep: got {cfg.timestep!r}, expected at most {MAX_TIMESTEP:g} s (the longest velocity-"
+                          "servo time constant m/kv a robot file may have: a longer physics step does not resolve the "
+                          "servos that make the robots follow u)")
     for k in ("starts", "goals", "headings", "goal_headings"):
         v = getattr(cfg, k)
         if v is not None and np.abs(np.asarray(v, dtype=float)).max(initial=0.0) > MAX_LENGTH:

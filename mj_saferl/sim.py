@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from .robots import MODELS_DIR, ROBOTS, RobotType
-from .robots.registry import ROBOT_PREFIX, robot_name
+from .robots.registry import MAX_SERVO_LAG, ROBOT_PREFIX, robot_name
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,6 @@ OBSTACLE_BODY = "obstacles"         # the static body holding every obstacle geo
 OBSTACLE_SENSOR = "obstacle_contacts"   # <contact body1="obstacles">: robot-obstacle contacts
 OBSTACLE_HALF_HEIGHT = 0.25         # m: obstacles are extruded prisms around the hulls' plane
 
-MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant
 _DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")   # the warnings of an unstable simulation
 _WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
 _REF_ATTRS = ("joint", "site", "body", "tendon", "target", "refsite", "jointinparent")

@@ -46,7 +46,9 @@ def env_config(config: Config | None = None, file=None, **fields) -> Config:
     preset = given.get("preset")
     dyn = given.get("dynamics") or (PRESETS.get(preset, {}).get("dynamics") if preset else None) or "integrator"
     over = {k: v for k, v in ENV_DEFAULTS.items() if k not in given}
-    if dyn == "unicycle" and "turn_rate_max" not in given:
+    from ..robots import get_robot
+
+    if isinstance(dyn, str) and get_robot(dyn).heading and "turn_rate_max" not in given:   # (resolve checks dyn)
         over["turn_rate_max"] = UNICYCLE_TURN_RATE_MAX
     rest = {k: v for k, v in fields.items() if k not in ("dynamics", "preset")}
     return resolve(dynamics=fields.get("dynamics"), preset=fields.get("preset"), file=file, **{**over, **rest})
@@ -190,14 +192,14 @@ class EnvCore:
             raise ConfigError(f"neighbours: got {neighbours!r}, expected an integer >= 0")
         if not (isinstance(cost_margin, (int, float)) and np.isfinite(cost_margin) and cost_margin >= 0):
             raise ConfigError(f"cost_margin: got {cost_margin!r}, expected a finite number >= 0 m")
-        if cfg.vmax is None or (cfg.dynamics == "unicycle" and cfg.turn_rate_max is None):
+        from ..robots import get_robot
+
+        robot = get_robot(cfg.dynamics)
+        if cfg.vmax is None or (robot.heading and cfg.turn_rate_max is None):
             raise ConfigError("vmax: the env's action box needs finite limits; expected vmax (and turn_rate_max "
                               "for unicycles), got None")
         if shield == "guard" and cfg.guard:
             raise ConfigError("shield: 'guard' and Config guard = true both filter the commands; expected one")
-        from ..robots import get_robot
-
-        robot = get_robot(cfg.dynamics)
         if robot.kernel_model not in ("integrator", "unicycle"):
             raise ConfigError(f"dynamics: got {cfg.dynamics!r}, expected a robot type the compiled kernel runs "
                               "(integrator, unicycle): the env steps the kernel directly")

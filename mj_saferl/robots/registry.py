@@ -20,6 +20,8 @@ from ..core.dynamics import Dynamics
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"   # the shipped MJCF files (package data)
 KERNEL_MODELS = ("integrator", "unicycle", "generic")
+MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant (m / kv of a robot file;
+                      # also the longest physics step, config.MAX_TIMESTEP)
 ROBOT_PREFIX = "robot{}_"   # element names of robot i in a scene: robot_name(3, "hull") = "robot3_hull"
 
 
