@@ -56,7 +56,7 @@ CRITIC_SAT_DEFAULTS = {   # learning: the paper's on-trajectory law, as critic-s
 class MethodSetup:
     """Everything a method may know before the episode starts (units: m, s, rad)."""
 
-    config: Any                       # the episode's Config (method options live there)
+    config: Any                       # the episode's Config (its method_options: also setup.options)
     dynamics: str                     # "integrator" | "unicycle"
     goals: np.ndarray                 # (N, 2)
     goal_headings: np.ndarray | None  # (N,) unicycle only
