@@ -18,6 +18,7 @@ import numpy as np
 
 from .core.controller import HEADING_MODES
 from .core.critic import CRITIC_DEFAULTS, LEARNING_LAWS
+from .core.roadmap import DEFAULT_CLEARANCE, WAYPOINT_MODES
 from .safety.guard import check_step_size
 
 class ConfigError(ValueError):
@@ -78,6 +79,10 @@ class Config:
                                           # (see mj_saferl.core.obstacles), added to the scenario's own
     arena: list | None = None             # [half_x, half_y]: four walls around [-half_x, half_x] x [-half_y, half_y]
     obstacle_safety_distance: float | None = None  # r_o, robot centre to obstacle surface (None: = r)
+    obstacle_detection_radius: float | None = None  # R_o, range of the critic's obstacle term of (10) (None: = R)
+    waypoints: str = "none"               # "roadmap": every method tracks the first vertex of its visibility-graph
+                                          # path among the obstacles (core/roadmap.py) instead of its goal
+    waypoint_clearance: float = DEFAULT_CLEARANCE  # m beyond r_o that the roadmap's segments keep
     preset: str | None = None             # name of the preset this config started from (informational)
     method: str = "critic"                # controller: see mj_saferl.methods.METHODS
     orca_time_horizon: float = 2.0        # "orca": RVO2 time horizon tau, s
@@ -485,8 +490,22 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"arena: got {cfg.arena!r}, expected [half_x, half_y] both > 0")
     if cfg.obstacle_safety_distance is not None and cfg.obstacle_safety_distance <= 0:
         raise ConfigError(f"obstacle_safety_distance: got {cfg.obstacle_safety_distance!r}, expected > 0")
+    if cfg.obstacle_detection_radius is not None:
+        r_o = cfg.safety_distance if cfg.obstacle_safety_distance is None else cfg.obstacle_safety_distance
+        if not r_o < cfg.obstacle_detection_radius <= R:
+            raise ConfigError(f"obstacle_detection_radius: got {cfg.obstacle_detection_radius!r}, expected "
+                              f"obstacle_safety_distance r_o = {r_o:g} < R_o <= detection_radius R = {R:g}")
+    if cfg.waypoints not in WAYPOINT_MODES:
+        raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected one of {WAYPOINT_MODES}")
+    if not (isinstance(cfg.waypoint_clearance, (int, float)) and cfg.waypoint_clearance > 0):
+        raise ConfigError(f"waypoint_clearance: got {cfg.waypoint_clearance!r}, expected > 0 m")
     from .scenarios import check_clear_of_obstacles, episode_obstacles
     obstacles = episode_obstacles(cfg)
+    R_o = R if cfg.obstacle_detection_radius is None else cfg.obstacle_detection_radius
+    for k, o in enumerate(obstacles):
+        if o.safety_distance is not None and not o.safety_distance < R_o:
+            raise ConfigError(f"obstacles[{k}].safety_distance: got {o.safety_distance!r}, expected < the obstacle "
+                              f"detection radius R_o = {R_o:g}")
     check_clear_of_obstacles(cfg, goals, "goal", obstacles)
     if cfg.starts is not None:
         check_clear_of_obstacles(cfg, np.asarray(cfg.starts, dtype=float), "start", obstacles)

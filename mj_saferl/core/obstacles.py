@@ -148,10 +148,16 @@ class Packed(NamedTuple):
     start: np.ndarray   # (gx*gy + 1,) CSR offsets into items
     items: np.ndarray   # obstacle indices, cell by cell
     reach: float        # every obstacle within this distance of a cell is in its list
+    sense: float        # R_o <= reach: the range of an obstacle's term of (10) in the critic
 
 
-def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float) -> Packed:
-    """Arrays and the static grid for the kernel. reach: the sensing radius the lists must cover (>= R)."""
+def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float, sense: float | None = None) -> Packed:
+    """Arrays and the static grid for the kernel. reach: the sensing radius the lists must cover (>= R);
+    sense: the range R_o of the critic's obstacle term of (10) (default: reach), at most reach."""
+    checked = sense is not None   # then every r_o must be below it (else the term of (10) is not a barrier)
+    sense = float(reach) if sense is None else float(sense)
+    if not 0 < sense <= reach:
+        raise ValueError(f"sense: got {sense!r}, expected 0 < sense <= reach = {reach!r}")
     M = len(obstacles)
     kind = np.zeros(M, np.int64)
     geo = np.zeros((M, 6))
@@ -166,7 +172,8 @@ def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float) -
         else:
             geo[k, :5] = (*o.a, *o.b, o.thickness / 2)
     if M == 0:
-        return Packed(kind, geo, safe, np.zeros(2), 1.0, 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int64), reach)
+        return Packed(kind, geo, safe, np.zeros(2), 1.0, 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int64), reach,
+                      sense)
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for k in range(M):
         blo, bhi = _bounds(kind[k], geo[k])
@@ -177,8 +184,12 @@ def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float) -
     while gx * gy > 4 * M + 4096:   # bounded memory for sparse, wide scenes
         h *= 1.5
         gx, gy = int((hi[0] - lo[0]) / h) + 1, int((hi[1] - lo[1]) / h) + 1
+    if checked and np.any(safe >= sense):
+        k = int(np.argmax(safe >= sense))
+        raise ObstacleError(f"obstacles[{k}].safety_distance: got {safe[k]:g}, expected < the obstacle detection "
+                            f"radius R_o = {sense:g}")
     start, items = _grid(kind, geo, lo, h, gx, gy, reach)
-    return Packed(kind, geo, safe, lo, h, gx, gy, start, items, reach)
+    return Packed(kind, geo, safe, lo, h, gx, gy, start, items, reach, sense)
 
 
 def _bounds(kind: int, g: np.ndarray):

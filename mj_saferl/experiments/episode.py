@@ -206,6 +206,7 @@ class Built:
     n_ctrl: int
     substeps: int
     dt: float
+    roadmap: object = None   # core.roadmap.Roadmap with waypoints = "roadmap" among obstacles (else None)
 
 
 def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None) -> Built:
@@ -246,10 +247,41 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
                                                      cfg.vmax, cfg.turn_rate_max, ep.obstacles))
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
-    if external is None:
-        external = sg is not None or method is not None   # Python controls once per control step
+    roadmap = episode_roadmap(cfg, ep, obstacles, method)
+    if external is None:   # Python controls once per control step (the roadmap steers at the control rate)
+        external = sg is not None or method is not None or roadmap is not None
     run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles)
-    return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt)
+    return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt, roadmap)
+
+
+def episode_roadmap(cfg: Config, ep, obstacles, method):
+    """The episode's waypoint roadmap (:mod:`mj_saferl.core.roadmap`) with waypoints = "roadmap" among
+    obstacles, else None. A Python method is steered through its ``goals`` array, so it must have one."""
+    if cfg.waypoints != "roadmap" or not ep.obstacles:
+        return None
+    if method is not None and not isinstance(getattr(method, "goals", None), np.ndarray):
+        raise ConfigError(f"waypoints: got 'roadmap' with method {cfg.method!r}, which has no goals array to "
+                          "steer; expected waypoints = 'none' for it")
+    from ..core.roadmap import Roadmap
+
+    return Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance, node_distance=obstacles.sense)
+
+
+def steer(b: Built, waypoints: np.ndarray):
+    """Point the controller of this control step at the roadmap's waypoints (N, 2): the method's goals, or
+    the critic's z_g (its error z~ is to the waypoint). Returns the function that restores the final goals
+    (arrival, removal, logs and success count the final goals only)."""
+    b.roadmap.waypoints(b.run.p, b.run.active, waypoints)
+    if b.method is not None:
+        b.method.goals = waypoints
+        return lambda: None
+    goals = b.run.st.goals
+    final = b.roadmap.goals
+    goals[:] = waypoints
+
+    def restore():
+        goals[:] = final
+    return restore
 
 
 def episode_log(run: _Run, has_heading: bool) -> dict:
@@ -311,6 +343,7 @@ def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -
         "guard": b.guard.summary() if b.guard is not None else None,
         "method": cfg.method,
         "method_info": b.method.summary() if hasattr(b.method, "summary") else None,
+        "waypoints": b.roadmap.summary() if b.roadmap is not None else None,
     }
 
 
@@ -324,6 +357,7 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
     frame = max(1, round(1 / (30 * b.dt)))   # control steps per live frame
+    waypoints = b.ep.goals.copy() if b.roadmap is not None else None
     status = kernel.RUNNING
     failure = None   # a NonFiniteError / PotentialUndefined: the run is recorded up to it, then it is raised
     try:
@@ -334,8 +368,12 @@ def _simulate(cfg: Config, progress, t_start: float, live=None):
                     status = kernel.NONFINITE
                     break
                 if run.k < n_ctrl and run.active.any() and not run.ist[kernel.STOPPED]:
+                    restore = steer(b, waypoints) if waypoints is not None else None
                     if method is None:
-                        if run.critic_step() == kernel.UNDEFINED:
+                        undefined = run.critic_step() == kernel.UNDEFINED
+                        if restore is not None:
+                            restore()
+                        if undefined:
                             status = kernel.UNDEFINED
                             break
                     else:
@@ -409,11 +447,12 @@ def _audit_summary(run: _Run) -> dict:
 
 
 def obstacle_pack(cfg: Config, obstacles):
-    """The kernel's obstacle arrays and grid for this config (r_o default: obstacle_safety_distance or r)."""
+    """The kernel's obstacle arrays and grid for this config (r_o default: obstacle_safety_distance or r; the
+    range R_o of the critic's obstacle term: obstacle_detection_radius or R)."""
     from ..core.obstacles import pack
-    from ..scenarios import obstacle_safety_distance
+    from ..scenarios import obstacle_detection_radius, obstacle_safety_distance
 
-    return pack(tuple(obstacles), obstacle_safety_distance(cfg), cfg.detection_radius)
+    return pack(tuple(obstacles), obstacle_safety_distance(cfg), cfg.detection_radius, obstacle_detection_radius(cfg))
 
 
 def obstacle_polygons(obstacles):

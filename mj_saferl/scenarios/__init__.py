@@ -21,7 +21,7 @@ from .registry import SCENARIOS, Scenario, checked_layout, get_scenario, registe
 __all__ = ["SCENARIOS", "Scenario", "register_scenario", "get_scenario", "Episode", "make_episode",
            "goal_positions", "start_positions", "layout_radius", "start_box", "random_starts", "dense_box",
            "START_JITTER", "DENSE_GOAL_SPACING", "episode_obstacles", "check_clear_of_obstacles",
-           "obstacle_safety_distance"]
+           "obstacle_safety_distance", "obstacle_detection_radius"]
 
 _THROWAWAY = 2   # the stream of a layout whose starts are replaced by explicit ones
 
@@ -95,6 +95,11 @@ def make_episode(cfg: Config, eta: int) -> Episode:
 def obstacle_safety_distance(cfg: Config) -> float:
     """r_o of obstacles that do not state their own: obstacle_safety_distance, else r."""
     return cfg.safety_distance if cfg.obstacle_safety_distance is None else cfg.obstacle_safety_distance
+
+
+def obstacle_detection_radius(cfg: Config) -> float:
+    """R_o, the range of the critic's obstacle term of (10): obstacle_detection_radius, else R."""
+    return cfg.detection_radius if cfg.obstacle_detection_radius is None else cfg.obstacle_detection_radius
 
 
 def episode_obstacles(cfg: Config) -> tuple[Obstacle, ...]:

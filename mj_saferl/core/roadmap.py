@@ -1,0 +1,178 @@
+"""Waypoints among static obstacles: a visibility-graph roadmap computed once per episode.
+
+A purely reactive controller that aims straight at its goal -- the critic's (21) with the error z~ = z - z_g,
+ORCA's preferred velocity, the CBF's nominal control -- stops in front of a wall whose far side holds its goal:
+there the goal's pull and the wall's push cancel (a local minimum of the potential; Assumption 2.4 has no
+obstacle counterpart). RVO2's own examples give their agents a roadmap for exactly this. So does this module:
+
+- **Nodes**: the vertices of every obstacle's containing polygon (:func:`mj_saferl.core.obstacles.polygon`)
+  grown by max(r_o + ``NODE_FACTOR`` x clearance, ``node_distance``) -- the episode passes the range R_o of the
+  critic's obstacle term, so that a node lies where the wall no longer pushes and a robot can reach it --
+  kept when they lie farther than r_o + clearance from every obstacle surface; where such a vertex is not
+  free, the vertex grown by r_o + ``NODE_FACTOR`` x clearance instead.
+- **Edges**: two points *see* each other when the straight segment between them stays farther than
+  r_o + clearance from every obstacle surface (the exact swept distance of the audit); an edge's cost is
+  its length. Dijkstra from every robot's goal gives D[i, j], the shortest collision-free path length from
+  node j to goal i (built once, O(V^2 M) visibility tests).
+- **Waypoint** (every control step, every active robot at p): its final goal if it sees it, else the node j
+  it sees minimising |p - n_j| + D[i, j] -- the first vertex of the shortest roadmap path from p (a robot
+  sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond r_o, so that it turns to the next
+  node before it reaches a corner's; it skips a node it stands on). The
+  controller then tracks this waypoint as its z_g (the paper's z~ is the error to the current waypoint);
+  arrival, removal and the episode's success still count the final goal only. A robot pushed into the
+  clearance band by its neighbours sees along segments that do not come closer to an obstacle than it
+  already is (less ``BAND_SLACK``); a robot that sees nothing keeps its previous waypoint.
+
+The roadmap steers; it does not keep anyone safe (the critic's barrier, the guard, ORCA's and the CBF's
+obstacle constraints do that, unchanged).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .obstacles import Obstacle, _sd, _sw, pack, polygon
+
+WAYPOINT_MODES = ("none", "roadmap")   # Config.waypoints: track the goal, or the roadmap's waypoint
+DEFAULT_CLEARANCE = 0.1   # m beyond r_o: the roadmap's segments keep this far from every obstacle surface
+NODE_FACTOR = 1.5         # nodes sit NODE_FACTOR x clearance beyond r_o (so that the edges along a face see)
+ROBOT_FACTOR = 0.5        # a robot's segments keep ROBOT_FACTOR x clearance beyond r_o
+BAND_SLACK = 0.02         # m: a robot inside the clearance band sees along segments this much closer
+DISC_SIDES = 8            # a disc's nodes: the vertices of its circumscribed octagon
+
+
+@nb.njit(cache=True)
+def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
+    """Whether segment p -> q stays farther than its threshold from every obstacle: thr[k], or when rel
+    (p is a robot) min(thr[k], d_k(p) - BAND_SLACK). lo / hi: each obstacle's bounding box grown by thr."""
+    bx0, bx1, by0, by1 = min(px, qx), max(px, qx), min(py, qy), max(py, qy)
+    for k in range(len(kind)):
+        if bx1 < lo[k, 0] or bx0 > hi[k, 0] or by1 < lo[k, 1] or by0 > hi[k, 1]:
+            continue   # the segment's box misses the obstacle's grown box: farther than thr[k]
+        g = geo[k]
+        t = thr[k]
+        if rel:
+            d0 = _sd(kind[k], g[0], g[1], g[2], g[3], g[4], g[5], px, py)[0]
+            t = min(t, d0 - BAND_SLACK)
+        if _sw(kind[k], g[0], g[1], g[2], g[3], g[4], g[5], px, py, qx, qy) <= t:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _edges(kind, geo, lo, hi, thr, pts):
+    """(V, V) edge lengths between the points that see each other (0 elsewhere: no edge)."""
+    V = len(pts)
+    W = np.zeros((V, V))
+    for a in range(V):
+        for b in range(a + 1, V):
+            if _sees(kind, geo, lo, hi, thr, False, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1]):
+                W[a, b] = W[b, a] = math.hypot(pts[a, 0] - pts[b, 0], pts[a, 1] - pts[b, 1])
+    return W
+
+
+@nb.njit(cache=True)
+def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, out):
+    """out[i]: the waypoint of each active robot (see the module docstring); inactive rows untouched."""
+    N, V = len(p), len(nodes)
+    for i in range(N):
+        if not active[i]:
+            continue
+        px, py = p[i, 0], p[i, 1]
+        if _sees(kind, geo, lo, hi, thr, True, px, py, goals[i, 0], goals[i, 1]):
+            out[i, 0], out[i, 1] = goals[i, 0], goals[i, 1]
+            continue
+        cost = np.empty(V)
+        for j in range(V):
+            dj = math.hypot(nodes[j, 0] - px, nodes[j, 1] - py)
+            cost[j] = dj + D[i, j] if dj >= 1e-6 else np.inf   # skip a node the robot stands on
+        for j in np.argsort(cost):   # the cheapest node it sees: test in order of cost, stop at the first
+            if not np.isfinite(cost[j]):
+                break
+            if _sees(kind, geo, lo, hi, thr, True, px, py, nodes[j, 0], nodes[j, 1]):
+                out[i, 0], out[i, 1] = nodes[j, 0], nodes[j, 1]
+                break
+
+
+class Roadmap:
+    """The visibility-graph roadmap of one episode (see the module docstring).
+
+    obstacles: the episode's; safe: (M,) their r_o; goals: (N, 2) final goals, metres;
+    clearance: m beyond r_o that the roadmap's segments keep; node_distance: m from the surface of the nodes
+    where there is room."""
+
+    def __init__(self, obstacles: tuple[Obstacle, ...], safe: np.ndarray, goals: np.ndarray,
+                 clearance: float = DEFAULT_CLEARANCE, node_distance: float = 0.0):
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        if clearance <= 0:
+            raise ValueError(f"waypoint_clearance: got {clearance!r}, expected > 0 m")
+        self.obstacles = tuple(obstacles)
+        P = pack(self.obstacles, 0.0, 1.0)
+        self.kind, self.geo = P.kind, P.geo
+        self.safe = np.asarray(safe, dtype=float).reshape(len(self.kind))
+        self.thr = self.safe + clearance
+        self.thr_robot = self.safe + ROBOT_FACTOR * clearance
+        self.clearance = float(clearance)
+        self.goals = np.array(goals, dtype=float, order="C")   # a copy: the final goals, never steered
+        M, N = len(self.kind), len(self.goals)
+        self.lo, self.hi = np.zeros((M, 2)), np.zeros((M, 2))
+        for k, o in enumerate(self.obstacles):
+            v = np.asarray(polygon(o))
+            self.lo[k], self.hi[k] = v.min(0) - self.thr[k], v.max(0) + self.thr[k]
+        def free(x, y):
+            return all(_sd(self.kind[k], *self.geo[k], x, y)[0] > self.thr[k] for k in range(M))
+
+        nodes = []
+        for o, s in zip(self.obstacles, self.safe):
+            near = float(s) + NODE_FACTOR * clearance
+            far = max(near, float(node_distance))
+            for xy_far, xy_near in zip(polygon(o, inflate=far, sides=DISC_SIDES),
+                                       polygon(o, inflate=near, sides=DISC_SIDES)):
+                xy = xy_far if free(*xy_far) else xy_near if free(*xy_near) else None
+                if xy is not None:
+                    nodes.append(xy)
+        self.nodes = np.ascontiguousarray(np.asarray(nodes, dtype=float).reshape(-1, 2))
+        V = len(self.nodes)
+        pts = np.ascontiguousarray(np.vstack([self.nodes, self.goals]))
+        W = _edges(self.kind, self.geo, self.lo, self.hi, self.thr, pts)
+        W[V:, V:] = 0.0   # goals are ends, not corners: no goal-to-goal shortcuts
+        dist = dijkstra(csr_matrix(W), directed=False, indices=np.arange(V, V + N))   # (N, V + N)
+        self.D = np.ascontiguousarray(dist[:, :V])
+        self.edges = int(np.count_nonzero(W[:V, :V])) // 2
+
+    def waypoints(self, p: np.ndarray, active: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Update out (N, 2) in place: each active robot's waypoint from its position p (N, 2)."""
+        _waypoints(self.kind, self.geo, self.lo, self.hi, self.thr_robot, self.nodes, self.D, self.goals,
+                   np.ascontiguousarray(p, dtype=float), np.asarray(active, dtype=bool), out)
+        return out
+
+    def path(self, start, i: int, max_len: int = 1000) -> np.ndarray:
+        """The roadmap path (K, 2) robot i would follow from ``start`` if it moved exactly to each waypoint in
+        turn: start, the nodes, its goal. Raises ValueError if the goal is not reached from start."""
+        p = np.array([start], dtype=float)
+        out = p.copy()
+        pts = [p[0].copy()]
+        N = len(self.goals)
+        act = np.zeros(N, dtype=bool)
+        act[i] = True
+        P = np.repeat(p, N, 0)
+        O = np.repeat(out, N, 0)
+        for _ in range(max_len):
+            O[i] = np.nan
+            self.waypoints(P, act, O)
+            if not np.isfinite(O[i]).all():
+                raise ValueError(f"roadmap: robot {i} sees no waypoint from {tuple(P[i])}")
+            pts.append(O[i].copy())
+            if np.allclose(O[i], self.goals[i]):
+                return np.asarray(pts)
+            if np.allclose(O[i], P[i]):
+                raise ValueError(f"roadmap: robot {i} is stuck at {tuple(P[i])}")
+            P[i] = O[i]
+        raise ValueError(f"roadmap: robot {i} did not reach its goal in {max_len} waypoints")
+
+    def summary(self) -> dict:
+        return {"nodes": int(len(self.nodes)), "edges": self.edges, "clearance": self.clearance}
