@@ -112,3 +112,18 @@ def test_bad_obstacle_detection_radius_is_refused_in_one_line():
                                           r"radius R_o = 0.3"):
         resolve(obstacle_detection_radius=0.3, robots=2, starts=[[-3, 0], [3, 3]], goals=[[5, 0], [-5, 0]],
                 obstacles=[{"kind": "disc", "centre": [0, 2], "radius": 0.2, "safety_distance": 0.4}])
+
+
+def test_the_roadmap_keeps_out_of_the_critics_band_where_the_passage_allows():
+    from mj_saferl.experiments.episode import episode_roadmap, obstacle_pack
+
+    # the doorway's gap is 0.8 m: no path outside a 0.45 m band (the arena closes the ways round the wall's ends)
+    for R_o, base in ((0.3, 0.3), (0.45, 0.1)):
+        cfg = resolve(scenario="doorway", robots=10, seed=1, obstacle_detection_radius=R_o, waypoints="roadmap",
+                      arena=[6.0, 6.1])
+        ep = make_episode(cfg, 3)
+        rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)
+        assert rm.summary()["base"] == pytest.approx(base)
+        for i in range(cfg.robots):
+            path = rm.path(ep.starts[i], i)
+            assert _closest(ep.obstacles, np.zeros(len(ep.obstacles)), path) > base + ROBOT_FACTOR * rm.clearance - 1e-9
