@@ -114,16 +114,18 @@ def test_bad_obstacle_detection_radius_is_refused_in_one_line():
                 obstacles=[{"kind": "disc", "centre": [0, 2], "radius": 0.2, "safety_distance": 0.4}])
 
 
-def test_the_roadmap_keeps_out_of_the_critics_band_where_the_passage_allows():
+def test_the_nodes_sit_outside_the_critics_obstacle_band_where_there_is_room():
     from mj_saferl.experiments.episode import episode_roadmap, obstacle_pack
 
-    # the doorway's gap is 0.8 m: no path outside a 0.45 m band (the arena closes the ways round the wall's ends)
-    for R_o, base in ((0.3, 0.3), (0.45, 0.1)):
-        cfg = resolve(scenario="doorway", robots=10, seed=1, obstacle_detection_radius=R_o, waypoints="roadmap",
-                      arena=[6.0, 6.1])
-        ep = make_episode(cfg, 3)
-        rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)
-        assert rm.summary()["base"] == pytest.approx(base)
-        for i in range(cfg.robots):
-            path = rm.path(ep.starts[i], i)
-            assert _closest(ep.obstacles, np.zeros(len(ep.obstacles)), path) > base + ROBOT_FACTOR * rm.clearance - 1e-9
+    cfg = resolve(scenario="doorway", robots=10, seed=1, obstacle_detection_radius=0.3, waypoints="roadmap")
+    ep = make_episode(cfg, 3)
+    rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)
+    assert rm.summary()["node_distance"] == 0.3 and rm.connects(ep.starts).all()
+    d = np.array([min(ob.distance(o, n[None])[0] for o in ep.obstacles) for n in rm.nodes])
+    assert len(d) == 8 and np.all(d > 0.3 - 1e-9)   # every corner of the two walls, 0.3 m beyond their surface
+    # R_o = R = 1 m: nodes 1 m out where free, else 0.25 m out; every path still keeps 0.05 m beyond r_o
+    cfg = resolve(scenario="doorway", robots=10, seed=1, waypoints="roadmap")
+    rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)
+    assert rm.connects(ep.starts).all()
+    for i in range(cfg.robots):
+        assert _closest(ep.obstacles, np.full(2, 0.1), rm.path(ep.starts[i], i)) > ROBOT_FACTOR * 0.1 - 1e-9

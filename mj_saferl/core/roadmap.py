@@ -5,21 +5,19 @@ ORCA's preferred velocity, the CBF's nominal control -- stops in front of a wall
 there the goal's pull and the wall's push cancel (a local minimum of the potential; Assumption 2.4 has no
 obstacle counterpart). RVO2's own examples give their agents a roadmap for exactly this. So does this module:
 
-Every distance below is measured from an obstacle's surface beyond its *base* b = max(r_o, ``base``): the
-episode passes the range R_o of the critic's obstacle term of (10) as ``base``, so that the roadmap runs where
-no wall pushes (a waypoint inside that band is a point the critic's pull cannot reach against the barrier), and
-falls back to b = r_o when that roadmap does not connect every start to its goal (a passage narrower than 2 R_o).
-
 - **Nodes**: the vertices of every obstacle's containing polygon (:func:`mj_saferl.core.obstacles.polygon`)
-  grown by b + ``NODE_FACTOR`` x clearance, kept when they lie farther than b + clearance from every obstacle
-  surface.
+  grown by max(r_o + ``NODE_FACTOR`` x clearance, ``node_distance``), kept when they lie farther than
+  r_o + clearance from every obstacle surface; where such a vertex is not free, the vertex grown by
+  r_o + ``NODE_FACTOR`` x clearance instead. The episode passes the range R_o of the critic's obstacle term of
+  (10) as ``node_distance``: a node inside that band is a point the critic's pull cannot reach against the
+  barrier (measured: unicycles stalled 0.5 m short of nodes 0.25 m from a face with R_o = R = 1 m).
 - **Edges**: two points *see* each other when the straight segment between them stays farther than
-  b + clearance from every obstacle surface (the exact swept distance of the audit); an edge's cost is
+  r_o + clearance from every obstacle surface (the exact swept distance of the audit); an edge's cost is
   its length. Dijkstra from every robot's goal gives D[i, j], the shortest collision-free path length from
   node j to goal i (built once, O(V^2 M) visibility tests).
 - **Waypoint** (every control step, every active robot at p): its final goal if it sees it, else the node j
   it sees minimising |p - n_j| + D[i, j] -- the first vertex of the shortest roadmap path from p (a robot
-  sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond b, so that it turns to the next
+  sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond r_o, so that it turns to the next
   node before it reaches a corner's; it skips a node it stands on). The
   controller then tracks this waypoint as its z_g (the paper's z~ is the error to the current waypoint);
   arrival, removal and the episode's success still count the final goal only. A robot pushed into the
@@ -39,9 +37,9 @@ import numpy as np
 from .obstacles import Obstacle, _sd, _sw, pack, polygon
 
 WAYPOINT_MODES = ("none", "roadmap")   # Config.waypoints: track the goal, or the roadmap's waypoint
-DEFAULT_CLEARANCE = 0.05  # m beyond the base b: the roadmap's segments keep this far from every obstacle surface
-NODE_FACTOR = 1.5         # nodes sit NODE_FACTOR x clearance beyond b (so that the edges along a face see)
-ROBOT_FACTOR = 0.5        # a robot's segments keep ROBOT_FACTOR x clearance beyond b
+DEFAULT_CLEARANCE = 0.1   # m beyond r_o: the roadmap's segments keep this far from every obstacle surface
+NODE_FACTOR = 1.5         # nodes sit at least NODE_FACTOR x clearance beyond r_o (the edges along a face see)
+ROBOT_FACTOR = 0.5        # a robot's segments keep ROBOT_FACTOR x clearance beyond r_o
 BAND_SLACK = 0.02         # m: a robot inside the clearance band sees along segments this much closer
 DISC_SIDES = 8            # a disc's nodes: the vertices of its circumscribed octagon
 
@@ -103,11 +101,11 @@ class Roadmap:
     """The visibility-graph roadmap of one episode (see the module docstring).
 
     obstacles: the episode's; safe: (M,) their r_o; goals: (N, 2) final goals, metres;
-    clearance: m beyond the base that the roadmap's segments keep; base: m from the surface, the base b =
-    max(r_o, base) of every distance (see the module docstring)."""
+    clearance: m beyond r_o that the roadmap's segments keep; node_distance: m from the surface of the nodes
+    where there is room."""
 
     def __init__(self, obstacles: tuple[Obstacle, ...], safe: np.ndarray, goals: np.ndarray,
-                 clearance: float = DEFAULT_CLEARANCE, base: float = 0.0):
+                 clearance: float = DEFAULT_CLEARANCE, node_distance: float = 0.0):
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
@@ -117,10 +115,9 @@ class Roadmap:
         P = pack(self.obstacles, 0.0, 1.0)
         self.kind, self.geo = P.kind, P.geo
         self.safe = np.asarray(safe, dtype=float).reshape(len(self.kind))
-        self.base = np.maximum(self.safe, float(base))
-        self.thr = self.base + clearance
-        self.thr_robot = self.base + ROBOT_FACTOR * clearance
-        self.clearance = float(clearance)
+        self.thr = self.safe + clearance
+        self.thr_robot = self.safe + ROBOT_FACTOR * clearance
+        self.clearance, self.node_distance = float(clearance), float(node_distance)
         self.goals = np.array(goals, dtype=float, order="C")   # a copy: the final goals, never steered
         M, N = len(self.kind), len(self.goals)
         self.lo, self.hi = np.zeros((M, 2)), np.zeros((M, 2))
@@ -130,8 +127,15 @@ class Roadmap:
         def free(x, y):
             return all(_sd(self.kind[k], *self.geo[k], x, y)[0] > self.thr[k] for k in range(M))
 
-        nodes = [xy for o, b in zip(self.obstacles, self.base)
-                 for xy in polygon(o, inflate=float(b) + NODE_FACTOR * clearance, sides=DISC_SIDES) if free(*xy)]
+        nodes = []
+        for o, s in zip(self.obstacles, self.safe):
+            near = float(s) + NODE_FACTOR * clearance
+            far = max(near, self.node_distance)
+            for xy_far, xy_near in zip(polygon(o, inflate=far, sides=DISC_SIDES),
+                                       polygon(o, inflate=near, sides=DISC_SIDES)):
+                xy = xy_far if free(*xy_far) else xy_near if free(*xy_near) else None
+                if xy is not None:
+                    nodes.append(xy)
         self.nodes = np.ascontiguousarray(np.asarray(nodes, dtype=float).reshape(-1, 2))
         V = len(self.nodes)
         pts = np.ascontiguousarray(np.vstack([self.nodes, self.goals]))
@@ -180,4 +184,4 @@ class Roadmap:
 
     def summary(self) -> dict:
         return {"nodes": int(len(self.nodes)), "edges": self.edges, "clearance": self.clearance,
-                "base": float(np.max(self.base)) if len(self.base) else 0.0}
+                "node_distance": self.node_distance}

@@ -264,11 +264,7 @@ def episode_roadmap(cfg: Config, ep, obstacles, method):
                           "steer; expected waypoints = 'none' for it")
     from ..core.roadmap import Roadmap
 
-    # the roadmap outside the critic's obstacle band R_o where it connects every start, else outside r_o
-    rm = Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance, base=obstacles.sense)
-    if not rm.connects(ep.starts).all():
-        rm = Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance)
-    return rm
+    return Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance, node_distance=obstacles.sense)
 
 
 def steer(b: Built, waypoints: np.ndarray):
