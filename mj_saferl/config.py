@@ -497,14 +497,15 @@ def validate(cfg: Config) -> None:
                               f"obstacle_safety_distance r_o = {r_o:g} < R_o <= detection_radius R = {R:g}")
     if cfg.waypoints not in WAYPOINT_MODES:
         raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected one of {WAYPOINT_MODES}")
-    if not (isinstance(cfg.waypoint_clearance, (int, float)) and cfg.waypoint_clearance > 0):
+    if not cfg.waypoint_clearance > 0:
         raise ConfigError(f"waypoint_clearance: got {cfg.waypoint_clearance!r}, expected > 0 m")
     from .scenarios import check_clear_of_obstacles, episode_obstacles
     obstacles = episode_obstacles(cfg)
     R_o = R if cfg.obstacle_detection_radius is None else cfg.obstacle_detection_radius
-    for k, o in enumerate(obstacles):
+    from .core.obstacles import parse
+    for m, o in enumerate(parse(cfg.obstacles)):   # the config's own tables (a scenario's have no r_o of their own)
         if o.safety_distance is not None and not o.safety_distance < R_o:
-            raise ConfigError(f"obstacles[{k}].safety_distance: got {o.safety_distance!r}, expected < the obstacle "
+            raise ConfigError(f"obstacles[{m}].safety_distance: got {o.safety_distance!r}, expected < the obstacle "
                               f"detection radius R_o = {R_o:g}")
     check_clear_of_obstacles(cfg, goals, "goal", obstacles)
     if cfg.starts is not None:

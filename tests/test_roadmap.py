@@ -129,3 +129,10 @@ def test_the_nodes_sit_outside_the_critics_obstacle_band_where_there_is_room():
     assert rm.connects(ep.starts).all()
     for i in range(cfg.robots):
         assert _closest(ep.obstacles, np.full(2, 0.1), rm.path(ep.starts[i], i)) > ROBOT_FACTOR * 0.1 - 1e-9
+
+
+def test_an_env_refuses_waypoints_in_one_line():
+    from mj_saferl import envs
+
+    with pytest.raises(ConfigError, match="waypoints: got 'roadmap', expected 'none' in an env"):
+        envs.parallel_env(scenario="doorway", waypoints="roadmap", vmax=1.0)

@@ -855,10 +855,10 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
     O = P.obstacles
-    if len(O.kind):   # static obstacles within R: (10) on the surface distance, the robot's term alone
+    if len(O.kind):   # static obstacles within R_o: (10) on the surface distance, the robot's term alone
         bad = np.empty(2)
-        i = _ob.obstacle_potential(p, active, O.sense, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items,
-                                   st.V, st.gV, bad)
+        i = _ob.obstacle_potential(p, active, O.sense, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start,
+                                   O.items, st.V, st.gV, bad)
         if i >= 0:   # FIRST_J = -1 - obstacle index marks an obstacle
             C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = i, -1 - int(bad[0]), bad[1]
             return UNDEFINED

@@ -195,6 +195,9 @@ class EnvCore:
                               "for unicycles), got None")
         if shield == "guard" and cfg.guard:
             raise ConfigError("shield: 'guard' and Config guard = true both filter the commands; expected one")
+        if cfg.waypoints != "none":   # the agents choose the commands: nothing here would track the waypoints
+            raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected 'none' in an env (the policy sets the "
+                              "commands; it may read the roadmap itself, mj_saferl.core.roadmap)")
         from ..robots import get_robot
 
         robot = get_robot(cfg.dynamics)
