@@ -127,10 +127,11 @@ def _cli(*args):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
+    # 3000 s simulated: 1.5 million physics steps, ~15 s of loop on an idle machine, so the signal lands mid-run even when the machine is loaded
     out = tmp_path / "long"
     # a shell that starts us in the background leaves SIGINT ignored, and Python keeps it so: restore the
     # default disposition in the child, as an interactive terminal would have it
-    p = subprocess.Popen(_cli("--robots", "10", "--duration", "600", "--no-progress", "--out", str(out)),
+    p = subprocess.Popen(_cli("--robots", "10", "--duration", "3000", "--no-progress", "--out", str(out)),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
