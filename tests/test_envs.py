@@ -163,3 +163,28 @@ def test_rgb_array_render():
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
     assert not np.array_equal(first, frame)
+
+
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+@pytest.mark.parametrize("shield", [None, "critic"])
+def test_one_call_step_equals_the_python_path(dynamics, shield):
+    """The one-compiled-call env step (no guard, no Python method) and the path with Python between the
+    commands and the physics (the guard's) give the same observations, rewards, costs, ends and summary."""
+    cfg = env_config(dynamics=dynamics, **DENSE)
+    given = np.ones(cfg.robots, dtype=bool)
+    given[::3] = False   # these are run by the critic in the kernel
+    out = []
+    for fused in (True, False):
+        core = EnvCore(cfg, shield=shield)
+        core.reset(seed=4)
+        rng = np.random.default_rng(4)
+        rows = []
+        for k in range(300):
+            o = core.step(rng.uniform(core.action_low, -core.action_low, size=(cfg.robots, 2)),
+                          given=None if k % 2 else given, fused=fused)
+            rows.append(np.concatenate([o[0].ravel(), o[1], o[2], o[3], core.shield_change]))
+        s = core.summary()
+        out.append((np.array(rows), {k: v for k, v in s.items() if "seconds" not in k}))
+    assert np.array_equal(out[0][0], out[1][0])
+    assert out[0][1] == out[1][1]
+    assert out[0][1]["control_steps"] == 300 and (shield is None or out[0][1]["shield"]["modified"] > 0)

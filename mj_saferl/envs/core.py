@@ -14,6 +14,8 @@ import time
 
 import numba as nb
 import numpy as np
+from numba.core import types as nbtypes
+from numba.experimental import structref
 
 from ..config import Config, ConfigError, resolve
 from ..core import kernel
@@ -171,6 +173,131 @@ def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, 
     return k
 
 
+# -- the env's hot path: one compiled call per env step ------------------------------------------
+#
+# Every array and group an env step touches lives in one numba StructRef built at reset: passing it costs one
+# pointer per call, where the same ~50 arrays passed one by one cost ~15 us of unboxing per call at any N
+# (and MuJoCo's ctypes mj_step another ~5 us). The arrays are shared with Python (EnvCore keeps references),
+# so Python (the guard, a Python method, summary()) reads and writes the same buffers.
+
+@structref.register
+class _EnvStateType(nbtypes.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, nbtypes.unliteral(t)) for name, t in fields)
+
+
+class _EnvState(structref.StructRefProxy):
+    """The env step's arrays and groups (fields: _STATE_FIELDS), for the compiled functions below."""
+
+
+_STATE_FIELDS = ("fn", "run_args", "arrive_args", "critic_args", "P", "rs", "C", "qvel", "dadr", "v", "z", "z0",
+                 "rep", "done", "was_active", "nb_d", "nb_j", "nbr", "dmin", "ows", "obs", "reward", "cost", "newly",
+                 "shield_change", "shield_acc", "radius", "K", "cost_r", "dt", "reach_tol", "removes", "n_new")
+structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
+
+# codes of _pre / _post / _env_step
+OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED = 0, 1, 2, 3, 4, 5
+# shield_acc[...]: control steps shielded, robot-steps the shield changed, largest ||du||
+ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
+
+
+@nb.njit(cache=True)
+def _velocities(qvel, dadr, v):
+    """World-frame planar velocities (N, 2) from qvel at the robots' x, y dof addresses dadr (N, 2)."""
+    for i in range(v.shape[0]):
+        v[i, 0], v[i, 1] = qvel[dadr[i, 0]], qvel[dadr[i, 1]]
+
+
+@nb.njit(cache=True)
+def _observe_state(S):
+    """The observation of the current state into S.obs (and S.z, S.dmin, the neighbour rows)."""
+    st = S.rs
+    _velocities(S.qvel, S.dadr, S.v)
+    S.ows = _observe(S.P, st.p, st.th, S.v, st.active, st.goals, st.goal_th, S.z, S.ows, S.radius, S.K, S.nb_d,
+                     S.nb_j, S.nbr, S.dmin, S.obs)
+
+
+@nb.njit(cache=True)
+def _pre(S, u_in, given, all_given, critic, add_rep):
+    """Before the physics: z~ at the period's start, Algorithm 1 for every robot when ``critic`` (1: always;
+    2: only if a robot not in ``given`` is live: the others' commands), the critic shield's repulsion, then
+    run.u from the given commands (_commands) and the critic shield's change. Returns OK, UNDEFINED_PAIR (a
+    sensed pair within r: (10) is undefined there) or BAD_COMMAND (a non-finite command)."""
+    st = S.rs
+    S.z0[:] = S.z
+    if critic == 2 and not all_given:
+        critic = 0
+        for i in range(given.shape[0]):
+            if not given[i] and st.active[i] and not S.done[i]:
+                critic = 1
+                break
+    if critic == 1:
+        if kernel.critic_step(*S.critic_args) == kernel.UNDEFINED:
+            return UNDEFINED_PAIR
+    if add_rep:
+        kernel.repulsive_control(S.P, st, S.rep)
+    if not _commands(S.P, u_in, given, all_given, S.rep, add_rep, S.done, st.active, st.u):
+        return BAD_COMMAND
+    if add_rep:
+        _shield_account(S, True, all_given, given, S.rep)
+    return OK
+
+
+@nb.njit(cache=True)
+def _shield_account(S, masked, all_given, given, du):
+    """S.shield_change = ||du_i|| and the totals. masked (the critic shield's repulsion as du): only the given
+    (all_given or given[i]), live, unfinished robots' commands carry it; else du is the change applied."""
+    n_mod, worst = 0, 0.0
+    for i in range(du.shape[0]):
+        h = np.hypot(du[i, 0], du[i, 1])
+        if masked and (not (all_given or given[i]) or S.done[i] or not S.rs.active[i]):
+            h = 0.0
+        S.shield_change[i] = h
+        if h > 0:
+            n_mod += 1
+        worst = max(worst, h)
+    S.shield_acc[ACC_STEPS] += 1
+    S.shield_acc[ACC_MODIFIED] += n_mod
+    S.shield_acc[ACC_MAX] = max(S.shield_acc[ACC_MAX], worst)
+
+
+@nb.njit(cache=True)
+def _post(S):
+    """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
+    outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
+    KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what) or BAD_STATE (non-finite after arrivals)."""
+    st, C = S.rs, S.C
+    status = kernel.run(C.ints[kernel.K] + 1, S.fn, *S.run_args)
+    if status == kernel.NONFINITE:
+        return KERNEL_NONFINITE
+    S.was_active[:] = st.active
+    if not kernel.read_and_arrive(*S.arrive_args):
+        return BAD_STATE
+    _observe_state(S)
+    S.n_new = _outcome(S.z0, st.u, S.dt, S.dmin, S.cost_r, st.p, st.goals, S.reach_tol, S.removes, S.was_active,
+                       st.active, S.done, S.reward, S.cost, S.newly)
+    return STOPPED if status == kernel.VIOLATION else OK
+
+
+@nb.njit(cache=True)
+def _env_step(S, u_in, given, all_given, critic, add_rep):
+    """One env step in one call: _pre then _post (no Python between them: no guard, no Python method).
+    Returns (code, robots finished in this period, control steps done)."""
+    S.n_new = 0
+    code = _pre(S, u_in, given, all_given, critic, add_rep)
+    if code == OK:
+        code = _post(S)
+    return code, S.n_new, S.C.ints[kernel.K]
+
+
+@nb.njit(cache=True)
+def _post_python(S):
+    """_post for the Python path, with _env_step's return values."""
+    S.n_new = 0
+    code = _post(S)
+    return code, S.n_new, S.C.ints[kernel.K]
+
+
 class EnvCore:
     """One episode stepped one control period at a time with commands from outside.
 
@@ -224,130 +351,134 @@ class EnvCore:
         run.ensure_compiled()   # a first compile says so (once per install)
         N = self.N
         self.done = np.zeros(N, dtype=bool)        # terminated: at the goal (integrator) or left the scene (unicycle)
+        self.n_done = 0
         self.truncated = False
         self.ended = None                          # why the whole episode ended early, or None
         self.stopped = False
         self.z = np.zeros((N, self.n))
         self.rep = np.zeros((N, 2))
-        self.u_given = np.zeros((N, 2))
-        self._nb_d, self._nb_j = np.zeros((N, max(self.K, 1))), np.zeros((N, max(self.K, 1)), np.int64)
-        self._nbr = np.zeros((N, self.K, NEIGHBOUR_FEATURES))
         self.dmin = np.zeros(N)
-        self._ws = kernel.workspace(N)
         self.shield_change = np.zeros(N)
-        # steps: control steps shielded; modified: robot-steps the shield changed; max_change: largest ||du||
-        self.shield_totals = {"steps": 0, "modified": 0, "max_change": 0.0}
+        # shield_acc: [control steps shielded, robot-steps the shield changed, largest ||du||] (ACC_*)
+        self.shield_acc = np.zeros(3)
         self.wall = 0.0
         self._obs = np.zeros((N, self.obs_dim), np.float32)
-        self._z0, self._was_active, self._any_done = np.zeros((N, self.n)), np.zeros(N, dtype=bool), False
+        self._reward, self._cost, self._newly = np.zeros(N), np.zeros(N), np.zeros(N, dtype=bool)
         self._cost_r = cfg.safety_distance + self.cost_margin
-        self._heading_fixed = cfg.heading_mode == "fixed"
-        self._radius = max(cfg.detection_radius, cfg.safety_distance + self.cost_margin)
-        st, P = run.st, run.P
-        self._run_args = (run.mj_step, P, run.M, st, run.C, run.L)
-        self._arrive_args = (P, run.M, st, run.C)
-        self._critic_args = (P, st, run.C, run.ws)
-        # the kernel functions of the hot path, called without numba's per-call dispatch (same arrays every step)
-        self._f_run = entry_point(kernel.run, run.k, *self._run_args)
-        self._f_arrive = entry_point(kernel.read_and_arrive, *self._arrive_args)
-        self._f_critic = entry_point(kernel.critic_step, *self._critic_args)
-        self._f_rep = entry_point(kernel.repulsive_control, P, st, self.rep)
         self._all = np.ones(N, dtype=bool)
-        self._f_commands = entry_point(_commands, P, self.u_given, self._all, True, self.rep, False, self.done,
-                                       st.active, st.u)
-        self._f_outcome = entry_point(_outcome, self._z0, st.u, b.dt, self.dmin, self._cost_r, st.p, st.goals,
-                                      float(cfg.reach_tolerance), self.n == 4, self._was_active, st.active,
-                                      self.done, np.empty(N), np.empty(N), np.empty(N, dtype=bool))
-        self._f_observe = entry_point(_observe, P, st.p, st.th, b.sim.velocities(), st.active, st.goals,
-                                      st.goal_th, self.z, self._ws, self._radius, self.K, self._nb_d, self._nb_j,
-                                      self._nbr, self.dmin, self._obs)
-        if not self._f_arrive(*self._arrive_args):
+        st, P = run.st, run.P
+        K1 = max(self.K, 1)
+        fields = dict(
+            fn=run.mj_step, run_args=(P, run.M, st, run.C, run.L), arrive_args=(P, run.M, st, run.C),
+            critic_args=(P, st, run.C, run.ws), P=P, rs=st, C=run.C, qvel=b.sim.data.qvel,
+            dadr=np.ascontiguousarray(b.sim.dadr[:, :2], dtype=np.int64), v=np.zeros((N, 2)), z=self.z,
+            z0=np.zeros((N, self.n)), rep=self.rep, done=self.done, was_active=np.zeros(N, dtype=bool),
+            nb_d=np.zeros((N, K1)), nb_j=np.zeros((N, K1), np.int64), nbr=np.zeros((N, self.K, NEIGHBOUR_FEATURES)),
+            dmin=self.dmin, ows=kernel.workspace(N), obs=self._obs, reward=self._reward, cost=self._cost,
+            newly=self._newly, shield_change=self.shield_change, shield_acc=self.shield_acc,
+            radius=float(max(cfg.detection_radius, self._cost_r)), K=self.K, cost_r=float(self._cost_r),
+            dt=float(b.dt), reach_tol=float(cfg.reach_tolerance), removes=self.n == 4, n_new=0)
+        self._S = S = _EnvState(*(fields[f] for f in _STATE_FIELDS))
+        # the compiled calls of the hot path without numba's per-call type dispatch
+        self._f_step = entry_point(_env_step, S, self._obs[:, :2].astype(np.float64), self._all, True, 1, True)
+        self._f_pre = entry_point(_pre, S, self._obs[:, :2].astype(np.float64), self._all, True, 1, True)
+        self._f_post = entry_point(_post_python, S)
+        self._f_observe = entry_point(_observe_state, S)
+        if not kernel.read_and_arrive(P, run.M, st, run.C):
             raise NonFiniteError("the start state is not finite")
         self.startup = time.perf_counter() - t0
         return self.observe()
 
+    @property
+    def shield_totals(self) -> dict:
+        """steps: control steps shielded; modified: robot-steps the shield changed; max_change: largest ||du||."""
+        a = self.shield_acc
+        return {"steps": int(a[ACC_STEPS]), "modified": int(a[ACC_MODIFIED]), "max_change": float(a[ACC_MAX])}
+
     def observe(self) -> np.ndarray:
         """obs (N, obs_dim) float32 of the current state (rows of finished robots: their last state)."""
-        run = self.b.run
-        st = run.st
-        self._ws = self._f_observe(run.P, st.p, st.th, self.b.sim.velocities(), st.active, st.goals, st.goal_th,
-                                   self.z, self._ws, self._radius, self.K, self._nb_d, self._nb_j, self._nbr,
-                                   self.dmin, self._obs)
+        self._f_observe(self._S)
         return self._obs.copy()
 
-    def step(self, u: np.ndarray, given: np.ndarray | None = None):
+    def step(self, u: np.ndarray, given: np.ndarray | None = None, fused: bool = True):
         """One control period. u (N, 2): the commands of the robots in ``given`` (N,) bool (default all); the
         others are run by the Config's method (the critic (21)/(23) in the kernel, or a registered method).
 
         Returns (obs (N, obs_dim), reward (N,), cost (N,), terminated (N,), truncated (bool)); rows of robots
-        that had already finished are not meaningful."""
-        b, run, cfg = self.b, self.b.run, self.cfg
+        that had already finished are not meaningful. Without a guard and a Python method the step is one
+        compiled call; ``fused=False`` takes the path with Python between the command and the physics (the
+        guard's and Python methods' path) for every step: the same results (a test compares them)."""
+        b = self.b
         if b is None:
             raise RuntimeError("step: call reset() first")
-        if self.ended is not None or self.truncated or self.done.all():
+        if self.ended is not None or self.truncated or self.n_done == self.N:
             raise RuntimeError("step: the episode has ended; call reset()")
         t0 = time.perf_counter()
         N = self.N
         u = np.ascontiguousarray(u, dtype=np.float64)   # the compiled calls take C-ordered float64 / bool
         if u.shape != (N, 2):
             raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
-        if given is not None:
-            given = np.ascontiguousarray(given, dtype=bool)
-            if given.shape != (N,):
-                raise ValueError(f"given: got shape {given.shape}, expected ({N},)")
-        np.copyto(self._z0, self.z)                          # z~ at the start of the period (the running cost's)
-        others = None if given is None else ~given & run.active & ~self.done
-        has_others = others is not None and others.any()
-        if self.shield == "critic" or (has_others and b.method is None):
-            # Algorithm 1 for every robot: (23) on W^_i, (21) into run.u, dV_ii/dp_i into run.gV
-            if self._f_critic(*self._critic_args) == kernel.UNDEFINED:
+        if given is None:
+            g, all_given = self._all, True
+        else:
+            g = np.ascontiguousarray(given, dtype=bool)
+            if g.shape != (N,):
+                raise ValueError(f"given: got shape {g.shape}, expected ({N},)")
+            all_given = False
+        add_rep = self.shield == "critic"
+        if fused and b.guard is None and (all_given or b.method is None):
+            # Algorithm 1 for every robot when the critic shield needs dV_ii/dp_i or robots not given run the critic
+            code, n_new, k = self._f_step(self._S, u, g, all_given, 1 if add_rep else 2, add_rep)
+        else:
+            code, n_new, k = self._step_python(u, g, all_given, add_rep)
+        if code != OK:
+            if code == UNDEFINED_PAIR:
                 self.ended = "undefined"   # a sensed pair within r: (10) is undefined there
                 return self._end_now()
+            if code != STOPPED:
+                self._raise_code(code, u, g, all_given)
+            self.stopped = True   # only with Config stop_on_violation = true
+            self.ended = "safety_violation"
+        self.n_done += n_new
+        if k >= b.n_ctrl:
+            self.truncated = True
+        if self.ended is not None or self.truncated or self.n_done == N:
+            self._finish()
+        self.wall += time.perf_counter() - t0
+        return self._obs.copy(), self._reward.copy(), self._cost.copy(), self._newly.copy(), self.truncated
+
+    def _step_python(self, u, g, all_given, add_rep) -> int:
+        """The env step with Python between the commands and the physics: a Python method for the robots not
+        given, the sampled-data guard on every command. Same order of work as _env_step."""
+        b, run, S = self.b, self.b.run, self._S
+        has_others = not all_given and bool((~g & run.active & ~self.done).any())
+        critic = 1 if add_rep or (has_others and b.method is None) else 0
         if has_others and b.method is not None:
+            if critic and kernel.critic_step(*S.critic_args) == kernel.UNDEFINED:
+                return UNDEFINED_PAIR, 0, run.k
+            critic = 0
             run.u[:] = b.method.control(run.time(), run.p.copy(), run.th.copy() if self.n == 4 else None,
                                         b.sim.velocities(), run.active.copy())
-        if self.shield == "critic":
-            self._f_rep(run.P, run.st, self.rep)
-        if not self._f_commands(run.P, u, self._all if given is None else given, given is None, self.rep,
-                                self.shield == "critic", self.done, run.active, run.u):
-            check_finite("action", u if given is None else u[given], run.time())
-            check_finite("control", run.u, run.time())
+        code = self._f_pre(S, u, g, all_given, critic, add_rep)
+        if code != OK:
+            return code, 0, run.k
         if b.guard is not None:   # the sampled-data guard on every command (beyond the paper)
             u_nom = run.u.copy()
             run.u[:], _ = b.guard.filter(run.p, run.u, run.active, velocities=b.sim.velocities(),
                                          headings=run.th if self.n == 4 else None)
-            self.shield_change[:] = np.hypot(*(run.u - u_nom).T)
-        elif self.shield == "critic":
-            self.shield_change[:] = np.hypot(*self.rep.T)
-            if given is not None:
-                self.shield_change[~given] = 0.0
-        if self.shield is not None:
-            st = self.shield_totals
-            st["steps"] += 1
-            st["modified"] += int(np.count_nonzero(self.shield_change > 0))
-            st["max_change"] = max(st["max_change"], float(self.shield_change.max()))
-        status = self._f_run(run.k + 1, *self._run_args)         # one control period: physics, audit, log, contacts
-        if status == kernel.NONFINITE:                        # (MuJoCo's instability warnings included)
+            _shield_account(S, False, True, g, run.u - u_nom)
+        return self._f_post(S)
+
+    def _raise_code(self, code, u, g, all_given):
+        run, b = self.b.run, self.b
+        if code == BAD_COMMAND:
+            check_finite("action", u if all_given else u[g], run.time())
+            check_finite("control", run.u, run.time())
+        if code == KERNEL_NONFINITE:   # (MuJoCo's instability warnings included)
             from ..experiments.episode import _raise_nonfinite
 
             _raise_nonfinite(run, b.dyn, b.sim)
-        if status == kernel.VIOLATION:   # only with Config stop_on_violation = true
-            self.stopped = True
-            self.ended = "safety_violation"
-        np.copyto(self._was_active, run.active)
-        if not self._f_arrive(*self._arrive_args):         # unicycles inside their goal region leave the scene
-            raise NonFiniteError(f"a non-finite state appeared at t = {run.time():.6g} s")
-        obs = self.observe()
-        reward, cost, newly = np.empty(N), np.empty(N), np.empty(N, dtype=bool)
-        if self._f_outcome(self._z0, run.u, b.dt, self.dmin, self._cost_r, run.p, run.st.goals, cfg.reach_tolerance,
-                           self.n == 4, self._was_active, run.active, self.done, reward, cost, newly):
-            self._any_done = True
-        if run.k >= b.n_ctrl:
-            self.truncated = True
-        if self.ended is not None or self.truncated or self.done.all():
-            self._finish()
-        self.wall += time.perf_counter() - t0
-        return obs, reward, cost, newly, self.truncated
+        raise NonFiniteError(f"a non-finite state appeared at t = {run.time():.6g} s")
 
     def _end_now(self):
         self._finish()

@@ -48,8 +48,8 @@ class MultiRobotParallelEnv(ParallelEnv):
         self.core = EnvCore(cfg, shield, neighbours, cost_margin)
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.possible_agents = [agent_name(i) for i in range(cfg.robots)]
-        self.agents = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._set_agents([])
         self._rng = None
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / cfg.control_period)))
         self._u = np.zeros((cfg.robots, 2))
@@ -77,23 +77,29 @@ class MultiRobotParallelEnv(ParallelEnv):
                 seed = int(self._rng.integers(2**31))
         self._rng = np.random.default_rng(seed)
         obs = self.core.reset(int(seed))
-        self.agents = list(self.possible_agents)
+        self._set_agents(list(self.possible_agents))
         return self._dict(obs), {a: {} for a in self.agents}
 
     def step(self, actions):
         core = self.core
         u = self._u
-        u[:] = 0.0   # a live agent without an action holds still
-        index = self._index
-        if actions:
-            u[[index[a] for a in actions]] = np.asarray(list(actions.values()), dtype=float).reshape(len(actions), 2)
-        obs, reward, cost, term, trunc = core.step(u)   # finished robots' rows are held at 0 by the core
         agents = self.agents
+        if actions:
+            if len(actions) == len(agents) and list(actions) == agents:   # the usual call: every live agent, in order
+                u[self._rows] = np.concatenate([np.ravel(a) for a in actions.values()]).reshape(len(agents), 2)
+            else:
+                u[:] = 0.0   # a live agent without an action holds still
+                index = self._index
+                u[[index[a] for a in actions]] = np.asarray(list(actions.values()), dtype=float).reshape(
+                    len(actions), 2)
+        else:
+            u[:] = 0.0
+        obs, reward, cost, term, trunc = core.step(u)   # finished robots' rows are held at 0 by the core
         ended = core.ended is not None
         if len(agents) == core.N:   # every agent live: rows in order
             o, rew, cst, chg, te = obs, reward, cost, core.shield_change, term
         else:
-            ids = [index[a] for a in agents]
+            ids = self._rows
             o, rew, cst, chg, te = obs[ids], reward[ids], cost[ids], core.shield_change[ids], term[ids]
         observations = dict(zip(agents, o))
         rewards = dict(zip(agents, rew.tolist()))
@@ -101,20 +107,25 @@ class MultiRobotParallelEnv(ParallelEnv):
         truncations = dict.fromkeys(agents, bool(trunc))
         infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst.tolist(), chg.tolist())}
         if ended or trunc:
-            self.agents = []
-        elif te.any():
-            self.agents = [a for a in agents if not terminations[a]]
+            self._set_agents([])
+        elif core.n_done and te.any():
+            self._set_agents([a for a in agents if not terminations[a]])
         return observations, rewards, terminations, truncations, infos
+
+    def _set_agents(self, agents) -> None:
+        """The live agents and their robot rows (ascending, as possible_agents)."""
+        self.agents = agents
+        self._rows = np.array([self._index[a] for a in agents], dtype=np.int64)
 
     def step_arrays(self, u: np.ndarray):
         """The batched form of step: u (N, 2) for every robot; returns (obs (N, obs_dim), reward (N,), cost (N,),
         terminated (N,), truncated) without the per-agent dicts (rows of finished robots are ignored)."""
         out = self.core.step(u)
         if self.core.ended is not None or out[4]:
-            self.agents = []
+            self._set_agents([])
         elif out[3].any():
             done = self.core.done
-            self.agents = [a for a in self.agents if not done[self._index[a]]]
+            self._set_agents([a for a in self.agents if not done[self._index[a]]])
         return out
 
     def _dict(self, obs):
