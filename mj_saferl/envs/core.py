@@ -337,6 +337,7 @@ class EnvCore:
         else:
             self.action_low = np.array([-cfg.vmax, -cfg.vmax])
         self.b = None
+        self._live = False   # reset() done and the episode not ended
 
     # -- episode ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -386,6 +387,13 @@ class EnvCore:
         self._f_observe = entry_point(_observe_state, S)
         if not kernel.read_and_arrive(P, run.M, st, run.C):
             raise NonFiniteError("the start state is not finite")
+        self._ushape = (N, 2)
+        self._add_rep = self.shield == "critic"
+        self._critic_mode = 1 if self._add_rep else 2   # _pre's critic: always, or when robots not given are live
+        # the one-call step: no guard, and every robot given or the others run by the critic in the kernel
+        self._fusable = {True: b.guard is None, False: b.guard is None and b.method is None}
+        self.n_new = 0
+        self._live = True
         self.startup = time.perf_counter() - t0
         return self.observe()
 
@@ -408,15 +416,13 @@ class EnvCore:
         that had already finished are not meaningful. Without a guard and a Python method the step is one
         compiled call; ``fused=False`` takes the path with Python between the command and the physics (the
         guard's and Python methods' path) for every step: the same results (a test compares them)."""
-        b = self.b
-        if b is None:
-            raise RuntimeError("step: call reset() first")
-        if self.ended is not None or self.truncated or self.n_done == self.N:
-            raise RuntimeError("step: the episode has ended; call reset()")
         t0 = time.perf_counter()
+        if not self._live:
+            raise RuntimeError("step: call reset() first" if self.b is None else
+                               "step: the episode has ended; call reset()")
         N = self.N
         u = np.ascontiguousarray(u, dtype=np.float64)   # the compiled calls take C-ordered float64 / bool
-        if u.shape != (N, 2):
+        if u.shape != self._ushape:
             raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
         if given is None:
             g, all_given = self._all, True
@@ -425,24 +431,28 @@ class EnvCore:
             if g.shape != (N,):
                 raise ValueError(f"given: got shape {g.shape}, expected ({N},)")
             all_given = False
-        add_rep = self.shield == "critic"
-        if fused and b.guard is None and (all_given or b.method is None):
+        if fused and self._fusable[all_given]:
             # Algorithm 1 for every robot when the critic shield needs dV_ii/dp_i or robots not given run the critic
-            code, n_new, k = self._f_step(self._S, u, g, all_given, 1 if add_rep else 2, add_rep)
+            code, n_new, k = self._f_step(self._S, u, g, all_given, self._critic_mode, self._add_rep)
         else:
-            code, n_new, k = self._step_python(u, g, all_given, add_rep)
-        if code != OK:
+            code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
+        if code:
             if code == UNDEFINED_PAIR:
                 self.ended = "undefined"   # a sensed pair within r: (10) is undefined there
+                self._live = False
                 return self._end_now()
             if code != STOPPED:
+                self._live = False
                 self._raise_code(code, u, g, all_given)
             self.stopped = True   # only with Config stop_on_violation = true
             self.ended = "safety_violation"
-        self.n_done += n_new
-        if k >= b.n_ctrl:
+        self.n_new = n_new
+        if n_new:
+            self.n_done += n_new
+        if k >= self.b.n_ctrl:
             self.truncated = True
-        if self.ended is not None or self.truncated or self.n_done == N:
+        if code or self.truncated or self.n_done == N:
+            self._live = False
             self._finish()
         self.wall += time.perf_counter() - t0
         return self._obs.copy(), self._reward.copy(), self._cost.copy(), self._newly.copy(), self.truncated

@@ -86,7 +86,10 @@ class MultiRobotParallelEnv(ParallelEnv):
         agents = self.agents
         if actions:
             if len(actions) == len(agents) and list(actions) == agents:   # the usual call: every live agent, in order
-                u[self._rows] = np.concatenate([np.ravel(a) for a in actions.values()]).reshape(len(agents), 2)
+                try:
+                    u[self._rows] = np.concatenate(list(actions.values())).reshape(len(agents), 2)
+                except ValueError:   # not (2,) arrays: the general path's shape check says what came
+                    u[self._rows] = np.asarray(list(actions.values()), dtype=float).reshape(len(agents), 2)
             else:
                 u[:] = 0.0   # a live agent without an action holds still
                 index = self._index
@@ -108,7 +111,7 @@ class MultiRobotParallelEnv(ParallelEnv):
         infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst.tolist(), chg.tolist())}
         if ended or trunc:
             self._set_agents([])
-        elif core.n_done and te.any():
+        elif core.n_new:
             self._set_agents([a for a in agents if not terminations[a]])
         return observations, rewards, terminations, truncations, infos
 
@@ -123,7 +126,7 @@ class MultiRobotParallelEnv(ParallelEnv):
         out = self.core.step(u)
         if self.core.ended is not None or out[4]:
             self._set_agents([])
-        elif out[3].any():
+        elif self.core.n_new:
             done = self.core.done
             self._set_agents([a for a in self.agents if not done[self._index[a]]])
         return out
