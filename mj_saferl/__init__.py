@@ -38,11 +38,11 @@ def __getattr__(name):
     raise AttributeError(f"module 'mj_saferl' has no attribute {name!r}")
 
 
-def run_episode(config, out=None, overwrite=False, progress=None):
+def run_episode(config, out=None, overwrite=False, progress=None, reuse=False):
     """Run one episode; see :func:`mj_saferl.episode.run_episode`."""
     from .experiments.episode import run_episode as _run
 
-    return _run(config, out=out, overwrite=overwrite, progress=progress)
+    return _run(config, out=out, overwrite=overwrite, progress=progress, reuse=reuse)
 
 
 __all__ = ["Config", "ConfigError", "PRESETS", "resolve", "load_toml", "to_toml", "run_episode",

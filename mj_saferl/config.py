@@ -296,8 +296,18 @@ def to_toml(cfg: Config) -> str:
 
 # -- validation -------------------------------------------------------------------------------
 
+_DENSE_PAIRS = 1000   # up to this many points all pairs in NumPy (8 MB at most): importing scipy.spatial costs ~1 s
+
+
 def _min_pair(points: np.ndarray):
-    """(distance, i, j) of the closest pair (KD-tree nearest neighbours: O(N log N) time, O(N) memory)."""
+    """(distance, i, j) of the closest pair (all pairs up to _DENSE_PAIRS points, else KD-tree nearest neighbours:
+    O(N log N) time, O(N) memory)."""
+    if len(points) <= _DENSE_PAIRS:
+        diff = points[:, None, :] - points[None, :, :]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        np.fill_diagonal(d2, np.inf)
+        i, j = np.unravel_index(int(np.argmin(d2)), d2.shape)
+        return float(np.sqrt(d2[i, j])), int(min(i, j)), int(max(i, j))
     from scipy.spatial import cKDTree
 
     d, nn = cKDTree(points).query(points, k=2)

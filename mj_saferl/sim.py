@@ -221,6 +221,21 @@ def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, t
     return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
 
 
+_MODELS: dict = {}   # this process's compiled scenes by shape (_reuse_key), for Sim(..., reuse=True)
+_MODELS_MAX = 4
+
+
+def _reuse_key(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits, starts, goals,
+               colors, obstacles):
+    """What a compiled scene depends on besides the episode's starts, goals and floor size, or None when it is not
+    reused: static obstacles (scenario draws may move them) and robot files given as paths (they may change)."""
+    if obstacles or robot_file is not None or arena_file is not None:
+        return None
+    c = None if colors is None else np.asarray(colors, dtype=float).tobytes()
+    lim = None if ctrl_limits is None else tuple(None if b is None else float(b) for b in ctrl_limits)
+    return (repr(robot), int(n), float(hull_radius), float(timestep), lim, c, starts is None, goals is None)
+
+
 class Sim:
     """A MuJoCo world of n robots of one RobotModel.
 
@@ -231,13 +246,20 @@ class Sim:
     def __init__(self, robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float,
                  half_extent: float = 8.0,
                  robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
-                 starts=None, goals=None, colors=None, obstacles=()):
+                 starts=None, goals=None, colors=None, obstacles=(), reuse: bool = False):
         """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`);
-        obstacles: its static obstacles."""
+        obstacles: its static obstacles. reuse: take the compiled MjModel of an earlier Sim of this process with
+        the same shape (see :func:`_reuse_key`) and write this episode's starts, goals and floor into it
+        (:meth:`_adopt`): the same model, field for field, as compiling the scene anew (a test compares them)."""
         self.robot, self.n = robot, n
-        self.xml = build_scene_xml(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
-                                   starts, goals, colors, obstacles)
+        self._xml_args = (robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
+                          starts, goals, colors, obstacles)
+        self._xml = None
         self.start_qpos = None
+        key = _reuse_key(*self._xml_args) if reuse else None
+        if key is not None and key in _MODELS:
+            self._adopt(_MODELS[key], starts, goals, half_extent)
+            return
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:
@@ -257,12 +279,58 @@ class Sim:
         self.has_heading = len(robot.joints) == 3
         check_world_frame(self, robot_file or MODELS_DIR / robot.file)
         self._check_robot(robot_file or MODELS_DIR / robot.file)
-        # array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)
+        self._views()
+        self.goal_sites = np.array([m.site(robot_name(i, "goal")).id for i in range(n)]) if goals is not None \
+            else None
+        self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+        # what an episode writes into the model (robots leaving the scene stop colliding): restored on reuse
+        self._contype0, self._conaffinity0 = m.geom_contype.copy(), m.geom_conaffinity.copy()
+        if key is not None:
+            if len(_MODELS) >= _MODELS_MAX:
+                _MODELS.pop(next(iter(_MODELS)))
+            _MODELS[key] = self
+
+    def _views(self) -> None:
+        """Array views into qpos / qvel when the robots' joints are laid out regularly (the generated scenes)."""
         self._qpos_xy = self._view(self.data.qpos, self.qadr[:, :2])
         self._qvel_xy = self._view(self.data.qvel, self.dadr[:, :2])
         self._qpos_yaw = self._view(self.data.qpos, self.qadr[:, 2:3]) if self.has_heading else None
         if self._qpos_yaw is not None:
             self._qpos_yaw = self._qpos_yaw[:, 0]
+
+    @property
+    def xml(self) -> str:
+        """The MJCF text of this episode's scene (generated on first use when the model was reused)."""
+        if self._xml is None:
+            self._xml = build_scene_xml(*self._xml_args)
+        return self._xml
+
+    def _adopt(self, other: "Sim", starts, goals, half_extent: float) -> None:
+        """Share other's compiled model (same shape, checked when it was built), with this episode written into
+        it as the XML would: bodies and slide references (qpos0) at the starts, goal sites, floor and top
+        camera sized to the scene; then MuJoCo's qpos0-derived constants (mj_setConst) and fresh MjData."""
+        names = ("model", "qadr", "dadr", "act", "contact_adr", "obstacle_contact_adr", "hull_geoms", "body_ids",
+                 "has_heading", "goal_sites", "_floor", "_top", "_contype0", "_conaffinity0")
+        for k in names:
+            setattr(self, k, getattr(other, k))
+        m = self.model
+        m.geom_contype[:], m.geom_conaffinity[:] = self._contype0, self._conaffinity0
+        if starts is not None:
+            st = np.asarray(starts, dtype=float)
+            m.body_pos[self.body_ids, 0], m.body_pos[self.body_ids, 1] = st[:, 0], st[:, 1]
+            m.qpos0[self.qadr[:, 0]], m.qpos0[self.qadr[:, 1]] = st[:, 0], st[:, 1]
+        if goals is not None:
+            g = np.asarray(goals, dtype=float)
+            m.site_pos[self.goal_sites, 0], m.site_pos[self.goal_sites, 1] = g[:, 0], g[:, 1]
+        # the XML's numbers as written there (floor and fovy to 6 digits)
+        if self._floor >= 0:
+            m.geom_size[self._floor, :2] = float(f"{half_extent:.6g}")
+        if self._top >= 0:
+            m.cam_fovy[self._top] = float(f"{min(2.0 * half_extent, 179.0):.6g}")
+        self.data = mujoco.MjData(m)
+        mujoco.mj_setConst(m, self.data)
+        self._views()
 
     def _check_robot(self, path) -> None:
         """What the safety bookkeeping relies on, read off the compiled robot 0: only the hull collides,

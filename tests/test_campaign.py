@@ -110,7 +110,7 @@ def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
     import mj_saferl
     from mj_saferl.safety.audit import SafetyViolation
 
-    def fake_run_episode(cfg, out=None, progress=None, overwrite=False):
+    def fake_run_episode(cfg, out=None, progress=None, overwrite=False, reuse=False):
         exc = SafetyViolation(0.25, (0, 1), 0.05, "swept", cfg.safety_distance)
         exc.result = types.SimpleNamespace(summary={
             "collision_free": False, "min_distance": 0.3, "robot_contacts": 0, "reached": 0,

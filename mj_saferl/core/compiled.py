@@ -13,9 +13,12 @@ COMPILE_ESTIMATE_S = 30   # measured first compile of kernel.run on this project
 
 
 def _cached(dispatcher, sig) -> bool | None:
-    """Whether numba's on-disk cache holds ``sig`` (None: cannot tell)."""
+    """Whether numba's on-disk cache holds ``sig`` (None: cannot tell), from the cache's index alone: loading the
+    overload here and again in ``compile`` cost ~0.2 s a process."""
     try:
-        return dispatcher._cache.load_overload(sig, dispatcher.targetctx) is not None
+        cache = dispatcher._cache
+        key = cache._index_key(sig, dispatcher.targetctx.codegen())
+        return key in cache._cache_file._load_index()
     except Exception:
         return None
 

@@ -90,7 +90,7 @@ def run_task(task, metrics: Callable | None = None) -> dict:
     try:
         cfg = mj_saferl.resolve(**task.config)
         row.update(seed=cfg.seed, robots=cfg.robots, dynamics=cfg.dynamics)
-        result = mj_saferl.run_episode(cfg, out=None, progress=False)
+        result = mj_saferl.run_episode(cfg, out=None, progress=False, reuse=True)   # one episode at a time here
         _flatten(row, result.summary)
         if metrics is not None:
             row.update(metrics(result))

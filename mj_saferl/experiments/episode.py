@@ -45,7 +45,7 @@ def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
 
 
 def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
-                progress: bool | None = None, live=None) -> EpisodeResult:
+                progress: bool | None = None, live=None, reuse: bool = False) -> EpisodeResult:
     """Run one episode of ``config``; if ``out`` is given, write the run directory there.
 
     The directory is filled under a temporary name and renamed when complete, so it is either
@@ -58,12 +58,14 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
     run directory is written with ``status`` "non_finite" / "potential_undefined" (see :data:`STATUSES`).
     progress: show a progress bar (default: when stderr is a terminal and the run is long). live: called as
     ``live(sim, t)`` about 30 times per simulated second (e.g. :class:`mj_saferl.viz.viewer.LiveView`);
-    returning False stops the calls, not the episode.
+    returning False stops the calls, not the episode. reuse: take the compiled MuJoCo scene of an earlier episode
+    of this process with the same shape (:class:`mj_saferl.sim.Sim`'s ``reuse``; the same results as a fresh
+    build); only where one episode runs at a time, e.g. a campaign worker.
     """
     t_start = time.perf_counter()
     tmp = _prepare_out(Path(out), overwrite) if out is not None else None
     try:
-        result, sim, stopped = _simulate(config, progress, t_start, live)
+        result, sim, stopped = _simulate(config, progress, t_start, live, reuse)
         if tmp is not None:
             _write(result, sim, tmp)
             _finish_out(tmp, Path(out), overwrite)
@@ -87,6 +89,15 @@ def log_bytes(N: int, n: int, eta: int, samples: int) -> int:
     """Bytes of the preallocated log (the arrays of _Run.logs) for N robots of state size n."""
     per = 8 + N * 2 * 8 + (N * 8 if n == 4 else 0) + N * eta * 4 + N * 2 * 4 + 8 + 8 + N * 4 + N * 1
     return samples * per
+
+
+_MJ_STEP: list = []   # MuJoCo's mj_step through ctypes, looked up once per process
+
+
+def _mj_step():
+    if not _MJ_STEP:
+        _MJ_STEP.append(kernel.mj_step_function())
+    return _MJ_STEP[0]
 
 
 _ENSURED: set = set()   # (model, has_heading, external) whose kernel functions this process compiled or loaded
@@ -137,7 +148,7 @@ class _Run:
         st = self.st
         self.active, self.arrival, self.u, self.p, self.th, self.W = st.active, st.arrival, st.u, st.p, st.th, st.W
         self.M = kernel.MjViews(**sim.kernel_arrays())
-        self.mj_step = kernel.mj_step_function()
+        self.mj_step = _mj_step()
         self.ws = kernel.workspace(N)
 
     def run(self, k_end: int) -> int:
@@ -208,11 +219,12 @@ class Built:
     dt: float
 
 
-def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None) -> Built:
+def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None,
+                  reuse: bool = False) -> Built:
     """Scenario, scene, guard, method and kernel arrays of one episode of ``cfg``.
 
     external: Python gives the commands once per control step (default: when there is a guard or a
-    Python method); guard: build the safety guard (default ``cfg.guard``)."""
+    Python method); guard: build the safety guard (default ``cfg.guard``); reuse: the Sim's (see run_episode)."""
     from ..sim import Sim   # MuJoCo is imported only when an episode runs
     from ..viz.render import robot_colors
 
@@ -227,7 +239,7 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     limits = robot.ctrl_limits(cfg.vmax, cfg.turn_rate_max)
     sim = Sim(robot, N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
               robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
-              starts=ep.starts, goals=ep.goals, colors=robot_colors(N), obstacles=ep.obstacles)
+              starts=ep.starts, goals=ep.goals, colors=robot_colors(N), obstacles=ep.obstacles, reuse=reuse)
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
@@ -314,9 +326,9 @@ def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -
     }
 
 
-def _simulate(cfg: Config, progress, t_start: float, live=None):
+def _simulate(cfg: Config, progress, t_start: float, live=None, reuse: bool = False):
     """The loop. Returns (EpisodeResult, Sim, the SafetyViolation that stopped it or None)."""
-    b = build_episode(cfg)
+    b = build_episode(cfg, reuse=reuse)
     robot, dyn, sim, guard, method, run, n_ctrl = b.robot, b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
     r = cfg.safety_distance
     run.ensure_compiled()   # before the clock: a first compile says so and counts as startup, not loop time
