@@ -188,3 +188,17 @@ def test_one_call_step_equals_the_python_path(dynamics, shield):
     assert np.array_equal(out[0][0], out[1][0])
     assert out[0][1] == out[1][1]
     assert out[0][1]["control_steps"] == 300 and (shield is None or out[0][1]["shield"]["modified"] > 0)
+
+
+def test_gymnasium_registration_only_from_the_envs_package():
+    """import mj_saferl registers nothing (no gymnasium import); the "module:id" form registers on the fly."""
+    import subprocess
+    import sys
+
+    code = ("import sys, mj_saferl, gymnasium\n"
+            "assert 'mj_saferl.envs' not in sys.modules and 'mj_saferl/SingleRobot-v0' not in gymnasium.registry\n"
+            "env = gymnasium.make('mj_saferl.envs:mj_saferl/SingleRobot-v0', robots=3, duration=0.1)\n"
+            "print(type(env.unwrapped).__name__)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "SingleRobotEnv"

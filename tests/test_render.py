@@ -128,3 +128,15 @@ def test_invalid_mujoco_gl_in_subprocess(run_dir, tmp_path):
     assert p.returncode == 3, p.stderr
     assert "MUJOCO_GL='bogus'" in p.stdout and "'egl' or 'osmesa'" in p.stdout
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_hud_text_on_a_dark_panel(run_dir):
+    """The HUD's labels stand out: the panel under the top-left block is dark (MuJoCo's translucent box alone
+    left it mid-grey on the light floor), its labels and values bright."""
+    _gl_or_skip()
+    with ReplayRenderer(run_dir, 960, 540) as rr:
+        img = rr.render(rr.run.time[-1] / 2).astype(float).mean(axis=2)
+    floor = np.median(img[200:340, 380:580][img[200:340, 380:580] > 200])   # the checker floor, centre of frame
+    labels, values = img[5:90, 5:150], img[5:90, 170:240]
+    assert np.median(labels) < 0.3 * floor          # the panel, not the floor
+    assert labels.max() > 200 and values.max() > 240

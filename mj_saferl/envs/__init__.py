@@ -2,7 +2,14 @@
 
 - :func:`parallel_env` — a PettingZoo ``ParallelEnv``, every robot an agent (``robot_0 … robot_{N-1}``).
 - :class:`SingleRobotEnv` — a Gymnasium ``Env``: one learning robot among robots run by a registered method;
-  also ``gymnasium.make("mj_saferl/SingleRobot-v0", **options)`` after ``import mj_saferl.envs``.
+  also ``gymnasium.make("mj_saferl/SingleRobot-v0", **options)`` after ``import mj_saferl.envs``, or
+  ``gymnasium.make("mj_saferl.envs:mj_saferl/SingleRobot-v0", **options)`` with no import first.
+
+Registration: Gymnasium 1.x has no entry-point plugin hook (``gymnasium.envs`` entry points were dropped in 1.0);
+its convention is that importing the environment package registers its ids (as ``ale_py`` and
+``gymnasium_robotics`` do; ``gymnasium.register_envs(mj_saferl.envs)`` marks the import as used) and the
+``"module:id"`` form of ``gymnasium.make`` imports the module itself. Only ``mj_saferl.envs`` registers:
+``import mj_saferl`` imports neither Gymnasium nor this package.
 
 Both need the optional extra: ``pip install 'mj-saferl[envs]'`` (pettingzoo, gymnasium).
 """

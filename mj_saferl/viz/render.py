@@ -12,7 +12,8 @@ assignments into model/data arrays plus MuJoCo's own render and read-back:
   (radius ``goal_radius``) as a pale disc;
 - a fading trail of its recent path, the safety disc r around it, optionally the detection disc R;
 - robots that reached their goal region (inactive) faded and without discs;
-- simulation time, speed-up and the current minimum pair distance burnt in with MuJoCo's own font.
+- simulation time, speed-up and the current minimum pair distance burnt in with MuJoCo's own font, on a dark
+  panel (the overlay drawn HUD_PASSES times: its translucent box alone is mid-grey on the light floor).
 
 OpenGL backend: ``MUJOCO_GL`` when the user set it, else EGL, else OSMesa, probed in a subprocess
 (:func:`gl_backend`). MuJoCo's ``mujoco.Renderer`` binds its GL backend when ``mujoco`` is first
@@ -313,6 +314,7 @@ def check_video_size(width, height, fps, video_seconds=None, prefix: str = "") -
                               f"expected at most {MAX_FRAMES:,}")
 
 
+HUD_PASSES = 3          # overlay passes per text block: the floor under it from ~50 % to ~15 % of its brightness
 MAX_ID_LABELS = 40      # robots labelled with their index in video frames (more would clutter)
 QUIET_FRACTION = 0.02   # motion below this fraction of the run's peak speed counts as still
 QUIET_TAIL_S = 1.0      # seconds of stillness the video keeps after the last motion
@@ -663,9 +665,12 @@ class ReplayRenderer:
         mj.mjr_render(self._rect, self._scene, self._con)
         self._label_ids(k)
         labels, values, key, info = self._text(float(t), k)
-        mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, self._rect, labels, values, self._con)
-        mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPRIGHT, self._rect, key, "", self._con)
-        mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_BOTTOMLEFT, self._rect, info, "", self._con)
+        for grid, a, b in ((mj.mjtGridPos.mjGRID_TOPLEFT, labels, values), (mj.mjtGridPos.mjGRID_TOPRIGHT, key, ""),
+                           (mj.mjtGridPos.mjGRID_BOTTOMLEFT, info, "")):
+            # MuJoCo's box is translucent: on the light floor one leaves grey labels on mid-grey; each further pass
+            # darkens the same box (same layout, text redrawn in place)
+            for _ in range(HUD_PASSES):
+                mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, grid, self._rect, a, b, self._con)
         mj.mjr_readPixels(self._buf, None, self._rect, self._con)
         return self._buf[::-1].copy()
 
