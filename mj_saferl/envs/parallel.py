@@ -87,7 +87,8 @@ class MultiRobotParallelEnv(ParallelEnv):
         if actions:
             if len(actions) == len(agents) and list(actions) == agents:   # the usual call: every live agent, in order
                 try:
-                    u[self._rows] = np.concatenate(list(actions.values())).reshape(len(agents), 2)
+                    u[self._rows if len(agents) < len(u) else slice(None)] = np.concatenate(
+                        list(actions.values())).reshape(len(agents), 2)
                 except ValueError:   # not (2,) arrays: the general path's shape check says what came
                     u[self._rows] = np.asarray(list(actions.values()), dtype=float).reshape(len(agents), 2)
             else:
