@@ -99,20 +99,32 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 ENV_SECTION = """## Environment step (mj_saferl.envs)
 
 Command: `python scripts/bench_env.py --repeats {repeats} --doc`. Per control period (2 ms, one physics step):
-the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax = 1 m/s) against
-`parallel_env(...)` stepped with uniformly random actions, through PettingZoo's dict API and through
-`env.step_arrays(u)` (u (N, 2) in, arrays out); medians of {repeats} alternating repeats.
+the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax = 1 m/s: `wall_seconds /
+control_steps`) against `parallel_env(...)` on the same Config stepped with uniformly random actions, through
+PettingZoo's dict API and through `env.step_arrays(u)` (u (N, 2) in, arrays out); medians of {repeats} alternating
+repeats.
 
 {table}
 
-An env step is five compiled calls (commands, `kernel.run` for one control step in its external mode,
-arrivals, observation, outcome) through numba's entry points (no per-call type dispatch), plus the Python
-of the API. At N = 10 the fixed cost of the calls from Python dominates a control step that the kernel's loop
-does in ~10 µs on an idle machine (targets not met: 5–7× with arrays, 9–11× with dicts in the measured run); at
-N = 1000 the array form is cheaper than the kernel's loop because random actions skip Algorithm 1 (the loop's
-critic), while the dicts of 1000 agents add 1–2× the physics. The measured run shared the 2 cores with other
-jobs (load average 7–9; the kernel's N = 10 control step took 94 µs instead of ~10 µs), so only the ratios
-are meaningful.
+What is compared: both sides step the same scene once per control period with the same physics, audit of every
+pair (centre and swept distance), contact sensor and log rows; the kernel's loop also runs Algorithm 1 for every
+robot (the env's random actions do not: that is the user's policy), the env also builds the observation (K
+nearest neighbours), the reward, the cost and the API's return values. Random actions also make contacts the
+critic avoids, which makes mj_step dearer on the env's side. So the ratio is the env's overhead around the same
+physics at N = 10, where the fixed cost per call dominates, and at N = 1000 the array form is cheaper than the
+loop because the critic's work is absent.
+
+How an env step runs: one compiled call (`envs.core._env_step`: the commands, `kernel.run` for one control step in
+its external mode, arrivals, observation, reward, cost, ends) on a numba StructRef that holds every array and group
+the step touches, so a call unboxes one pointer instead of ~50 arrays and MuJoCo's ctypes `mj_step` (~15 µs
+per call at any N before); the guard and Python methods take the same pieces with Python between them (a test
+checks both paths give identical results). The dict API then costs ~1–4 µs per agent per step in Python (five
+dicts of N entries and N info dicts; at N = 1000 the info dicts alone take ~4 ms), which is why the dict rows stay
+above the targets.
+
+Before the one-call step (five compiled calls through numba's entry points plus the API's Python; measured
+2026-12-16 the same way, load average 7–9): integrator N = 10 6.77 (arrays) / 11.24 (dicts), N = 1000 0.93 / 3.11;
+unicycle N = 10 5.16 / 8.84, N = 1000 0.78 / 1.98.
 """
 
 
