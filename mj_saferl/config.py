@@ -306,8 +306,8 @@ def _min_pair(points: np.ndarray):
         diff = points[:, None, :] - points[None, :, :]
         d2 = np.einsum("ijk,ijk->ij", diff, diff)
         np.fill_diagonal(d2, np.inf)
-        i, j = np.unravel_index(int(np.argmin(d2)), d2.shape)
-        return float(np.sqrt(d2[i, j])), int(min(i, j)), int(max(i, j))
+        a, b = (int(x) for x in np.unravel_index(int(np.argmin(d2)), d2.shape))
+        return float(np.sqrt(d2[a, b])), min(a, b), max(a, b)
     from scipy.spatial import cKDTree
 
     d, nn = cKDTree(points).query(points, k=2)
