@@ -16,7 +16,11 @@ def _cached(dispatcher, sig) -> bool | None:
     """Whether numba's on-disk cache holds ``sig`` (None: cannot tell), from the cache's index alone: loading the
     overload here and again in ``compile`` cost ~0.2 s a process."""
     try:
+        from numba.core.caching import NullCache
+
         cache = dispatcher._cache
+        if isinstance(cache, NullCache):   # cache=False: every new signature is a real compile
+            return False
         key = cache._index_key(sig, dispatcher.targetctx.codegen())
         return key in cache._cache_file._load_index()
     except Exception:
