@@ -327,6 +327,9 @@ class EnvCore:
                               "for unicycles), got None")
         if shield == "guard" and cfg.guard:
             raise ConfigError("shield: 'guard' and Config guard = true both filter the commands; expected one")
+        if cfg.waypoints != "none":   # the agents choose the commands: nothing here would track the waypoints
+            raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected 'none' in an env (the policy sets the "
+                              "commands; it may read the roadmap itself, mj_saferl.core.roadmap)")
         if robot.kernel_model not in ("integrator", "unicycle"):
             raise ConfigError(f"dynamics: got {cfg.dynamics!r}, expected a robot type the compiled kernel runs "
                               "(integrator, unicycle): the env steps the kernel directly")
