@@ -17,15 +17,23 @@ guard), ``experiments`` (episode, campaign, compare, metrics), ``viz`` (video, f
 (the one module that touches MuJoCo), ``cli``. The module paths of 0.1 (``mj_saferl.render`` ...)
 still import, as aliases of the moved modules.
 """
+
 from . import _compat
 
 _compat.install()
 
 # imported on first use (PEP 562), so that ``import mj_saferl`` -- and the CLI's start-up, which installs its
 # Ctrl-C / SIGTERM handling first -- does not pay for numpy, numba and the config schema up front
-_LAZY = {"Config": ".config", "ConfigError": ".config", "PRESETS": ".config", "resolve": ".config",
-         "load_toml": ".config", "to_toml": ".config", "SafeCriticController": ".core.controller",
-         "CriticParams": ".core.critic"}
+_LAZY = {
+    "Config": ".config",
+    "ConfigError": ".config",
+    "PRESETS": ".config",
+    "resolve": ".config",
+    "load_toml": ".config",
+    "to_toml": ".config",
+    "SafeCriticController": ".core.controller",
+    "CriticParams": ".core.critic",
+}
 
 
 def __getattr__(name):
@@ -45,6 +53,15 @@ def run_episode(config, out=None, overwrite=False, progress=None, reuse=False):
     return _run(config, out=out, overwrite=overwrite, progress=progress, reuse=reuse)
 
 
-__all__ = ["Config", "ConfigError", "PRESETS", "resolve", "load_toml", "to_toml", "run_episode",
-           "SafeCriticController", "CriticParams"]
+__all__ = [
+    "Config",
+    "ConfigError",
+    "PRESETS",
+    "resolve",
+    "load_toml",
+    "to_toml",
+    "run_episode",
+    "SafeCriticController",
+    "CriticParams",
+]
 __version__ = "0.1.0"

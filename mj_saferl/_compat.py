@@ -1,5 +1,6 @@
 """The module paths of release 0.1 (``mj_saferl.render``, ``mj_saferl.campaign``, ...) as aliases of their
 new homes in the subpackages: ``import mj_saferl.render`` gives the very module ``mj_saferl.viz.render``."""
+
 from __future__ import annotations
 
 import importlib
@@ -8,12 +9,20 @@ import importlib.util
 import sys
 
 MOVED = {
-    "kernel": "core.kernel", "basis": "core.basis", "potential": "core.potential", "critic": "core.critic",
-    "controller": "core.controller", "dynamics": "core.dynamics",
-    "audit": "safety.audit", "guard": "safety.guard",
-    "episode": "experiments.episode", "campaign": "experiments.campaign", "compare": "experiments.compare",
+    "kernel": "core.kernel",
+    "basis": "core.basis",
+    "potential": "core.potential",
+    "critic": "core.critic",
+    "controller": "core.controller",
+    "dynamics": "core.dynamics",
+    "audit": "safety.audit",
+    "guard": "safety.guard",
+    "episode": "experiments.episode",
+    "campaign": "experiments.campaign",
+    "compare": "experiments.compare",
     "metrics": "experiments.metrics",
-    "render": "viz.render", "figures": "viz.figures",
+    "render": "viz.render",
+    "figures": "viz.figures",
     "baselines": "methods.baselines",
 }
 
@@ -29,7 +38,7 @@ class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         return importlib.import_module("mj_saferl." + MOVED[spec.name.split(".", 1)[1]])
 
     def exec_module(self, module):
-        pass   # the real module ran when create_module imported it
+        pass  # the real module ran when create_module imported it
 
 
 def install() -> None:

@@ -5,6 +5,7 @@ During the imports a signal only sets a flag (an exception raised inside an exte
 initialisation would surface as a misleading ImportError); once they are done, a flagged signal ends the
 command, and from then on SIGINT / SIGTERM raise KeyboardInterrupt, which cli.main turns into one line.
 """
+
 from __future__ import annotations
 
 import signal
@@ -24,7 +25,7 @@ def _interrupt(signum, frame):
 
 def main(argv: list[str] | None = None) -> int:
     sigint = signal.getsignal(signal.SIGINT)
-    catch_int = sigint is signal.default_int_handler       # (left alone when the shell made us ignore it)
+    catch_int = sigint is signal.default_int_handler  # (left alone when the shell made us ignore it)
     signal.signal(signal.SIGTERM, _note)
     if catch_int:
         signal.signal(signal.SIGINT, _note)

@@ -4,6 +4,7 @@ A writer that fails (disk full, a file-size limit, an encoder that exits non-zer
 :class:`WriteError` naming the file and the reason; the temporary file is removed, so a half-written
 artefact never appears under its final name.
 """
+
 from __future__ import annotations
 
 import json

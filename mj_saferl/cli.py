@@ -1,4 +1,5 @@
 """``mj-saferl`` command line: thin over the library."""
+
 from __future__ import annotations
 
 import argparse
@@ -9,7 +10,7 @@ from .config import FIELD_NAMES, PRESETS, Config, ConfigError, resolve, to_toml
 from .robots import ROBOTS
 from .scenarios import SCENARIOS
 
-EXIT_EPISODE_ERRORS = 7   # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
+EXIT_EPISODE_ERRORS = 7  # campaign / compare: everything written, but some episodes raised (see results.csv `error`)
 
 
 def _errors_exit(rows, out) -> int:
@@ -17,8 +18,10 @@ def _errors_exit(rows, out) -> int:
     errors = sum(bool(r["error"]) for r in rows)
     if not errors:
         return 0
-    print(f"mj-saferl: {errors} of {len(rows)} episodes ended in an error (see the `error` column of "
-          f"{out}/results.csv)", file=sys.stderr)
+    print(
+        f"mj-saferl: {errors} of {len(rows)} episodes ended in an error (see the `error` column of {out}/results.csv)",
+        file=sys.stderr,
+    )
     return EXIT_EPISODE_ERRORS
 
 
@@ -37,9 +40,8 @@ def _parse_set(items: list[str]) -> dict:
         except tomllib.TOMLDecodeError:
             value = v  # a bare string
         except RecursionError:
-            raise ConfigError(f"--set {k}: the value nests too deeply, expected a number, string or "
-                              "list") from None
-        if k.startswith("method."):   # --set method.KEY=VALUE: an option of the method ([method] table)
+            raise ConfigError(f"--set {k}: the value nests too deeply, expected a number, string or list") from None
+        if k.startswith("method."):  # --set method.KEY=VALUE: an option of the method ([method] table)
             key = k.split(".", 1)[1]
             if key == "name":
                 out["method"] = value
@@ -56,18 +58,32 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--config", type=Path, help="TOML scenario file (keys: the Config fields)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
     if not many:
-        p.add_argument("--dynamics", help=f"robot type: {', '.join(ROBOTS)} or an import path 'package.module:ROBOT' "
-                                          f"(default {Config.dynamics})")
+        p.add_argument(
+            "--dynamics",
+            help=f"robot type: {', '.join(ROBOTS)} or an import path 'package.module:ROBOT' "
+            f"(default {Config.dynamics})",
+        )
         p.add_argument("--robots", type=int, help=f"number of robots N (default {Config.robots})")
         p.add_argument("--seed", type=int, help=f"seeds starts, headings and W^(0) (default {Config.seed})")
-        p.add_argument("--scenario", help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
-                                          f"'package.module:layout' (default {Config.scenario})")
-        p.add_argument("--method", help="controller: a registered name (see 'compare --help') or an import path "
-                                        f"'package.module:Factory' (default {Config.method}: the paper's critic)")
+        p.add_argument(
+            "--scenario",
+            help=f"layout generator: {', '.join(sorted(SCENARIOS))} or an import path "
+            f"'package.module:layout' (default {Config.scenario})",
+        )
+        p.add_argument(
+            "--method",
+            help="controller: a registered name (see 'compare --help') or an import path "
+            f"'package.module:Factory' (default {Config.method}: the paper's critic)",
+        )
     p.add_argument("--duration", type=float, help=_duration_help())
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="any Config field, e.g. --set alpha=0.5, or an option of the method, e.g. "
-                        f"--set method.time_horizon=3 (fields: {', '.join(FIELD_NAMES)})")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any Config field, e.g. --set alpha=0.5, or an option of the method, e.g. "
+        f"--set method.time_horizon=3 (fields: {', '.join(FIELD_NAMES)})",
+    )
 
 
 def _duration_help() -> str:
@@ -88,7 +104,7 @@ def _overrides(args) -> dict:
 def _config(args):
     over = _overrides(args)
     named = {"dynamics": getattr(args, "dynamics", None), "preset": args.preset}
-    for k in named:   # --set dynamics=... / --set preset=... mean the same as the flags
+    for k in named:  # --set dynamics=... / --set preset=... mean the same as the flags
         if k in over:
             v = over.pop(k)
             if named[k] is not None and v != named[k]:
@@ -103,8 +119,11 @@ def _add_video_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=int, default=1280, help="video width in pixels (default 1280)")
     p.add_argument("--height", type=int, default=720, help="video height in pixels (default 720)")
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
-    p.add_argument("--video-seconds", type=float, help="output length (default: real time up to 20 s, "
-                                                       "longer runs time-lapsed to 20 s)")
+    p.add_argument(
+        "--video-seconds",
+        type=float,
+        help="output length (default: real time up to 20 s, longer runs time-lapsed to 20 s)",
+    )
     p.add_argument("--detection", action="store_true", help="draw the detection disc R around each robot")
 
 
@@ -112,9 +131,16 @@ def _video(run_dir: Path, args, out: Path | None = None) -> Path:
     from .viz.render import render_video
 
     _check_video_args(args)
-    path = render_video(run_dir, out or run_dir / "video.mp4", width=args.width, height=args.height, fps=args.fps,
-                        video_seconds=args.video_seconds, show_detection=args.detection,
-                        progress=False if getattr(args, "no_progress", False) else None)
+    path = render_video(
+        run_dir,
+        out or run_dir / "video.mp4",
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        video_seconds=args.video_seconds,
+        show_detection=args.detection,
+        progress=False if getattr(args, "no_progress", False) else None,
+    )
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return path
 
@@ -147,30 +173,35 @@ def cmd_run(args) -> int:
     if args.out is None and args.video:
         raise ConfigError("--video: given without --out, expected --out DIR to write video.mp4 into")
     if args.out is None:
-        args.no_figures = True   # nothing to write them into
+        args.no_figures = True  # nothing to write them into
     code = 0
     live = _live_view(args)
     try:
-        res = run_episode(cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None,
-                          live=live)
-    except ConfigError as exc:   # the library names its keyword argument; here it is the flag
+        res = run_episode(
+            cfg, out=args.out, overwrite=args.overwrite, progress=False if args.no_progress else None, live=live
+        )
+    except ConfigError as exc:  # the library names its keyword argument; here it is the flag
         raise ConfigError(str(exc).replace("overwrite=True", "--overwrite")) from None
     except (SafetyViolation, NonFiniteError, PotentialUndefined) as exc:
-        recorded = getattr(exc, "result", None)   # the recorded run, attached by run_episode
+        recorded = getattr(exc, "result", None)  # the recorded run, attached by run_episode
         if recorded is None:
             raise
         res, code = recorded, exit_code(exc)
         print(f"mj-saferl: {exc}", file=sys.stderr)
     s = res.summary
     if s["status"] in ("non_finite",) and res.out is not None:
-        print(f"wrote {res.out}/ (summary.json with status {s['status']!r}, log.npz up to the failure, config.toml, "
-              "model.xml); no figures or video of a non-finite run")
+        print(
+            f"wrote {res.out}/ (summary.json with status {s['status']!r}, log.npz up to the failure, config.toml, "
+            "model.xml); no figures or video of a non-finite run"
+        )
         return code
-    print(f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
-          f"{s['wall_seconds']:.2f} s; min distance {_metres(s['min_distance'])}, "
-          f"min swept {_metres(s['min_swept_distance'])} "
-          f"(r = {s['safety_distance']:g}), violations {s['violations']}, robot contacts {s['robot_contacts']}, "
-          f"reached {s['reached']}/{s['robots']}, collision_free={s['collision_free']}")
+    print(
+        f"{s['dynamics']} x{s['robots']} seed {s['seed']}: {s['sim_seconds']:.2f} s simulated in "
+        f"{s['wall_seconds']:.2f} s; min distance {_metres(s['min_distance'])}, "
+        f"min swept {_metres(s['min_swept_distance'])} "
+        f"(r = {s['safety_distance']:g}), violations {s['violations']}, robot contacts {s['robot_contacts']}, "
+        f"reached {s['reached']}/{s['robots']}, collision_free={s['collision_free']}"
+    )
     note = _preset_note(cfg)
     if note:
         print(note)
@@ -210,12 +241,16 @@ def cmd_view(args) -> int:
 
 def _add_view_args(sub, run_parser) -> None:
     """``view RUN_DIR`` and ``run --view`` (MuJoCo's interactive viewer)."""
-    run_parser.add_argument("--view", action="store_true",
-                            help="show the episode live in MuJoCo's interactive viewer (needs a display)")
+    run_parser.add_argument(
+        "--view", action="store_true", help="show the episode live in MuJoCo's interactive viewer (needs a display)"
+    )
     run_parser.add_argument("--speed", type=float, default=1.0, help="--view: times real time (default 1)")
-    p = sub.add_parser("view", help="replay a run directory in MuJoCo's interactive viewer (needs a display)",
-                       description="Replay RUN_DIR's log.npz in its model.xml with MuJoCo's viewer at real time. "
-                                   "Keys: space pause, +/- speed x2 / x0.5, backspace restart.")
+    p = sub.add_parser(
+        "view",
+        help="replay a run directory in MuJoCo's interactive viewer (needs a display)",
+        description="Replay RUN_DIR's log.npz in its model.xml with MuJoCo's viewer at real time. "
+        "Keys: space pause, +/- speed x2 / x0.5, backspace restart.",
+    )
     p.add_argument("run_dir", type=Path, help="a directory written by mj-saferl run --out")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end (default: hold the last frame)")
@@ -229,8 +264,10 @@ def _preset_note(cfg) -> str | None:
     """The summary line's note for the paper's own parameter set (whose slow learning rate is the point)."""
     if cfg.preset is None or not cfg.preset.startswith("paper-"):
         return None
-    return (f"note: --preset {cfg.preset} is the paper's own parameter set (Section IV: alpha = {cfg.alpha:g}, "
-            f"F = {cfg.F:g}); how its results compare with the paper's figures: {PAPER_PRESET_DOC}")
+    return (
+        f"note: --preset {cfg.preset} is the paper's own parameter set (Section IV: alpha = {cfg.alpha:g}, "
+        f"F = {cfg.F:g}); how its results compare with the paper's figures: {PAPER_PRESET_DOC}"
+    )
 
 
 def cmd_render(args) -> int:
@@ -257,7 +294,7 @@ def _csv(kind, values: str, flag: str = "") -> list:
     return out
 
 
-_CAMPAIGN_AXES = ("dynamics", "robots", "scenario", "seed")   # what the campaign's own flags vary per cell
+_CAMPAIGN_AXES = ("dynamics", "robots", "scenario", "seed")  # what the campaign's own flags vary per cell
 
 
 def cmd_campaign(args) -> int:
@@ -271,15 +308,22 @@ def cmd_campaign(args) -> int:
         if k in _parse_set(args.set):
             flag = {"scenario": "--scenarios", "seed": "--first-seed/--seeds"}.get(k, f"--{k}")
             raise ConfigError(f"--set {k}: the campaign sets {k} per cell, expected {flag} instead")
-    common = {k: v for k, v in _overrides(args).items() if k not in _CAMPAIGN_AXES}   # (the axes: from the flags)
+    common = {k: v for k, v in _overrides(args).items() if k not in _CAMPAIGN_AXES}  # (the axes: from the flags)
     base = None
     if args.config is not None or args.preset is not None:
         base = resolve(preset=args.preset, file=args.config)
-        common = {**{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
-                  **common, **({"method_options": {**(base.method_options or {}), **common["method_options"]}}
-                               if "method_options" in common else {})}   # the options merge, key by key
+        common = {
+            **{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
+            **common,
+            **(
+                {"method_options": {**(base.method_options or {}), **common["method_options"]}}
+                if "method_options" in common
+                else {}
+            ),
+        }  # the options merge, key by key
         if args.preset is not None:
             common["preset"] = args.preset
+
     # --dynamics / --robots / --scenarios default to the preset's or config file's value, else the usual ones
     def pick(flag, from_base, default):
         return flag if flag is not None else (from_base if base is not None else default)
@@ -287,10 +331,16 @@ def cmd_campaign(args) -> int:
     dynamics = pick(args.dynamics, base and base.dynamics, "integrator")
     robots = pick(args.robots, base and str(base.robots), "10")
     scenarios = pick(args.scenarios, base and base.scenario, "paper")
-    if base is not None and base.preset is not None and args.dynamics is not None and \
-            _csv(str, args.dynamics, "--dynamics") != [base.dynamics]:
-        raise ConfigError(f"--dynamics: got {args.dynamics!r} with preset {base.preset!r} (dynamics "
-                          f"{base.dynamics!r}), expected the preset's dynamics or no --dynamics")
+    if (
+        base is not None
+        and base.preset is not None
+        and args.dynamics is not None
+        and _csv(str, args.dynamics, "--dynamics") != [base.dynamics]
+    ):
+        raise ConfigError(
+            f"--dynamics: got {args.dynamics!r} with preset {base.preset!r} (dynamics "
+            f"{base.dynamics!r}), expected the preset's dynamics or no --dynamics"
+        )
     cells = {}
     for dyn in _csv(str, dynamics, "--dynamics"):
         for n in _csv(int, robots, "--robots"):
@@ -302,7 +352,7 @@ def cmd_campaign(args) -> int:
                         raise ConfigError(f"--modes: {exc}") from None
                     cells[cell_name(dyn, n, sc, mode)] = {"dynamics": dyn, "robots": n, "scenario": sc, **over}
     tasks = grid(cells, range(args.first_seed, args.first_seed + args.seeds), **common)
-    for t in tasks[:: max(1, args.seeds)]:      # validate every cell before anything runs
+    for t in tasks[:: max(1, args.seeds)]:  # validate every cell before anything runs
         resolve(**t.config)
     be = _backend(args)
     _print_estimate(tasks, args, "campaign")
@@ -338,14 +388,28 @@ def _round(v):
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--no-estimate", action="store_true",
-                   help="skip the duration estimate (one short calibration episode per cell) printed first")
-    p.add_argument("--workers", type=int, default=None,
-                   help="processes, or CPUs of a local Ray instance (default: all cores; 1 with local: in-process)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="local processes, or Ray (pip install 'mj-saferl[ray]')")
-    p.add_argument("--address", help="--backend ray: address of a running cluster (e.g. auto, ray://head:10001); "
-                                     "default: start a local instance")
+    p.add_argument(
+        "--no-estimate",
+        action="store_true",
+        help="skip the duration estimate (one short calibration episode per cell) printed first",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes, or CPUs of a local Ray instance (default: all cores; 1 with local: in-process)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local processes, or Ray (pip install 'mj-saferl[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        help="--backend ray: address of a running cluster (e.g. auto, ray://head:10001); "
+        "default: start a local instance",
+    )
 
 
 def _backend(args) -> dict:
@@ -359,12 +423,12 @@ def _backend(args) -> dict:
     if args.backend != "ray":
         if args.address is not None:
             raise ConfigError(f"--address: got {args.address!r} with --backend {args.backend}, expected --backend ray")
-        return {"backend": None}   # local processes (in-process for --workers 1)
+        return {"backend": None}  # local processes (in-process for --workers 1)
     if importlib.util.find_spec("ray") is None:
         raise ConfigError(RAY_MISSING)
     from .experiments.campaign import check_ray_address
 
-    check_ray_address(args.address)   # before the estimate and the episodes
+    check_ray_address(args.address)  # before the estimate and the episodes
     return {"backend": "ray", "address": args.address}
 
 
@@ -385,17 +449,30 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"--seeds: got {args.seeds!r}, expected an integer >= 1")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     # every flag checked (one line naming it) before the estimate's calibration episodes run
-    tasks = validate(flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds,
-                     _parse_set(args.set), args.out)
+    tasks = validate(
+        flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds, _parse_set(args.set), args.out
+    )
     _print_estimate(tasks, args, "compare")
     res, report = run_compare(
-        flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"),
-        seeds=args.seeds, seed_start=args.first_seed, overrides=_parse_set(args.set), out=args.out,
-        workers=args.workers, **be, progress=not args.no_progress, command=shlex.join(["mj-saferl", *args.argv]),
-        retry_errors=args.retry_errors)
+        flag("methods"),
+        flag("scenarios"),
+        flag("robots", int),
+        flag("dynamics"),
+        seeds=args.seeds,
+        seed_start=args.first_seed,
+        overrides=_parse_set(args.set),
+        out=args.out,
+        workers=args.workers,
+        **be,
+        progress=not args.no_progress,
+        command=shlex.join(["mj-saferl", *args.argv]),
+        retry_errors=args.retry_errors,
+    )
     errors = sum(bool(r["error"]) for r in res.rows)
-    print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done, {errors} errors; "
-          f"results in {args.out}/results.csv, report in {report}")
+    print(
+        f"{len(res.ran)} episodes run, {len(res.skipped)} already done, {errors} errors; "
+        f"results in {args.out}/results.csv, report in {report}"
+    )
     return _errors_exit(res.rows, args.out)
 
 
@@ -425,12 +502,12 @@ EXIT_CODES = {
     0: "success",
     1: "internal error (a bug; rerun with --debug and report the traceback)",
     2: "bad input: arguments, configuration, robot file, run directory, or an output directory that may not "
-       "be used (or is being written by another process)",
+    "be used (or is being written by another process)",
     3: "the run stopped on a non-finite state or an undefined potential (run directory written with that status)",
     4: "safety violation (run directory written with status \"safety_violation\")",
     5: "an output could not be written (disk full, permissions, file-size limit); no partial file is left",
     6: "the environment: a missing optional package, no usable OpenGL backend or MUJOCO_GL, an unreachable Ray "
-       "cluster, not enough memory",
+    "cluster, not enough memory",
     EXIT_EPISODE_ERRORS: "campaign / compare: everything written, but some episodes raised (results.csv `error`)",
     130: "interrupted (Ctrl-C or SIGTERM)",
 }
@@ -451,14 +528,18 @@ def exit_code(exc: BaseException) -> int:
     if audit is not None and isinstance(exc, audit.SafetyViolation):
         return 4
     if (audit is not None and isinstance(exc, audit.NonFiniteError)) or (
-            pot is not None and isinstance(exc, pot.PotentialUndefined)):
+        pot is not None and isinstance(exc, pot.PotentialUndefined)
+    ):
         return 3
     if isinstance(exc, ConfigError):
         return 2
-    sim, render, art, camp = (mods.get(m) for m in ("mj_saferl.sim", "mj_saferl.viz.render", "mj_saferl.artefacts",
-                                                     "mj_saferl.experiments.campaign"))
+    sim, render, art, camp = (
+        mods.get(m)
+        for m in ("mj_saferl.sim", "mj_saferl.viz.render", "mj_saferl.artefacts", "mj_saferl.experiments.campaign")
+    )
     if (sim is not None and isinstance(exc, sim.ModelError)) or (
-            camp is not None and isinstance(exc, camp.DirectoryLocked)):
+        camp is not None and isinstance(exc, camp.DirectoryLocked)
+    ):
         return 2
     if render is not None and isinstance(exc, render.RenderError):
         return 6
@@ -515,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
     import signal
 
     argv, debug = _debug_flag(list(sys.argv[1:] if argv is None else argv))
-    previous = signal.signal(signal.SIGTERM, _sigterm) if threading_main() else None   # SIGTERM ends it like Ctrl-C
+    previous = signal.signal(signal.SIGTERM, _sigterm) if threading_main() else None  # SIGTERM ends it like Ctrl-C
     try:
         return _main(argv)
     except SystemExit:
@@ -523,8 +604,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if debug:
             raise
-        print("mj-saferl: interrupted; nothing partial was kept (a campaign keeps its finished rows: rerun to "
-              "resume)", file=sys.stderr)
+        print(
+            "mj-saferl: interrupted; nothing partial was kept (a campaign keeps its finished rows: rerun to resume)",
+            file=sys.stderr,
+        )
         return 130
     except BaseException as exc:  # noqa: BLE001 - the one place that turns every failure into one line
         if debug:
@@ -541,22 +624,34 @@ def _main(argv: list[str]) -> int:
     import os
 
     if os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa", "glfw"):
-        if argv[:1] in (["run"], ["render"]):   # mujoco refuses to import with it (config, campaign... do not need it)
-            raise EnvironmentProblem(f"MUJOCO_GL: got {os.environ['MUJOCO_GL']!r}, expected egl, osmesa or glfw "
-                                     "(or unset)")
-    ap = _Parser(prog="mj-saferl", description="Distributed safe RL controller on MuJoCo robots.",
-                 epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
-                 + ". --debug (anywhere) shows a traceback instead of the one-line error.")
+        if argv[:1] in (["run"], ["render"]):  # mujoco refuses to import with it (config, campaign... do not need it)
+            raise EnvironmentProblem(
+                f"MUJOCO_GL: got {os.environ['MUJOCO_GL']!r}, expected egl, osmesa or glfw (or unset)"
+            )
+    ap = _Parser(
+        prog="mj-saferl",
+        description="Distributed safe RL controller on MuJoCo robots.",
+        epilog="exit codes: "
+        + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+        + ". --debug (anywhere) shows a traceback instead of the one-line error.",
+    )
     _add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("run", help="run one episode and write a run directory")
     _add_config_args(p)
-    p.add_argument("--out", type=Path, help="run directory to create (must be new or empty); without --out "
-                                             "nothing is saved (no summary, figures or video), only the summary line")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="run directory to create (must be new or empty); without --out "
+        "nothing is saved (no summary, figures or video), only the summary line",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
-    p.add_argument("--continue-on-violation", action="store_true",
-                   help="record safety violations and go on (default: stop at the first)")
+    p.add_argument(
+        "--continue-on-violation",
+        action="store_true",
+        help="record safety violations and go on (default: stop at the first)",
+    )
     p.add_argument("--video", action="store_true", help="also write video.mp4 (MuJoCo offscreen, H.264)")
     p.add_argument("--no-figures", action="store_true", help="skip the four PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -582,16 +677,27 @@ def _main(argv: list[str]) -> int:
 
     p = sub.add_parser("campaign", help="many seeded episodes in parallel into one results table (resumable)")
     _add_config_args(p, many=True)
-    p.add_argument("--dynamics", default=None, help=f"comma-separated, of {', '.join(ROBOTS)} or import paths "
-                                                     "(default: the preset's / config's, else integrator)")
+    p.add_argument(
+        "--dynamics",
+        default=None,
+        help=f"comma-separated, of {', '.join(ROBOTS)} or import paths "
+        "(default: the preset's / config's, else integrator)",
+    )
     p.add_argument("--robots", default=None, help="comma-separated N, e.g. 10,50 (default: the config's, else 10)")
-    p.add_argument("--scenarios", default=None, help=f"comma-separated, of {', '.join(sorted(SCENARIOS))} "
-                                                     "(default: the config's, else paper)")
-    p.add_argument("--modes", default="paper", help="comma-separated, of paper (controller alone), "
-                                                     "vmax (speed limit), guard (speed limit + safety layer)")
+    p.add_argument(
+        "--scenarios",
+        default=None,
+        help=f"comma-separated, of {', '.join(sorted(SCENARIOS))} (default: the config's, else paper)",
+    )
+    p.add_argument(
+        "--modes",
+        default="paper",
+        help="comma-separated, of paper (controller alone), vmax (speed limit), guard (speed limit + safety layer)",
+    )
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
-    p.add_argument("--first-seed", type=int, default=0,
-                   help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0)")
+    p.add_argument(
+        "--first-seed", type=int, default=0, help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0)"
+    )
     _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="campaign directory (rerun to resume)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -599,18 +705,30 @@ def _main(argv: list[str]) -> int:
 
     from .methods import METHODS
 
-    p = sub.add_parser("compare", help="every method on the same episodes: results table, report.md and plots "
-                                       "(resumable)")
+    p = sub.add_parser(
+        "compare", help="every method on the same episodes: results table, report.md and plots (resumable)"
+    )
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
     p.add_argument("--scenarios", default="paper", help=f"comma-separated, of {', '.join(SCENARIOS)}")
     p.add_argument("--robots", default="10", help="comma-separated N, e.g. 10,50")
     p.add_argument("--dynamics", default="integrator", help=f"comma-separated, of {', '.join(ROBOTS)} or import paths")
     p.add_argument("--seeds", type=int, default=20, help="episodes per method x dynamics x scenario x N")
-    p.add_argument("--first-seed", "--seed-start", dest="first_seed", type=int, default=0,
-                   help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0; --seed-start is the old name)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a Config field for every episode (default vmax=1.0, and turn_rate_max=4.0 on unicycles, "
-                        "stop_on_violation=false), or method.KEY=VALUE: an option given to each method that has it")
+    p.add_argument(
+        "--first-seed",
+        "--seed-start",
+        dest="first_seed",
+        type=int,
+        default=0,
+        help="seeds are FIRST_SEED ... FIRST_SEED + SEEDS - 1 (default 0; --seed-start is the old name)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a Config field for every episode (default vmax=1.0, and turn_rate_max=4.0 on unicycles, "
+        "stop_on_violation=false), or method.KEY=VALUE: an option given to each method that has it",
+    )
     _add_backend_args(p)
     p.add_argument("--out", type=Path, required=True, help="comparison directory (rerun to resume)")
     p.add_argument("--retry-errors", action="store_true", help="on resume, also rerun the episodes that raised")
@@ -618,7 +736,7 @@ def _main(argv: list[str]) -> int:
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)
-    args.argv = list(argv)   # the exact command, for reports
+    args.argv = list(argv)  # the exact command, for reports
     _one_line_warnings()
     return args.func(args)
 

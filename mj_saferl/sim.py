@@ -5,6 +5,7 @@ Scenes are generated from the shipped robot file (one robot) and the shared aren
 body and actuators are copied N times with the prefix ``robot{i}_`` (``robot3_base``,
 ``robot3_vx``, ...). Everything is looked up by name.
 """
+
 from __future__ import annotations
 
 import copy
@@ -37,14 +38,14 @@ class RobotModel:
     hull: str = "hull"
 
 
-ROBOT_MODELS = ROBOTS   # the robot-type registry (mj_saferl.robots): name -> RobotType
-START_KEY = "start"                 # model.xml's keyframe of the episode's start state
-CONTACT_SENSOR = "robot_contacts"   # <contact data="found">: every contact of the scene (only hulls collide)
-OBSTACLE_BODY = "obstacles"         # the static body holding every obstacle geom
-OBSTACLE_SENSOR = "obstacle_contacts"   # <contact body1="obstacles">: robot-obstacle contacts
-OBSTACLE_HALF_HEIGHT = 0.25         # m: obstacles are extruded prisms around the hulls' plane
+ROBOT_MODELS = ROBOTS  # the robot-type registry (mj_saferl.robots): name -> RobotType
+START_KEY = "start"  # model.xml's keyframe of the episode's start state
+CONTACT_SENSOR = "robot_contacts"  # <contact data="found">: every contact of the scene (only hulls collide)
+OBSTACLE_BODY = "obstacles"  # the static body holding every obstacle geom
+OBSTACLE_SENSOR = "obstacle_contacts"  # <contact body1="obstacles">: robot-obstacle contacts
+OBSTACLE_HALF_HEIGHT = 0.25  # m: obstacles are extruded prisms around the hulls' plane
 
-_DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")   # the warnings of an unstable simulation
+_DIVERGED = ("BADQACC", "BADQVEL", "BADQPOS", "BADCTRL")  # the warnings of an unstable simulation
 _WARNING_NAMES = ("INERTIA", "CONTACTFULL", "CNSTRFULL", "BADQPOS", "BADQVEL", "BADQACC", "BADCTRL")
 _REF_ATTRS = ("joint", "site", "body", "tendon", "target", "refsite", "jointinparent")
 
@@ -56,7 +57,7 @@ class ModelError(ValueError):
 def _parse(path: Path) -> ET.Element:
     try:
         return ET.parse(path).getroot()
-    except (ET.ParseError, OSError, ValueError) as exc:   # (ValueError: e.g. a NUL in the path)
+    except (ET.ParseError, OSError, ValueError) as exc:  # (ValueError: e.g. a NUL in the path)
         raise ModelError(f"model file {path}: does not parse as MJCF ({exc})") from None
 
 
@@ -74,27 +75,66 @@ def _add_obstacles(world: ET.Element, sensor: ET.Element, obstacles, z: float) -
     common = dict(contype="1", conaffinity="1", margin="0", gap="0", condim="1", rgba="0.45 0.45 0.5 1")
     for k, o in enumerate(obstacles):
         if o.kind == "disc":
-            ET.SubElement(body, "geom", name=f"obstacle{k}", type="cylinder", size=f"{o.radius:.17g} {H}",
-                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", **common)
+            ET.SubElement(
+                body,
+                "geom",
+                name=f"obstacle{k}",
+                type="cylinder",
+                size=f"{o.radius:.17g} {H}",
+                pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0",
+                **common,
+            )
         elif o.kind == "box":
-            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box",
-                          size=f"{o.half_sizes[0]:.17g} {o.half_sizes[1]:.17g} {H}",
-                          pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0", euler=f"0 0 {o.yaw:.17g}", **common)
+            ET.SubElement(
+                body,
+                "geom",
+                name=f"obstacle{k}",
+                type="box",
+                size=f"{o.half_sizes[0]:.17g} {o.half_sizes[1]:.17g} {H}",
+                pos=f"{o.centre[0]:.17g} {o.centre[1]:.17g} 0",
+                euler=f"0 0 {o.yaw:.17g}",
+                **common,
+            )
         else:
             (ax, ay), (bx, by), t = o.a, o.b, o.thickness / 2
             L = math.hypot(bx - ax, by - ay)
-            ET.SubElement(body, "geom", name=f"obstacle{k}", type="box", size=f"{L / 2:.17g} {t:.17g} {H}",
-                          pos=f"{(ax + bx) / 2:.17g} {(ay + by) / 2:.17g} 0",
-                          euler=f"0 0 {math.atan2(by - ay, bx - ax):.17g}", **common)
+            ET.SubElement(
+                body,
+                "geom",
+                name=f"obstacle{k}",
+                type="box",
+                size=f"{L / 2:.17g} {t:.17g} {H}",
+                pos=f"{(ax + bx) / 2:.17g} {(ay + by) / 2:.17g} 0",
+                euler=f"0 0 {math.atan2(by - ay, bx - ax):.17g}",
+                **common,
+            )
             for e, (x, y) in enumerate(((ax, ay), (bx, by))):
-                ET.SubElement(body, "geom", name=f"obstacle{k}_end{e}", type="cylinder", size=f"{t:.17g} {H}",
-                              pos=f"{x:.17g} {y:.17g} 0", **common)
+                ET.SubElement(
+                    body,
+                    "geom",
+                    name=f"obstacle{k}_end{e}",
+                    type="cylinder",
+                    size=f"{t:.17g} {H}",
+                    pos=f"{x:.17g} {y:.17g} 0",
+                    **common,
+                )
     ET.SubElement(sensor, "contact", name=OBSTACLE_SENSOR, body1=OBSTACLE_BODY, data="found", num="1")
 
 
-def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float, half_extent: float,
-                    robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
-                    starts=None, goals=None, colors=None, obstacles=()) -> str:
+def build_scene_xml(
+    robot: RobotModel | RobotType,
+    n: int,
+    hull_radius: float,
+    timestep: float,
+    half_extent: float,
+    robot_file: Path | None = None,
+    arena_file: Path | None = None,
+    ctrl_limits=None,
+    starts=None,
+    goals=None,
+    colors=None,
+    obstacles=(),
+) -> str:
     """MJCF text of the arena with n copies of the robot. half_extent: floor half-size, metres.
 
     ctrl_limits: per actuator, a bound b (or None) written as ctrlrange [-b, b]: the robot's own speed /
@@ -126,8 +166,10 @@ def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, t
         if acts[a].tag != "velocity":
             raise ModelError(f"model file {robot_path}: actuator {a!r} is <{acts[a].tag}>, expected <velocity>")
         if acts[a].get("joint") is None:
-            raise ModelError(f"model file {robot_path}: actuator {a!r} has no joint transmission, expected "
-                             "joint=\"...\" (site transmissions make MuJoCo's step O(N^2))")
+            raise ModelError(
+                f"model file {robot_path}: actuator {a!r} has no joint transmission, expected "
+                "joint=\"...\" (site transmissions make MuJoCo's step O(N^2))"
+            )
     for name, bound in zip(robot.actuators, ctrl_limits or ()):
         if bound is not None:
             acts[name].set("ctrllimited", "true")
@@ -194,10 +236,11 @@ def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, t
         sensor = ET.SubElement(aroot, "sensor")
     ET.SubElement(sensor, "contact", name=CONTACT_SENSOR, data="found", num="1")
     pos = (body.get("pos") or "0 0 0").split()
-    _add_obstacles(world, sensor, obstacles, float(pos[2]) if len(pos) == 3 else 0.0)   # at the hulls' height
+    _add_obstacles(world, sensor, obstacles, float(pos[2]) if len(pos) == 3 else 0.0)  # at the hulls' height
     ET.SubElement(world, "robots_here")
     ET.SubElement(actuator, "actuators_here")
     text = ET.tostring(aroot, encoding="unicode")
+
     def one(i):
         x = body_xml.replace(pre, ROBOT_PREFIX.format(i))
         if starts is not None:
@@ -215,17 +258,20 @@ def build_scene_xml(robot: RobotModel | RobotType, n: int, hull_radius: float, t
             f'pos="{g[0]:.17g} {g[1]:.17g} 0.001" '
             f'rgba="{" ".join(f"{v:.4g}" for v in (list(colors[i][:3]) if colors is not None else [0.2, 0.4, 0.9]))}'
             f' 0.5"'
-            f' group="2"/>' for i, g in enumerate(goals))
+            f' group="2"/>'
+            for i, g in enumerate(goals)
+        )
     actuators = "".join(act_xml.replace(pre, ROBOT_PREFIX.format(i)) for i in range(n))
     return text.replace("<robots_here />", bodies).replace("<actuators_here />", actuators)
 
 
-_MODELS: dict = {}   # this process's compiled scenes by shape (_reuse_key), for Sim(..., reuse=True)
+_MODELS: dict = {}  # this process's compiled scenes by shape (_reuse_key), for Sim(..., reuse=True)
 _MODELS_MAX = 4
 
 
-def _reuse_key(robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits, starts, goals,
-               colors, obstacles):
+def _reuse_key(
+    robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits, starts, goals, colors, obstacles
+):
     """What a compiled scene depends on besides the episode's starts, goals and floor size, or None when it is not
     reused: static obstacles (scenario draws may move them) and robot files given as paths (they may change)."""
     if obstacles or robot_file is not None or arena_file is not None:
@@ -242,17 +288,41 @@ class Sim:
     MuJoCo's silent reset of a diverged state is disabled: divergence shows in ``warnings()``.
     """
 
-    def __init__(self, robot: RobotModel | RobotType, n: int, hull_radius: float, timestep: float,
-                 half_extent: float = 8.0,
-                 robot_file: Path | None = None, arena_file: Path | None = None, ctrl_limits=None,
-                 starts=None, goals=None, colors=None, obstacles=(), reuse: bool = False):
+    def __init__(
+        self,
+        robot: RobotModel | RobotType,
+        n: int,
+        hull_radius: float,
+        timestep: float,
+        half_extent: float = 8.0,
+        robot_file: Path | None = None,
+        arena_file: Path | None = None,
+        ctrl_limits=None,
+        starts=None,
+        goals=None,
+        colors=None,
+        obstacles=(),
+        reuse: bool = False,
+    ):
         """starts, goals, colors: the episode written into the scene (see :func:`build_scene_xml`);
         obstacles: its static obstacles. reuse: take the compiled MjModel of an earlier Sim of this process with
         the same shape (see :func:`_reuse_key`) and write this episode's starts, goals and floor into it
         (:meth:`_adopt`): the same model, field for field, as compiling the scene anew (a test compares them)."""
         self.robot, self.n = robot, n
-        self._xml_args = (robot, n, hull_radius, timestep, half_extent, robot_file, arena_file, ctrl_limits,
-                          starts, goals, colors, obstacles)
+        self._xml_args = (
+            robot,
+            n,
+            hull_radius,
+            timestep,
+            half_extent,
+            robot_file,
+            arena_file,
+            ctrl_limits,
+            starts,
+            goals,
+            colors,
+            obstacles,
+        )
         self._xml = None
         self.start_qpos = None
         key = _reuse_key(*self._xml_args) if reuse else None
@@ -267,7 +337,7 @@ class Sim:
         self.data = mujoco.MjData(self.model)
         m = self.model
         jid = np.array([[m.joint(robot_name(i, j)).id for j in robot.joints] for i in range(n)])
-        self.qadr = m.jnt_qposadr[jid]                     # (N, k)
+        self.qadr = m.jnt_qposadr[jid]  # (N, k)
         self.dadr = m.jnt_dofadr[jid]
         self.act = np.array([[m.actuator(robot_name(i, a)).id for a in robot.actuators] for i in range(n)])
         self.contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
@@ -279,8 +349,7 @@ class Sim:
         check_world_frame(self, robot_file or MODELS_DIR / robot.file)
         self._check_robot(robot_file or MODELS_DIR / robot.file)
         self._views()
-        self.goal_sites = np.array([m.site(robot_name(i, "goal")).id for i in range(n)]) if goals is not None \
-            else None
+        self.goal_sites = np.array([m.site(robot_name(i, "goal")).id for i in range(n)]) if goals is not None else None
         self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self._top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "top")
         # what an episode writes into the model (robots leaving the scene stop colliding): restored on reuse
@@ -309,8 +378,22 @@ class Sim:
         """Share other's compiled model (same shape, checked when it was built), with this episode written into
         it as the XML would: bodies and slide references (qpos0) at the starts, goal sites, floor and top
         camera sized to the scene; then MuJoCo's qpos0-derived constants (mj_setConst) and fresh MjData."""
-        names = ("model", "qadr", "dadr", "act", "contact_adr", "obstacle_contact_adr", "hull_geoms", "body_ids",
-                 "has_heading", "goal_sites", "_floor", "_top", "_contype0", "_conaffinity0")
+        names = (
+            "model",
+            "qadr",
+            "dadr",
+            "act",
+            "contact_adr",
+            "obstacle_contact_adr",
+            "hull_geoms",
+            "body_ids",
+            "has_heading",
+            "goal_sites",
+            "_floor",
+            "_top",
+            "_contype0",
+            "_conaffinity0",
+        )
         for k in names:
             setattr(self, k, getattr(other, k))
         m = self.model
@@ -341,22 +424,30 @@ class Sim:
                 for attr in ("margin", "gap"):
                     v = float(getattr(m, f"geom_{attr}")[g])
                     if v != 0:
-                        raise ModelError(f"model file {path}: hull geom {attr} = {v:g}, expected 0 "
-                                         "(a contact must mean centres within r)")
+                        raise ModelError(
+                            f"model file {path}: hull geom {attr} = {v:g}, expected 0 "
+                            "(a contact must mean centres within r)"
+                        )
             elif m.geom_contype[g] or m.geom_conaffinity[g]:
-                raise ModelError(f"model file {path}: geom {name!r} takes part in contacts, expected only the hull "
-                                 "(radius r/2) to collide; set contype=\"0\" conaffinity=\"0\"")
+                raise ModelError(
+                    f"model file {path}: geom {name!r} takes part in contacts, expected only the hull "
+                    "(radius r/2) to collide; set contype=\"0\" conaffinity=\"0\""
+                )
         for a in self.act[0]:
             kv = float(m.actuator_gainprm[a, 0])
-            hinge = (m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-                     and m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_HINGE)
+            hinge = (
+                m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_HINGE
+            )
             inertia = float(m.body_inertia[b, 2] if hinge else m.body_mass[b])
             lag = inertia / kv if kv > 0 else float("inf")
             if not lag <= MAX_SERVO_LAG:
                 act = m.actuator(a).name.removeprefix(ROBOT_PREFIX.format(0))
-                raise ModelError(f"model file {path}: actuator {act!r} has servo "
-                                 f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
-                                 f"expected <= {MAX_SERVO_LAG:g} s")
+                raise ModelError(
+                    f"model file {path}: actuator {act!r} has servo "
+                    f"time constant {'Izz' if hinge else 'm'}/kv = {inertia:g}/{kv:g} = {lag:.4g} s, "
+                    f"expected <= {MAX_SERVO_LAG:g} s"
+                )
 
     @staticmethod
     def _view(buf: np.ndarray, adr: np.ndarray):
@@ -391,7 +482,7 @@ class Sim:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         if self.start_qpos is None:
-            self.start_qpos = self.data.qpos.copy()   # the episode's start: model.xml's keyframe "start"
+            self.start_qpos = self.data.qpos.copy()  # the episode's start: model.xml's keyframe "start"
 
     def velocities(self) -> np.ndarray:
         """World-frame planar velocities (N, 2) m/s."""
@@ -441,14 +532,24 @@ class Sim:
         m, d = self.model, self.data
         qth = self.qadr[:, 2] if self.has_heading else np.zeros(self.n, dtype=np.int64)
         bad = np.array([int(getattr(mujoco.mjtWarning, "mjWARN_" + w)) for w in _DIVERGED], dtype=np.int64)
-        return dict(m_addr=m._address, d_addr=d._address, qpos=d.qpos, ctrl=d.ctrl, sensordata=d.sensordata,
-                    contact_adr=self.contact_adr, obstacle_contact_adr=self.obstacle_contact_adr,
-                    warnings=d.warning.number, bad_warnings=bad,
-                    qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
-                    qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64),
-                    qth=np.ascontiguousarray(qth, dtype=np.int64),
-                    act=np.ascontiguousarray(self.act, dtype=np.int64), hull_geom=self.hull_geoms.astype(np.int64),
-                    geom_contype=m.geom_contype, geom_conaffinity=m.geom_conaffinity)
+        return dict(
+            m_addr=m._address,
+            d_addr=d._address,
+            qpos=d.qpos,
+            ctrl=d.ctrl,
+            sensordata=d.sensordata,
+            contact_adr=self.contact_adr,
+            obstacle_contact_adr=self.obstacle_contact_adr,
+            warnings=d.warning.number,
+            bad_warnings=bad,
+            qx=np.ascontiguousarray(self.qadr[:, 0], dtype=np.int64),
+            qy=np.ascontiguousarray(self.qadr[:, 1], dtype=np.int64),
+            qth=np.ascontiguousarray(qth, dtype=np.int64),
+            act=np.ascontiguousarray(self.act, dtype=np.int64),
+            hull_geom=self.hull_geoms.astype(np.int64),
+            geom_contype=m.geom_contype,
+            geom_conaffinity=m.geom_conaffinity,
+        )
 
     def warnings(self) -> dict[str, int]:
         out = {}
@@ -474,8 +575,8 @@ class Sim:
 # position (and heading) only if the joints are world-aligned slides (and a vertical hinge) on a body with no
 # offset; the checks below refuse every other file, first by structure (a clear message), then numerically.
 
-_FRAME_TRIALS = 3          # random qpos draws of the numerical proof
-_FRAME_TOL = 1e-9          # m (and rad), relative to the coordinates' size
+_FRAME_TRIALS = 3  # random qpos draws of the numerical proof
+_FRAME_TOL = 1e-9  # m (and rad), relative to the coordinates' size
 
 
 def _check_robot_xml(rroot: ET.Element, body: ET.Element, robot: RobotModel, path: Path) -> None:
@@ -487,29 +588,32 @@ def _check_robot_xml(rroot: ET.Element, body: ET.Element, robot: RobotModel, pat
             what = "the collision hull" if tag == "geom" else "a joint of the robot body"
             raise ModelError(f"model file {path}: {part!r} is a <{found[0].tag}>, expected a <{tag}> ({what})")
     if not any(e.get("name") == robot.hull for e in body.findall("geom")):
-        raise ModelError(f"model file {path}: hull geom {robot.hull!r} is in a child body of {robot.body!r}, "
-                         f"expected it directly in body {robot.body!r}")
+        raise ModelError(
+            f"model file {path}: hull geom {robot.hull!r} is in a child body of {robot.body!r}, "
+            f"expected it directly in body {robot.body!r}"
+        )
     seen: set[str] = set()
     for a in rroot.iter("actuator"):
         for e in a:
             name = e.get("name")
             if name is None:
-                raise ModelError(f"model file {path}: an actuator <{e.tag}> has no name, expected every actuator "
-                                 "named")
+                raise ModelError(f"model file {path}: an actuator <{e.tag}> has no name, expected every actuator named")
             if name in seen:
                 raise ModelError(f"model file {path}: actuator name {name!r} appears twice, expected unique names")
             seen.add(name)
     extra = sorted(seen - set(robot.actuators))
     if extra:
-        raise ModelError(f"model file {path}: actuator {extra[0]!r} is not one of {list(robot.actuators)}, "
-                         "expected only the robot's velocity servos")
+        raise ModelError(
+            f"model file {path}: actuator {extra[0]!r} is not one of {list(robot.actuators)}, "
+            "expected only the robot's velocity servos"
+        )
 
 
 def _subtree(m, root: int) -> np.ndarray:
     """Body ids of the subtree rooted at body ``root`` (itself included)."""
     inside = np.zeros(m.nbody, dtype=bool)
     inside[root] = True
-    for b in range(root + 1, m.nbody):      # MuJoCo orders bodies depth-first: a parent before its children
+    for b in range(root + 1, m.nbody):  # MuJoCo orders bodies depth-first: a parent before its children
         inside[b] = inside[m.body_parentid[b]]
     return np.flatnonzero(inside)
 
@@ -526,59 +630,88 @@ def check_world_frame(sim: "Sim", path) -> None:
     m, d, robot = sim.model, sim.data, sim.robot
     b0, pre = int(sim.body_ids[0]), ROBOT_PREFIX.format(0)
     want_type = [mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE]
-    kinds = {int(k): v for k, v in {mujoco.mjtJoint.mjJNT_SLIDE: "slide", mujoco.mjtJoint.mjJNT_HINGE: "hinge",
-             mujoco.mjtJoint.mjJNT_BALL: "ball", mujoco.mjtJoint.mjJNT_FREE: "free"}.items()}
+    kinds = {
+        int(k): v
+        for k, v in {
+            mujoco.mjtJoint.mjJNT_SLIDE: "slide",
+            mujoco.mjtJoint.mjJNT_HINGE: "hinge",
+            mujoco.mjtJoint.mjJNT_BALL: "ball",
+            mujoco.mjtJoint.mjJNT_FREE: "free",
+        }.items()
+    }
     jids = [m.joint(pre + j).id for j in robot.joints]
     # degrees of freedom: exactly the listed joints, in the robot's subtree, none elsewhere
     bodies = _subtree(m, b0)
     own = [j for j in range(m.njnt) if m.jnt_bodyid[j] in bodies]
     extra = [m.joint(j).name.removeprefix(pre) for j in own if j not in jids]
     if extra:
-        raise ModelError(f"model file {path}: joint {extra[0]!r} adds a degree of freedom, expected only the joints "
-                         f"{list(robot.joints)}")
+        raise ModelError(
+            f"model file {path}: joint {extra[0]!r} adds a degree of freedom, expected only the joints "
+            f"{list(robot.joints)}"
+        )
     for name, j, t in zip(robot.joints, jids, want_type):
         if int(m.jnt_type[j]) != int(t):
-            raise ModelError(f"model file {path}: joint {name!r} is a {kinds.get(int(m.jnt_type[j]), '?')} joint, "
-                             f"expected a {kinds[int(t)]}")
+            raise ModelError(
+                f"model file {path}: joint {name!r} is a {kinds.get(int(m.jnt_type[j]), '?')} joint, "
+                f"expected a {kinds[int(t)]}"
+            )
         if m.jnt_bodyid[j] != b0:
-            raise ModelError(f"model file {path}: joint {name!r} is in a child body, expected it in body "
-                             f"{robot.body!r}")
+            raise ModelError(
+                f"model file {path}: joint {name!r} is in a child body, expected it in body {robot.body!r}"
+            )
     # actuators: the i-th drives the i-th joint
     for name, a, j, jname in zip(robot.actuators, sim.act[0], jids, robot.joints):
         if int(m.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT) or m.actuator_trnid[a, 0] != j:
-            got = m.joint(int(m.actuator_trnid[a, 0])).name.removeprefix(pre) \
-                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT else "no joint"
+            got = (
+                m.joint(int(m.actuator_trnid[a, 0])).name.removeprefix(pre)
+                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                else "no joint"
+            )
             raise ModelError(f"model file {path}: actuator {name!r} drives {got!r}, expected joint {jname!r}")
         if not np.allclose(m.actuator_gear[a], [1, 0, 0, 0, 0, 0]):
-            raise ModelError(f"model file {path}: actuator {name!r} has gear {_vec(m.actuator_gear[a])}, expected "
-                             "(1, 0, 0, 0, 0, 0) (the command is the joint velocity)")
+            raise ModelError(
+                f"model file {path}: actuator {name!r} has gear {_vec(m.actuator_gear[a])}, expected "
+                "(1, 0, 0, 0, 0, 0) (the command is the joint velocity)"
+            )
     # the hull: a sphere or a cylinder at the body origin that collides with the other hulls
     h = int(sim.hull_geoms[0])
     if int(m.geom_type[h]) not in (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
-        raise ModelError(f"model file {path}: hull geom type is {mujoco.mjtGeom(m.geom_type[h]).name}, expected a "
-                         "sphere or cylinder (contact must mean centres within r)")
+        raise ModelError(
+            f"model file {path}: hull geom type is {mujoco.mjtGeom(m.geom_type[h]).name}, expected a "
+            "sphere or cylinder (contact must mean centres within r)"
+        )
     if not (m.geom_contype[h] & m.geom_conaffinity[h]):
-        raise ModelError(f"model file {path}: hull geom has contype = {m.geom_contype[h]}, conaffinity = "
-                         f"{m.geom_conaffinity[h]}, expected hulls to collide with each other (contype & "
-                         "conaffinity != 0)")
+        raise ModelError(
+            f"model file {path}: hull geom has contype = {m.geom_contype[h]}, conaffinity = "
+            f"{m.geom_conaffinity[h]}, expected hulls to collide with each other (contype & "
+            "conaffinity != 0)"
+        )
     if np.any(m.geom_pos[h, :2] != 0):
-        raise ModelError(f"model file {path}: hull geom is offset {_vec(m.geom_pos[h])} from the body origin, "
-                         "expected (0, 0, z)")
+        raise ModelError(
+            f"model file {path}: hull geom is offset {_vec(m.geom_pos[h])} from the body origin, expected (0, 0, z)"
+        )
     for g in np.flatnonzero(np.isin(m.geom_bodyid, bodies)):
         if g != h and (m.geom_contype[g] or m.geom_conaffinity[g]):
             gname = m.geom(g).name.removeprefix(pre) or f"#{g - m.body_geomadr[b0]}"
-            where = "" if m.geom_bodyid[g] == b0 else \
-                f" (in child body {m.body(int(m.geom_bodyid[g])).name.removeprefix(pre)!r})"
-            raise ModelError(f"model file {path}: geom {gname!r}{where} takes part in contacts, expected only the "
-                             "hull (radius r/2) to collide; set contype=\"0\" conaffinity=\"0\"")
+            where = (
+                ""
+                if m.geom_bodyid[g] == b0
+                else f" (in child body {m.body(int(m.geom_bodyid[g])).name.removeprefix(pre)!r})"
+            )
+            raise ModelError(
+                f"model file {path}: geom {gname!r}{where} takes part in contacts, expected only the "
+                "hull (radius r/2) to collide; set contype=\"0\" conaffinity=\"0\""
+            )
     # joint axes in the world frame (at qpos = 0): x, y world-aligned, yaw vertical
     q0 = d.qpos.copy()
     d.qpos[:] = m.qpos0
     mujoco.mj_kinematics(m, d)
     for name, j, ax in zip(robot.joints, jids, ((1, 0, 0), (0, 1, 0), (0, 0, 1))):
         if not np.allclose(d.xaxis[j], ax, atol=1e-9):
-            raise ModelError(f"model file {path}: joint {name!r} moves along world axis {_vec(d.xaxis[j])}, expected "
-                             f"{_vec(ax)} (the kernel reads joint coordinates as world positions)")
+            raise ModelError(
+                f"model file {path}: joint {name!r} moves along world axis {_vec(d.xaxis[j])}, expected "
+                f"{_vec(ax)} (the kernel reads joint coordinates as world positions)"
+            )
     # the numerical proof, every robot: hull centre == (qx, qy); body yaw == qth, z axis vertical
     rng = np.random.default_rng(0)
     qa = sim.qadr
@@ -596,9 +729,11 @@ def check_world_frame(sim: "Sim", path) -> None:
             err = np.abs(d.geom_xpos[hulls, :2] - xy).max(axis=1)
             i = int(np.argmax(err))
             if not err[i] <= _FRAME_TOL * (1.0 + np.abs(xy[i]).max()):
-                raise ModelError(f"model file {path}: robot {i}'s hull is at world {_vec(d.geom_xpos[hulls[i], :2])} "
-                                 f"for joint coordinates {_vec(xy[i])}, expected the same (joint coordinates must be "
-                                 "world positions)")
+                raise ModelError(
+                    f"model file {path}: robot {i}'s hull is at world {_vec(d.geom_xpos[hulls[i], :2])} "
+                    f"for joint coordinates {_vec(xy[i])}, expected the same (joint coordinates must be "
+                    "world positions)"
+                )
             if sim.has_heading:
                 R = d.xmat[bids].reshape(-1, 3, 3)
                 yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
@@ -606,9 +741,11 @@ def check_world_frame(sim: "Sim", path) -> None:
                 tilt = np.abs(R[:, 2, 2] - 1.0)
                 i = int(np.argmax(np.maximum(dth, tilt)))
                 if not (dth[i] <= 1e-9 and tilt[i] <= 1e-9):
-                    raise ModelError(f"model file {path}: robot {i}'s body has world yaw {yaw[i]:.6g} rad (z axis "
-                                     f"{_vec(R[i, :, 2])}) for heading joint {th[i]:.6g} rad, expected the heading "
-                                     "to be the world yaw about a vertical axis")
+                    raise ModelError(
+                        f"model file {path}: robot {i}'s body has world yaw {yaw[i]:.6g} rad (z axis "
+                        f"{_vec(R[i, :, 2])}) for heading joint {th[i]:.6g} rad, expected the heading "
+                        "to be the world yaw about a vertical axis"
+                    )
     finally:
         d.qpos[:] = q0
         mujoco.mj_kinematics(m, d)

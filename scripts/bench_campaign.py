@@ -9,6 +9,7 @@ Every episode's summary ``wall_seconds`` (the stepping loop alone) is recorded n
 figure is (campaign wall time x workers) / (sum of the loop times): 1.0 would mean nothing but loops ran
 (target: <= 1.3). Worker start-up (process spawn, imports, loading the compiled kernel) is included.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,7 +47,7 @@ def _patch() -> None:
     episode._simulate = simulate
 
 
-_patch()   # at import, so that spawned workers (which import this module to find ``runner``) record too
+_patch()  # at import, so that spawned workers (which import this module to find ``runner``) record too
 
 
 def main(argv=None) -> None:
@@ -65,11 +66,14 @@ def main(argv=None) -> None:
         loops = sum(float(r["loop_seconds"]) for r in rows)
         tasks_s = sum(float(r["wall_seconds"]) for r in rows)
         starts = sum(float(r["startup_seconds"]) for r in rows)
-        first = max(float(r["startup_seconds"]) for r in rows)   # the process that loads the compiled kernel
-        print(f"workers {w}: {len(rows)} episodes in {wall:.2f} s = {len(rows) / wall / w:.3f} episodes/s per core; "
-              f"largest single startup {first:.2f} s (loading the compiled kernel); "
-              f"sum of loop times {loops:.2f} s, of episode startups {starts:.2f} s, of task times {tasks_s:.2f} s; "
-              f"wall x workers / loops = {wall * w / loops:.2f} (target <= 1.3)", flush=True)
+        first = max(float(r["startup_seconds"]) for r in rows)  # the process that loads the compiled kernel
+        print(
+            f"workers {w}: {len(rows)} episodes in {wall:.2f} s = {len(rows) / wall / w:.3f} episodes/s per core; "
+            f"largest single startup {first:.2f} s (loading the compiled kernel); "
+            f"sum of loop times {loops:.2f} s, of episode startups {starts:.2f} s, of task times {tasks_s:.2f} s; "
+            f"wall x workers / loops = {wall * w / loops:.2f} (target <= 1.3)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ outermost compiles (a function compiled inside another's compile counts in the o
 time, the number of specialisations per function, and numba's own timers of ``kernel.run`` (``llvm_lock``: the
 LLVM part). Numbers in docs/performance.md ("Kernel compile time").
 """
+
 from __future__ import annotations
 
 import time
@@ -17,7 +18,7 @@ T_START, C_START = time.perf_counter(), time.process_time()
 
 from numba.core import event  # noqa: E402  (after the clock starts: its import is part of the cost)
 
-RECORDS: list = []   # (qualname, module, wall s, cpu s, compiles still open when it ended)
+RECORDS: list = []  # (qualname, module, wall s, cpu s, compiles still open when it ended)
 
 
 class _Listener(event.Listener):
@@ -31,8 +32,9 @@ class _Listener(event.Listener):
         t0, c0 = self.open.pop((id(ev.data["dispatcher"]), str(ev.data["args"])), (None, None))
         if t0 is not None:
             f = ev.data["dispatcher"].py_func
-            RECORDS.append((f.__qualname__, f.__module__, time.perf_counter() - t0, time.process_time() - c0,
-                            len(self.open)))
+            RECORDS.append(
+                (f.__qualname__, f.__module__, time.perf_counter() - t0, time.process_time() - c0, len(self.open))
+            )
 
 
 def main() -> None:
@@ -48,7 +50,7 @@ def main() -> None:
         print(f"  {mod}.{name}: wall {w:.1f} s cpu {c:.1f} s")
     print("specialisations per function:", Counter(f"{m}.{n}" for n, m, *_ in RECORDS).most_common(8))
     for sig in kernel.run.signatures:
-        timers = (kernel.run.get_metadata(sig) or {}).get("timers", {})   # None when loaded from the cache
+        timers = (kernel.run.get_metadata(sig) or {}).get("timers", {})  # None when loaded from the cache
         print("kernel.run timers (s):", {k: round(v, 1) for k, v in timers.items()})
 
 

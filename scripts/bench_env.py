@@ -11,6 +11,7 @@ once through the batched array form (``env.step_arrays(u)``, u (N, 2)). Each is 
 alternately and the medians printed; the ratio env / kernel is the figure (targets: <= 2 at N = 10,
 <= 1.3 at N = 1000). Prints a markdown table for docs/performance.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,14 +26,20 @@ import mj_saferl
 from mj_saferl import envs
 from mj_saferl.experiments.episode import run_episode
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # bench_speed's marker for docs/performance.md
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_speed's marker for docs/performance.md
 STEPS = {10: 2000, 100: 500, 1000: 100}
 TARGETS = {10: 2.0, 1000: 1.3}
 
 
 def kernel_step(dyn: str, n: int, steps: int) -> float:
-    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, vmax=1.0, stop_on_violation=False,
-                            **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}))
+    cfg = mj_saferl.resolve(
+        dynamics=dyn,
+        robots=n,
+        duration=steps * 0.002,
+        vmax=1.0,
+        stop_on_violation=False,
+        **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}),
+    )
     s = run_episode(cfg, progress=False).summary
     return s["wall_seconds"] / s["control_steps"]
 
@@ -67,7 +74,7 @@ def main(argv=None) -> None:
         for n in args.robots:
             steps = STEPS.get(n, 200)
             env = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002)
-            kernel_step(dyn, n, 10)           # compile / warm up
+            kernel_step(dyn, n, 10)  # compile / warm up
             env_step(env, 10, True, 0)
             env_step(env, 10, False, 0)
             k, d, b = [], [], []
@@ -78,16 +85,27 @@ def main(argv=None) -> None:
             k, d, b = statistics.median(k), statistics.median(d), statistics.median(b)
             tgt = TARGETS.get(n)
             rows.append((dyn, n, k, d, b, tgt))
-            print(f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
-                  f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x)", flush=True)
-    lines = ["| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
-             "| steps/s | ratio | target |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+            print(
+                f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
+                f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x)",
+                flush=True,
+            )
+    lines = [
+        "| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
+        "| steps/s | ratio | target |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for dyn, n, k, d, b, tgt in rows:
-        t = "" if tgt is None else f"≤ {tgt:g}: dicts {'met' if d / k <= tgt else 'not met'}, arrays " \
-                                   f"{'met' if b / k <= tgt else 'not met'}"
-        lines.append(f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
-                     f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} |")
+        t = (
+            ""
+            if tgt is None
+            else f"≤ {tgt:g}: dicts {'met' if d / k <= tgt else 'not met'}, arrays "
+            f"{'met' if b / k <= tgt else 'not met'}"
+        )
+        lines.append(
+            f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
+            f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} |"
+        )
     table = "\n".join(lines)
     print("\n" + table)
     if args.doc:
@@ -138,7 +156,7 @@ def write_block(path: Path, name: str, text: str) -> None:
         doc = doc.rstrip("\n") + "\n\n" + OTHER_SCRIPTS + "\n"
     block = f"{start}\n{text.rstrip()}\n{end}"
     if start in doc and end in doc:
-        doc = doc[:doc.index(start)] + block + doc[doc.index(end) + len(end):]
+        doc = doc[: doc.index(start)] + block + doc[doc.index(end) + len(end) :]
     else:
         doc = doc.rstrip("\n") + "\n\n" + block + "\n"
     path.write_text(doc)

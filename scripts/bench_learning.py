@@ -18,6 +18,7 @@ Every number is measured on MuJoCo episodes (``mj_saferl.experiments.episode.run
 
 Plots of ||W^ - W*||_inf over time for both laws go to docs/figures/learning_*.png.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,11 +39,27 @@ from mj_saferl.safety.audit import NonFiniteError
 from mj_saferl.scenarios import make_episode
 
 ROOT = Path(__file__).resolve().parent.parent
-W_STAR = QuadraticBasis(2).identity_weights()          # [1, 0, 1]
+W_STAR = QuadraticBasis(2).identity_weights()  # [1, 0, 1]
 LAWS = ("paper", "extrapolated")
 # 16 starts, metres from the goal (0, 0): axis-aligned, diagonal, small (~1 m) and large (~10 m)
-STARTS = [(6, 0), (-1, 0.5), (10, 0), (0, -10), (0, 3), (-4, 0), (7.07, 7.07), (-7, 7), (3, -8), (-9.5, 2),
-          (0.3, 0.2), (-0.5, -0.8), (2, 1), (-2.5, -6), (5, -5), (8, 3)]
+STARTS = [
+    (6, 0),
+    (-1, 0.5),
+    (10, 0),
+    (0, -10),
+    (0, 3),
+    (-4, 0),
+    (7.07, 7.07),
+    (-7, 7),
+    (3, -8),
+    (-9.5, 2),
+    (0.3, 0.2),
+    (-0.5, -0.8),
+    (2, 1),
+    (-2.5, -6),
+    (5, -5),
+    (8, 3),
+]
 TOL = 0.01
 
 
@@ -63,14 +80,20 @@ def one_robot(law: str, alpha: float | None = None, duration: float = 20.0):
     rows, curves = [], []
     for s in STARTS:
         kw = {"alpha": alpha} if alpha is not None else {}
-        cfg = resolve(robots=1, starts=[list(map(float, s))], goals=[[0.0, 0.0]], learning=law, duration=duration,
-                      **kw)
+        cfg = resolve(robots=1, starts=[list(map(float, s))], goals=[[0.0, 0.0]], learning=law, duration=duration, **kw)
         r = run_episode(cfg)
         err = metrics.weight_error(r.log, W_STAR)[:, 0]
         W = r.log["weights"][-1, 0].astype(float)
-        rows.append({"start": s, "err": float(err[-1]), "t_tol": first_time_below(r.log["time"], err, TOL),
-                     "frozen": float(metrics.frozen_policy_ratio(W)[0]), "W": W.tolist(),
-                     "J_ratio": float(metrics.cost_ratio(r.log, cfg)[0])})
+        rows.append(
+            {
+                "start": s,
+                "err": float(err[-1]),
+                "t_tol": first_time_below(r.log["time"], err, TOL),
+                "frozen": float(metrics.frozen_policy_ratio(W)[0]),
+                "W": W.tolist(),
+                "J_ratio": float(metrics.cost_ratio(r.log, cfg)[0]),
+            }
+        )
         curves.append((r.log["time"], err))
     return rows, curves
 
@@ -103,7 +126,10 @@ def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
         cfg = resolve(dynamics="unicycle", seed=seed, stop_on_violation=False, **variant)
         try:
             r = run_episode(cfg)
-        except (NonFiniteError, PotentialUndefined) as exc:   # counted as not collision-free, not all reached; no J for this seed
+        except (
+            NonFiniteError,
+            PotentialUndefined,
+        ) as exc:  # counted as not collision-free, not all reached; no J for this seed
             print(f"  {variant} seed {seed}: {exc}", flush=True)
             diverged.append(seed)
             cf.append(False)
@@ -114,8 +140,9 @@ def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
         for i in range(cfg.robots):
             k = _key(ep.starts[i], float(ep.headings[i]), ep.goals[i])
             if k not in cache:
-                res = unicycle_optimal_cost(ep.starts[i], ep.headings[i], ep.goals[i], goal_radius=cfg.goal_radius,
-                                            horizon=10.0)
+                res = unicycle_optimal_cost(
+                    ep.starts[i], ep.headings[i], ep.goals[i], goal_radius=cfg.goal_radius, horizon=10.0
+                )
                 cache[k] = {"J": res["J"], "reached": res["reached"]}
                 if cache_path is not None:
                     cache_path.write_text(json.dumps(cache))
@@ -124,20 +151,29 @@ def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
         ratios.extend(metrics.optimal_cost_ratio(r.log, np.array(J_opt)).tolist())
         cf.append(bool(r.summary["collision_free"]))
         reached.append(int(r.summary["reached"]))
-    return {"ratio": ratios, "collision_free": cf, "reached": reached, "opt_not_reached": missed,
-            "diverged": diverged}
+    return {"ratio": ratios, "collision_free": cf, "reached": reached, "opt_not_reached": missed, "diverged": diverged}
 
 
-UNI_STARTS = [((s[0], s[1]), h) for s in [(4, 0), (-3, 5), (6, 6), (0, -7), (-8, -2), (2, 2), (-1.5, 0), (5, -6)]
-              for h in (0.0, 2.5)]
+UNI_STARTS = [
+    ((s[0], s[1]), h)
+    for s in [(4, 0), (-3, 5), (6, 6), (0, -7), (-8, -2), (2, 2), (-1.5, 0), (5, -6)]
+    for h in (0.0, 2.5)
+]
 
 
 def one_unicycle(variant: dict, cache: dict, cache_path: Path | None):
     """J / J_opt of one unicycle without neighbours (W^(0) = 0) from each of UNI_STARTS to the goal (0, 0)."""
     out = []
     for s, h in UNI_STARTS:
-        cfg = resolve(dynamics="unicycle", robots=1, starts=[list(map(float, s))], headings=[h], goals=[[0.0, 0.0]],
-                      weight_init_std=0.0, **variant)
+        cfg = resolve(
+            dynamics="unicycle",
+            robots=1,
+            starts=[list(map(float, s))],
+            headings=[h],
+            goals=[[0.0, 0.0]],
+            weight_init_std=0.0,
+            **variant,
+        )
         r = run_episode(cfg)
         k = _key(s, h, (0.0, 0.0))
         if k not in cache:
@@ -159,11 +195,12 @@ def identity_residual() -> float:
     zt = z - np.column_stack([np.zeros_like(p), -p / np.linalg.norm(p, axis=1)[:, None]])
     W = np.tile(QuadraticBasis(4).identity_weights(), (len(p), 1))
     e = bellman_residual(QuadraticBasis(4), UNICYCLE, z, zt, W)
-    return float(np.median(np.abs(e) / np.sum(zt ** 2, axis=1)))
+    return float(np.median(np.abs(e) / np.sum(zt**2, axis=1)))
 
 
 def plot(curves_by_law, path: Path, title: str):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -209,17 +246,23 @@ def main(argv=None):
         one[law], one_curves[law] = one_robot(law)
     say("## 1. Integrator, one robot, no neighbours, W^(0) = 0, 20 s, defaults")
     say("")
-    say("| start (m) | paper: ‖Ŵ − W*‖∞ | paper: frozen J/J* | extrapolated: ‖Ŵ − W*‖∞ | extrapolated: ≤ 0.01 from (s) "
-        "| extrapolated: frozen J/J* |")
+    say(
+        "| start (m) | paper: ‖Ŵ − W*‖∞ | paper: frozen J/J* | extrapolated: ‖Ŵ − W*‖∞ | extrapolated: ≤ 0.01 from (s) "
+        "| extrapolated: frozen J/J* |"
+    )
     say("|---|---|---|---|---|---|")
     for p, x in zip(one["paper"], one["extrapolated"]):
-        say(f"| ({p['start'][0]:g}, {p['start'][1]:g}) | {p['err']:.3g} | {fmt(p['frozen'], 4)} | {x['err']:.2g} | "
-            f"{x['t_tol']:.2f} | {x['frozen']:.7f} |")
+        say(
+            f"| ({p['start'][0]:g}, {p['start'][1]:g}) | {p['err']:.3g} | {fmt(p['frozen'], 4)} | {x['err']:.2g} | "
+            f"{x['t_tol']:.2f} | {x['frozen']:.7f} |"
+        )
     for law in LAWS:
         e = [r["err"] for r in one[law]]
         fr = [r["frozen"] for r in one[law]]
-        say(f"\n- {law}: worst ‖Ŵ − W*‖∞ at 20 s = {max(e):.3g} (target ≤ 0.01), worst frozen J/J* = {fmt(max(fr), 7)} "
-            f"(target ≤ 1.001); {sum(v <= TOL for v in e)}/{len(e)} starts within 0.01")
+        say(
+            f"\n- {law}: worst ‖Ŵ − W*‖∞ at 20 s = {max(e):.3g} (target ≤ 0.01), worst frozen J/J* = {fmt(max(fr), 7)} "
+            f"(target ≤ 1.001); {sum(v <= TOL for v in e)}/{len(e)} starts within 0.01"
+        )
     R["one"] = one
 
     # 2. ten integrators
@@ -228,37 +271,48 @@ def main(argv=None):
         ten[law], ten_curves[law] = ten_integrators(law, seeds)
     say(f"\n## 2. Integrator, ten robots, default scenario, seeds 0–{seeds[-1]}, 20 s")
     say("")
-    say("| law | worst robot ‖Ŵ − W*‖∞ | median robot | robots ≤ 0.05 | collision-free seeds | seeds all reached "
-        "| J_i/V*_i median (IQR) |")
+    say(
+        "| law | worst robot ‖Ŵ − W*‖∞ | median robot | robots ≤ 0.05 | collision-free seeds | seeds all reached "
+        "| J_i/V*_i median (IQR) |"
+    )
     say("|---|---|---|---|---|---|---|")
     for law in LAWS:
         t = ten[law]
         J = np.array(t["J_ratio"])
-        say(f"| {law} | {max(t['err']):.3g} | {np.median(t['err']):.3g} | {sum(v <= 0.05 for v in t['err'])}/"
+        say(
+            f"| {law} | {max(t['err']):.3g} | {np.median(t['err']):.3g} | {sum(v <= 0.05 for v in t['err'])}/"
             f"{len(t['err'])} | {sum(t['collision_free'])}/{len(seeds)} | {sum(v == 10 for v in t['reached'])}/"
-            f"{len(seeds)} | {np.median(J):.3f} ({q(J, 25):.3f}–{q(J, 75):.3f}) |")
+            f"{len(seeds)} | {np.median(J):.3f} ({q(J, 25):.3f}–{q(J, 75):.3f}) |"
+        )
     R["ten_integrators"] = ten
 
     # 4. the paper's alpha
     say("\n## 4. The paper's α = 0.001 with the extrapolated law (integrator)")
     slow, slow_curves = one_robot("extrapolated", alpha=0.001)
     e = [r["err"] for r in slow]
-    say(f"\n- one robot, 16 starts, 20 s: ‖Ŵ − W*‖∞ median {np.median(e):.3g}, worst {max(e):.3g} (the law's rate "
-        "scales with α: α = 0.001 is 10⁴ times slower than the default 10)")
+    say(
+        f"\n- one robot, 16 starts, 20 s: ‖Ŵ − W*‖∞ median {np.median(e):.3g}, worst {max(e):.3g} (the law's rate "
+        "scales with α: α = 0.001 is 10⁴ times slower than the default 10)"
+    )
     slow100, _ = one_robot("extrapolated", alpha=0.001, duration=200.0)
     e100 = [r["err"] for r in slow100]
     say(f"- one robot, 16 starts, 200 s: ‖Ŵ − W*‖∞ median {np.median(e100):.3g}, worst {max(e100):.3g}")
     tslow, _ = ten_integrators("extrapolated", seeds[:5], alpha=0.001)
-    say(f"- ten robots, seeds 0–4, 20 s: worst robot ‖Ŵ − W*‖∞ {max(tslow['err']):.3g}, seeds all reached "
-        f"{sum(v == 10 for v in tslow['reached'])}/5, collision-free {sum(tslow['collision_free'])}/5")
+    say(
+        f"- ten robots, seeds 0–4, 20 s: worst robot ‖Ŵ − W*‖∞ {max(tslow['err']):.3g}, seeds all reached "
+        f"{sum(v == 10 for v in tslow['reached'])}/5, collision-free {sum(tslow['collision_free'])}/5"
+    )
     R["paper_alpha"] = {"one_20s": slow, "one_200s": slow100, "ten": tslow}
 
     # 3. unicycles
     cache = json.loads(a.cache.read_text()) if a.cache.exists() else {}
     a.cache.parent.mkdir(parents=True, exist_ok=True)
     uni = {}
-    variants = {"paper": {"learning": "paper"}, "extrapolated": {"learning": "extrapolated"},
-                "potential-optimal (identity weights, fixed)": {"method": "potential-optimal"}}
+    variants = {
+        "paper": {"learning": "paper"},
+        "extrapolated": {"learning": "extrapolated"},
+        "potential-optimal (identity weights, fixed)": {"method": "potential-optimal"},
+    }
     for name, v in variants.items():
         uni[name] = ten_unicycles(v, useeds, cache, a.cache)
     say(f"\n## 3. Unicycle, ten robots, default scenario, seeds 0–{useeds[-1]}: J_i / J_opt,i")
@@ -267,14 +321,20 @@ def main(argv=None):
     say("|---|---|---|---|---|---|---|---|")
     for name, u in uni.items():
         x = np.array(u["ratio"])
-        x = x[np.isfinite(x)]   # NaN: a robot that starts inside its goal region (J = J_opt = 0)
-        say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} | {len(x)} | "
+        x = x[np.isfinite(x)]  # NaN: a robot that starts inside its goal region (J = J_opt = 0)
+        say(
+            f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} | {len(x)} | "
             f"{sum(u['collision_free'])}/{len(useeds)} | {sum(v == 10 for v in u['reached'])}/{len(useeds)} | "
-            f"{', '.join(map(str, u['diverged'])) or '—'} |")
+            f"{', '.join(map(str, u['diverged'])) or '—'} |"
+        )
     miss = uni["paper"]["opt_not_reached"]
-    say("\n- robots: those with a finite ratio (a robot starting inside its goal region has J = J_opt = 0); diverged: "
-        "the episode stopped (MuJoCo instability or (10) undefined after a pair came within r), no J for that seed")
-    say(f"- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}")
+    say(
+        "\n- robots: those with a finite ratio (a robot starting inside its goal region has J = J_opt = 0); diverged: "
+        "the episode stopped (MuJoCo instability or (10) undefined after a pair came within r), no J for that seed"
+    )
+    say(
+        f"- numerical optima that did not enter the goal region within the 10 s horizon: {miss} of {len(uni['paper']['ratio'])}"
+    )
     say("\nOne unicycle alone (no neighbours, W^(0) = 0), 8 starts × 2 headings, J / J_opt:")
     say("")
     say("| controller | median | IQR | worst |")
@@ -286,21 +346,32 @@ def main(argv=None):
         x = x[np.isfinite(x)]
         say(f"| {name} | {np.median(x):.3f} | {q(x, 25):.3f}–{q(x, 75):.3f} | {np.max(x):.3f} |")
     R["one_unicycle"] = alone
-    say(f"\n- the identity weights (potential-optimal) are not the unicycle's optimum: their Bellman residual (22) has "
+    say(
+        f"\n- the identity weights (potential-optimal) are not the unicycle's optimum: their Bellman residual (22) has "
         f"median |e|/‖z̃‖² = {identity_residual():.3f} over 20,000 states (positions uniform in [−8, 8]² m around the "
-        "goal, headings uniform, bearing q^d); for the integrator it is 0 (W* exactly)")
+        "goal, headings uniform, bearing q^d); for the integrator it is 0 (W* exactly)"
+    )
     R["unicycles"] = uni
     say(f"\n(bench wall time {time.time() - t0:.0f} s)")
 
     if not a.no_doc:
         figs = ROOT / "docs" / "figures"
         figs.mkdir(parents=True, exist_ok=True)
-        plot(one_curves, figs / "learning_one_integrator.png",
-             "one integrator, 16 starts: ||W^ - W*||_inf (dashed: 0.01)")
-        plot({law: [(c[0], c[1][:, i]) for i in range(c[1].shape[1])] for law, c in ten_curves.items()},
-             figs / "learning_ten_integrators.png", f"ten integrators, seed {seeds[0]}: ||W^_i - W*||_inf per robot")
-        plot({"extrapolated, alpha = 0.001": slow_curves, "extrapolated, alpha = 10": one_curves["extrapolated"]},
-             figs / "learning_paper_alpha.png", "one integrator, 16 starts: the paper's alpha = 0.001 vs 10")
+        plot(
+            one_curves,
+            figs / "learning_one_integrator.png",
+            "one integrator, 16 starts: ||W^ - W*||_inf (dashed: 0.01)",
+        )
+        plot(
+            {law: [(c[0], c[1][:, i]) for i in range(c[1].shape[1])] for law, c in ten_curves.items()},
+            figs / "learning_ten_integrators.png",
+            f"ten integrators, seed {seeds[0]}: ||W^_i - W*||_inf per robot",
+        )
+        plot(
+            {"extrapolated, alpha = 0.001": slow_curves, "extrapolated, alpha = 10": one_curves["extrapolated"]},
+            figs / "learning_paper_alpha.png",
+            "one integrator, 16 starts: the paper's alpha = 0.001 vs 10",
+        )
         (ROOT / "docs" / "learning_results.json").write_text(json.dumps(R, indent=1, default=float))
         write_doc(lines, a)
     return R
@@ -308,6 +379,7 @@ def main(argv=None):
 
 def write_doc(lines, a):
     from mj_saferl.core.critic import CRITIC_DEFAULTS as C
+
     head = f"""# Learning the optimum: the paper's law (23) and Bellman-error extrapolation
 
 Measured with `python scripts/bench_learning.py --seeds {a.seeds}` (this page, its figures and

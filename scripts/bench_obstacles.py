@@ -6,6 +6,7 @@ obstacles (the warehouse scenario's 49 shelves plus 51 boxes on a ring around it
 Prints the medians and the ratio (target: <= 1.5), and the same for N = 100 without obstacles (the paper
 layout) for reference. Timings on a shared machine vary; only the ratio measured in one run is meaningful.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,8 +30,15 @@ N, STEPS, TARGET = 100, 2000, 1.5
 def ring_boxes(cfg, count: int) -> list[dict]:
     _, (hx, hy) = warehouse_shelves(cfg)
     rho = math.hypot(hx, hy) + 2.0
-    return [{"kind": "box", "centre": [rho * math.cos(2 * math.pi * k / count), rho * math.sin(2 * math.pi * k / count)],
-             "half_sizes": [0.3, 0.2], "yaw": 2 * math.pi * k / count} for k in range(count)]
+    return [
+        {
+            "kind": "box",
+            "centre": [rho * math.cos(2 * math.pi * k / count), rho * math.sin(2 * math.pi * k / count)],
+            "half_sizes": [0.3, 0.2],
+            "yaw": 2 * math.pi * k / count,
+        }
+        for k in range(count)
+    ]
 
 
 def config(with_obstacles: bool, steps: int):
@@ -43,7 +51,7 @@ def config(with_obstacles: bool, steps: int):
 
 
 def bench(with_obstacles: bool, repeats: int) -> dict:
-    _simulate(config(with_obstacles, STEPS // 4), False, time.perf_counter())   # warm-up (compiles)
+    _simulate(config(with_obstacles, STEPS // 4), False, time.perf_counter())  # warm-up (compiles)
     loop, phys = [], []
     for _ in range(repeats):
         res, sim, _ = _simulate(config(with_obstacles, STEPS), False, time.perf_counter())
@@ -53,8 +61,13 @@ def bench(with_obstacles: bool, repeats: int) -> dict:
         mujoco.mj_step(sim.model, sim.data, STEPS)
         phys.append((time.perf_counter() - t) / STEPS)
     lm, pm = statistics.median(loop), statistics.median(phys)
-    return dict(obstacles=res.summary["obstacles"], loop=lm, phys=pm, ratio=lm / pm,
-                collision_free=res.summary["collision_free"])
+    return dict(
+        obstacles=res.summary["obstacles"],
+        loop=lm,
+        phys=pm,
+        ratio=lm / pm,
+        collision_free=res.summary["collision_free"],
+    )
 
 
 def main(argv=None) -> int:
@@ -67,8 +80,10 @@ def main(argv=None) -> int:
     for w in (True, False):
         b = bench(w, a.repeats)
         tgt = f"≤ {TARGET} ({'met' if b['ratio'] <= TARGET else 'NOT met'})" if w else "—"
-        print(f"| {'warehouse + ring' if w else 'paper'} | {b['obstacles']} | {b['loop'] * 1e6:.1f} | "
-              f"{b['phys'] * 1e6:.1f} | {b['ratio']:.2f} | {tgt} |")
+        print(
+            f"| {'warehouse + ring' if w else 'paper'} | {b['obstacles']} | {b['loop'] * 1e6:.1f} | "
+            f"{b['phys'] * 1e6:.1f} | {b['ratio']:.2f} | {tgt} |"
+        )
     return 0
 
 

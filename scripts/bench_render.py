@@ -6,6 +6,7 @@ Without --run, a 10-robot integrator episode (5 s) is simulated into a temporary
 Timing covers the whole render_video call minus its one-off setup (GL context, scene build), i.e. the
 frame loop and the encoder finishing the file; the median over repeats is printed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,8 +52,10 @@ def main() -> None:
         for kw in configs:
             for w, h in ((640, 480), (1280, 720)):
                 rates = bench(run, w, h, args.frames, args.repeats, tmp, **kw)
-                print(f"{w}x{h} antialias={kw['antialias']}: median {statistics.median(rates):.1f} frames/s "
-                      f"rendered+encoded (runs: {', '.join(f'{r:.1f}' for r in rates)})")
+                print(
+                    f"{w}x{h} antialias={kw['antialias']}: median {statistics.median(rates):.1f} frames/s "
+                    f"rendered+encoded (runs: {', '.join(f'{r:.1f}' for r in rates)})"
+                )
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ timed in a compiled loop on the episode's final state), the whole ``mj-saferl ru
 startup, peak RSS) and a 10,000-robot 20 s episode's peak RSS. Writes docs/performance.md unless
 ``--no-doc``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,15 +41,14 @@ from mj_saferl.experiments.episode import _simulate
 ROOT = Path(__file__).resolve().parent.parent
 OTHER_SCRIPTS = "<!-- below: sections written by other scripts (bench_env.py, ...); bench_speed.py keeps them -->"
 VMAX = 1.0
-STEPS = {10: 4000, 100: 2000, 1000: 1000, 10000: 100}   # physics steps per timed block (amortises first touches)
+STEPS = {10: 4000, 100: 2000, 1000: 1000, 10000: 100}  # physics steps per timed block (amortises first touches)
 TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000): 1.5, ("unicycle", 1000): 1.5}
 
 
 def episode(dyn: str, n: int, steps: int, **kw):
     # vmax: the actuators' speed limit keeps the large layouts (goal circle grown with N) physical;
     # without it the unbounded (21) drives robots tens of m/s and pairs tunnel within r at N >= 100
-    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False,
-                            vmax=VMAX, **kw)
+    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False, vmax=VMAX, **kw)
     res, sim, _ = _simulate(cfg, False, time.perf_counter())
     return res.summary, sim
 
@@ -61,19 +61,21 @@ def time_mj_step(sim, steps: int) -> float:
 
 def bench(dyn: str, n: int, repeats: int) -> dict:
     steps = STEPS[n]
-    summary, sim = episode(dyn, n, max(2, steps // 4))         # warm-up (and the scene for mj_step)
+    summary, sim = episode(dyn, n, max(2, steps // 4))  # warm-up (and the scene for mj_step)
     loop, phys = [], []
     for _ in range(repeats):
         s, sim = episode(dyn, n, steps)
         loop.append(s["wall_seconds"] / s["steps"])
-        time_mj_step(sim, max(2, steps // 10))                 # warm caches
+        time_mj_step(sim, max(2, steps // 10))  # warm caches
         phys.append(time_mj_step(sim, steps))
     lm, pm = statistics.median(loop), statistics.median(phys)
-    return dict(dyn=dyn, n=n, loop=lm, phys=pm, ratio=lm / pm, startup=summary["startup_seconds"], per_robot=lm / n,
-                sim=sim)
+    return dict(
+        dyn=dyn, n=n, loop=lm, phys=pm, ratio=lm / pm, startup=summary["startup_seconds"], per_robot=lm / n, sim=sim
+    )
 
 
 # -- where the time goes: each part of one physics step, in a compiled loop --------------------
+
 
 @nb.njit
 def _t_scan(reps, p, active, radius, dense, ws):
@@ -117,10 +119,22 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
     cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX)
     M = kernel.MjViews(**sim.kernel_arrays())
     nn = 4 if dyn == "unicycle" else 2
-    P = kernel.params(model=kernel.INTEGRATOR if nn == 2 else kernel.UNICYCLE, R=cfg.detection_radius,
-                      r=cfg.safety_distance, alpha=cfg.alpha, F=cfg.F, stabiliser=True, margin=cfg.stabiliser_margin,
-                      switch_applied=True, heading_fixed=False, learn=True, dt=cfg.control_period, vmax=VMAX, wmax=4.0,
-                      drive_unicycle=dyn == "unicycle")
+    P = kernel.params(
+        model=kernel.INTEGRATOR if nn == 2 else kernel.UNICYCLE,
+        R=cfg.detection_radius,
+        r=cfg.safety_distance,
+        alpha=cfg.alpha,
+        F=cfg.F,
+        stabiliser=True,
+        margin=cfg.stabiliser_margin,
+        switch_applied=True,
+        heading_fixed=False,
+        learn=True,
+        dt=cfg.control_period,
+        vmax=VMAX,
+        wmax=4.0,
+        drive_unicycle=dyn == "unicycle",
+    )
     p, th = np.zeros((n, 2)), np.zeros(n)
     kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th)
     active = np.ones(n, dtype=bool)
@@ -146,11 +160,16 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
     st = kernel.robot_state(goals=goals, W=W, active=active, p=p, th=th)
     critic = per(_t_critic, P, st, C, pi, pj, pd, cnt)
     io = per(_t_io, P, M, p.copy(), th.copy(), st.u)
-    return [("pair scan (cell grid / all pairs)", scan), ("audit: swept distances (scan included)", audit - scan),
-            ("Algorithm 1: potential (10), (22)-(23), (21)", critic), ("state read, limits, actuator write", io)]
+    return [
+        ("pair scan (cell grid / all pairs)", scan),
+        ("audit: swept distances (scan included)", audit - scan),
+        ("Algorithm 1: potential (10), (22)-(23), (21)", critic),
+        ("state read, limits, actuator write", io),
+    ]
 
 
 # -- controller step against ORCA ----------------------------------------------------------
+
 
 @nb.njit
 def _advance(p, u, dt, vmax):
@@ -175,9 +194,19 @@ def bench_orca(n: int, repeats: int):
     ep = make_episode(cfg, 3)
     p = np.ascontiguousarray(ep.starts, dtype=float)
     active = np.ones(n, dtype=bool)
-    P = kernel.params(model=kernel.INTEGRATOR, R=cfg.detection_radius, r=cfg.safety_distance, alpha=cfg.alpha,
-                      F=cfg.F, stabiliser=cfg.stabiliser, margin=cfg.stabiliser_margin, switch_applied=True,
-                      heading_fixed=False, learn=True, dt=cfg.timestep)
+    P = kernel.params(
+        model=kernel.INTEGRATOR,
+        R=cfg.detection_radius,
+        r=cfg.safety_distance,
+        alpha=cfg.alpha,
+        F=cfg.F,
+        stabiliser=cfg.stabiliser,
+        margin=cfg.stabiliser_margin,
+        switch_applied=True,
+        heading_fixed=False,
+        learn=True,
+        dt=cfg.timestep,
+    )
     st = kernel.robot_state(goals=ep.goals, W=ep.W0.copy(), active=active, p=p)
     u = st.u
     C = kernel.counters()
@@ -221,20 +250,26 @@ def whole_run() -> str:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import mj_saferl.experiments.episode, mj_saferl.sim"], check=True)
         imp = time.perf_counter() - t0
-        code = HWM + f"from mj_saferl.cli import main\nrc = main(['run', '--out', {d + '/a'!r}, '--no-figures', " \
-                     "'--no-progress'])\nprint('HWM', hwm())"
+        code = (
+            HWM + f"from mj_saferl.cli import main\nrc = main(['run', '--out', {d + '/a'!r}, '--no-figures', "
+            "'--no-progress'])\nprint('HWM', hwm())"
+        )
         t = time.perf_counter()
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
         wall = time.perf_counter() - t
         rss = float(out.stdout.split("HWM")[-1])
         s = json.loads(Path(f"{d}/a/summary.json").read_text())
-    return (f"`mj-saferl run --no-figures` (default integrator, 20 s simulated, no video): {wall:.2f} s wall, of which "
-            f"the stepping loop {s['wall_seconds']:.2f} s and the model build {s['startup_seconds']:.3f} s; importing "
-            f"the package (numba's compiled cache included) {imp:.2f} s in a fresh interpreter; the rest is "
-            f"interpreter start, imports and writing the run directory. Peak RSS {rss:.0f} MiB.")
+    return (
+        f"`mj-saferl run --no-figures` (default integrator, 20 s simulated, no video): {wall:.2f} s wall, of which "
+        f"the stepping loop {s['wall_seconds']:.2f} s and the model build {s['startup_seconds']:.3f} s; importing "
+        f"the package (numba's compiled cache included) {imp:.2f} s in a fresh interpreter; the rest is "
+        f"interpreter start, imports and writing the run directory. Peak RSS {rss:.0f} MiB."
+    )
 
 
-RSS10K = HWM + """
+RSS10K = (
+    HWM
+    + """
 import json, mj_saferl
 cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, start_separation=5.0,
                         turn_rate_max=4.0 if sys.argv[1] == "unicycle" else None)
@@ -242,6 +277,7 @@ s = mj_saferl.run_episode(cfg, progress=False).summary
 out = {k: s[k] for k in ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance")}
 print(json.dumps({**out, "hwm": hwm()}))
 """
+)
 
 
 def rss_10k(dyn: str) -> str:
@@ -252,9 +288,11 @@ def rss_10k(dyn: str) -> str:
         return f"- {dyn}: failed: {out.stderr.strip().splitlines()[-1]}"
     s = json.loads(out.stdout.strip().splitlines()[-1])
     rss = s["hwm"]
-    return (f"- {dyn}: peak RSS {rss:.0f} MiB (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
-            f"{wall:.0f} s wall, of which model build {s['startup_seconds']:.1f} s and {s['steps']} physics steps "
-            f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']}")
+    return (
+        f"- {dyn}: peak RSS {rss:.0f} MiB (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
+        f"{wall:.0f} s wall, of which model build {s['startup_seconds']:.1f} s and {s['steps']} physics steps "
+        f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']}"
+    )
 
 
 def machine() -> str:
@@ -266,8 +304,10 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python "
-            f"{platform.python_version()}, numpy {np.__version__}, numba {nb.__version__}, MuJoCo {mujoco.__version__}")
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, numba {nb.__version__}, MuJoCo {mujoco.__version__}"
+    )
 
 
 def main() -> None:
@@ -290,9 +330,11 @@ def main() -> None:
             r = bench(dyn, n, a.repeats if n < 10000 else min(a.repeats, 2))
             rows.append(r)
             tgt = TARGETS.get((dyn, n))
-            line = (f"| {dyn} | {n} | {r['phys'] * 1e6:.1f} µs | {r['loop'] * 1e6:.1f} µs | {r['ratio']:.2f} | "
-                    f"{'≤ %.1f' % tgt if tgt else ''}{(' met' if r['ratio'] <= tgt else ' NOT met') if tgt else ''} | "
-                    f"{r['per_robot'] * 1e6:.3f} µs | {r['startup']:.2f} |")
+            line = (
+                f"| {dyn} | {n} | {r['phys'] * 1e6:.1f} µs | {r['loop'] * 1e6:.1f} µs | {r['ratio']:.2f} | "
+                f"{'≤ %.1f' % tgt if tgt else ''}{(' met' if r['ratio'] <= tgt else ' NOT met') if tgt else ''} | "
+                f"{r['per_robot'] * 1e6:.3f} µs | {r['startup']:.2f} |"
+            )
             table.append(line)
             print(line, flush=True)
     scale = []
@@ -300,9 +342,11 @@ def main() -> None:
         by = {r["n"]: r for r in rows if r["dyn"] == dyn}
         if 1000 in by and 10000 in by:
             q = by[10000]["per_robot"] / by[1000]["per_robot"]
-            scale.append(f"- {dyn}: full-loop cost per robot at N=10,000 ÷ N=1000 = {q:.2f} (target ≤ 1.3: "
-                         f"{'met' if q <= 1.3 else 'NOT met'}); mj_step alone per robot "
-                         f"{by[10000]['phys'] / 10000 * 1e9:.0f} ns vs {by[1000]['phys'] / 1000 * 1e9:.0f} ns")
+            scale.append(
+                f"- {dyn}: full-loop cost per robot at N=10,000 ÷ N=1000 = {q:.2f} (target ≤ 1.3: "
+                f"{'met' if q <= 1.3 else 'NOT met'}); mj_step alone per robot "
+                f"{by[10000]['phys'] / 10000 * 1e9:.0f} ns vs {by[1000]['phys'] / 1000 * 1e9:.0f} ns"
+            )
     print("\n".join(scale), flush=True)
     orca = []
     if not a.no_orca:
@@ -312,8 +356,10 @@ def main() -> None:
                 orca.append("- pyrvo is not installed (`pip install 'mj-saferl[baselines]'`): ORCA comparison skipped")
                 break
             ours, theirs = res
-            orca.append(f"- N={n} antipodal: controller step {ours * 1e6:.1f} µs, ORCA do_step {theirs * 1e6:.1f} µs, "
-                        f"ratio {ours / theirs:.2f} (target ≤ 1: {'met' if ours <= theirs else 'NOT met'})")
+            orca.append(
+                f"- N={n} antipodal: controller step {ours * 1e6:.1f} µs, ORCA do_step {theirs * 1e6:.1f} µs, "
+                f"ratio {ours / theirs:.2f} (target ≤ 1: {'met' if ours <= theirs else 'NOT met'})"
+            )
     print("\n".join(orca), flush=True)
     prof = []
     for dyn, n in (("integrator", 10), ("integrator", 1000), ("unicycle", 1000)):
@@ -324,8 +370,10 @@ def main() -> None:
             prof.append(f"{dyn}, N={n} (µs per physics step; full loop {full:.1f} µs in the table above):\n")
             prof.append("| part | µs |\n|---|---|")
             prof += [f"| {name} | {v:.2f} |" for name, v in parts]
-            prof.append(f"| rest (log rows every 5th step, finite checks, contact sensor, loop) | "
-                        f"{full - sum(v for _, v in parts):.2f} |\n")
+            prof.append(
+                f"| rest (log rows every 5th step, finite checks, contact sensor, loop) | "
+                f"{full - sum(v for _, v in parts):.2f} |\n"
+            )
     print("\n".join(prof), flush=True)
     if a.no_doc:
         return
@@ -335,8 +383,9 @@ def main() -> None:
     print("\n".join(big), flush=True)
     doc = ROOT / "docs" / "performance.md"
     old = doc.read_text() if doc.is_file() else ""
-    kept = old[old.index(OTHER_SCRIPTS):] if OTHER_SCRIPTS in old else ""   # sections other scripts maintain
-    doc.write_text(f"""# Performance
+    kept = old[old.index(OTHER_SCRIPTS) :] if OTHER_SCRIPTS in old else ""  # sections other scripts maintain
+    doc.write_text(
+        f"""# Performance
 
 Machine: {machine()}. Absolute times are noisy on this shared machine; every ratio compares two timings
 taken alternately in one process (median of {a.repeats} repeats; 2 at N = 10,000).
@@ -399,7 +448,9 @@ Each part of one physics step timed in its own compiled loop on the state at the
   better (17 s for 10,000 bodies added one by one), nor is `<replicate>` (40 s for 2,500).
 - mj_step itself costs more per robot at 10,000 than at 1000 (cache), which the per-robot ratio includes.
 
-""" + kept)
+"""
+        + kept
+    )
     print(f"wrote {doc}")
 
 

@@ -11,6 +11,7 @@ N = 10 integrators, 40 s for N = 10 unicycles (they also end when all arrived), 
     python scripts/campaign.py --out runs/slice --scale 0.02  # a quick slice
 Prints the markdown table of docs/safety.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,8 +36,9 @@ def tasks(scale: float = 1.0) -> list[Task]:
                 for s in range(max(1, round(k * scale))):
                     # the closest start pair sweeps 1.05 r .. 2 r over the seeds
                     close = round(R_SAFE * (1.05 + 0.95 * (s % 20) / 19), 6)
-                    out.append(Task(f"{cell}/paper/s{s}", cell, {**base, "scenario": "paper", "seed": s,
-                                                                 "close_start": close}))
+                    out.append(
+                        Task(f"{cell}/paper/s{s}", cell, {**base, "scenario": "paper", "seed": s, "close_start": close})
+                    )
                 for sc in ADVERSARIAL:
                     for s in range(max(1, round(50 * scale))):
                         out.append(Task(f"{cell}/{sc}/s{s}", cell, {**base, "scenario": sc, "seed": s}))
@@ -57,33 +59,47 @@ def table(rows: list[dict]) -> str:
     cells: dict[str, list[dict]] = {}
     for r in rows:
         cells.setdefault(r["cell"], []).append(r)
-    lines = ["| cell | episodes | unsafe episodes | violations (pair-steps) | robot contacts | MuJoCo warnings | "
-             "diverged / non-finite | other errors | all reached | min swept distance (m) | guard changed the command "
-             "(share of robot-steps, incl. the speed clip) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| cell | episodes | unsafe episodes | violations (pair-steps) | robot contacts | MuJoCo warnings | "
+        "diverged / non-finite | other errors | all reached | min swept distance (m) | guard changed the command "
+        "(share of robot-steps, incl. the speed clip) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     order = {"paper": 0, "vmax": 1, "guard": 2}
 
-    def key(cell: str):   # "<dynamics>-N<n>[-<scenario>]-<mode>"
+    def key(cell: str):  # "<dynamics>-N<n>[-<scenario>]-<mode>"
         parts = cell.split("-")
         n = parts[1][1:] if len(parts) > 1 else ""
         return parts[0], int(n) if n.isdigit() else 0, "-".join(parts[2:-1]), order.get(parts[-1], 9), cell
 
     for cell, rs in sorted(cells.items(), key=lambda kv: key(kv[0])):
-        unsafe = sum(1 for r in rs if r["collision_free"] is False or "SafetyViolation" in r["error"]
-                     or "PotentialUndefined" in r["error"])
+        unsafe = sum(
+            1
+            for r in rs
+            if r["collision_free"] is False or "SafetyViolation" in r["error"] or "PotentialUndefined" in r["error"]
+        )
         nonfinite = sum(1 for r in rs if "NonFiniteError" in r["error"])
-        other = sum(1 for r in rs if r["error"] and not any(
-            k in r["error"] for k in ("SafetyViolation", "PotentialUndefined", "NonFiniteError")))
+        other = sum(
+            1
+            for r in rs
+            if r["error"]
+            and not any(k in r["error"] for k in ("SafetyViolation", "PotentialUndefined", "NonFiniteError"))
+        )
         viol = sum(int(r["violations"] or 0) for r in rs)
         contacts = sum(int(r["robot_contacts"] or 0) for r in rs)
         warns = sum(int(r["mujoco_warnings"] or 0) for r in rs)
         reached = sum(1 for r in rs if r["all_reached"] is True)
         swept = [r["min_swept_distance"] for r in rs if r["min_swept_distance"] not in ("", None)]
-        acted = [int(r["guard_modified"]) / max(1.0, r["robots"] * r["sim_seconds"] / CONTROL_PERIOD)
-                 for r in rs if r["guard_modified"] not in ("", None) and r["sim_seconds"]]
-        lines.append(f"| {cell} | {len(rs)} | {unsafe} | {viol} | {contacts} | {warns} | {nonfinite} | {other} | "
-                     f"{reached}/{len(rs)} | {f'{min(swept):.3f}' if swept else '-'} | "
-                     f"{f'{100 * sum(acted) / len(acted):.1f} %' if acted else '-'} |")
+        acted = [
+            int(r["guard_modified"]) / max(1.0, r["robots"] * r["sim_seconds"] / CONTROL_PERIOD)
+            for r in rs
+            if r["guard_modified"] not in ("", None) and r["sim_seconds"]
+        ]
+        lines.append(
+            f"| {cell} | {len(rs)} | {unsafe} | {viol} | {contacts} | {warns} | {nonfinite} | {other} | "
+            f"{reached}/{len(rs)} | {f'{min(swept):.3f}' if swept else '-'} | "
+            f"{f'{100 * sum(acted) / len(acted):.1f} %' if acted else '-'} |"
+        )
     return "\n".join(lines)
 
 
@@ -96,8 +112,10 @@ def main() -> None:
     t0 = time.perf_counter()
     res = run_campaign(interleaved(tasks(a.scale)), a.out, workers=a.workers)
     print(table(res.rows))
-    print(f"\n{len(res.rows)} episodes ({len(res.ran)} run now, {len(res.skipped)} resumed) in "
-          f"{time.perf_counter() - t0:.0f} s wall")
+    print(
+        f"\n{len(res.rows)} episodes ({len(res.ran)} run now, {len(res.skipped)} resumed) in "
+        f"{time.perf_counter() - t0:.0f} s wall"
+    )
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ errors, worst swept distance, mean makespan (over successful episodes) and its r
 for critic-sat how often the guard changed a command (robot-steps modified / robot-steps); then every
 critic-sat miss with its seed, fraction at goal and deadlock flag.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,14 +30,16 @@ def _mean(xs):
 
 def main(runs) -> None:
     rows = []
-    for run in runs:   # RUN or RUN:K (only seeds below K, e.g. a comparison resumed with fewer --seeds)
+    for run in runs:  # RUN or RUN:K (only seeds below K, e.g. a comparison resumed with fewer --seeds)
         path, _, k = run.rpartition(":") if run.rpartition(":")[2].isdigit() else (run, "", "")
         rows += [r for r in read_results(path, columns()) if not k or int(r["seed"]) < int(k)]
     cells = defaultdict(lambda: defaultdict(list))
     for r in rows:
         cells[(r["dynamics"], r["robots"], r["scenario"])][r["method"]].append(r)
-    print("| dynamics | N | scenario | method | success | violating episodes | contacts | deadlocks | errors | "
-          "worst min swept (m) | mean makespan (s) | ÷ ORCA | mean J | guard acted |")
+    print(
+        "| dynamics | N | scenario | method | success | violating episodes | contacts | deadlocks | errors | "
+        "worst min swept (m) | mean makespan (s) | ÷ ORCA | mean J | guard acted |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     misses = []
     order = {"integrator": 0, "unicycle": 1}
@@ -57,18 +60,22 @@ def main(runs) -> None:
                 guard = f"{100 * mod / steps:.2f} %" if steps else "–"
                 misses += [(key, r) for r in rs if not r["success"]]
             ratio = f"{ms / ref_ms:.2f}" if m == NEW and math.isfinite(ms) and math.isfinite(ref_ms) else "–"
-            print(f"| {key[0]} | {key[1]} | {key[2]} | {m} | {len(ok)}/{len(rs)} | "
-                  f"{sum(int(r['violations'] or 0) > 0 for r in rs)} | {sum(int(r['robot_contacts'] or 0) for r in rs)} | "
-                  f"{sum(r['deadlock'] is True for r in rs)} | {sum(bool(r['error']) for r in rs)} | {swept:.3f} | "
-                  f"{ms:.2f} | {ratio} | {_mean([r['cost_J'] for r in rs]):.4g} | {guard} |")
+            print(
+                f"| {key[0]} | {key[1]} | {key[2]} | {m} | {len(ok)}/{len(rs)} | "
+                f"{sum(int(r['violations'] or 0) > 0 for r in rs)} | {sum(int(r['robot_contacts'] or 0) for r in rs)} | "
+                f"{sum(r['deadlock'] is True for r in rs)} | {sum(bool(r['error']) for r in rs)} | {swept:.3f} | "
+                f"{ms:.2f} | {ratio} | {_mean([r['cost_J'] for r in rs]):.4g} | {guard} |"
+            )
     print()
     if misses:
         print("critic-sat misses (seed: fraction of robots at their goal at the 60 s cap, deadlock flag):")
         print()
         for (dyn, n, sc), r in misses:
-            print(f"- {dyn} N = {n} {sc}, seed {r['seed']}: {r['fraction_at_goal']:.2f} at goal, "
-                  f"deadlock {'flagged at %.1f s' % r['deadlock_time'] if r['deadlock'] else 'not flagged'}"
-                  + (f", error {r['error']}" if r["error"] else ""))
+            print(
+                f"- {dyn} N = {n} {sc}, seed {r['seed']}: {r['fraction_at_goal']:.2f} at goal, "
+                f"deadlock {'flagged at %.1f s' % r['deadlock_time'] if r['deadlock'] else 'not flagged'}"
+                + (f", error {r['error']}" if r["error"] else "")
+            )
 
 
 if __name__ == "__main__":

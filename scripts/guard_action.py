@@ -6,6 +6,7 @@ command a pair constraint changed, the largest change, infeasible solves (stdout
 (vmax = 1 m/s, 4 rad/s, 10 ms control period, 60 s cap ending when every robot has arrived: the comparison's
 settings; "modified" also counts commands the speed bound alone changed, e.g. by round-off at the disc.)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,8 +26,15 @@ def main() -> None:
         for sc in a.scenarios.split(","):
             tot = {"calls": 0, "robot_steps": 0, "modified": 0, "constrained": 0, "infeasible": 0, "max_change": 0.0}
             for seed in range(a.seeds):
-                over = {**settings(), "control_period": 0.01, "method": "critic-sat", "dynamics": dyn, "scenario": sc,
-                        "robots": a.robots, "seed": seed}
+                over = {
+                    **settings(),
+                    "control_period": 0.01,
+                    "method": "critic-sat",
+                    "dynamics": dyn,
+                    "scenario": sc,
+                    "robots": a.robots,
+                    "seed": seed,
+                }
                 if dyn == "unicycle":
                     over["turn_rate_max"] = 4.0
                 res = mj_saferl.run_episode(mj_saferl.resolve(**over))
@@ -36,9 +44,12 @@ def main() -> None:
                 for k in ("modified", "constrained", "infeasible"):
                     tot[k] += g[k]
                 tot["max_change"] = max(tot["max_change"], g["max_change"])
-            print(f"{dyn} N={a.robots} {sc} seeds 0-{a.seeds - 1}: guard calls {tot['calls']}, constrained "
-                  f"{tot['constrained']} robot-steps ({100 * tot['constrained'] / tot['robot_steps']:.3f} %), modified "
-                  f"{tot['modified']}, infeasible {tot['infeasible']}, max change {tot['max_change']:.3g}", flush=True)
+            print(
+                f"{dyn} N={a.robots} {sc} seeds 0-{a.seeds - 1}: guard calls {tot['calls']}, constrained "
+                f"{tot['constrained']} robot-steps ({100 * tot['constrained'] / tot['robot_steps']:.3f} %), modified "
+                f"{tot['modified']}, infeasible {tot['infeasible']}, max change {tot['max_change']:.3g}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ wrong     : an answer that is false: a summary.json for an unfinished run, colli
             process, a refused second writer that still wrote, a torn or duplicate results row, a summary
             minimum distance that the log contradicts
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,6 +53,7 @@ def record(kind: str, verdict: str, note: str = "") -> None:
 def _strict(path: Path):
     def bad(name):
         raise ValueError(name)
+
     return json.loads(path.read_text(), parse_constant=bad)
 
 
@@ -128,9 +130,33 @@ def verdict(code, err: str, tree: Path | None = None) -> tuple[str, str]:
 
 # -- 1. configurations ---------------------------------------------------------------------------
 
-HOSTILE = ["0", "-1", "1e308", "-1e308", "1e-308", "1e-9", "nan", "inf", "-inf", "true", "false", '""', '"x"',
-           "[]", "[[true, false]]", "[1, 2]", "9223372036854775807", "-9223372036854775808", "3", "0.5",
-           '"unicycle"', "{a = 1}", "[" * 40 + "]" * 40, "1e6", "10000000"]
+HOSTILE = [
+    "0",
+    "-1",
+    "1e308",
+    "-1e308",
+    "1e-308",
+    "1e-9",
+    "nan",
+    "inf",
+    "-inf",
+    "true",
+    "false",
+    '""',
+    '"x"',
+    "[]",
+    "[[true, false]]",
+    "[1, 2]",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "3",
+    "0.5",
+    '"unicycle"',
+    "{a = 1}",
+    "[" * 40 + "]" * 40,
+    "1e6",
+    "10000000",
+]
 
 
 def trial_configs(n: int, runs: int, work: Path, rng: random.Random) -> None:
@@ -145,8 +171,12 @@ def trial_configs(n: int, runs: int, work: Path, rng: random.Random) -> None:
         v, note = verdict(code, err)
         record("configs", v, f"{lines}: {note}")
     # binary / huge / deep files
-    for name, data in [("binary", bytes(range(256)) * 8), ("utf16", "robots = 3\n".encode("utf-16")),
-                       ("deep", b"starts = " + b"[" * 10000 + b"]" * 10000), ("empty", b"")]:
+    for name, data in [
+        ("binary", bytes(range(256)) * 8),
+        ("utf16", "robots = 3\n".encode("utf-16")),
+        ("deep", b"starts = " + b"[" * 10000 + b"]" * 10000),
+        ("empty", b""),
+    ]:
         f = work / f"{name}.toml"
         f.write_bytes(data)
         code, err = in_process(["config", "--config", str(f)], 60)
@@ -155,8 +185,10 @@ def trial_configs(n: int, runs: int, work: Path, rng: random.Random) -> None:
     record("configs", *verdict(code, err))
     # a sample actually run (short), in the same process
     for i in range(runs):
-        lines = [f"{rng.choice(['alpha', 'F', 'vmax', 'close_start', 'start_box', 'goal_circle_radius', 'weight_init_std', 'control_period', 'timestep', 'guard', 'robots'])} = "
-                 f"{rng.choice(['0.5', '1e6', '1e300', '0.11', '0.3', '2.0', '4', 'true', '0.01', '0.05'])}"]
+        lines = [
+            f"{rng.choice(['alpha', 'F', 'vmax', 'close_start', 'start_box', 'goal_circle_radius', 'weight_init_std', 'control_period', 'timestep', 'guard', 'robots'])} = "
+            f"{rng.choice(['0.5', '1e6', '1e300', '0.11', '0.3', '2.0', '4', 'true', '0.01', '0.05'])}"
+        ]
         lines += ["duration = 0.3"]
         d = work / f"run{i}"
         d.mkdir()
@@ -170,6 +202,7 @@ def trial_configs(n: int, runs: int, work: Path, rng: random.Random) -> None:
 
 # -- 2. command lines ------------------------------------------------------------------------------
 
+
 def cli_cases(work: Path, run_dir: Path) -> list[list[str]]:
     w = str(work)
     bad_log = work / "badlog"
@@ -178,33 +211,75 @@ def cli_cases(work: Path, run_dir: Path) -> list[list[str]]:
         (bad_log / f).write_bytes((run_dir / f).read_bytes())
     (bad_log / "log.npz").write_bytes((run_dir / "log.npz").read_bytes()[:200])
     cases = [
-        ["run", "--robots", "-1"], ["run", "--robots", "0"], ["run", "--robots", "x"], ["run", "--robots", "10000000"],
-        ["run", "--seed", "-1"], ["run", "--duration", "0"], ["run", "--duration", "1e-9"], ["run", "--duration", "nan"],
-        ["run", "--duration", "1e308"], ["run", "--duration", "1e6"], ["run", "--set", "dynamics=unicycle", "--duration", "0.1"],
-        ["run", "--set", "preset=3"], ["run", "--set", "file=x"], ["run", "--set", "="], ["run", "--set", "x"],
-        ["run", "--set", "starts=[[true, false]]"], ["run", "--set", "detection_radius=1e308"],
-        ["run", "--set", "log_interval=1e308"], ["run", "--set", "start_box=1e308"], ["run", "--set", "method=nope"],
-        ["run", "--set", "guard=true"], ["run", "--set", "guard_gamma=0"], ["run", "--dynamics", ""],
-        ["run", "--config", "/dev/zero"], ["run", "--config", "/"], ["run", "--config", "/nonexistent"],
-        ["run", "--out", "/", "--overwrite", "--duration", "0.1"], ["run", "--out", ".", "--overwrite", "--duration", "0.1"],
-        ["run", "--out", "..", "--overwrite", "--duration", "0.1"], ["run", "--out", "/proc/x", "--duration", "0.1"],
-        ["run", "--out", w + "/" + "x" * 300, "--duration", "0.1"], ["run", "--out", str(run_dir / "summary.json") + "/x"],
-        ["run", "--video", "--duration", "0.1"], ["run", "--video", "--width", "321", "--out", w + "/v1"],
-        ["run", "--video", "--fps", "1e9", "--out", w + "/v2"], ["run", "--video", "--video-seconds", "1e9", "--out", w + "/v3"],
-        ["run", "--bogus"], ["run", "--continue-on-violation", "--duration", "0.1", "--no-figures", "--out", w + "/cv"],
-        ["config", "--robots", "1000000", "--scenario", "dense-random"], ["config", "--preset", "nope"],
-        ["config", "--set", "robots=9223372036854775807"], ["config", "--set", "seed=-1"],
-        ["render", w + "/nonexistent"], ["render", str(bad_log)], ["render", str(run_dir), "--fps", "0"],
-        ["render", str(run_dir), "--width", "99999"], ["render", str(run_dir), "--height", "7"],
-        ["figures", str(bad_log)], ["figures", "/"], ["figures", str(run_dir / "log.npz")],
-        ["campaign", "--seeds", "0", "--out", w + "/c1"], ["campaign", "--seeds", "-3", "--out", w + "/c2"],
-        ["campaign", "--modes", "", "--out", w + "/c3"], ["campaign", "--dynamics", "", "--out", w + "/c4"],
-        ["campaign", "--first-seed", "-1", "--out", w + "/c5"], ["campaign", "--set", "robots=5", "--out", w + "/c6"],
-        ["campaign", "--modes", "nope", "--out", w + "/c7"], ["campaign", "--workers", "0", "--out", w + "/c8"],
-        ["campaign", "--out", str(run_dir)], ["campaign", "--address", "x", "--out", w + "/c9"],
-        ["compare", "--seed-start", "-5", "--out", w + "/d1"], ["compare", "--methods", "", "--out", w + "/d2"],
-        ["compare", "--methods", "nope", "--out", w + "/d3"], ["compare", "--seeds", "0", "--out", w + "/d4"],
-        ["compare", "--out", str(run_dir)], ["nope"], [], ["--debugx"], ["run", "--help"],
+        ["run", "--robots", "-1"],
+        ["run", "--robots", "0"],
+        ["run", "--robots", "x"],
+        ["run", "--robots", "10000000"],
+        ["run", "--seed", "-1"],
+        ["run", "--duration", "0"],
+        ["run", "--duration", "1e-9"],
+        ["run", "--duration", "nan"],
+        ["run", "--duration", "1e308"],
+        ["run", "--duration", "1e6"],
+        ["run", "--set", "dynamics=unicycle", "--duration", "0.1"],
+        ["run", "--set", "preset=3"],
+        ["run", "--set", "file=x"],
+        ["run", "--set", "="],
+        ["run", "--set", "x"],
+        ["run", "--set", "starts=[[true, false]]"],
+        ["run", "--set", "detection_radius=1e308"],
+        ["run", "--set", "log_interval=1e308"],
+        ["run", "--set", "start_box=1e308"],
+        ["run", "--set", "method=nope"],
+        ["run", "--set", "guard=true"],
+        ["run", "--set", "guard_gamma=0"],
+        ["run", "--dynamics", ""],
+        ["run", "--config", "/dev/zero"],
+        ["run", "--config", "/"],
+        ["run", "--config", "/nonexistent"],
+        ["run", "--out", "/", "--overwrite", "--duration", "0.1"],
+        ["run", "--out", ".", "--overwrite", "--duration", "0.1"],
+        ["run", "--out", "..", "--overwrite", "--duration", "0.1"],
+        ["run", "--out", "/proc/x", "--duration", "0.1"],
+        ["run", "--out", w + "/" + "x" * 300, "--duration", "0.1"],
+        ["run", "--out", str(run_dir / "summary.json") + "/x"],
+        ["run", "--video", "--duration", "0.1"],
+        ["run", "--video", "--width", "321", "--out", w + "/v1"],
+        ["run", "--video", "--fps", "1e9", "--out", w + "/v2"],
+        ["run", "--video", "--video-seconds", "1e9", "--out", w + "/v3"],
+        ["run", "--bogus"],
+        ["run", "--continue-on-violation", "--duration", "0.1", "--no-figures", "--out", w + "/cv"],
+        ["config", "--robots", "1000000", "--scenario", "dense-random"],
+        ["config", "--preset", "nope"],
+        ["config", "--set", "robots=9223372036854775807"],
+        ["config", "--set", "seed=-1"],
+        ["render", w + "/nonexistent"],
+        ["render", str(bad_log)],
+        ["render", str(run_dir), "--fps", "0"],
+        ["render", str(run_dir), "--width", "99999"],
+        ["render", str(run_dir), "--height", "7"],
+        ["figures", str(bad_log)],
+        ["figures", "/"],
+        ["figures", str(run_dir / "log.npz")],
+        ["campaign", "--seeds", "0", "--out", w + "/c1"],
+        ["campaign", "--seeds", "-3", "--out", w + "/c2"],
+        ["campaign", "--modes", "", "--out", w + "/c3"],
+        ["campaign", "--dynamics", "", "--out", w + "/c4"],
+        ["campaign", "--first-seed", "-1", "--out", w + "/c5"],
+        ["campaign", "--set", "robots=5", "--out", w + "/c6"],
+        ["campaign", "--modes", "nope", "--out", w + "/c7"],
+        ["campaign", "--workers", "0", "--out", w + "/c8"],
+        ["campaign", "--out", str(run_dir)],
+        ["campaign", "--address", "x", "--out", w + "/c9"],
+        ["compare", "--seed-start", "-5", "--out", w + "/d1"],
+        ["compare", "--methods", "", "--out", w + "/d2"],
+        ["compare", "--methods", "nope", "--out", w + "/d3"],
+        ["compare", "--seeds", "0", "--out", w + "/d4"],
+        ["compare", "--out", str(run_dir)],
+        ["nope"],
+        [],
+        ["--debugx"],
+        ["run", "--help"],
     ]
     return cases
 
@@ -214,15 +289,24 @@ def trial_cli(work: Path, run_dir: Path) -> None:
         before = {p for p in work.rglob("*")}
         code, err = in_process(argv, 300)
         v, note = verdict(code, err, None)
-        if v == "clean":    # what this invocation wrote
-            why = next((f"{p}: " + w for p in sorted(set(work.rglob("*")) - before) if p.is_dir()
-                        for w in [check_tree(p)] if w), None)
+        if v == "clean":  # what this invocation wrote
+            why = next(
+                (
+                    f"{p}: " + w
+                    for p in sorted(set(work.rglob("*")) - before)
+                    if p.is_dir()
+                    for w in [check_tree(p)]
+                    if w
+                ),
+                None,
+            )
             if why:
                 v, note = "wrong", why
         record("cli", v, f"{argv}: {note}")
 
 
 # -- 3. signals -----------------------------------------------------------------------------------
+
 
 def _session(sid: int) -> list[int]:
     out = []
@@ -232,7 +316,7 @@ def _session(sid: int) -> list[int]:
                 st = (p / "stat").read_text()
             except OSError:
                 continue
-            f = st[st.rindex(")") + 2:].split()
+            f = st[st.rindex(")") + 2 :].split()
             if f[0] != "Z" and int(f[3]) == sid:
                 out.append(int(p.name))
     return out
@@ -244,12 +328,33 @@ def trial_signals(work: Path, moments=(0.5, 2.0, 4.0, 8.0)) -> None:
             for at in moments:
                 d = Path(tempfile.mkdtemp(dir=work))
                 out = d / "o"
-                argv = (["run", "--duration", "60", "--no-progress", "--out", str(out)] if cmd == "run" else
-                        ["campaign", "--robots", "3", "--seeds", "50", "--duration", "2", "--workers", "2",
-                         "--no-progress", "--out", str(out)])
-                p = subprocess.Popen([sys.executable, "-m", "mj_saferl", *argv], env=ENV, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, start_new_session=True,
-                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                argv = (
+                    ["run", "--duration", "60", "--no-progress", "--out", str(out)]
+                    if cmd == "run"
+                    else [
+                        "campaign",
+                        "--robots",
+                        "3",
+                        "--seeds",
+                        "50",
+                        "--duration",
+                        "2",
+                        "--workers",
+                        "2",
+                        "--no-progress",
+                        "--out",
+                        str(out),
+                    ]
+                )
+                p = subprocess.Popen(
+                    [sys.executable, "-m", "mj_saferl", *argv],
+                    env=ENV,
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.PIPE,
+                    text=True,
+                    start_new_session=True,
+                    preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                )
                 time.sleep(at)
                 p.send_signal(sig)
                 try:
@@ -279,12 +384,18 @@ def trial_signals(work: Path, moments=(0.5, 2.0, 4.0, 8.0)) -> None:
                     record("signals", "traceback", f"{note}: exit {p.returncode}: {err.strip()[-300:]}")
                     continue
                 v, why = verdict(p.returncode, err, d)
-                if v == "clean" and cmd == "run" and p.returncode == 130 and (out.exists() or list(d.glob(".*incomplete*"))):
+                if (
+                    v == "clean"
+                    and cmd == "run"
+                    and p.returncode == 130
+                    and (out.exists() or list(d.glob(".*incomplete*")))
+                ):
                     v, why = "wrong", "interrupted run left a directory"
                 record("signals", v, f"{note}: {why}")
 
 
 # -- 4. a full disk (a file-size limit: writes fail with EFBIG, as with ENOSPC) ------------------------
+
 
 def _limit(nbytes):
     import resource
@@ -292,23 +403,48 @@ def _limit(nbytes):
     def fn():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+
     return fn
 
 
 def trial_disk(work: Path, run_dir: Path) -> None:
     for limit in (2_000, 20_000, 200_000, 2_000_000):
-        for kind, argv in [("run", ["run", "--robots", "10", "--duration", "2", "--no-progress", "--video", "--width",
-                                    "160", "--height", "120"]),
-                           ("render", ["render", str(run_dir), "--width", "160", "--height", "120", "--no-progress"]),
-                           ("figures", ["figures", str(run_dir)]),
-                           ("campaign", ["campaign", "--robots", "3", "--seeds", "3", "--duration", "0.2", "--workers",
-                                         "1", "--no-progress"])]:
+        for kind, argv in [
+            (
+                "run",
+                [
+                    "run",
+                    "--robots",
+                    "10",
+                    "--duration",
+                    "2",
+                    "--no-progress",
+                    "--video",
+                    "--width",
+                    "160",
+                    "--height",
+                    "120",
+                ],
+            ),
+            ("render", ["render", str(run_dir), "--width", "160", "--height", "120", "--no-progress"]),
+            ("figures", ["figures", str(run_dir)]),
+            (
+                "campaign",
+                ["campaign", "--robots", "3", "--seeds", "3", "--duration", "0.2", "--workers", "1", "--no-progress"],
+            ),
+        ]:
             d = Path(tempfile.mkdtemp(dir=work))
             out = d / ("v.mp4" if kind == "render" else "o")
             argv = argv + ["--out", str(out)]
             try:
-                r = subprocess.run([sys.executable, "-m", "mj_saferl", *argv], env=ENV, capture_output=True, text=True,
-                                   preexec_fn=_limit(limit), timeout=300)
+                r = subprocess.run(
+                    [sys.executable, "-m", "mj_saferl", *argv],
+                    env=ENV,
+                    capture_output=True,
+                    text=True,
+                    preexec_fn=_limit(limit),
+                    timeout=300,
+                )
             except subprocess.TimeoutExpired:
                 record("disk", "hung", f"{kind} limit {limit}")
                 continue
@@ -322,18 +458,37 @@ def trial_disk(work: Path, run_dir: Path) -> None:
 
 # -- 5. concurrency ------------------------------------------------------------------------------
 
+
 def trial_concurrency(work: Path, repeats: int = 3) -> None:
     from mj_saferl.experiments.campaign import read_results
 
     for i in range(repeats):
         out = work / f"conc{i}"
-        argv = ["campaign", "--robots", "3", "--seeds", "40", "--duration", "0.3", "--workers", "1", "--no-progress",
-                "--out", str(out)]
-        a = subprocess.Popen([sys.executable, "-m", "mj_saferl", *argv], env=ENV, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+        argv = [
+            "campaign",
+            "--robots",
+            "3",
+            "--seeds",
+            "40",
+            "--duration",
+            "0.3",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+        a = subprocess.Popen(
+            [sys.executable, "-m", "mj_saferl", *argv],
+            env=ENV,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         time.sleep(6 + i)
-        b = subprocess.run([sys.executable, "-m", "mj_saferl", *argv], env=ENV, capture_output=True, text=True,
-                           timeout=600)
+        b = subprocess.run(
+            [sys.executable, "-m", "mj_saferl", *argv], env=ENV, capture_output=True, text=True, timeout=600
+        )
         try:
             _, aerr = a.communicate(timeout=900)
         except subprocess.TimeoutExpired:
@@ -349,8 +504,12 @@ def trial_concurrency(work: Path, repeats: int = 3) -> None:
             record("concurrency", "hung", f"{why_a} {why_b}")
         elif "traceback" in (va, vb):
             record("concurrency", "traceback", f"{why_a} {why_b}")
-        elif not ok_rows or (b.returncode == 0 and a.returncode == 0 and "another mj-saferl process" not in b.stderr
-                             and "already done" not in b.stdout):
+        elif not ok_rows or (
+            b.returncode == 0
+            and a.returncode == 0
+            and "another mj-saferl process" not in b.stderr
+            and "already done" not in b.stdout
+        ):
             record("concurrency", "wrong", f"rows {len(rows)}, lines {len(lines)}; second: {b.returncode} {b.stderr}")
         else:
             record("concurrency", "clean")
@@ -358,15 +517,25 @@ def trial_concurrency(work: Path, repeats: int = 3) -> None:
 
 # -- 6. numerical stress -----------------------------------------------------------------------------
 
+
 def trial_stress(work: Path, n: int, rng: random.Random) -> None:
     from mj_saferl.core.kernel import DENSE_MAX
 
     for i in range(n):
-        over = {"robots": rng.choice([2, 5, 10, 30]), "seed": rng.randrange(1000),
-                "close_start": rng.choice([None, 0.1001, 0.105, 0.15]), "alpha": rng.choice([0.001, 10.0, 1e4]),
-                "vmax": rng.choice([None, 2.0, 10.0]), "scenario": rng.choice(["paper", "antipodal", "head-on", "crossing"]),
-                "dynamics": rng.choice(["integrator", "unicycle"]), "duration": 1.0, "stop_on_violation": rng.random() < 0.5,
-                "timestep": 0.002, "control_period": 0.002, "log_interval": 0.002}
+        over = {
+            "robots": rng.choice([2, 5, 10, 30]),
+            "seed": rng.randrange(1000),
+            "close_start": rng.choice([None, 0.1001, 0.105, 0.15]),
+            "alpha": rng.choice([0.001, 10.0, 1e4]),
+            "vmax": rng.choice([None, 2.0, 10.0]),
+            "scenario": rng.choice(["paper", "antipodal", "head-on", "crossing"]),
+            "dynamics": rng.choice(["integrator", "unicycle"]),
+            "duration": 1.0,
+            "stop_on_violation": rng.random() < 0.5,
+            "timestep": 0.002,
+            "control_period": 0.002,
+            "log_interval": 0.002,
+        }
         if over["close_start"] is None or over["scenario"] != "paper":
             over.pop("close_start")
         argv = ["run", "--no-progress", "--no-figures", "--out", str(work / f"s{i}")]
@@ -406,8 +575,9 @@ def main() -> int:
     kinds = args.kinds.split(",")
     t0 = time.time()
     if "configs" in kinds:
-        trial_configs(100 if args.quick else 417, 8 if args.quick else 30, work / "configs", rng) \
-            if (work / "configs").mkdir(exist_ok=True) is None else None
+        trial_configs(100 if args.quick else 417, 8 if args.quick else 30, work / "configs", rng) if (
+            work / "configs"
+        ).mkdir(exist_ok=True) is None else None
     if "cli" in kinds:
         (work / "cli").mkdir(exist_ok=True)
         trial_cli(work / "cli", run_dir)
@@ -429,8 +599,10 @@ def main() -> int:
         print(f"{kind:<12} {c['tried']:>6} {c['clean']:>6} {c['traceback']:>10} {c['hung']:>5} {c['wrong']:>6}")
         for k in total:
             total[k] += c[k]
-    print(f"{'all':<12} {total['tried']:>6} {total['clean']:>6} {total['traceback']:>10} {total['hung']:>5} "
-          f"{total['wrong']:>6}   ({time.time() - t0:.0f} s; work directory {work})")
+    print(
+        f"{'all':<12} {total['tried']:>6} {total['clean']:>6} {total['traceback']:>10} {total['hung']:>5} "
+        f"{total['wrong']:>6}   ({time.time() - t0:.0f} s; work directory {work})"
+    )
     for kind, ex in EXAMPLES.items():
         for e in ex:
             print(f"  {kind}: {e}")

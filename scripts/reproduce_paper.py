@@ -6,6 +6,7 @@
 Figure numbers follow the paper: 1-4 single integrators (error, min distance, trajectories,
 weights), 5-8 unicycles. The run directories are kept next to them (integrator/, unicycle/).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,9 @@ def main() -> None:
         run = a.out / dyn
         res = mj_saferl.run_episode(cfg, out=run, overwrite=True)
         s = res.summary
-        print(f"{dyn}: {json.dumps({k2: s[k2] for k2 in ('sim_seconds', 'min_distance', 'min_swept_distance', 'violations', 'robot_contacts', 'reached', 'final_max_error', 'wall_seconds')})}")
+        print(
+            f"{dyn}: {json.dumps({k2: s[k2] for k2 in ('sim_seconds', 'min_distance', 'min_swept_distance', 'violations', 'robot_contacts', 'reached', 'final_max_error', 'wall_seconds')})}"
+        )
         for j, (path, name) in enumerate(zip(write_figures(run), FIGURE_FILES)):
             target = a.out / f"fig{4 * k + j + 1}_{dyn}_{name.removeprefix('fig_')}"
             shutil.copyfile(path, target)

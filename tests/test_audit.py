@@ -1,8 +1,14 @@
 import numpy as np
 import pytest
 
-from mj_saferl.safety.audit import Auditor, NonFiniteError, SafetyViolation, audit_trajectory, check_finite, \
-    swept_min_distance
+from mj_saferl.safety.audit import (
+    Auditor,
+    NonFiniteError,
+    SafetyViolation,
+    audit_trajectory,
+    check_finite,
+    swept_min_distance,
+)
 
 
 def test_swept_head_on_crossing_is_zero_at_midpoint():
@@ -37,7 +43,7 @@ def test_auditor_sees_a_pair_that_tunnels_between_samples():
     r = 0.1
     aud = Auditor(r, 1.0)
     prev = np.array([[-0.15, 0.0], [0.15, 0.0], [5.0, 5.0]])
-    new = np.array([[0.15, 0.0], [-0.15, 0.0], [5.0, 5.0]])   # swapped: both samples 0.3 apart
+    new = np.array([[0.15, 0.0], [-0.15, 0.0], [5.0, 5.0]])  # swapped: both samples 0.3 apart
     assert np.linalg.norm(prev[0] - prev[1]) > r and np.linalg.norm(new[0] - new[1]) > r
     n = aud.update(0.01, prev, new, np.ones(3, dtype=bool))
     assert n == 1
@@ -45,8 +51,12 @@ def test_auditor_sees_a_pair_that_tunnels_between_samples():
     assert s["violations"] == 1
     assert s["min_distance"] == pytest.approx(0.3)
     assert s["min_swept_distance"] == pytest.approx(0.0, abs=1e-12)
-    assert s["first_violation"] == {"time": 0.01, "pair": [0, 1], "distance": pytest.approx(0.0, abs=1e-12),
-                                    "kind": "swept"}
+    assert s["first_violation"] == {
+        "time": 0.01,
+        "pair": [0, 1],
+        "distance": pytest.approx(0.0, abs=1e-12),
+        "kind": "swept",
+    }
 
 
 def test_auditor_stop_on_violation_raises_with_details():
@@ -116,8 +126,9 @@ def test_auditor_over_many_steps_matches_brute_force():
     brute_viol, brute_min, brute_c = 0, np.inf, np.linalg.norm(P[0, a] - P[0, b], axis=1).min()
     for k in range(1, len(P)):
         aud.update(k, P[k - 1], P[k])
-        ds = np.minimum(swept_min_distance(P[k - 1, a], P[k, a], P[k - 1, b], P[k, b]),
-                        np.linalg.norm(P[k, a] - P[k, b], axis=1))
+        ds = np.minimum(
+            swept_min_distance(P[k - 1, a], P[k, a], P[k - 1, b], P[k, b]), np.linalg.norm(P[k, a] - P[k, b], axis=1)
+        )
         brute_viol += int(np.sum(ds <= r))
         brute_min = min(brute_min, ds.min())
         brute_c = min(brute_c, np.linalg.norm(P[k, a] - P[k, b], axis=1).min())

@@ -1,5 +1,6 @@
 """Baselines ORCA (RVO2) and CBF (Clarabel): control() on a tiny Euler loop, the CBF's constraints, the
 si -> unicycle map, and full MuJoCo episodes through Config(method=...)."""
+
 import json
 from types import SimpleNamespace
 
@@ -17,7 +18,7 @@ R, r, DT, VMAX = 1.0, 0.1, 0.002, 1.0
 
 
 def make_setup(goals, dynamics="integrator", turn_rate_max=None, **cfg):
-    config = SimpleNamespace(**{"vmax": VMAX, "turn_rate_max": turn_rate_max, **cfg})   # options: the defaults
+    config = SimpleNamespace(**{"vmax": VMAX, "turn_rate_max": turn_rate_max, **cfg})  # options: the defaults
     return MethodSetup(config, dynamics, np.asarray(goals, float), None, R, r, DT, VMAX, turn_rate_max)
 
 
@@ -66,7 +67,7 @@ def test_cbf_output_satisfies_its_constraints(rng):
     for trial in range(20):
         n = 12
         p = rng.uniform(-1.2, 1.2, (n, 2))
-        keep = [0]   # pairs start outside D_s (then the QP is feasible)
+        keep = [0]  # pairs start outside D_s (then the QP is feasible)
         for i in range(1, n):
             if np.min(np.linalg.norm(p[keep] - p[i], axis=1)) > 0.13:
                 keep.append(i)
@@ -79,24 +80,24 @@ def test_cbf_output_satisfies_its_constraints(rng):
         for i in range(len(p)):
             d = p[i] - p
             dist2 = np.einsum("ij,ij->i", d, d)
-            nb = (dist2 <= R ** 2) & (np.arange(len(p)) != i)
+            nb = (dist2 <= R**2) & (np.arange(len(p)) != i)
             lhs = -2 * d[nb] @ u[i]
-            rhs = 0.5 * m.gamma * (dist2[nb] - m.Ds ** 2)
+            rhs = 0.5 * m.gamma * (dist2[nb] - m.Ds**2)
             assert np.all(lhs <= rhs + 1e-6), (trial, i, lhs - rhs)
             if not nb.any():
-                np.testing.assert_allclose(u[i], nominal[i])   # no neighbour: the nominal is optimal
+                np.testing.assert_allclose(u[i], nominal[i])  # no neighbour: the nominal is optimal
         assert m.summary()["infeasible_stops"] == 0
 
 
 def test_cbf_ignores_inactive_and_stops_when_infeasible():
     goals = np.array([[5.0, 0.0], [5.0, 1.0], [-5.0, 0.0], [0.0, 0.5]])
-    p = np.array([[0.0, 0.0], [0.11, 0.0], [-0.11, 0.0], [0.0, 0.3]])   # 0 squeezed inside D_s by 1 and 2
+    p = np.array([[0.0, 0.0], [0.11, 0.0], [-0.11, 0.0], [0.0, 0.3]])  # 0 squeezed inside D_s by 1 and 2
     m = CbfMethod(make_setup(goals))
     active = np.array([True, True, True, False])
     u = m.control(0.0, p, None, np.zeros_like(p), active)
-    np.testing.assert_array_equal(u[0], 0.0)                       # must go both ways: stopped
+    np.testing.assert_array_equal(u[0], 0.0)  # must go both ways: stopped
     assert m.summary()["infeasible_stops"] == 1 and m.summary()["infeasible_calls"] == 1
-    assert u[1, 0] > 0 and u[2, 0] < 0                             # the others are pushed out
+    assert u[1, 0] > 0 and u[2, 0] < 0  # the others are pushed out
     # the inactive robot 3 (0.3 m away) is not a neighbour: same result without it
     u3 = CbfMethod(make_setup(goals[:3])).control(0.0, p[:3], None, np.zeros((3, 2)), active[:3])
     np.testing.assert_allclose(u[:3], u3)
@@ -104,7 +105,7 @@ def test_cbf_ignores_inactive_and_stops_when_infeasible():
 
 def test_orca_inactive_robots_are_parked():
     goals = np.array([[2.0, 0.0], [-2.0, 0.0]])
-    p = np.array([[-0.2, 0.0], [0.0, 0.0]])            # robot 1 sits in robot 0's way but has left the scene
+    p = np.array([[-0.2, 0.0], [0.0, 0.0]])  # robot 1 sits in robot 0's way but has left the scene
     m = OrcaMethod(make_setup(goals))
     u = m.control(0.0, p, None, np.zeros_like(p), np.array([True, False]))
     np.testing.assert_allclose(u[0], [VMAX, 0.0], atol=1e-5)
@@ -146,6 +147,7 @@ def test_goal_velocity_saturates_and_stops():
 
 # ---- full MuJoCo episodes ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("method", ["orca", "cbf"])
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
 def test_episode_head_on(method, dynamics):
@@ -153,12 +155,13 @@ def test_episode_head_on(method, dynamics):
     from mj_saferl import run_episode
 
     extra = {"turn_rate_max": 4.0} if dynamics == "unicycle" else {}
-    res = run_episode(resolve(dynamics=dynamics, robots=2, scenario="head-on", method=method, vmax=1.0,
-                              duration=20, seed=0, **extra))
+    res = run_episode(
+        resolve(dynamics=dynamics, robots=2, scenario="head-on", method=method, vmax=1.0, duration=20, seed=0, **extra)
+    )
     s = res.summary
     assert s["collision_free"], s
     assert s["all_reached"], s
-    json.dumps(s["method_info"])   # written to summary.json
+    json.dumps(s["method_info"])  # written to summary.json
 
 
 @pytest.mark.parametrize("method", ["orca", "cbf"])
@@ -166,6 +169,7 @@ def test_episode_antipodal_10(method):
     from mj_saferl import resolve
     from mj_saferl import run_episode
 
-    res = run_episode(resolve(dynamics="integrator", robots=10, scenario="antipodal", method=method, vmax=1.0,
-                              duration=20, seed=0))
+    res = run_episode(
+        resolve(dynamics="integrator", robots=10, scenario="antipodal", method=method, vmax=1.0, duration=20, seed=0)
+    )
     assert res.summary["collision_free"], res.summary

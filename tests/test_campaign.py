@@ -69,8 +69,10 @@ def test_interrupted_campaign_resumes_with_the_rest(tmp_path):
 
 
 def test_errors_are_recorded_per_task(tmp_path):
-    tasks = [{"id": "bad", "cell": "x", "robots": 3, "alpha": -1.0, **{k: v for k, v in TINY.items() if k != "alpha"}},
-             {"id": "typo", "cell": "x", "robts": 3}]
+    tasks = [
+        {"id": "bad", "cell": "x", "robots": 3, "alpha": -1.0, **{k: v for k, v in TINY.items() if k != "alpha"}},
+        {"id": "typo", "cell": "x", "robts": 3},
+    ]
     res = run_campaign(tasks, tmp_path, workers=1, progress=False)
     errs = {r["id"]: r["error"] for r in res.rows}
     assert errs["bad"].startswith("ConfigError: alpha")
@@ -90,7 +92,7 @@ def test_torn_last_line_is_dropped_on_resume(tmp_path):
     CALLS.clear()
     run_campaign(tiny_tasks()[:1], tmp_path, workers=1, progress=False, runner=counting_runner)
     with (tmp_path / "results.csv").open("a") as fh:
-        fh.write("a/s1,a,1,3,integ")          # a crash mid-write
+        fh.write("a/s1,a,1,3,integ")  # a crash mid-write
     CALLS.clear()
     res = run_campaign(tiny_tasks()[:2], tmp_path, workers=1, progress=False, runner=counting_runner)
     assert CALLS == ["a/s1"] and [r["id"] for r in res.rows] == ["a/s0", "a/s1"]
@@ -112,9 +114,18 @@ def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
 
     def fake_run_episode(cfg, out=None, progress=None, overwrite=False, reuse=False):
         exc = SafetyViolation(0.25, (0, 1), 0.05, "swept", cfg.safety_distance)
-        exc.result = types.SimpleNamespace(summary={
-            "collision_free": False, "min_distance": 0.3, "robot_contacts": 0, "reached": 0,
-            "all_reached": False, "sim_seconds": 0.25, "violations": 1, "min_swept_distance": 0.05})
+        exc.result = types.SimpleNamespace(
+            summary={
+                "collision_free": False,
+                "min_distance": 0.3,
+                "robot_contacts": 0,
+                "reached": 0,
+                "all_reached": False,
+                "sim_seconds": 0.25,
+                "violations": 1,
+                "min_swept_distance": 0.05,
+            }
+        )
         raise exc
 
     monkeypatch.setattr(mj_saferl, "run_episode", fake_run_episode)
@@ -133,9 +144,11 @@ def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
     import time
 
     out = tmp_path / "camp"
-    code = ("from mj_saferl.experiments.campaign import Task, run_campaign\n"
-            "ts = [Task(f's{s}', 'c', dict(robots=3, duration=3.0, seed=s)) for s in range(40)]\n"
-            f"run_campaign(ts, {str(out)!r}, workers=2, progress=False)\n")
+    code = (
+        "from mj_saferl.experiments.campaign import Task, run_campaign\n"
+        "ts = [Task(f's{s}', 'c', dict(robots=3, duration=3.0, seed=s)) for s in range(40)]\n"
+        f"run_campaign(ts, {str(out)!r}, workers=2, progress=False)\n"
+    )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     kids = []
     try:
@@ -172,6 +185,7 @@ def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
 
 # -- Ray backend ------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def ray_instance():
     """One local Ray instance (2 CPUs) for the module's Ray tests; RayBackend leaves it running."""
@@ -190,7 +204,7 @@ def test_ray_backend_gives_the_rows_of_the_local_backend(tmp_path, ray_instance)
     r_local = run_campaign(tiny_tasks(), tmp_path / "local", backend="local", workers=2, progress=False)
     assert all(r["error"] == "" for r in r_ray.rows), [r["error"] for r in r_ray.rows]
     assert strip_wall(r_ray.rows) == strip_wall(r_local.rows)
-    assert ray_instance.is_initialized()          # not shut down: the backend did not start it
+    assert ray_instance.is_initialized()  # not shut down: the backend did not start it
     again = run_campaign(tiny_tasks(), tmp_path / "ray", backend="ray", progress=False)
     assert again.ran == [] and len(again.skipped) == 4
 
@@ -200,7 +214,7 @@ def test_ray_backend_stops_early_consumers_cleanly(ray_instance):
 
     it = RayBackend().map(run_task, [Task(f"s{s}", "c", dict(robots=3, seed=s, **TINY)) for s in range(4)])
     first = next(it)
-    it.close()                                    # like an interrupt: the rest is cancelled
+    it.close()  # like an interrupt: the rest is cancelled
     assert first["error"] == "" and first["id"].startswith("s")
 
 
@@ -210,7 +224,7 @@ def test_missing_ray_is_a_one_line_error(monkeypatch, tmp_path, capsys):
     from mj_saferl import cli
     from mj_saferl.experiments.campaign import RayBackend
 
-    monkeypatch.setitem(sys.modules, "ray", None)   # "import ray" fails
+    monkeypatch.setitem(sys.modules, "ray", None)  # "import ray" fails
     with pytest.raises(ImportError, match=r"pip install 'mj-saferl\[ray\]'"):
         RayBackend()
     assert cli.main(["campaign", "--backend", "ray", "--out", str(tmp_path / "c"), "--no-progress"]) == 2
@@ -225,11 +239,44 @@ def test_campaign_and_compare_exit_nonzero_and_count_errored_episodes(tmp_path, 
     assert code == cli.EXIT_EPISODE_ERRORS
     assert (tmp_path / "c" / "summary.json").exists() and len(read_results(tmp_path / "c")) == 2
     assert "2 of 2 episodes ended in an error" in capsys.readouterr().err
-    code = cli.main(["compare", "--methods", "critic", "--robots", "2", "--seeds", "1", "--out", str(tmp_path / "m"),
-                     "--set", "close_start=0.1001", "--set", "duration=0.05", "--set", "vmax=1e15",
-                     "--no-progress", "--workers", "1"])
+    code = cli.main(
+        [
+            "compare",
+            "--methods",
+            "critic",
+            "--robots",
+            "2",
+            "--seeds",
+            "1",
+            "--out",
+            str(tmp_path / "m"),
+            "--set",
+            "close_start=0.1001",
+            "--set",
+            "duration=0.05",
+            "--set",
+            "vmax=1e15",
+            "--no-progress",
+            "--workers",
+            "1",
+        ]
+    )
     assert code == cli.EXIT_EPISODE_ERRORS
     assert "1 of 1 episodes ended in an error" in capsys.readouterr().err
-    ok = cli.main(["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.05", "--no-progress", "--workers", "1",
-                   "--out", str(tmp_path / "ok")])
+    ok = cli.main(
+        [
+            "campaign",
+            "--robots",
+            "2",
+            "--seeds",
+            "1",
+            "--duration",
+            "0.05",
+            "--no-progress",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "ok"),
+        ]
+    )
     assert ok == 0

@@ -1,4 +1,5 @@
 """Issue 14, part 3: a CLI that says what it is doing."""
+
 import ast
 import io
 import json
@@ -40,8 +41,23 @@ def test_every_flag_has_help():
 
 
 def test_method_on_run(tmp_path, capsys):
-    assert cli.main(["run", "--method", "potential-optimal", "--robots", "2", "--duration", "0.05",
-                     "--no-figures", "--out", str(tmp_path / "r")]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                "--method",
+                "potential-optimal",
+                "--robots",
+                "2",
+                "--duration",
+                "0.05",
+                "--no-figures",
+                "--out",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["method"] == "potential-optimal"
 
 
@@ -55,7 +71,7 @@ def test_one_spelling_for_the_first_seed(monkeypatch, tmp_path):
     import mj_saferl.experiments.compare as compare
 
     monkeypatch.setattr(compare, "run_compare", fake_compare)
-    for flag in ("--first-seed", "--seed-start"):   # the old spelling still works
+    for flag in ("--first-seed", "--seed-start"):  # the old spelling still works
         with pytest.raises(SystemExit):
             cli.main(["compare", "--methods", "critic", "--seeds", "1", flag, "7", "--out", str(tmp_path / "c")])
         assert seen.pop("seed_start") == 7
@@ -112,8 +128,7 @@ def test_compile_notice_before_a_real_compile():
     lines = s.getvalue().splitlines()
     assert len(lines) == 2 and "compiling the kernel" in lines[0] and "compiled in" in lines[1] and dt > 0
     s2 = io.StringIO()
-    assert ensure_compiled([(f, (np.zeros(3),))], stream=s2) == 0.0 and s2.getvalue() == ""   # already compiled
-
+    assert ensure_compiled([(f, (np.zeros(3),))], stream=s2) == 0.0 and s2.getvalue() == ""  # already compiled
 
 
 def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypatch):
@@ -123,7 +138,7 @@ def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypa
     from mj_saferl.experiments.estimate import estimate_seconds
 
     tasks = [{"id": f"s{s}", "cell": "c", "robots": 2, "duration": 1.0, "seed": s} for s in range(4)]
-    one, cells = estimate_seconds(tasks[:1])          # a real calibration episode
+    one, cells = estimate_seconds(tasks[:1])  # a real calibration episode
     assert cells == 1 and one > 0
     # the arithmetic on a fixed calibration (0.2 s of wall per 0.5 s simulated, 0.1 s startup): no timing compared
     fake = types.SimpleNamespace(summary={"wall_seconds": 0.2, "sim_seconds": 0.5, "startup_seconds": 0.1})
@@ -132,7 +147,24 @@ def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypa
     assert cells == 1 and four == pytest.approx(4 * (0.1 + 0.4 * 1.0))
     assert estimate_seconds(tasks, workers=2)[0] == pytest.approx(four / 2)
     monkeypatch.undo()
-    assert cli.main(["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--workers", "1",
-                     "--no-progress", "--out", str(tmp_path / "c")]) == 0
+    assert (
+        cli.main(
+            [
+                "campaign",
+                "--robots",
+                "2",
+                "--seeds",
+                "1",
+                "--duration",
+                "0.2",
+                "--workers",
+                "1",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "c"),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("campaign: 1 episodes on 1 worker, estimated at most") and "episodes run" in out[1]

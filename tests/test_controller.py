@@ -1,4 +1,5 @@
 """Algorithm 1: decentralisation and the update/control order."""
+
 import numpy as np
 import pytest
 
@@ -9,8 +10,9 @@ from mj_saferl.core.dynamics import INTEGRATOR, UNICYCLE
 
 def _ctrl(dyn, goals, rng):
     eta = {2: 3, 4: 10}[dyn.n]
-    return SafeCriticController(dyn, goals, rng.normal(0, 0.1, size=(len(goals), eta)), R=1.0, r=0.1,
-                                params=CriticParams(alpha=1.0, F=0.1))
+    return SafeCriticController(
+        dyn, goals, rng.normal(0, 0.1, size=(len(goals), eta)), R=1.0, r=0.1, params=CriticParams(alpha=1.0, F=0.1)
+    )
 
 
 def _state(dyn, p, th):

@@ -1,4 +1,5 @@
 """The PettingZoo / Gymnasium views: API conformance, shields, reproducibility, and the episode's ground truth."""
+
 import numpy as np
 import pytest
 
@@ -99,14 +100,15 @@ def test_one_step_is_one_control_period_and_truncates_at_duration():
 
 
 def test_observation_layout():
-    cfg = env_config(robots=3, starts=[[0, 0], [0.5, 0], [3, 0]], goals=[[2, 2], [-2, 2], [2, -2]],
-                     detection_radius=1.0)
+    cfg = env_config(
+        robots=3, starts=[[0, 0], [0.5, 0], [3, 0]], goals=[[2, 2], [-2, 2], [2, -2]], detection_radius=1.0
+    )
     core = EnvCore(cfg, neighbours=2)
     obs = core.reset()
     assert obs.shape == (3, 2 + 2 * 5) and obs.dtype == np.float32
-    assert np.allclose(obs[0, :2], [-2, -2])                       # z~ = p - p^d
-    assert np.allclose(obs[0, 2:7], [0.5, 0, 0, 0, 1])             # robot 1, 0.5 m to the right, at rest
-    assert np.allclose(obs[0, 7:12], 0)                            # robot 2 is outside R: no second row
+    assert np.allclose(obs[0, :2], [-2, -2])  # z~ = p - p^d
+    assert np.allclose(obs[0, 2:7], [0.5, 0, 0, 0, 1])  # robot 1, 0.5 m to the right, at rest
+    assert np.allclose(obs[0, 7:12], 0)  # robot 2 is outside R: no second row
     assert np.allclose(obs[2, 2:], 0)
 
 
@@ -172,7 +174,7 @@ def test_one_call_step_equals_the_python_path(dynamics, shield):
     commands and the physics (the guard's) give the same observations, rewards, costs, ends and summary."""
     cfg = env_config(dynamics=dynamics, **DENSE)
     given = np.ones(cfg.robots, dtype=bool)
-    given[::3] = False   # these are run by the critic in the kernel
+    given[::3] = False  # these are run by the critic in the kernel
     out = []
     for fused in (True, False):
         core = EnvCore(cfg, shield=shield)
@@ -180,8 +182,11 @@ def test_one_call_step_equals_the_python_path(dynamics, shield):
         rng = np.random.default_rng(4)
         rows = []
         for k in range(300):
-            o = core.step(rng.uniform(core.action_low, -core.action_low, size=(cfg.robots, 2)),
-                          given=None if k % 2 else given, fused=fused)
+            o = core.step(
+                rng.uniform(core.action_low, -core.action_low, size=(cfg.robots, 2)),
+                given=None if k % 2 else given,
+                fused=fused,
+            )
             rows.append(np.concatenate([o[0].ravel(), o[1], o[2], o[3], core.shield_change]))
         s = core.summary()
         out.append((np.array(rows), {k: v for k, v in s.items() if "seconds" not in k}))
@@ -195,10 +200,12 @@ def test_gymnasium_registration_only_from_the_envs_package():
     import subprocess
     import sys
 
-    code = ("import sys, mj_saferl, gymnasium\n"
-            "assert 'mj_saferl.envs' not in sys.modules and 'mj_saferl/SingleRobot-v0' not in gymnasium.registry\n"
-            "env = gymnasium.make('mj_saferl.envs:mj_saferl/SingleRobot-v0', robots=3, duration=0.1)\n"
-            "print(type(env.unwrapped).__name__)\n")
+    code = (
+        "import sys, mj_saferl, gymnasium\n"
+        "assert 'mj_saferl.envs' not in sys.modules and 'mj_saferl/SingleRobot-v0' not in gymnasium.registry\n"
+        "env = gymnasium.make('mj_saferl.envs:mj_saferl/SingleRobot-v0', robots=3, duration=0.1)\n"
+        "print(type(env.unwrapped).__name__)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "SingleRobotEnv"

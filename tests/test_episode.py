@@ -1,4 +1,5 @@
 """Full MuJoCo episodes: outputs, determinism, contact-free runs and goal reaching for both dynamics."""
+
 import json
 import subprocess
 import sys
@@ -9,9 +10,23 @@ import pytest
 import mj_saferl
 from mj_saferl.config import ConfigError
 
-KEYS = ["dynamics", "robots", "seed", "sim_seconds", "steps", "safety_distance", "detection_radius", "min_distance",
-        "robot_contacts", "collision_free", "reached", "final_max_error", "wall_seconds", "startup_seconds",
-        "mujoco_warnings"]
+KEYS = [
+    "dynamics",
+    "robots",
+    "seed",
+    "sim_seconds",
+    "steps",
+    "safety_distance",
+    "detection_radius",
+    "min_distance",
+    "robot_contacts",
+    "collision_free",
+    "reached",
+    "final_max_error",
+    "wall_seconds",
+    "startup_seconds",
+    "mujoco_warnings",
+]
 
 
 def test_run_directory_contents_and_replay(tmp_path):
@@ -77,12 +92,44 @@ def test_default_unicycle_episode_is_collision_free_and_reaches(seed):
 
 def test_cli_run_and_module_entry(tmp_path):
     out = tmp_path / "cli"
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--dynamics", "integrator", "--robots", "3",
-                        "--seed", "2", "--duration", "0.5", "--out", str(out)], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--dynamics",
+            "integrator",
+            "--robots",
+            "3",
+            "--seed",
+            "2",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert (out / "summary.json").exists() and "reached" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--robots", "3", "--set", "safety_distance=-1",
-                        "--out", str(tmp_path / "bad")], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--robots",
+            "3",
+            "--set",
+            "safety_distance=-1",
+            "--out",
+            str(tmp_path / "bad"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "safety_distance: got -1.0, expected > 0" in r.stderr
     assert not (tmp_path / "bad").exists()

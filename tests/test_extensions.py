@@ -1,5 +1,6 @@
 """Extensions from outside the package: a method, a scenario and a robot type written to tmp_path (never
 into mj_saferl/), named by import path, run through run_episode, spawn campaigns, Ray and the CLI."""
+
 import functools
 import os
 import pathlib
@@ -48,8 +49,10 @@ def user_pkg(tmp_path, monkeypatch):
 
 
 def _tasks(method, n=2, **over):
-    return [{"id": f"s{s}", "cell": "c", "robots": 3, "seed": s, "duration": 0.2, "method": method, **over}
-            for s in range(n)]
+    return [
+        {"id": f"s{s}", "cell": "c", "robots": 3, "seed": s, "duration": 0.2, "method": method, **over}
+        for s in range(n)
+    ]
 
 
 def _creep_campaign(out, **backend):
@@ -58,8 +61,9 @@ def _creep_campaign(out, **backend):
     from userext.rows import row
 
     tasks = _tasks("userext.methods:Brake", method_options={"creep": 0.25})
-    return run_campaign(tasks, out, progress=False, runner=row, columns={**COLUMNS, "creep": float, "options": str},
-                        **backend)
+    return run_campaign(
+        tasks, out, progress=False, runner=row, columns={**COLUMNS, "creep": float, "options": str}, **backend
+    )
 
 
 def test_method_by_import_path_in_episode_spawn_campaign_and_cli(user_pkg, tmp_path):
@@ -70,37 +74,64 @@ def test_method_by_import_path_in_episode_spawn_campaign_and_cli(user_pkg, tmp_p
     camp = run_campaign(_tasks("userext.methods:Brake"), tmp_path / "camp", workers=2, progress=False)
     assert [r["error"] for r in camp.rows] == ["", ""]
     # its own options dataclass (userext Brake.Options): checked, passed as setup.options, recorded
-    res = mj_saferl.run_episode(mj_saferl.resolve(method="userext.methods:Brake", robots=3, duration=0.2,
-                                                  method_options={"creep": 0.5}), out=tmp_path / "opt")
+    res = mj_saferl.run_episode(
+        mj_saferl.resolve(method="userext.methods:Brake", robots=3, duration=0.2, method_options={"creep": 0.5}),
+        out=tmp_path / "opt",
+    )
     assert res.summary["method_options"] == {"creep": 0.5} and res.summary["method_info"]["creep"] == 0.5
     assert np.allclose(np.linalg.norm(res.log["controls"][-1], axis=1), 0.5)
     assert "[method]\nname = \"userext.methods:Brake\"\ncreep = 0.5" in (tmp_path / "opt" / "config.toml").read_text()
     with pytest.raises(ConfigError, match=r"^method.creep: got 2.0, expected 0 to 1 m/s$"):
         mj_saferl.resolve(method="userext.methods:Brake", method_options={"creep": 2})
-    with pytest.raises(ConfigError, match=r"^method.crep: unknown option of method 'userext.methods:Brake' "
-                                          r"\(did you mean 'creep'\?\)"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^method.crep: unknown option of method 'userext.methods:Brake' "
+        r"\(did you mean 'creep'\?\)",
+    ):
         mj_saferl.resolve(method="userext.methods:Brake", method_options={"crep": 0.1})
-    camp = _creep_campaign(tmp_path / "camp-opt", workers=2)   # spawn workers
+    camp = _creep_campaign(tmp_path / "camp-opt", workers=2)  # spawn workers
     assert [(r["error"], r["creep"], r["options"]) for r in camp.rows] == [("", 0.25, "{'creep': 0.25}")] * 2
     cli = [sys.executable, "-m", "mj_saferl"]
-    out = subprocess.run(cli + ["run", "--method", "userext.methods:Brake", "--robots", "3", "--duration", "0.2",
-                                "--set", "method.creep=0.125", "--out", str(tmp_path / "run"), "--no-figures"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        cli
+        + [
+            "run",
+            "--method",
+            "userext.methods:Brake",
+            "--robots",
+            "3",
+            "--duration",
+            "0.2",
+            "--set",
+            "method.creep=0.125",
+            "--out",
+            str(tmp_path / "run"),
+            "--no-figures",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
     assert '[method]\nname = "userext.methods:Brake"\ncreep = 0.125' in (tmp_path / "run" / "config.toml").read_text()
     assert '"creep": 0.125' in (tmp_path / "run" / "summary.json").read_text()
-    bad = subprocess.run(cli + ["run", "--method", "userext.methods:Brak", "--out", str(tmp_path / "x")],
-                         capture_output=True, text=True)
+    bad = subprocess.run(
+        cli + ["run", "--method", "userext.methods:Brak", "--out", str(tmp_path / "x")], capture_output=True, text=True
+    )
     assert bad.returncode != 0 and "has no attribute 'Brak'" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_method_by_import_path_on_ray(user_pkg, tmp_path):
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR",
-             runtime_env={"env_vars": {"PYTHONPATH": os.environ["PYTHONPATH"]}})
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        logging_level="ERROR",
+        runtime_env={"env_vars": {"PYTHONPATH": os.environ["PYTHONPATH"]}},
+    )
     try:
         camp = run_campaign(_tasks("userext.methods:Brake"), tmp_path / "ray", backend="ray", progress=False)
-        opt = _creep_campaign(tmp_path / "ray-opt", backend="ray")   # the method's options reach Ray workers
+        opt = _creep_campaign(tmp_path / "ray-opt", backend="ray")  # the method's options reach Ray workers
     finally:
         ray.shutdown()
     assert [r["error"] for r in camp.rows] == ["", ""]
@@ -126,7 +157,7 @@ class _ReadsInactive:
         self.goals = setup.goals
 
     def control(self, t, positions, headings, velocities, active):
-        return np.tile(np.nanmean(positions, axis=0), (len(positions), 1))   # averages every row, inactive too
+        return np.tile(np.nanmean(positions, axis=0), (len(positions), 1))  # averages every row, inactive too
 
 
 class _WrongShape(_ReadsInactive):
@@ -139,8 +170,9 @@ class _Random(_ReadsInactive):
         return np.random.default_rng().normal(size=(len(positions), 2))
 
 
-@pytest.mark.parametrize("bad, what", [(_ReadsInactive, "inactive robot"), (_WrongShape, "shape"),
-                                       (_Random, "different u")])
+@pytest.mark.parametrize(
+    "bad, what", [(_ReadsInactive, "inactive robot"), (_WrongShape, "shape"), (_Random, "different u")]
+)
 def test_the_conformance_check_catches_broken_methods(bad, what):
     with pytest.raises(AssertionError, match=what):
         check_method(bad, dynamics=("integrator",))

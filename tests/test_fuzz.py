@@ -4,6 +4,7 @@ run, never ``collision_free = true`` with a logged distance <= r.
 
 The default suite runs a bounded number of examples (~60 s); ``-m slow`` runs the larger profile.
 """
+
 from __future__ import annotations
 
 import io
@@ -36,15 +37,67 @@ CLI_SLOW = settings(max_examples=400, deadline=None, suppress_health_check=list(
 # -- hostile values --------------------------------------------------------------------------------
 
 NUMBERS = st.one_of(
-    st.sampled_from([0, 1, -1, 2, 3, 10, 2**31, 2**63 - 1, -(2**63), 0.0, -0.0, 1e-308, 1e-9, 0.001, 0.002, 0.01, 0.1,
-                     0.5, 1.0, 1.5, 4.0, 100.0, 1e6, 1e308, -1e308, math.inf, -math.inf, math.nan]),
+    st.sampled_from(
+        [
+            0,
+            1,
+            -1,
+            2,
+            3,
+            10,
+            2**31,
+            2**63 - 1,
+            -(2**63),
+            0.0,
+            -0.0,
+            1e-308,
+            1e-9,
+            0.001,
+            0.002,
+            0.01,
+            0.1,
+            0.5,
+            1.0,
+            1.5,
+            4.0,
+            100.0,
+            1e6,
+            1e308,
+            -1e308,
+            math.inf,
+            -math.inf,
+            math.nan,
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(2**64), max_value=2**64),
 )
-STRINGS = st.one_of(st.sampled_from(["", "integrator", "unicycle", "paper", "dense-random", "critic", "orca", "cbf",
-                                     "critic+guard", "bearing", "fixed", "applied", "goal", "paper-integrator", "3",
-                                     "nan", "/dev/zero", "\x00", "é" * 3]),
-                    st.text(max_size=12))
+STRINGS = st.one_of(
+    st.sampled_from(
+        [
+            "",
+            "integrator",
+            "unicycle",
+            "paper",
+            "dense-random",
+            "critic",
+            "orca",
+            "cbf",
+            "critic+guard",
+            "bearing",
+            "fixed",
+            "applied",
+            "goal",
+            "paper-integrator",
+            "3",
+            "nan",
+            "/dev/zero",
+            "\x00",
+            "é" * 3,
+        ]
+    ),
+    st.text(max_size=12),
+)
 SCALARS = st.one_of(NUMBERS, st.booleans(), STRINGS, st.none())
 VALUES = st.one_of(SCALARS, st.lists(st.one_of(NUMBERS, st.booleans(), st.lists(NUMBERS, max_size=3)), max_size=4))
 KEYS = st.one_of(st.sampled_from(FIELD_NAMES), st.sampled_from(["robot", "Robots", "file", "x", ""]))
@@ -56,15 +109,16 @@ def _no_constants(name):
 
 # -- configurations ---------------------------------------------------------------------------------
 
+
 def _config_property(over: dict) -> None:
     try:
         cfg = resolve(**over)
     except ConfigError as exc:
         assert "\n" not in str(exc) and str(exc)
         return
-    assert resolve(**{k: v for k, v in cfg.__dict__.items() if v is not None}) == cfg   # resolved is a fixed point
+    assert resolve(**{k: v for k, v in cfg.__dict__.items() if v is not None}) == cfg  # resolved is a fixed point
     text = to_toml(cfg)
-    assert tomllib.loads(text)   # what it writes, TOML reads
+    assert tomllib.loads(text)  # what it writes, TOML reads
 
 
 @FAST
@@ -93,26 +147,29 @@ def test_generated_config_files_load_or_fail_in_one_line(tmp_path_factory, data)
 
 # -- episodes --------------------------------------------------------------------------------------
 
-SMALL = st.fixed_dictionaries({}, optional={
-    "dynamics": st.sampled_from(["integrator", "unicycle"]),
-    "robots": st.integers(1, 4),
-    "seed": st.integers(0, 2**32),
-    "duration": st.sampled_from([0.002, 0.01, 0.05, 0.2, 1e-9]),
-    "timestep": st.sampled_from([0.001, 0.002, 0.005, 0.05]),
-    "control_period": st.sampled_from([0.002, 0.004, 0.01, 0.05]),
-    "alpha": st.sampled_from([0.001, 10.0, 1e6, 1e300]),
-    "weight_init_std": st.sampled_from([0.0, 0.1, 1.0, 1e200]),
-    "vmax": st.sampled_from([None, 0.5, 2.0, 1e9]),
-    "guard": st.booleans(),
-    "stop_on_violation": st.booleans(),
-    "close_start": st.sampled_from([None, 0.1000001, 0.11, 0.3]),
-    "scenario": st.sampled_from(["paper", "antipodal", "head-on", "crossing", "dense-random"]),
-    "goal_circle_radius": st.sampled_from([None, 0.6, 2.0, 4.0]),
-    "start_box": st.sampled_from([None, 0.2, 1.0, 3.0]),
-    "safety_distance": st.sampled_from([0.1, 0.3, 0.99]),
-    "method": st.sampled_from(["critic", "critic+guard", "potential-optimal", "cbf"]),
-    "log_interval": st.sampled_from([0.002, 0.01, 1.0]),
-})
+SMALL = st.fixed_dictionaries(
+    {},
+    optional={
+        "dynamics": st.sampled_from(["integrator", "unicycle"]),
+        "robots": st.integers(1, 4),
+        "seed": st.integers(0, 2**32),
+        "duration": st.sampled_from([0.002, 0.01, 0.05, 0.2, 1e-9]),
+        "timestep": st.sampled_from([0.001, 0.002, 0.005, 0.05]),
+        "control_period": st.sampled_from([0.002, 0.004, 0.01, 0.05]),
+        "alpha": st.sampled_from([0.001, 10.0, 1e6, 1e300]),
+        "weight_init_std": st.sampled_from([0.0, 0.1, 1.0, 1e200]),
+        "vmax": st.sampled_from([None, 0.5, 2.0, 1e9]),
+        "guard": st.booleans(),
+        "stop_on_violation": st.booleans(),
+        "close_start": st.sampled_from([None, 0.1000001, 0.11, 0.3]),
+        "scenario": st.sampled_from(["paper", "antipodal", "head-on", "crossing", "dense-random"]),
+        "goal_circle_radius": st.sampled_from([None, 0.6, 2.0, 4.0]),
+        "start_box": st.sampled_from([None, 0.2, 1.0, 3.0]),
+        "safety_distance": st.sampled_from([0.1, 0.3, 0.99]),
+        "method": st.sampled_from(["critic", "critic+guard", "potential-optimal", "cbf"]),
+        "log_interval": st.sampled_from([0.002, 0.01, 1.0]),
+    },
+)
 
 
 def _episode_property(tmp: Path, over: dict) -> None:
@@ -130,11 +187,11 @@ def _episode_property(tmp: Path, over: dict) -> None:
         assert "\n" not in str(exc)
         assert not out.exists(), "a run refused before it ran must not leave a directory"
         return
-    if res is None:      # an error raised without a recorded run: nothing on disk
+    if res is None:  # an error raised without a recorded run: nothing on disk
         assert not out.exists()
         return
     assert out.is_dir() and not list(tmp.glob(".*incomplete*"))
-    s = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)   # strict JSON
+    s = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)  # strict JSON
     assert s["status"] in STATUSES
     assert (s["status"] == "completed") == (err is None)
     assert s["control_steps"] >= 1 or s["status"] != "completed"
@@ -165,13 +222,32 @@ def test_generated_episodes_slow(tmp_path_factory, over):
 # -- command lines ---------------------------------------------------------------------------------
 
 FLAG_VALUES = {
-    "--robots": ["1", "2", "0", "-1", "x", "1e9", ""], "--seed": ["0", "-1", "99999999999999999999", "a"],
-    "--duration": ["0.02", "0", "-1", "1e-9", "1e308", "nan", "inf"], "--dynamics": ["integrator", "unicycle", ""],
-    "--scenario": ["paper", "antipodal", "nope"], "--preset": ["paper-integrator", "paper-unicycle", "x"],
-    "--set": ["alpha=1e308", "robots=2", "dynamics=unicycle", "vmax=-1", "x=1", "=", "starts=[[true, 1]]", "seed=-1",
-              "guard=true", "method=orca", "log_interval=1e308", "duration=0.02", "preset=3", "file=x"],
+    "--robots": ["1", "2", "0", "-1", "x", "1e9", ""],
+    "--seed": ["0", "-1", "99999999999999999999", "a"],
+    "--duration": ["0.02", "0", "-1", "1e-9", "1e308", "nan", "inf"],
+    "--dynamics": ["integrator", "unicycle", ""],
+    "--scenario": ["paper", "antipodal", "nope"],
+    "--preset": ["paper-integrator", "paper-unicycle", "x"],
+    "--set": [
+        "alpha=1e308",
+        "robots=2",
+        "dynamics=unicycle",
+        "vmax=-1",
+        "x=1",
+        "=",
+        "starts=[[true, 1]]",
+        "seed=-1",
+        "guard=true",
+        "method=orca",
+        "log_interval=1e308",
+        "duration=0.02",
+        "preset=3",
+        "file=x",
+    ],
     "--config": ["/dev/zero", "/nonexistent.toml", "/", "/etc/hostname"],
-    "--width": ["64", "321", "0", "99999"], "--fps": ["10", "0", "1e9", "nan"], "--video-seconds": ["1", "1e9", "-1"],
+    "--width": ["64", "321", "0", "99999"],
+    "--fps": ["10", "0", "1e9", "nan"],
+    "--video-seconds": ["1", "1e9", "-1"],
     "--out": ["OUT", ".", "..", "/", "/proc/x", "OUT/../OUT2"],
 }
 BARE = ["--overwrite", "--no-figures", "--no-progress", "--continue-on-violation", "--video", "--bogus", "--help"]
@@ -190,7 +266,7 @@ def argvs(draw):
         else:
             argv.append(draw(st.sampled_from(BARE)))
     if cmd == "run":
-        argv += ["--duration", "0.02", "--no-progress", "--no-figures"]   # keep the episodes short
+        argv += ["--duration", "0.02", "--no-progress", "--no-figures"]  # keep the episodes short
     if cmd in ("campaign", "compare"):
         argv += ["--seeds", "1", "--duration", "0.02", "--workers", "1", "--no-progress"]
         if "--out" not in argv:
@@ -205,13 +281,13 @@ def _cli_property(tmp: Path, argv: list[str], monkeypatch) -> None:
     with redirect_stdout(out), redirect_stderr(err):
         try:
             code = cli.main(argv)
-        except SystemExit as exc:          # argparse: --help (0) or a usage error (2)
+        except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
             code = exc.code
     e = err.getvalue().strip()
     assert code in cli.EXIT_CODES, (argv, code, e)
     assert code != 1, f"internal error for {argv}: {e}"
     assert "Traceback" not in e and len(e.splitlines()) <= 1, (argv, e)
-    for s in tmp.rglob("summary.json"):    # never a claiming summary without a finished run
+    for s in tmp.rglob("summary.json"):  # never a claiming summary without a finished run
         data = json.loads(s.read_text(), parse_constant=_no_constants)
         if "status" in data:
             assert data["status"] in STATUSES

@@ -5,7 +5,7 @@ from mj_saferl.safety.audit import Auditor
 from mj_saferl.safety.guard import SafetyGuard, check_step_size, solve_disc_qp, solve_speed_interval
 
 R_SAFE, R_DET = 0.1, 1.0
-T, TAU, DT = 0.05, 0.005, 0.001   # control period, servo lag, "physics" step of the test's own loop
+T, TAU, DT = 0.05, 0.005, 0.001  # control period, servo lag, "physics" step of the test's own loop
 VMAX = 3.0
 
 
@@ -42,8 +42,8 @@ def make_guard(**kw):
 def test_fast_head_on_pair_tunnels_without_guard(offset):
     p0 = np.array([[-0.5, 0.0], [0.5, offset]])
     audit, sampled_min = run_integrators(p0, -3 * p0)
-    assert audit["min_swept_distance"] <= R_SAFE          # they pass through each other...
-    assert sampled_min > R_SAFE                           # ...and the control-rate samples never show it
+    assert audit["min_swept_distance"] <= R_SAFE  # they pass through each other...
+    assert sampled_min > R_SAFE  # ...and the control-rate samples never show it
 
 
 @pytest.mark.parametrize("offset", [0.0, 0.03])
@@ -60,7 +60,7 @@ def test_fast_head_on_pair_stays_apart_with_guard(offset, measured):
 def test_guard_leaves_far_apart_robots_unchanged():
     guard = make_guard()
     p = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
-    u = np.array([[1.0, 0.5], [-2.0, 0.0], [0.0, -2.9]])   # closing, but far outside R
+    u = np.array([[1.0, 0.5], [-2.0, 0.0], [0.0, -2.9]])  # closing, but far outside R
     us, info = guard.filter(p, u)
     assert np.array_equal(us, u)
     assert info["modified"] == 0 and info["max_change"] == 0.0
@@ -121,10 +121,17 @@ def test_disc_qp_matches_a_generic_solver():
         c = rng.uniform(-2, 1.5, m)
         u0 = rng.uniform(-4, 4, 2)
         u, ok = solve_disc_qp(u0, A, c, VMAX)
-        cons = [{"type": "ineq", "fun": lambda x, A=A, c=c: A @ x - c},
-                {"type": "ineq", "fun": lambda x: VMAX**2 - x @ x}]
-        ref = minimize(lambda x: np.sum((x - u0) ** 2), np.zeros(2), constraints=cons, method="SLSQP",
-                       options={"ftol": 1e-12, "maxiter": 200})
+        cons = [
+            {"type": "ineq", "fun": lambda x, A=A, c=c: A @ x - c},
+            {"type": "ineq", "fun": lambda x: VMAX**2 - x @ x},
+        ]
+        ref = minimize(
+            lambda x: np.sum((x - u0) ** 2),
+            np.zeros(2),
+            constraints=cons,
+            method="SLSQP",
+            options={"ftol": 1e-12, "maxiter": 200},
+        )
         if not ok:
             assert np.linalg.norm(u) <= VMAX + 1e-9
             continue
@@ -137,9 +144,9 @@ def test_disc_qp_matches_a_generic_solver():
 
 def test_speed_interval():
     v, ok = solve_speed_interval(2.0, np.array([1.0, -1.0]), np.array([-0.5, -1.0]), 3.0)
-    assert ok and v == pytest.approx(1.0)        # v >= -0.5 and v <= 1
+    assert ok and v == pytest.approx(1.0)  # v >= -0.5 and v <= 1
     v, ok = solve_speed_interval(2.0, np.array([1.0, -1.0]), np.array([1.0, 1.0]), 3.0)
-    assert not ok and v == pytest.approx(0.0)    # v >= 1 and v <= -1: best slack at 0
+    assert not ok and v == pytest.approx(0.0)  # v >= 1 and v <= -1: best slack at 0
 
 
 def test_unicycle_head_on_pair_stops_short():

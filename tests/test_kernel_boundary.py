@@ -1,5 +1,6 @@
 """The kernel's typed boundary: every field of every group reaches the compiled code, and the builders
 give one compiled signature whatever Python types the Config holds."""
+
 import ast
 import inspect
 import typing
@@ -26,7 +27,7 @@ def _attributes_read_in_jitted_functions() -> set[str]:
 @pytest.mark.parametrize("group", GROUPS, ids=lambda g: g.__name__)
 def test_every_field_is_read_by_the_kernel(group):
     read = _attributes_read_in_jitted_functions()
-    if group is kernel.Counters:   # unpacked as a whole: ist, fst = C.ints, C.floats
+    if group is kernel.Counters:  # unpacked as a whole: ist, fst = C.ints, C.floats
         assert {"ints", "floats"} <= read
         return
     missing = [f for f in group._fields if f not in read]
@@ -35,7 +36,7 @@ def test_every_field_is_read_by_the_kernel(group):
 
 def test_params_builder_is_keyword_only_and_types_every_field():
     with pytest.raises(TypeError):
-        kernel.params(0)   # positional use is refused
+        kernel.params(0)  # positional use is refused
     P = kernel.params(model=kernel.UNICYCLE, R=1, r=0, alpha=2, substeps=3.0, learn=1, vmax=None)
     hints = typing.get_type_hints(kernel.Params)
     for name in kernel.Params._fields:
@@ -49,8 +50,18 @@ def test_a_params_change_reaches_the_critic():
     p = rng.uniform(-2, 2, (6, 2))
     goals = rng.uniform(-2, 2, (6, 2))
     W0 = rng.normal(0, 0.3, (6, 3))
-    base = dict(model=kernel.INTEGRATOR, R=1.5, r=0.05, alpha=0.5, F=0.1, stabiliser=True, margin=0.3,
-                switch_applied=True, learn=True, dt=0.01)
+    base = dict(
+        model=kernel.INTEGRATOR,
+        R=1.5,
+        r=0.05,
+        alpha=0.5,
+        F=0.1,
+        stabiliser=True,
+        margin=0.3,
+        switch_applied=True,
+        learn=True,
+        dt=0.01,
+    )
 
     def step(**kw):
         st = kernel.robot_state(goals=goals, W=W0.copy(), p=p.copy())
@@ -58,6 +69,15 @@ def test_a_params_change_reaches_the_critic():
         return np.concatenate([st.u.ravel(), st.W.ravel()])
 
     ref = step()
-    for kw in [dict(R=3.0), dict(r=0.2), dict(alpha=0.1), dict(F=1.0), dict(stabiliser=False), dict(margin=0.0),
-               dict(switch_applied=False), dict(learn=False), dict(dt=0.02)]:
+    for kw in [
+        dict(R=3.0),
+        dict(r=0.2),
+        dict(alpha=0.1),
+        dict(F=1.0),
+        dict(stabiliser=False),
+        dict(margin=0.0),
+        dict(switch_applied=False),
+        dict(learn=False),
+        dict(dt=0.02),
+    ]:
         assert not np.array_equal(step(**kw), ref), kw

@@ -1,4 +1,5 @@
 """The learning law: the paper's (23) kept bit for bit, Bellman-error extrapolation (issue 12) learning W*."""
+
 import hashlib
 
 import numpy as np
@@ -41,7 +42,7 @@ def test_extrapolated_law_learns_W_star_in_one_integrator_episode():
         assert err[-1] < 0.01, (start, err[-1])
         assert metrics.frozen_policy_ratio(r.log["weights"][-1, 0])[0] <= 1.001
     paper = run_episode(resolve(robots=1, starts=[[6.0, 0.0]], goals=[[0.0, 0.0]], learning="paper", duration=20.0))
-    assert metrics.weight_error(paper.log, [1.0, 0.0, 1.0])[-1, 0] > 0.5   # the diagnosis of issue 12
+    assert metrics.weight_error(paper.log, [1.0, 0.0, 1.0])[-1, 0] > 0.5  # the diagnosis of issue 12
 
 
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
@@ -55,8 +56,15 @@ def test_a_robots_update_reads_nothing_outside_R(dynamics, law):
     n, eta = (2, 3) if dynamics == "integrator" else (4, 10)
     cfg = resolve(dynamics=dynamics, learning=law, robots=4)
     from mj_saferl.core.critic import CriticParams
-    P = kernel.params(model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, R=1.0, r=0.1, learn=True, dt=0.01,
-                      **CriticParams.from_config(cfg).kernel_params(n))
+
+    P = kernel.params(
+        model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE,
+        R=1.0,
+        r=0.1,
+        learn=True,
+        dt=0.01,
+        **CriticParams.from_config(cfg).kernel_params(n),
+    )
     p = np.array([[0.0, 0.0], [0.5, 0.3], [3.0, 0.0], [0.0, -4.0]])
     goals = np.array([[5.0, 1.0], [-2.0, 4.0], [-5.0, 0.0], [1.0, -6.0]])
     W0 = rng.normal(0, 0.3, (4, eta))
@@ -74,12 +82,12 @@ def test_a_robots_update_reads_nothing_outside_R(dynamics, law):
     th = rng.uniform(-3, 3, 4)
     ref = run(p, goals, W0, th)
     p2, g2, W2, th2 = p.copy(), goals.copy(), W0.copy(), th.copy()
-    p2[2], p2[3] = [2.0, 2.0], [-1.5, -1.0]                 # still farther than R = 1 from robot 0
+    p2[2], p2[3] = [2.0, 2.0], [-1.5, -1.0]  # still farther than R = 1 from robot 0
     g2[2:] += 3.0
     W2[2:] = rng.normal(0, 1.0, (2, eta))
     th2[2:] += 1.0
     np.testing.assert_array_equal(run(p2, g2, W2, th2), ref)
-    p2[2] = [0.6, -0.5]                                     # inside R: sensed
+    p2[2] = [0.6, -0.5]  # inside R: sensed
     assert not np.array_equal(run(p2, g2, W2, th2), ref)
 
 
@@ -94,11 +102,11 @@ def test_frozen_policy_ratio_matches_the_lyapunov_cost():
     for _ in range(20):
         A = rng.normal(size=(2, 2))
         Pm = A @ A.T + 0.2 * np.eye(2)
-        W = np.array([Pm[0, 0], 2 * Pm[0, 1], Pm[1, 1]])      # V^ = z^T Pm z = w0 x^2 + w1 xy + w2 y^2
+        W = np.array([Pm[0, 0], 2 * Pm[0, 1], Pm[1, 1]])  # V^ = z^T Pm z = w0 x^2 + w1 xy + w2 y^2
         X = solve_continuous_lyapunov(-Pm, -(np.eye(2) + Pm @ Pm))
         assert metrics.frozen_policy_ratio(W)[0] == pytest.approx(np.linalg.eigvalsh(X).max(), rel=1e-9)
     assert metrics.frozen_policy_ratio([1.0, 0.0, 1.0])[0] == 1.0
-    assert metrics.frozen_policy_ratio([1.08, 0.0, 0.0])[0] == np.inf   # never acts in y
+    assert metrics.frozen_policy_ratio([1.08, 0.0, 0.0])[0] == np.inf  # never acts in y
 
 
 def test_learning_options_are_validated():

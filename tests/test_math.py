@@ -1,4 +1,5 @@
 """Basis, potential and critic against closed forms and finite differences (no MuJoCo)."""
+
 import sys
 
 import numpy as np
@@ -13,8 +14,10 @@ from mj_saferl.core.potential import PotentialUndefined, neighbour_pairs, pair_p
 def test_math_modules_do_not_import_mujoco():
     import subprocess
 
-    code = ("import sys; import mj_saferl.core.dynamics, mj_saferl.core.basis, mj_saferl.core.potential, mj_saferl.core.critic, "
-            "mj_saferl.core.controller, mj_saferl.config, mj_saferl.scenarios, mj_saferl.experiments.metrics; print('mujoco' in sys.modules)")
+    code = (
+        "import sys; import mj_saferl.core.dynamics, mj_saferl.core.basis, mj_saferl.core.potential, mj_saferl.core.critic, "
+        "mj_saferl.core.controller, mj_saferl.config, mj_saferl.scenarios, mj_saferl.experiments.metrics; print('mujoco' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
@@ -146,14 +149,14 @@ def test_kernel_terms_match_the_matrix_forms(dyn, rng):
     zt = z - dyn.state(rng.normal(size=(6, 2)), rng.uniform(-3, 3, 6) if dyn.n == 4 else None)
     W = rng.normal(size=(6, b.eta))
     J, g = b.dphi(zt), dyn.g(z)
-    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)                          # g^T dphi^T W
-    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)      # (22), f = 0
-    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)              # dphi (-1/2 g g^T dphi^T W)
+    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)  # g^T dphi^T W
+    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)  # (22), f = 0
+    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)  # dphi (-1/2 g g^T dphi^T W)
     t = critic_terms(b, CriticParams(alpha=1.0, stabiliser=False, learning="paper"), dyn, z, zt, W)
     np.testing.assert_allclose(t.e, e, atol=1e-12)
     np.testing.assert_allclose(t.sigma, sigma, atol=1e-12)
     m = 1 + np.einsum("nk,nk->n", sigma, sigma)
-    np.testing.assert_allclose(t.W_dot, -sigma * (e / m**2)[:, None], atol=1e-12)    # (23), F = 0
+    np.testing.assert_allclose(t.W_dot, -sigma * (e / m**2)[:, None], atol=1e-12)  # (23), F = 0
 
 
 def test_unicycle_g_matches_heading_kinematics():
@@ -171,16 +174,16 @@ def test_unicycle_g_matches_heading_kinematics():
 def _reference_terms(dyn, b, z, zt, W, alpha, F, stabiliser, margin, u_hat):
     """(22), (23) and the Section IV stabiliser from the matrix forms dphi (N, eta, n), g (N, n, m): e, sigma, W_dot."""
     J, g = b.dphi(zt), dyn.g(z)
-    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)                          # g^T dphi^T W
-    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)      # (22), f = 0
-    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)              # dphi (-1/2 g g^T dphi^T W)
+    gTgrad = np.einsum("nim,nki,nk->nm", g, J, W)  # g^T dphi^T W
+    e = np.einsum("ni,ni->n", zt, zt) - 0.25 * np.einsum("nm,nm->n", gTgrad, gTgrad)  # (22), f = 0
+    sigma = np.einsum("nki,nim,nm->nk", J, g, -0.5 * gTgrad)  # dphi (-1/2 g g^T dphi^T W)
     m = 1 + np.einsum("nk,nk->n", sigma, sigma)
-    W_dot = -alpha * sigma * (e / m**2)[:, None] - alpha * F * W           # (23)
+    W_dot = -alpha * sigma * (e / m**2)[:, None] - alpha * F * W  # (23)
     if stabiliser:
-        dK = 2 * zt                                                        # K = z~^T z~
-        decay = np.einsum("ni,nim,nm->n", dK, g, u_hat)                    # dK^T (f + g u^), f = 0
+        dK = 2 * zt  # K = z~^T z~
+        decay = np.einsum("ni,nim,nm->n", dK, g, u_hat)  # dK^T (f + g u^), f = 0
         ups = decay + margin * np.einsum("ni,ni->n", dK, dK) >= 0
-        st = np.einsum("nki,nim,njm,nj->nk", J, g, g, dK)                  # dphi g g^T dK
+        st = np.einsum("nki,nim,njm,nj->nk", J, g, g, dK)  # dphi g g^T dK
         W_dot = W_dot + 0.5 * alpha * ups[:, None] * st
     return e, sigma, W_dot
 
@@ -205,13 +208,20 @@ def test_kernel_extrapolated_terms_match_the_matrix_forms(dyn, heading_fixed, rn
     else:
         zt = z - goals
     W = rng.normal(size=(N, b.eta)) + b.identity_weights()
-    prm = CriticParams(alpha=0.7, F=0.1, stabiliser_margin=0.1, learning="extrapolated", extrapolation_points=7,
-                       extrapolation_radius=1.3, extrapolation_gain=3.0)
-    u_hat = -0.5 * np.einsum("nim,nki,nk->nm", dyn.g(z), b.dphi(zt), W)     # (20) judged on the trajectory
+    prm = CriticParams(
+        alpha=0.7,
+        F=0.1,
+        stabiliser_margin=0.1,
+        learning="extrapolated",
+        extrapolation_points=7,
+        extrapolation_radius=1.3,
+        extrapolation_gain=3.0,
+    )
+    u_hat = -0.5 * np.einsum("nim,nki,nk->nm", dyn.g(z), b.dphi(zt), W)  # (20) judged on the trajectory
     t = critic_terms(b, prm, dyn, z, zt, W, goal_headings=gh if heading_fixed else None)
     e, sigma, W_dot = _reference_terms(dyn, b, z, zt, W, 0.7, 0.1, True, 0.1, u_hat)
     ext = kernel.extrapolation_set(dyn.n, 7, 1.3)
-    for k in range(7):                                                     # z_k = p^d + (x_k, y_k), heading th_k
+    for k in range(7):  # z_k = p^d + (x_k, y_k), heading th_k
         zk = dyn.state(goals + ext[k, :2], np.full(N, np.arctan2(ext[k, 3], ext[k, 2])) if dyn.n == 4 else None)
         if dyn.n == 4:
             head = np.column_stack([np.cos(gh), np.sin(gh)]) if heading_fixed else np.tile(-ext[k, :2] / 1.3, (N, 1))

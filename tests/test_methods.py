@@ -1,4 +1,5 @@
 """The method registry and the kernel-run methods: critic+guard, potential-optimal, end_when_reached."""
+
 import numpy as np
 import pytest
 
@@ -17,13 +18,14 @@ def test_critic_guard_implies_the_guard_and_needs_vmax():
 
 def test_potential_optimal_is_the_unlearned_optimum():
     # one robot, nobody within R: (21) with W* (V* = ||z~||^2) is u* = -z~, and the weights never move
-    cfg = mj_saferl.resolve(method="potential-optimal", robots=1, starts=[[1.0, -2.0]], goals=[[0.0, 0.0]],
-                            duration=0.1)
+    cfg = mj_saferl.resolve(
+        method="potential-optimal", robots=1, starts=[[1.0, -2.0]], goals=[[0.0, 0.0]], duration=0.1
+    )
     res = mj_saferl.run_episode(cfg)
     np.testing.assert_allclose(res.log["controls"][0, 0], [-1.0, 2.0], rtol=1e-6)
     assert np.all(res.log["weights"] == np.array([1.0, 0.0, 1.0], np.float32))
     learned = mj_saferl.run_episode(mj_saferl.resolve(**{**cfg.__dict__, "method": "critic"}))
-    assert not np.all(learned.log["weights"][-1] == learned.log["weights"][0])   # the critic learns
+    assert not np.all(learned.log["weights"][-1] == learned.log["weights"][0])  # the critic learns
 
 
 def test_end_when_reached_stops_the_integrator_episode_early():

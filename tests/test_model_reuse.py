@@ -1,5 +1,6 @@
 """A campaign worker reuses the compiled MuJoCo scene across episodes of the same shape (Sim(..., reuse=True)):
 the model must be the fresh build's, field for field, and the episode's summary and log bit-identical."""
+
 import numpy as np
 import pytest
 
@@ -31,21 +32,22 @@ def _strip(s: dict) -> dict:
     return {k: v for k, v in s.items() if "seconds" not in k}
 
 
-@pytest.mark.parametrize("dynamics, scenario", [("integrator", "paper"), ("unicycle", "antipodal"),
-                                                ("integrator", "dense-random")])
+@pytest.mark.parametrize(
+    "dynamics, scenario", [("integrator", "paper"), ("unicycle", "antipodal"), ("integrator", "dense-random")]
+)
 def test_reused_scene_is_the_fresh_one(dynamics, scenario):
     simmod._MODELS.clear()
     base = dict(dynamics=dynamics, robots=8, scenario=scenario, duration=3.0)
-    first = run_episode(mj_saferl.resolve(seed=1, **base), reuse=True)   # unicycles leave the scene: model written
+    first = run_episode(mj_saferl.resolve(seed=1, **base), reuse=True)  # unicycles leave the scene: model written
     assert dynamics != "unicycle" or first.summary["reached"] > 0
     cfg = mj_saferl.resolve(seed=2, **base)
     reused, fresh = build_episode(cfg, reuse=True), build_episode(cfg)
-    assert reused.sim.model is next(iter(simmod._MODELS.values())).model      # it did reuse
+    assert reused.sim.model is next(iter(simmod._MODELS.values())).model  # it did reuse
     a, b = _fields(reused.sim.model), _fields(fresh.sim.model)
     assert a.keys() == b.keys() and len(a) > 100
     differ = sorted(k for k in a if not np.array_equal(a[k], b[k]))
     assert set(differ) <= VIEW_ONLY, differ
-    assert reused.sim.xml == fresh.sim.xml                                 # model.xml of a reused run is exact
+    assert reused.sim.xml == fresh.sim.xml  # model.xml of a reused run is exact
     x, y = run_episode(cfg, reuse=True), run_episode(cfg)
     assert _strip(x.summary) == _strip(y.summary)
     assert x.log.keys() == y.log.keys() and all(np.array_equal(x.log[k], y.log[k]) for k in x.log)
@@ -56,5 +58,9 @@ def test_no_reuse_across_shapes_or_obstacles():
     run_episode(mj_saferl.resolve(robots=4, duration=0.1), reuse=True)
     b = build_episode(mj_saferl.resolve(robots=5, duration=0.1), reuse=True)
     assert len(simmod._MODELS) == 2 and b.sim.model is not next(iter(simmod._MODELS.values())).model
-    assert simmod._reuse_key(*build_episode(mj_saferl.resolve(scenario="doorway", robots=4, duration=0.1),
-                                            reuse=True).sim._xml_args) is None
+    assert (
+        simmod._reuse_key(
+            *build_episode(mj_saferl.resolve(scenario="doorway", robots=4, duration=0.1), reuse=True).sim._xml_args
+        )
+        is None
+    )

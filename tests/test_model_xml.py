@@ -1,4 +1,5 @@
 """model.xml is the episode: the start as keyframe (and qpos0), goals as contact-free sites, the video's colours."""
+
 import mujoco
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ def test_model_xml_holds_the_start_goals_and_colours(tmp_path, dynamics):
     qx = [m.jnt_qposadr[m.joint(f"robot{i}_x").id] for i in range(n)]
     qy = [m.jnt_qposadr[m.joint(f"robot{i}_y").id] for i in range(n)]
     start = res.log["positions"][0]
-    for reset in ("keyframe", "qpos0"):   # the keyframe, and what a viewer shows on open (mj_resetData)
+    for reset in ("keyframe", "qpos0"):  # the keyframe, and what a viewer shows on open (mj_resetData)
         if reset == "keyframe":
             mujoco.mj_resetDataKeyframe(m, d, m.key(START_KEY).id)
         else:
@@ -27,10 +28,10 @@ def test_model_xml_holds_the_start_goals_and_colours(tmp_path, dynamics):
         assert np.array_equal(d.qpos[qx], start[:, 0]) and np.array_equal(d.qpos[qy], start[:, 1])
         xy = np.array([d.xpos[m.body(f"robot{i}_base").id][:2] for i in range(n)])
         assert np.allclose(xy, start, atol=1e-12)
-        if dynamics == "unicycle" and reset == "keyframe":   # (qpos0 has heading 0: a turned body turns its slides)
+        if dynamics == "unicycle" and reset == "keyframe":  # (qpos0 has heading 0: a turned body turns its slides)
             qth = [m.jnt_qposadr[m.joint(f"robot{i}_yaw").id] for i in range(n)]
             assert np.array_equal(d.qpos[qth], res.log["headings"][0])
-        assert d.ncon == 0   # the start is contact-free
+        assert d.ncon == 0  # the start is contact-free
     # goals: one visual site per robot at its goal, in its colour, taking part in no contact
     from mj_saferl.scenarios import make_episode
 

@@ -1,4 +1,5 @@
 """Every shipped model compiles and steps a second with no MuJoCo warning; actuators do what u says."""
+
 import mujoco
 import numpy as np
 import pytest
@@ -34,8 +35,10 @@ def test_generated_scene_any_n(kind, n):
     for i, b in enumerate(sim.body_ids):
         for a in sim.act[i]:
             kv = m.actuator_gainprm[a, 0]
-            yaw = m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.jnt_type[m.actuator_trnid[a, 0]] == \
-                mujoco.mjtJoint.mjJNT_HINGE
+            yaw = (
+                m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_HINGE
+            )
             inertia = m.body_inertia[b, 2] if yaw else m.body_mass[b]
             assert 0 < inertia / kv <= 0.01
     # floor takes part in no contact
@@ -89,18 +92,30 @@ def test_bad_model_files(tmp_path):
     with pytest.raises(ModelError, match="no element named 'hull'"):
         Sim(ROBOT_MODELS["integrator"], 2, 0.05, 0.002, robot_file=nohull)
     motor = tmp_path / "motor.xml"
-    motor.write_text((MODELS_DIR / "integrator.xml").read_text().replace(
-        '<velocity name="vx" joint="x" class="integrator"/>', '<motor name="vx" joint="x"/>'))
+    motor.write_text(
+        (MODELS_DIR / "integrator.xml")
+        .read_text()
+        .replace('<velocity name="vx" joint="x" class="integrator"/>', '<motor name="vx" joint="x"/>')
+    )
     with pytest.raises(ModelError, match="actuator 'vx' is <motor>, expected <velocity>"):
         Sim(ROBOT_MODELS["integrator"], 2, 0.05, 0.002, robot_file=motor)
 
 
-@pytest.mark.parametrize("edit,msg", [
-    (('name="nose" class="marker"', 'name="nose" class="marker" contype="1"'), "geom 'nose' takes part in contacts"),
-    (('<geom name="hull"/>', '<geom name="hull" margin="0.02"/>'), "hull geom margin = 0.02, expected 0"),
-    (('<geom name="hull"/>', '<geom name="hull" gap="0.01"/>'), "hull geom gap = 0.01, expected 0"),
-    (('kv="0.2"', 'kv="0.01"'), r"actuator 'turn' has servo time constant Izz/kv = 0.001/0.01 = 0.1 s, expected <= 0.01 s"),
-])
+@pytest.mark.parametrize(
+    "edit,msg",
+    [
+        (
+            ('name="nose" class="marker"', 'name="nose" class="marker" contype="1"'),
+            "geom 'nose' takes part in contacts",
+        ),
+        (('<geom name="hull"/>', '<geom name="hull" margin="0.02"/>'), "hull geom margin = 0.02, expected 0"),
+        (('<geom name="hull"/>', '<geom name="hull" gap="0.01"/>'), "hull geom gap = 0.01, expected 0"),
+        (
+            ('kv="0.2"', 'kv="0.01"'),
+            r"actuator 'turn' has servo time constant Izz/kv = 0.001/0.01 = 0.1 s, expected <= 0.01 s",
+        ),
+    ],
+)
 def test_custom_robot_file_checked(tmp_path, edit, msg):
     f = tmp_path / "robot.xml"
     text = (MODELS_DIR / "unicycle.xml").read_text()

@@ -1,4 +1,5 @@
 """Obstacles: geometry against finite differences and dense sampling, the static grid, parsing errors."""
+
 import numpy as np
 import pytest
 
@@ -30,7 +31,7 @@ def test_distance_gradient_matches_finite_differences(o):
         dyp = ob.surface_distance(kind, g, p[0], p[1] + h)[0]
         dym = ob.surface_distance(kind, g, p[0], p[1] - h)[0]
         fd = np.array([dxp - dxm, dyp - dym]) / (2 * h)
-        if abs(np.linalg.norm(fd) - 1.0) > 1e-3:   # on a ridge of the distance (medial axis): no gradient
+        if abs(np.linalg.norm(fd) - 1.0) > 1e-3:  # on a ridge of the distance (medial axis): no gradient
             continue
         np.testing.assert_allclose([nx, ny], fd, atol=1e-5)
         assert abs(np.hypot(nx, ny) - 1.0) < 1e-12
@@ -48,11 +49,17 @@ def test_distance_is_the_exact_surface_distance(o):
         surf = np.column_stack([o.centre[0] + o.radius * np.cos(ang), o.centre[1] + o.radius * np.sin(ang)])
     elif o.kind == "box":
         hx, hy = o.half_sizes
-        per = np.concatenate([np.column_stack([-hx + 2 * hx * t, -hy + 0 * t]), np.column_stack([hx + 0 * t, -hy + 2 * hy * t]),
-                              np.column_stack([hx - 2 * hx * t, hy + 0 * t]), np.column_stack([-hx + 0 * t, hy - 2 * hy * t])])
+        per = np.concatenate(
+            [
+                np.column_stack([-hx + 2 * hx * t, -hy + 0 * t]),
+                np.column_stack([hx + 0 * t, -hy + 2 * hy * t]),
+                np.column_stack([hx - 2 * hx * t, hy + 0 * t]),
+                np.column_stack([-hx + 0 * t, hy - 2 * hy * t]),
+            ]
+        )
         c, s = np.cos(o.yaw), np.sin(o.yaw)
         surf = per @ np.array([[c, s], [-s, c]]) + o.centre
-    else:   # a capsule: |distance to the axis - half thickness|, the axis sampled densely
+    else:  # a capsule: |distance to the axis - half thickness|, the axis sampled densely
         a, b = np.array(o.a), np.array(o.b)
         surf = None
         axis = a + np.outer(t, b - a)
@@ -79,20 +86,22 @@ def test_swept_distance_is_the_minimum_along_the_step(o):
         if dense > 0:
             assert abs(sw - dense) < 2e-3, (p0, p1, sw, dense)
         else:
-            assert sw <= 1e-9   # the step enters the obstacle: reported as <= 0
+            assert sw <= 1e-9  # the step enters the obstacle: reported as <= 0
 
 
 def test_grid_lists_every_obstacle_within_reach():
     rng = np.random.default_rng(3)
-    obs = tuple(ob.Obstacle("box", centre=tuple(rng.uniform(-10, 10, 2)), half_sizes=(0.3, 0.5),
-                            yaw=float(rng.uniform(0, 3))) for _ in range(60))
+    obs = tuple(
+        ob.Obstacle("box", centre=tuple(rng.uniform(-10, 10, 2)), half_sizes=(0.3, 0.5), yaw=float(rng.uniform(0, 3)))
+        for _ in range(60)
+    )
     P = ob.pack(obs, 0.1, 1.0)
     for p in rng.uniform(-12, 12, size=(2000, 2)):
         a, b = ob.cell_range(p[0], p[1], P.origin, P.h, P.gx, P.gy, P.start)
         listed = set(P.items[a:b].tolist())
         near = {k for k in range(len(obs)) if ob.surface_distance(P.kind[k], P.geo[k], p[0], p[1])[0] <= 1.0}
         assert near <= listed
-    assert P.items.size < 60 * P.gx * P.gy / 4   # the lists are local, not every obstacle everywhere
+    assert P.items.size < 60 * P.gx * P.gy / 4  # the lists are local, not every obstacle everywhere
 
 
 def test_obstacle_potential_is_10_on_the_surface_distance_and_its_gradient():
@@ -102,8 +111,23 @@ def test_obstacle_potential_is_10_on_the_surface_distance_and_its_gradient():
 
     def V(p):
         Vv, gV = np.zeros(1), np.zeros((1, 2))
-        k = ob.obstacle_potential(np.array([p]), np.ones(1, bool), R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx,
-                                  P.gy, P.start, P.items, Vv, gV, np.zeros(2))
+        k = ob.obstacle_potential(
+            np.array([p]),
+            np.ones(1, bool),
+            R,
+            P.kind,
+            P.geo,
+            P.safe,
+            P.origin,
+            P.h,
+            P.gx,
+            P.gy,
+            P.start,
+            P.items,
+            Vv,
+            gV,
+            np.zeros(2),
+        )
         assert k == -1
         return Vv[0], gV[0]
 
@@ -114,10 +138,25 @@ def test_obstacle_potential_is_10_on_the_surface_distance_and_its_gradient():
     h = 1e-6
     fd = [(V(p + e)[0] - V(p - e)[0]) / (2 * h) for e in (np.array([h, 0]), np.array([0, h]))]
     np.testing.assert_allclose(g, fd, rtol=1e-5)
-    assert V(np.array([0.0, 1.5]))[0] == 0.0   # d = 1.3 > R: not sensed
+    assert V(np.array([0.0, 1.5]))[0] == 0.0  # d = 1.3 > R: not sensed
     bad = np.zeros(2)
-    k = ob.obstacle_potential(np.array([[0.0, 0.25]]), np.ones(1, bool), R, P.kind, P.geo, P.safe, P.origin, P.h,
-                              P.gx, P.gy, P.start, P.items, np.zeros(1), np.zeros((1, 2)), bad)
+    k = ob.obstacle_potential(
+        np.array([[0.0, 0.25]]),
+        np.ones(1, bool),
+        R,
+        P.kind,
+        P.geo,
+        P.safe,
+        P.origin,
+        P.h,
+        P.gx,
+        P.gy,
+        P.start,
+        P.items,
+        np.zeros(1),
+        np.zeros((1, 2)),
+        bad,
+    )
     assert k == 0 and bad[0] == 0 and bad[1] == pytest.approx(ob.distance(o, [0.0, 0.25])[0]) and bad[1] < 0.1
 
 
@@ -125,22 +164,44 @@ def test_audit_catches_a_tunnel_through_a_thin_wall():
     wall = ob.Obstacle("segment", a=(0.0, -1.0), b=(0.0, 1.0), thickness=0.02)
     P = ob.pack((wall,), 0.1, 1.0)
     ost, ofs = ob.counters()
-    p0, p1 = np.array([[-0.5, 0.0]]), np.array([[0.5, 0.0]])   # both samples 0.49 m from the surface
-    n = ob.audit_obstacles(p0, p1, np.ones(1, bool), P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start,
-                           P.items, P.reach, ost, ofs, 0.002)
-    assert n == 1 and ost[2] == 0 and ost[4] == 1   # a swept violation, robot 0
+    p0, p1 = np.array([[-0.5, 0.0]]), np.array([[0.5, 0.0]])  # both samples 0.49 m from the surface
+    n = ob.audit_obstacles(
+        p0,
+        p1,
+        np.ones(1, bool),
+        P.kind,
+        P.geo,
+        P.safe,
+        P.origin,
+        P.h,
+        P.gx,
+        P.gy,
+        P.start,
+        P.items,
+        P.reach,
+        ost,
+        ofs,
+        0.002,
+    )
+    assert n == 1 and ost[2] == 0 and ost[4] == 1  # a swept violation, robot 0
     assert ofs[0] == pytest.approx(0.49) and ofs[1] < 0
 
 
-@pytest.mark.parametrize("bad,msg", [
-    ([{"kind": "circle"}], r"obstacles\[0\]\.kind: got 'circle'"),
-    ([{"kind": "disc", "centre": [0, 0]}], r"obstacles\[0\]: missing 'radius'"),
-    ([{"kind": "disc", "centre": [0, 0], "radius": -1}], r"obstacles\[0\]\.radius: got -1, expected > 0"),
-    ([{"kind": "box", "centre": [0, 0], "half_sizes": [1, 0]}], r"half_sizes: got \[1\.0, 0\.0\], expected both > 0"),
-    ([{"kind": "segment", "a": [0, 0], "b": [0, 0]}], r"a = b"),
-    ([{"kind": "disc", "centre": [0, 0], "radius": 1, "size": 2}], r"unknown key 'size'"),
-    ("wall", r"expected a list of tables"),
-])
+@pytest.mark.parametrize(
+    "bad,msg",
+    [
+        ([{"kind": "circle"}], r"obstacles\[0\]\.kind: got 'circle'"),
+        ([{"kind": "disc", "centre": [0, 0]}], r"obstacles\[0\]: missing 'radius'"),
+        ([{"kind": "disc", "centre": [0, 0], "radius": -1}], r"obstacles\[0\]\.radius: got -1, expected > 0"),
+        (
+            [{"kind": "box", "centre": [0, 0], "half_sizes": [1, 0]}],
+            r"half_sizes: got \[1\.0, 0\.0\], expected both > 0",
+        ),
+        ([{"kind": "segment", "a": [0, 0], "b": [0, 0]}], r"a = b"),
+        ([{"kind": "disc", "centre": [0, 0], "radius": 1, "size": 2}], r"unknown key 'size'"),
+        ("wall", r"expected a list of tables"),
+    ],
+)
 def test_parse_errors_name_the_field(bad, msg):
     with pytest.raises(ob.ObstacleError, match=msg):
         ob.parse(bad)

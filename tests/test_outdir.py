@@ -1,5 +1,6 @@
 """Defect 1 of issue 10: --overwrite replaces only a run directory this tool wrote; everything else is refused
 with one line before anything runs, and nothing is deleted."""
+
 import os
 import shutil
 import subprocess
@@ -26,8 +27,25 @@ def rmtree_calls(monkeypatch):
 
 def _cli(cwd, *args):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--robots", "2", "--duration", "0.1",
-                           "--no-figures", "--no-progress", *args], cwd=cwd, env=env, capture_output=True, text=True)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--robots",
+            "2",
+            "--duration",
+            "0.1",
+            "--no-figures",
+            "--no-progress",
+            *args,
+        ],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
 
 
 def _tree(d: Path) -> list:
@@ -135,13 +153,13 @@ def test_genuine_rerun_with_overwrite_replaces_the_run(tmp_path):
     r = _cli(tmp_path, "--out", "run")
     assert r.returncode == 0, r.stderr
     assert outdir.has_marker(out) and (out / "summary.json").exists()
-    (out / "video.mp4").write_bytes(b"old artefact of this run")   # artefacts of the run are replaced with it
+    (out / "video.mp4").write_bytes(b"old artefact of this run")  # artefacts of the run are replaced with it
     first = (out / "summary.json").stat().st_mtime_ns
     r = _cli(tmp_path, "--out", "run", "--overwrite", "--seed", "3")
     assert r.returncode == 0, r.stderr
     assert outdir.has_marker(out) and not (out / "video.mp4").exists()
     assert (out / "summary.json").stat().st_mtime_ns != first and '"seed": 3' in (out / "summary.json").read_text()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]     # no temporary or moved-aside directory left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary or moved-aside directory left
     # without --overwrite, the existing run is kept
     r = _cli(tmp_path, "--out", "run")
     assert r.returncode == 2 and "exists and is not empty" in r.stderr
@@ -167,6 +185,6 @@ def test_stale_incomplete_dirs_of_dead_processes_are_cleaned(tmp_path):
     outdir.write_marker(stale)
     outdir.write_marker(live)
     mj_saferl.run_episode(mj_saferl.resolve(**CFG), out=tmp_path / "run")
-    assert not stale.exists()            # ours (marker) and its process is gone
-    assert live.exists()                 # its process still runs
-    assert unmarked.exists()             # not recognisably ours
+    assert not stale.exists()  # ours (marker) and its process is gone
+    assert live.exists()  # its process still runs
+    assert unmarked.exists()  # not recognisably ours

@@ -1,5 +1,6 @@
 """Issue 10 regressions, one section per defect (1 and 2 have their own files: test_outdir.py and
 test_robot_files.py)."""
+
 import json
 import os
 import subprocess
@@ -18,8 +19,15 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 def cli(*args, cwd=None, timeout=300, **kw):
     """The CLI in a subprocess (signals, environment, file-size limits, a second process)."""
-    return subprocess.run([sys.executable, "-m", "mj_saferl", *args], cwd=cwd, env=ENV, capture_output=True,
-                          text=True, timeout=timeout, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "mj_saferl", *args],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kw,
+    )
 
 
 def main(*args):
@@ -55,8 +63,16 @@ def strict_load(path: Path):
 
 # -- defect 6: runs that simulate nothing; strict JSON --------------------------------------------
 
-@pytest.mark.parametrize("over", [{"duration": 1e-9}, {"duration": 1e-308}, {"duration": 0.001},
-                                  {"timestep": 0.01, "control_period": 0.05, "duration": 0.04}])
+
+@pytest.mark.parametrize(
+    "over",
+    [
+        {"duration": 1e-9},
+        {"duration": 1e-308},
+        {"duration": 0.001},
+        {"timestep": 0.01, "control_period": 0.05, "duration": 0.04},
+    ],
+)
 def test_zero_step_runs_are_refused(over):
     with pytest.raises(ConfigError, match=r"duration: got .* expected >= control_period \(at least one control step\)"):
         mj_saferl.resolve(**over)
@@ -72,7 +88,7 @@ def test_single_robot_summary_is_strict_json(tmp_path):
     out = tmp_path / "one"
     r = main("run", "--robots", "1", "--duration", "0.1", "--no-figures", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    s = strict_load(out / "summary.json")               # raises on Infinity / NaN
+    s = strict_load(out / "summary.json")  # raises on Infinity / NaN
     assert s["min_distance"] is None and s["min_swept_distance"] is None
     assert s["status"] == "completed" and s["steps"] == 50 and s["control_steps"] == 50
     assert "min distance none (no pair)" in r.stdout
@@ -86,9 +102,22 @@ def test_every_written_summary_is_strict_json(tmp_path):
 
 # -- defect 3: one writer per campaign / comparison directory --------------------------------------
 
+
 def _campaign_argv(out, seeds=40, duration="0.2"):
-    return ["campaign", "--robots", "3", "--seeds", str(seeds), "--duration", duration, "--workers", "1",
-            "--no-progress", "--out", str(out)]
+    return [
+        "campaign",
+        "--robots",
+        "3",
+        "--seeds",
+        str(seeds),
+        "--duration",
+        duration,
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
 
 
 def _wait_for(pred, timeout=120.0, what="condition"):
@@ -108,24 +137,31 @@ def test_second_campaign_on_the_same_directory_is_refused(tmp_path):
     from mj_saferl.experiments.campaign import LOCK, read_results
 
     out = tmp_path / "camp"
-    first = subprocess.Popen([sys.executable, "-m", "mj_saferl", *_campaign_argv(out, seeds=1000)], env=ENV,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen(
+        [sys.executable, "-m", "mj_saferl", *_campaign_argv(out, seeds=1000)],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
-        _wait_for(lambda: (out / "results.csv").exists() and (out / "results.csv").stat().st_size > 300,
-                  what="the first campaign's rows")
+        _wait_for(
+            lambda: (out / "results.csv").exists() and (out / "results.csv").stat().st_size > 300,
+            what="the first campaign's rows",
+        )
         second = cli(*_campaign_argv(out, seeds=1000))
         assert second.returncode == 2
         err = one_line(second)
         assert f"is being written by another mj-saferl process (pid {first.pid})" in err, err
         assert first.poll() is None, "the first campaign ended before the second was tried"
-        first.send_signal(signal.SIGTERM)          # stops like Ctrl-C, keeping its rows
+        first.send_signal(signal.SIGTERM)  # stops like Ctrl-C, keeping its rows
         first.communicate(timeout=120)
     finally:
         first.kill()
     rows = read_results(out)
     text = (out / "results.csv").read_text()
     lines = text.splitlines()
-    assert text.endswith("\n") and len(lines) == len(rows) + 1 and len(rows) >= 2    # none torn, none repeated
+    assert text.endswith("\n") and len(lines) == len(rows) + 1 and len(rows) >= 2  # none torn, none repeated
     assert len({r["id"] for r in rows}) == len(rows) and all(not r["error"] for r in rows)
     # the lock went with the process: resuming works
     again = cli(*_campaign_argv(out, seeds=2))
@@ -136,9 +172,18 @@ def test_second_campaign_on_the_same_directory_is_refused(tmp_path):
 def test_lock_is_exclusive_across_processes_and_reentrant_within_one(tmp_path):
     from mj_saferl.experiments.campaign import DirectoryLocked, lock_dir
 
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from mj_saferl.experiments.campaign import "
-                               "lock_dir\nwith lock_dir(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)",
-                               str(tmp_path)], env=ENV, stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from mj_saferl.experiments.campaign import "
+            "lock_dir\nwith lock_dir(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)",
+            str(tmp_path),
+        ],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(DirectoryLocked, match=f"pid {holder.pid}"):
@@ -147,8 +192,8 @@ def test_lock_is_exclusive_across_processes_and_reentrant_within_one(tmp_path):
     finally:
         holder.kill()
         holder.wait()
-    with lock_dir(tmp_path):          # freed by the kill
-        with lock_dir(tmp_path):      # re-entrant in one process (compare -> campaign)
+    with lock_dir(tmp_path):  # freed by the kill
+        with lock_dir(tmp_path):  # re-entrant in one process (compare -> campaign)
             pass
 
 
@@ -170,6 +215,7 @@ def test_campaign_refuses_a_foreign_directory_and_a_foreign_results_csv(tmp_path
 
 # -- defect 5: workers die with their parent -----------------------------------------------------
 
+
 def _session_members(sid: int) -> list[int]:
     out = []
     for p in Path("/proc").iterdir():
@@ -179,8 +225,8 @@ def _session_members(sid: int) -> list[int]:
             stat = (p / "stat").read_text()
         except OSError:
             continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if fields[0] != "Z" and int(fields[3]) == sid:   # state, ppid, pgrp, session
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ppid, pgrp, session
             out.append(int(p.name))
     return out
 
@@ -193,8 +239,13 @@ def test_sigkilled_campaign_leaves_no_survivors(tmp_path):
     out = tmp_path / "camp"
     argv = _campaign_argv(out, seeds=200, duration="5")
     argv[argv.index("--workers") + 1] = "2"
-    p = subprocess.Popen([sys.executable, "-m", "mj_saferl", *argv], env=ENV, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mj_saferl", *argv],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         # the workers are up when they have started an episode: wait for them (>= 3 processes: parent, 2 workers)
         _wait_for(lambda: len(_session_members(p.pid)) >= 3, what="the workers")
@@ -216,6 +267,7 @@ def test_sigkilled_campaign_leaves_no_survivors(tmp_path):
 
 # -- defect 4: every artefact complete or absent ---------------------------------------------------
 
+
 def _limited(nbytes):
     """preexec_fn: a file-size limit (RLIMIT_FSIZE, SIGXFSZ ignored: writes fail with EFBIG, as on a full disk)."""
     import resource
@@ -224,6 +276,7 @@ def _limited(nbytes):
     def fn():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+
     return fn
 
 
@@ -239,9 +292,26 @@ def _partials(d: Path) -> list:
 
 
 def test_run_on_a_full_disk_exits_5_and_leaves_nothing(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--robots", "10", "--duration", "3",
-                        "--no-progress", "--out", str(tmp_path / "x")], env=ENV, capture_output=True, text=True,
-                       preexec_fn=_limited(20_000), timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--robots",
+            "10",
+            "--duration",
+            "3",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "x"),
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(20_000),
+        timeout=300,
+    )
     assert r.returncode == 5, r.stderr
     assert "File too large" in one_line(r)
     assert list(tmp_path.iterdir()) == []
@@ -249,9 +319,29 @@ def test_run_on_a_full_disk_exits_5_and_leaves_nothing(tmp_path):
 
 def test_render_on_a_full_disk_exits_5_without_a_video(run_dir, tmp_path):
     out = tmp_path / "v.mp4"
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "render", str(run_dir), "--out", str(out), "--width",
-                        "320", "--height", "240", "--fps", "10", "--no-progress"], env=ENV, capture_output=True,
-                       text=True, preexec_fn=_limited(8_000), timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "render",
+            str(run_dir),
+            "--out",
+            str(out),
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--fps",
+            "10",
+            "--no-progress",
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(8_000),
+        timeout=300,
+    )
     assert r.returncode == 5, r.stderr
     assert "cannot write" in one_line(r) and "video" not in r.stdout
     assert list(tmp_path.iterdir()) == []
@@ -321,35 +411,49 @@ def test_figures_are_all_or_nothing(run_dir, tmp_path, monkeypatch, exc):
     monkeypatch.setattr(Figure, "savefig", savefig)
     with pytest.raises(WriteError if isinstance(exc, OSError) else KeyboardInterrupt):
         write_figures(run_dir, out_dir=tmp_path / "figs")
-    assert list((tmp_path / "figs").iterdir()) == []     # not 2 of 4, no partial file
+    assert list((tmp_path / "figs").iterdir()) == []  # not 2 of 4, no partial file
 
 
 def test_atomic_text_write_under_a_size_limit_leaves_no_file(tmp_path):
-    code = ("import sys\nfrom mj_saferl.artefacts import write_text, WriteError\n"
-            "try:\n    write_text(sys.argv[1], 'x' * 100_000)\nexcept WriteError as e:\n    print(e); sys.exit(5)\n")
-    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "summary.json")], env=ENV, capture_output=True,
-                       text=True, preexec_fn=_limited(10_000))
+    code = (
+        "import sys\nfrom mj_saferl.artefacts import write_text, WriteError\n"
+        "try:\n    write_text(sys.argv[1], 'x' * 100_000)\nexcept WriteError as e:\n    print(e); sys.exit(5)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "summary.json")],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(10_000),
+    )
     assert r.returncode == 5 and "File too large" in r.stdout, (r.stdout, r.stderr)
     assert list(tmp_path.iterdir()) == []
 
 
 # -- defect 7: sizes checked up front, with the number ---------------------------------------------
 
-@pytest.mark.parametrize("over,msg", [
-    ({"robots": 10_000_000}, r"robots: got 10000000, expected 1 to 10,000"),
-    ({"robots": 100_000}, r"robots: got 100000, expected 1 to 10,000"),
-    ({"robots": 2**63 - 1}, r"robots: got 9223372036854775807"),
-    ({"duration": 1e6}, r"duration: 1e\+06 s of 10 robots logged every 0.01 s needs .* GiB of log, expected at most 4 GiB"),
-    ({"duration": 1e308}, r"duration: got 1e\+308, expected at most"),
-    ({"log_interval": 1e308}, r"log_interval: got 1e\+308, expected at most 1e\+08 s"),
-    ({"log_interval": 100.0}, r"log_interval: got 100.0, expected at most duration = 20.0 s"),
-    ({"start_box": 1e308}, r"start_box: got 1e\+308, expected at most 1e\+06 m"),
-    ({"goal_circle_radius": 1e308}, r"goal_circle_radius: got 1e\+308"),
-    ({"start_separation": 1e308}, r"start_separation: got 1e\+308"),
-    ({"detection_radius": 1e308}, r"detection_radius: got 1e\+308"),
-    ({"control_period": 1e308}, r"control_period: got 1e\+308, expected at most 1e\+08 s"),
-    ({"seed": -1}, r"seed: got -1, expected 0 to 2\*\*63 - 1"),
-])
+
+@pytest.mark.parametrize(
+    "over,msg",
+    [
+        ({"robots": 10_000_000}, r"robots: got 10000000, expected 1 to 10,000"),
+        ({"robots": 100_000}, r"robots: got 100000, expected 1 to 10,000"),
+        ({"robots": 2**63 - 1}, r"robots: got 9223372036854775807"),
+        (
+            {"duration": 1e6},
+            r"duration: 1e\+06 s of 10 robots logged every 0.01 s needs .* GiB of log, expected at most 4 GiB",
+        ),
+        ({"duration": 1e308}, r"duration: got 1e\+308, expected at most"),
+        ({"log_interval": 1e308}, r"log_interval: got 1e\+308, expected at most 1e\+08 s"),
+        ({"log_interval": 100.0}, r"log_interval: got 100.0, expected at most duration = 20.0 s"),
+        ({"start_box": 1e308}, r"start_box: got 1e\+308, expected at most 1e\+06 m"),
+        ({"goal_circle_radius": 1e308}, r"goal_circle_radius: got 1e\+308"),
+        ({"start_separation": 1e308}, r"start_separation: got 1e\+308"),
+        ({"detection_radius": 1e308}, r"detection_radius: got 1e\+308"),
+        ({"control_period": 1e308}, r"control_period: got 1e\+308, expected at most 1e\+08 s"),
+        ({"seed": -1}, r"seed: got -1, expected 0 to 2\*\*63 - 1"),
+    ],
+)
 def test_size_limits_refused_up_front(over, msg):
     import time
 
@@ -368,13 +472,16 @@ def test_config_file_size_is_bounded(tmp_path):
     assert time.perf_counter() - t < 30
 
 
-@pytest.mark.parametrize("args,msg", [
-    (["--fps", "1e9"], r"--fps: got 1000000000.0, expected > 0 and <= 240"),
-    (["--video-seconds", "1e9"], r"--video-seconds: got 1000000000.0, expected > 0 and <= 3600"),
-    (["--video-seconds", "3600", "--fps", "240"], r"864,000 frames, expected at most 100,000"),
-    (["--width", "321"], r"--width: got 321, expected an even number of pixels"),
-    (["--height", "8"], r"--height: got 8"),
-])
+@pytest.mark.parametrize(
+    "args,msg",
+    [
+        (["--fps", "1e9"], r"--fps: got 1000000000.0, expected > 0 and <= 240"),
+        (["--video-seconds", "1e9"], r"--video-seconds: got 1000000000.0, expected > 0 and <= 3600"),
+        (["--video-seconds", "3600", "--fps", "240"], r"864,000 frames, expected at most 100,000"),
+        (["--width", "321"], r"--width: got 321, expected an even number of pixels"),
+        (["--height", "8"], r"--height: got 8"),
+    ],
+)
 def test_render_sizes_refused_up_front(run_dir, args, msg):
     r = main("render", str(run_dir), *args)
     assert r.returncode == 2 and re_search(msg, one_line(r)), r.stderr
@@ -393,7 +500,7 @@ def test_start_placement_is_linear_and_unchanged():
 
     from mj_saferl.scenarios import random_starts
 
-    def reference(n, half, sep, rng, tries=200):   # the original O(n^2) sampler
+    def reference(n, half, sep, rng, tries=200):  # the original O(n^2) sampler
         pts = np.empty((n, 2))
         for i in range(n):
             for _ in range(tries):
@@ -414,10 +521,11 @@ def test_start_placement_is_linear_and_unchanged():
 
     d, _ = cKDTree(p).query(p, k=2)
     assert d[:, 1].min() > 0.5
-    assert dt < 5.0, dt     # ~0.4 s idle (scripts/hostile_trials.py prints it); the O(N^2) one took minutes at 1e5
+    assert dt < 5.0, dt  # ~0.4 s idle (scripts/hostile_trials.py prints it); the O(N^2) one took minutes at 1e5
 
 
 # -- defect 8: one line and a documented exit code for every failure ------------------------------
+
 
 def _bad_file(tmp_path, name, data: bytes) -> str:
     f = tmp_path / name
@@ -425,8 +533,22 @@ def _bad_file(tmp_path, name, data: bytes) -> str:
     return str(f)
 
 
-@pytest.mark.parametrize("case", ["seed", "robots", "overflow", "utf16", "binary", "deep", "preset3", "setdyn",
-                                  "bad_set_deep", "unknown_flag", "bad_int"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "seed",
+        "robots",
+        "overflow",
+        "utf16",
+        "binary",
+        "deep",
+        "preset3",
+        "setdyn",
+        "bad_set_deep",
+        "unknown_flag",
+        "bad_int",
+    ],
+)
 def test_config_failures_are_one_line(tmp_path, case):
     argv = {
         "seed": ["config", "--set", "seed=-1"],
@@ -451,8 +573,22 @@ def test_documented_set_dynamics_form_works():
     assert r.returncode == 0 and 'dynamics = "unicycle"' in r.stdout, r.stderr
 
 
-@pytest.mark.parametrize("damage", ["missing_log", "truncated", "bitflip", "empty", "missing_key", "wrong_shape",
-                                    "bad_summary", "summary_list", "broken_model", "nan_positions", "not_a_dir"])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "missing_log",
+        "truncated",
+        "bitflip",
+        "empty",
+        "missing_key",
+        "wrong_shape",
+        "bad_summary",
+        "summary_list",
+        "broken_model",
+        "nan_positions",
+        "not_a_dir",
+    ],
+)
 def test_bad_run_directories_are_one_line(run_dir, tmp_path, damage):
     import shutil
 
@@ -487,14 +623,19 @@ def test_bad_run_directories_are_one_line(run_dir, tmp_path, damage):
         (d / "model.xml").write_text("<mujoco><worldbody><body>")
     elif damage == "not_a_dir":
         d = tmp_path / "nothing-here"
-    for cmd in (["figures", str(d), "--out", str(tmp_path / "figs")],
-                ["render", str(d), "--out", str(tmp_path / "v.mp4"), "--width", "64", "--height", "64"]):
+    for cmd in (
+        ["figures", str(d), "--out", str(tmp_path / "figs")],
+        ["render", str(d), "--out", str(tmp_path / "v.mp4"), "--width", "64", "--height", "64"],
+    ):
         if damage != "broken_model" or cmd[0] == "render":
             r = main(*cmd)
             assert r.returncode == 2, (cmd[0], r.returncode, r.stderr)
             one_line(r)
-    assert not (tmp_path / "v.mp4").exists() and not list((tmp_path / "figs").glob("*.png")) \
-        if (tmp_path / "figs").exists() else True
+    assert (
+        not (tmp_path / "v.mp4").exists() and not list((tmp_path / "figs").glob("*.png"))
+        if (tmp_path / "figs").exists()
+        else True
+    )
 
 
 @pytest.mark.parametrize("case", ["proc", "long_name", "under_file", "readonly"])
@@ -503,26 +644,31 @@ def test_unusable_out_paths_are_one_line_before_simulating(tmp_path, case):
 
     if case == "readonly":
         if os.geteuid() == 0:
-            pytest.skip("root writes into read-only directories")   # the other three cases still run as root
+            pytest.skip("root writes into read-only directories")  # the other three cases still run as root
         ro = tmp_path / "ro"
         ro.mkdir()
         ro.chmod(0o555)
-    out = {"proc": "/proc/mj_saferl_test/run", "long_name": str(tmp_path / ("x" * 300)),
-           "under_file": str(tmp_path / "afile" / "run"), "readonly": str(tmp_path / "ro" / "run")}[case]
+    out = {
+        "proc": "/proc/mj_saferl_test/run",
+        "long_name": str(tmp_path / ("x" * 300)),
+        "under_file": str(tmp_path / "afile" / "run"),
+        "readonly": str(tmp_path / "ro" / "run"),
+    }[case]
     (tmp_path / "afile").write_text("x")
     t = time.perf_counter()
     r = main("run", "--duration", "30", "--no-progress", "--out", out)
     assert r.returncode == 2, r.stderr
     assert "out: cannot create" in one_line(r)
-    assert time.perf_counter() - t < 60          # refused before the 30 s episode
+    assert time.perf_counter() - t < 60  # refused before the 30 s episode
 
 
 def test_bad_mujoco_gl(tmp_path):
     env = {**ENV, "MUJOCO_GL": "bogus"}
     r = subprocess.run([sys.executable, "-m", "mj_saferl", "config"], env=env, capture_output=True, text=True)
     assert r.returncode == 0 and "dynamics" in r.stdout, r.stderr
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--duration", "0.1"], env=env, capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mj_saferl", "run", "--duration", "0.1"], env=env, capture_output=True, text=True
+    )
     assert r.returncode == 6 and "MUJOCO_GL: got 'bogus'" in one_line(r)
 
 
@@ -531,16 +677,44 @@ def test_missing_optional_extra_names_the_install(tmp_path):
     fake.mkdir()
     (fake / "pyrvo.py").write_text("raise ImportError(\"No module named 'pyrvo'\", name='pyrvo')\n")
     env = {**ENV, "PYTHONPATH": f"{fake}{os.pathsep}{ROOT}"}
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "run", "--robots", "2", "--duration", "0.1", "--set",
-                        "method=orca", "--set", "vmax=1"], env=env, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--robots",
+            "2",
+            "--duration",
+            "0.1",
+            "--set",
+            "method=orca",
+            "--set",
+            "vmax=1",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 6, r.stderr
     assert "pip install 'mj-saferl[baselines]'" in one_line(r)
 
 
 def test_non_finite_run_writes_its_directory_with_a_status(tmp_path):
     out = tmp_path / "nf"
-    r = main("run", "--robots", "3", "--duration", "0.5", "--set", "alpha=1.7e308", "--set", "weight_init_std=1.0",
-            "--out", str(out))
+    r = main(
+        "run",
+        "--robots",
+        "3",
+        "--duration",
+        "0.5",
+        "--set",
+        "alpha=1.7e308",
+        "--set",
+        "weight_init_std=1.0",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 3, r.stderr
     assert "became non-finite" in one_line(r)
     s = strict_load(out / "summary.json")
@@ -552,8 +726,10 @@ def test_potential_undefined_with_continue_on_violation_stops_with_a_status(tmp_
     out = tmp_path / "pu"
     cfg = tmp_path / "c.toml"
     # head-on, R barely above r and a 50 ms control period: a control step finds the pair inside r
-    cfg.write_text("robots = 2\nstarts = [[-1.0, 0.0], [1.0, 0.0]]\ngoals = [[1.0, 0.0], [-1.0, 0.0]]\n"
-                   "detection_radius = 0.12\ncontrol_period = 0.05\nduration = 3.0\nlearning = \"paper\"\n")
+    cfg.write_text(
+        "robots = 2\nstarts = [[-1.0, 0.0], [1.0, 0.0]]\ngoals = [[1.0, 0.0], [-1.0, 0.0]]\n"
+        "detection_radius = 0.12\ncontrol_period = 0.05\nduration = 3.0\nlearning = \"paper\"\n"
+    )
     r = main("run", "--config", str(cfg), "--continue-on-violation", "--no-figures", "--out", str(out))
     assert r.returncode == 3, (r.stdout, r.stderr)
     assert "repulsive potential (10) undefined" in one_line(r)
@@ -565,9 +741,24 @@ def test_ctrl_c_is_one_line_exit_130(tmp_path):
     import signal
     import time
 
-    p = subprocess.Popen([sys.executable, "-m", "mj_saferl", "run", "--duration", "600", "--no-progress", "--out",
-                          str(tmp_path / "long")], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mj_saferl",
+            "run",
+            "--duration",
+            "600",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "long"),
+        ],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         _wait_for(lambda: list(tmp_path.glob(".long.incomplete-*")), what="the run to start")
         time.sleep(1.0)
@@ -582,17 +773,21 @@ def test_ctrl_c_is_one_line_exit_130(tmp_path):
 
 # -- defect 9: accepted but wrong ----------------------------------------------------------------
 
-@pytest.mark.parametrize("argv,msg", [
-    (["campaign", "--seeds", "0"], "--seeds: got 0, expected >= 1"),
-    (["campaign", "--seeds", "-3"], "--seeds: got -3"),
-    (["campaign", "--modes", ""], "--modes: got '', expected one or more"),
-    (["campaign", "--dynamics", ""], "--dynamics: got '', expected one or more"),
-    (["campaign", "--first-seed", "-1"], "--first-seed: got -1, expected >= 0"),
-    (["campaign", "--set", "robots=5"], "--set robots: the campaign sets robots per cell, expected --robots"),
-    (["compare", "--seed-start", "-5"], "--first-seed: got -5, expected >= 0"),
-    (["compare", "--methods", ""], "--methods: got '', expected one or more"),
-    (["run", "--video"], "--video: given without --out"),
-])
+
+@pytest.mark.parametrize(
+    "argv,msg",
+    [
+        (["campaign", "--seeds", "0"], "--seeds: got 0, expected >= 1"),
+        (["campaign", "--seeds", "-3"], "--seeds: got -3"),
+        (["campaign", "--modes", ""], "--modes: got '', expected one or more"),
+        (["campaign", "--dynamics", ""], "--dynamics: got '', expected one or more"),
+        (["campaign", "--first-seed", "-1"], "--first-seed: got -1, expected >= 0"),
+        (["campaign", "--set", "robots=5"], "--set robots: the campaign sets robots per cell, expected --robots"),
+        (["compare", "--seed-start", "-5"], "--first-seed: got -5, expected >= 0"),
+        (["compare", "--methods", ""], "--methods: got '', expected one or more"),
+        (["run", "--video"], "--video: given without --out"),
+    ],
+)
 def test_accepted_but_wrong_is_now_refused(tmp_path, argv, msg):
     if argv[0] in ("campaign", "compare"):
         argv = [*argv, "--out", str(tmp_path / "o")]
@@ -601,12 +796,15 @@ def test_accepted_but_wrong_is_now_refused(tmp_path, argv, msg):
     assert not (tmp_path / "o" / "results.csv").exists()
 
 
-@pytest.mark.parametrize("over,msg", [
-    ({"dynamics": ""}, "dynamics: got '', expected one of"),
-    ({"robots": 2, "starts": [[True, False], [1.0, 2.0]]}, "starts: got .* expected a list of numbers"),
-    ({"guard_gamma": 0.0}, "guard_gamma: got 0.0, expected 0 < gamma <= 1"),
-    ({"guard_gamma": -1.0}, "guard_gamma: got -1.0"),
-])
+@pytest.mark.parametrize(
+    "over,msg",
+    [
+        ({"dynamics": ""}, "dynamics: got '', expected one of"),
+        ({"robots": 2, "starts": [[True, False], [1.0, 2.0]]}, "starts: got .* expected a list of numbers"),
+        ({"guard_gamma": 0.0}, "guard_gamma: got 0.0, expected 0 < gamma <= 1"),
+        ({"guard_gamma": -1.0}, "guard_gamma: got -1.0"),
+    ],
+)
 def test_accepted_but_wrong_configs_are_refused(over, msg):
     with pytest.raises(ConfigError, match=msg):
         mj_saferl.resolve(**over)
@@ -616,8 +814,22 @@ def test_campaign_preset_is_used(tmp_path):
     from mj_saferl.experiments.campaign import read_results
 
     out = tmp_path / "c"
-    r = main("campaign", "--preset", "paper-unicycle", "--robots", "2", "--seeds", "1", "--duration", "0.1",
-            "--workers", "1", "--no-progress", "--out", str(out))
+    r = main(
+        "campaign",
+        "--preset",
+        "paper-unicycle",
+        "--robots",
+        "2",
+        "--seeds",
+        "1",
+        "--duration",
+        "0.1",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     (row,) = read_results(out)
     assert row["dynamics"] == "unicycle" and not row["error"], row
@@ -630,7 +842,7 @@ def test_bad_input_table_names_real_tests():
     import re
 
     text = (ROOT / "docs" / "safety.md").read_text()
-    section = text[text.index("## Bad input"):text.index("## The campaign")]
+    section = text[text.index("## Bad input") : text.index("## The campaign")]
     named = set(re.findall(r"`(tests/[\w/]+\.py)::(\w+)`", section))
     assert len(named) >= 30
     for path, name in sorted(named):
@@ -651,10 +863,16 @@ def test_render_never_replaces_a_file_that_is_not_a_video(run_dir, tmp_path):
 def test_signal_during_start_up_is_one_line_exit_130(tmp_path, sig):
     import signal
 
-    p = subprocess.Popen([sys.executable, "-m", "mj_saferl", "run", "--duration", "600", "--no-progress", "--out",
-                          str(tmp_path / "x")], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    def importing_numpy():   # our handlers are in place (numpy comes after them), numba is still to come
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mj_saferl", "run", "--duration", "600", "--no-progress", "--out", str(tmp_path / "x")],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+
+    def importing_numpy():  # our handlers are in place (numpy comes after them), numba is still to come
         try:
             return "numpy" in Path(f"/proc/{p.pid}/maps").read_text()
         except OSError:

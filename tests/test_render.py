@@ -1,4 +1,5 @@
 """Offscreen MP4s of recorded runs: decodable, not blank, reproducible, and a clear error without GL."""
+
 import os
 import subprocess
 import sys
@@ -21,8 +22,9 @@ def _gl_or_skip():
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "int"
-    mj_saferl.run_episode(mj_saferl.resolve(dynamics="integrator", robots=6, duration=1.5, alpha=10,
-                                            stabiliser_margin=0.25), out=out)
+    mj_saferl.run_episode(
+        mj_saferl.resolve(dynamics="integrator", robots=6, duration=1.5, alpha=10, stabiliser_margin=0.25), out=out
+    )
     return out
 
 
@@ -44,7 +46,7 @@ def test_palette_distinct_and_stable():
 
 def test_frame_times_timelapse():
     t = np.linspace(0, 300, 3001)
-    ft = frame_times(t, fps=30, video_seconds=None)     # long run: 20 s time-lapse
+    ft = frame_times(t, fps=30, video_seconds=None)  # long run: 20 s time-lapse
     assert len(ft) == 600 and ft[0] == 0 and ft[-1] == 300
     assert len(frame_times(t[:31], fps=10, video_seconds=2)) == 20
 
@@ -53,8 +55,7 @@ def test_mp4_decodes_with_expected_frames(run_dir, tmp_path):
     _gl_or_skip()
     import imageio.v2 as imageio
 
-    out = render_video(run_dir, tmp_path / "v.mp4", width=320, height=240, fps=10, video_seconds=1.2,
-                       progress=False)
+    out = render_video(run_dir, tmp_path / "v.mp4", width=320, height=240, fps=10, video_seconds=1.2, progress=False)
     assert out.is_file() and out.stat().st_size > 1000
     frames = imageio.mimread(out, memtest=False)
     assert len(frames) == 12
@@ -119,12 +120,19 @@ def test_no_backend_clear_message(monkeypatch):
 
 
 def test_invalid_mujoco_gl_in_subprocess(run_dir, tmp_path):
-    code = ("import sys\nfrom mj_saferl.render import render_video, RenderError\n"
-            "try:\n    render_video(sys.argv[1], sys.argv[2], width=64, height=64, progress=False)\n"
-            "except RenderError as e:\n    print('RenderError:', e)\n    sys.exit(3)\n")
+    code = (
+        "import sys\nfrom mj_saferl.render import render_video, RenderError\n"
+        "try:\n    render_video(sys.argv[1], sys.argv[2], width=64, height=64, progress=False)\n"
+        "except RenderError as e:\n    print('RenderError:', e)\n    sys.exit(3)\n"
+    )
     env = dict(os.environ, MUJOCO_GL="bogus")
-    p = subprocess.run([sys.executable, "-c", code, str(run_dir), str(tmp_path / "x.mp4")], env=env,
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(run_dir), str(tmp_path / "x.mp4")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 3, p.stderr
     assert "MUJOCO_GL='bogus'" in p.stdout and "'egl' or 'osmesa'" in p.stdout
     assert not (tmp_path / "x.mp4").exists()
@@ -136,7 +144,7 @@ def test_hud_text_on_a_dark_panel(run_dir):
     _gl_or_skip()
     with ReplayRenderer(run_dir, 960, 540) as rr:
         img = rr.render(rr.run.time[-1] / 2).astype(float).mean(axis=2)
-    floor = np.median(img[200:340, 380:580][img[200:340, 380:580] > 200])   # the checker floor, centre of frame
+    floor = np.median(img[200:340, 380:580][img[200:340, 380:580] > 200])  # the checker floor, centre of frame
     labels, values = img[5:90, 5:150], img[5:90, 170:240]
-    assert np.median(labels) < 0.3 * floor          # the panel, not the floor
+    assert np.median(labels) < 0.3 * floor  # the panel, not the floor
     assert labels.max() > 200 and values.max() > 240

@@ -1,4 +1,5 @@
 """The waypoint roadmap (core/roadmap.py): its paths avoid every obstacle by the clearance and reach the goal."""
+
 import numpy as np
 import pytest
 
@@ -11,12 +12,16 @@ from mj_saferl.scenarios import make_episode, obstacle_safety_distance
 def _closest(obstacles, safe, path):
     """min over the path's segments and the obstacles of (swept surface distance - r_o)."""
     P = ob.pack(tuple(obstacles), 0.0, 1.0)
-    return min(ob.swept_distance(P.kind[k], P.geo[k], *path[a], *path[a + 1]) - safe[k]
-               for k in range(len(P.kind)) for a in range(len(path) - 1))
+    return min(
+        ob.swept_distance(P.kind[k], P.geo[k], *path[a], *path[a + 1]) - safe[k]
+        for k in range(len(P.kind))
+        for a in range(len(path) - 1)
+    )
 
 
-@pytest.mark.parametrize("scenario,robots", [("doorway", 10), ("warehouse", 10), ("blocks", 10), ("corridor", 10),
-                                             ("warehouse", 50)])
+@pytest.mark.parametrize(
+    "scenario,robots", [("doorway", 10), ("warehouse", 10), ("blocks", 10), ("corridor", 10), ("warehouse", 50)]
+)
 def test_every_robot_has_a_path_to_its_goal_clear_of_every_obstacle(scenario, robots):
     cfg = resolve(scenario=scenario, robots=robots, seed=3)
     ep = make_episode(cfg, 3)
@@ -38,7 +43,7 @@ def test_the_waypoint_goes_around_a_wall_and_is_the_goal_once_in_sight():
     rm.waypoints(np.array([[-2.0, 0.0], [-1.0, 2.5]]), np.ones(2, bool), out)
     # robot 0: straight at the wall -> a corner of the wall's grown rectangle (|y| = 2 + 0.01 + 0.25)
     assert abs(out[0, 0]) == pytest.approx(0.01 + 0.25) and abs(out[0, 1]) == pytest.approx(2.26)
-    np.testing.assert_allclose(out[1], goals[1])   # robot 1 sees its goal
+    np.testing.assert_allclose(out[1], goals[1])  # robot 1 sees its goal
     # the path is the shorter way round and is as long as the straight segments through the corner
     path = rm.path(np.array([-2.0, 0.3]), 0)
     assert path[1][1] > 0 and len(path) == 4
@@ -79,10 +84,20 @@ WALL = [{"kind": "segment", "a": [0.0, -1.5], "b": [0.0, 1.5]}]
 def test_a_robot_whose_goal_is_behind_a_wall_goes_round_it_with_the_roadmap(method):
     import mj_saferl
 
-    base = dict(robots=1, starts=[[-2, 0.1]], goals=[[2, 0.1]], obstacles=WALL, duration=20, method=method, vmax=1.0,
-                control_period=0.01, end_when_reached=True, obstacle_detection_radius=0.3)
+    base = dict(
+        robots=1,
+        starts=[[-2, 0.1]],
+        goals=[[2, 0.1]],
+        obstacles=WALL,
+        duration=20,
+        method=method,
+        vmax=1.0,
+        control_period=0.01,
+        end_when_reached=True,
+        obstacle_detection_radius=0.3,
+    )
     stuck = mj_saferl.run_episode(mj_saferl.resolve(**base)).summary
-    assert stuck["reached"] == 0 and stuck["final_max_goal_distance"] > 2.0   # the local minimum in front
+    assert stuck["reached"] == 0 and stuck["final_max_goal_distance"] > 2.0  # the local minimum in front
     s = mj_saferl.run_episode(mj_saferl.resolve(**base, waypoints="roadmap")).summary
     assert s["reached"] == 1 and s["sim_seconds"] < 15
     assert s["obstacle_violations"] == 0 and s["obstacle_contacts"] == 0 and s["min_obstacle_swept_distance"] > 0.1
@@ -105,13 +120,24 @@ def test_the_obstacle_term_of_10_reaches_R_o_only():
 
 
 def test_bad_obstacle_detection_radius_is_refused_in_one_line():
-    with pytest.raises(ConfigError, match=r"obstacle_detection_radius: got 0.05, expected obstacle_safety_distance "
-                                          r"r_o = 0.1 < R_o <= detection_radius R = 1"):
+    with pytest.raises(
+        ConfigError,
+        match=r"obstacle_detection_radius: got 0.05, expected obstacle_safety_distance "
+        r"r_o = 0.1 < R_o <= detection_radius R = 1",
+    ):
         resolve(obstacle_detection_radius=0.05)
-    with pytest.raises(ConfigError, match=r"obstacles\[0\].safety_distance: got 0.4, expected < the obstacle detection "
-                                          r"radius R_o = 0.3"):
-        resolve(obstacle_detection_radius=0.3, robots=2, starts=[[-3, 0], [3, 3]], goals=[[5, 0], [-5, 0]],
-                obstacles=[{"kind": "disc", "centre": [0, 2], "radius": 0.2, "safety_distance": 0.4}])
+    with pytest.raises(
+        ConfigError,
+        match=r"obstacles\[0\].safety_distance: got 0.4, expected < the obstacle detection "
+        r"radius R_o = 0.3",
+    ):
+        resolve(
+            obstacle_detection_radius=0.3,
+            robots=2,
+            starts=[[-3, 0], [3, 3]],
+            goals=[[5, 0], [-5, 0]],
+            obstacles=[{"kind": "disc", "centre": [0, 2], "radius": 0.2, "safety_distance": 0.4}],
+        )
 
 
 def test_the_nodes_sit_outside_the_critics_obstacle_band_where_there_is_room():
@@ -122,7 +148,7 @@ def test_the_nodes_sit_outside_the_critics_obstacle_band_where_there_is_room():
     rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)
     assert rm.summary()["node_distance"] == 0.3 and rm.connects(ep.starts).all()
     d = np.array([min(ob.distance(o, n[None])[0] for o in ep.obstacles) for n in rm.nodes])
-    assert len(d) == 8 and np.all(d > 0.3 - 1e-9)   # every corner of the two walls, 0.3 m beyond their surface
+    assert len(d) == 8 and np.all(d > 0.3 - 1e-9)  # every corner of the two walls, 0.3 m beyond their surface
     # R_o = R = 1 m: nodes 1 m out where free, else 0.25 m out; every path still keeps 0.05 m beyond r_o
     cfg = resolve(scenario="doorway", robots=10, seed=1, waypoints="roadmap")
     rm = episode_roadmap(cfg, ep, obstacle_pack(cfg, ep.obstacles), None)

@@ -1,5 +1,6 @@
 """Discrete-time safety in full episodes: the swept audit, SafetyViolation, the guard, speed limits,
 divergence, and interrupt safety of the run directory."""
+
 import json
 import signal
 import subprocess
@@ -16,16 +17,22 @@ from mj_saferl.config import ConfigError
 
 # two integrators head-on, 6 m apart, control held for 50 ms: the learned goal controller is fast
 # enough that the pair jumps through each other between two physics samples
-HEAD_ON = dict(robots=2, starts=[[-3.0, 0.0], [3.0, 0.02]], goals=[[3.0, 0.0], [-3.0, 0.0]], duration=10.0,
-               timestep=0.005, control_period=0.05)
+HEAD_ON = dict(
+    robots=2,
+    starts=[[-3.0, 0.0], [3.0, 0.02]],
+    goals=[[3.0, 0.0], [-3.0, 0.0]],
+    duration=10.0,
+    timestep=0.005,
+    control_period=0.05,
+)
 
 
 def test_swept_audit_catches_pass_through_that_samples_miss():
     s = mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, stop_on_violation=False)).summary
     assert s["violations"] >= 1 and not s["collision_free"]
     assert s["first_violation"]["kind"] == "swept" and s["first_violation"]["pair"] == [0, 1]
-    assert s["min_distance"] > 0.1          # every sampled centre distance is fine ...
-    assert s["min_swept_distance"] < 0.1    # ... the segments between samples are not
+    assert s["min_distance"] > 0.1  # every sampled centre distance is fine ...
+    assert s["min_swept_distance"] < 0.1  # ... the segments between samples are not
     assert s["status"] == "completed"
 
 
@@ -48,8 +55,15 @@ def test_guard_keeps_fast_head_on_pair_safe():
 
 
 def test_guard_leaves_far_apart_robots_alone():
-    cfg = mj_saferl.resolve(robots=2, starts=[[-3.0, 0.0], [3.0, 3.0]], goals=[[-3.0, 4.0], [3.0, -1.0]],
-                            duration=2.0, vmax=10.0, guard=True, control_period=0.002)
+    cfg = mj_saferl.resolve(
+        robots=2,
+        starts=[[-3.0, 0.0], [3.0, 3.0]],
+        goals=[[-3.0, 4.0], [3.0, -1.0]],
+        duration=2.0,
+        vmax=10.0,
+        guard=True,
+        control_period=0.002,
+    )
     a = mj_saferl.run_episode(cfg)
     b = mj_saferl.run_episode(mj_saferl.resolve(**{**cfg.__dict__, "guard": False}))
     assert a.summary["guard"]["modified"] == 0
@@ -57,10 +71,11 @@ def test_guard_leaves_far_apart_robots_alone():
 
 
 def test_speed_limit_is_actuator_ctrlrange(tmp_path):
-    mj_saferl.run_episode(mj_saferl.resolve(dynamics="unicycle", robots=3, duration=0.5, vmax=1.5,
-                                            turn_rate_max=2.0), out=tmp_path / "u")
+    mj_saferl.run_episode(
+        mj_saferl.resolve(dynamics="unicycle", robots=3, duration=0.5, vmax=1.5, turn_rate_max=2.0), out=tmp_path / "u"
+    )
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "u" / "model.xml"))
-    for a in ("vx", "vy"):   # the world-frame servos of (v cos th, v sin th), |v| <= vmax
+    for a in ("vx", "vy"):  # the world-frame servos of (v cos th, v sin th), |v| <= vmax
         np.testing.assert_allclose(m.actuator(f"robot1_{a}").ctrlrange, [-1.5, 1.5])
     np.testing.assert_allclose(m.actuator("robot1_turn").ctrlrange, [-2.0, 2.0])
     log = np.load(tmp_path / "u" / "log.npz")
@@ -74,20 +89,25 @@ def test_speed_limit_binds_and_is_a_disc(dyn):
     free = mj_saferl.run_episode(mj_saferl.resolve(**kw)).log
     lim = mj_saferl.run_episode(mj_saferl.resolve(**kw, vmax=0.5)).log
     norm = lambda u: np.linalg.norm(u, axis=2) if dyn == "integrator" else np.abs(u[:, :, 0])  # noqa: E731
-    assert np.max(norm(free["controls"])) > 0.5                      # the controller asks for more ...
-    assert np.max(norm(lim["controls"])) <= 0.5 * (1 + 1e-6)         # ... the log holds what the actuators got
+    assert np.max(norm(free["controls"])) > 0.5  # the controller asks for more ...
+    assert np.max(norm(lim["controls"])) <= 0.5 * (1 + 1e-6)  # ... the log holds what the actuators got
     speed = np.linalg.norm(np.diff(lim["positions"], axis=0), axis=2) / np.diff(lim["time"])[:, None]
-    assert np.max(speed) <= 0.5 * 1.001                              # the speed, not each axis, is limited
+    assert np.max(speed) <= 0.5 * 1.001  # the speed, not each axis, is limited
 
 
-@pytest.mark.parametrize("kw,msg", [
-    (dict(vmax=0.0), r"vmax: got 0.0, expected > 0"),
-    (dict(vmax=-2.0, guard=True), r"vmax: got -2.0"),
-    (dict(guard=True), r"guard: true needs vmax"),
-    (dict(turn_rate_max=1.0), r"turn_rate_max: given for dynamics 'integrator'"),
-    (dict(vmax=5.0, guard=True, control_period=0.05, timestep=0.005),
-     r"guard: this configuration cannot be made safe: step too large: .*2\*5\*\(0.05 \+ 0.005\) = 0.55 m exceeds"),
-])
+@pytest.mark.parametrize(
+    "kw,msg",
+    [
+        (dict(vmax=0.0), r"vmax: got 0.0, expected > 0"),
+        (dict(vmax=-2.0, guard=True), r"vmax: got -2.0"),
+        (dict(guard=True), r"guard: true needs vmax"),
+        (dict(turn_rate_max=1.0), r"turn_rate_max: given for dynamics 'integrator'"),
+        (
+            dict(vmax=5.0, guard=True, control_period=0.05, timestep=0.005),
+            r"guard: this configuration cannot be made safe: step too large: .*2\*5\*\(0.05 \+ 0.005\) = 0.55 m exceeds",
+        ),
+    ],
+)
 def test_unsafe_or_bad_limits_rejected(kw, msg):
     with pytest.raises(ConfigError, match=msg):
         mj_saferl.resolve(**kw)
@@ -131,9 +151,12 @@ def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
     out = tmp_path / "long"
     # a shell that starts us in the background leaves SIGINT ignored, and Python keeps it so: restore the
     # default disposition in the child, as an interactive terminal would have it
-    p = subprocess.Popen(_cli("--robots", "10", "--duration", "3000", "--no-progress", "--out", str(out)),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    p = subprocess.Popen(
+        _cli("--robots", "10", "--duration", "3000", "--no-progress", "--out", str(out)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.time() + 60
         while time.time() < deadline and not list(tmp_path.glob(".long.incomplete-*")):
@@ -144,12 +167,12 @@ def test_interrupted_run_leaves_no_claiming_summary(tmp_path, sig):
     finally:
         p.kill()
         p.communicate()
-    assert not out.exists()                          # never a run directory that claims success
+    assert not out.exists()  # never a run directory that claims success
     leftovers = list(tmp_path.glob(".long.incomplete-*"))
     if sig == signal.SIGINT:
-        assert leftovers == []                       # cleaned up
+        assert leftovers == []  # cleaned up
     else:
-        assert len(leftovers) == 1                   # killed: only a clearly marked incomplete directory
+        assert len(leftovers) == 1  # killed: only a clearly marked incomplete directory
         assert not (leftovers[0] / "summary.json").exists()
 
 

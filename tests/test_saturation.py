@@ -1,5 +1,6 @@
 """The saturation-aware critic's terms (22s)/(23) and the gyroscopic term, against finite differences,
 brute-force minimisation, the unsaturated terms as lambda -> inf, and symmetric swaps in MuJoCo."""
+
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -8,7 +9,7 @@ from mj_saferl.core import kernel as K
 from mj_saferl.core.potential import potential_and_gradient
 
 ALPHA, F, MARGIN = 2.0, 0.1, 0.25
-PAPER = K.params(alpha=ALPHA, F=F, stabiliser=True, margin=MARGIN)   # the unsaturated terms' constants
+PAPER = K.params(alpha=ALPHA, F=F, stabiliser=True, margin=MARGIN)  # the unsaturated terms' constants
 
 
 def U_channel(u, lam):
@@ -25,8 +26,9 @@ def int_terms(x, y, W, lam, u=(0.3, -0.2), stabiliser=True):
 def uni_terms(z, W, lams, u=(0.3, -0.2), stabiliser=True):
     x, y, c, s, C, S = z
     sig, wd = np.zeros(10), np.zeros(10)
-    e, m, ups = K.terms_unicycle_sat(x, y, c, s, C, S, W, 0, lams[0], lams[1], u[0], u[1], ALPHA, F, stabiliser,
-                                     MARGIN, sig, wd)
+    e, m, ups = K.terms_unicycle_sat(
+        x, y, c, s, C, S, W, 0, lams[0], lams[1], u[0], u[1], ALPHA, F, stabiliser, MARGIN, sig, wd
+    )
     return e, m, ups, sig, wd
 
 
@@ -42,21 +44,24 @@ def test_integrator_saturated_control_minimises_the_hamiltonian(lam, rng):
     """u = -lam tanh(||a||/(2 lam)) a^ is the minimiser of U(||u||) + a.u on the disc, and e = ||z~||^2 + that
     minimum (22s); checked by quadrature of U's definition and a dense polar grid."""
     for _ in range(3):
-        x, y = rng.normal(size=2) * lam    # ||a|| / (2 lam) of order 1: inside the saturating range
+        x, y = rng.normal(size=2) * lam  # ||a|| / (2 lam) of order 1: inside the saturating range
         W = rng.normal(size=(1, 3)) + np.array([[2.0, 0.0, 2.0]])
         a = np.array(K._grad2(W, 0, x, y))
         u = np.array(K._sat_radial(a[0], a[1], lam))
         assert np.linalg.norm(u) < lam
-        H = lambda q: U_channel(np.linalg.norm(q), lam) + a @ q   # noqa: E731
+        H = lambda q: U_channel(np.linalg.norm(q), lam) + a @ q  # noqa: E731
         rho = np.linspace(0, lam * (1 - 1e-9), 400)[:, None]
         ang = np.linspace(-np.pi, np.pi, 721)[None, :]
         grid = np.stack([rho * np.cos(ang), rho * np.sin(ang)], -1).reshape(-1, 2)
         # radial cost in closed form for the grid; quadrature checks the closed form at the optimum
         nr = np.linalg.norm(grid, axis=1)
-        Ug = 2 * lam * nr * np.arctanh(nr / lam) + lam ** 2 * np.log1p(-(nr / lam) ** 2)
+        Ug = 2 * lam * nr * np.arctanh(nr / lam) + lam**2 * np.log1p(-((nr / lam) ** 2))
         assert U_channel(np.linalg.norm(u), lam) == pytest.approx(
             2 * lam * np.linalg.norm(u) * np.arctanh(np.linalg.norm(u) / lam)
-            + lam ** 2 * np.log1p(-(np.linalg.norm(u) / lam) ** 2), rel=1e-7, abs=1e-12)
+            + lam**2 * np.log1p(-((np.linalg.norm(u) / lam) ** 2)),
+            rel=1e-7,
+            abs=1e-12,
+        )
         assert H(u) <= np.min(Ug + grid @ a) + 1e-9
         e = int_terms(x, y, W, lam)[0]
         assert e == pytest.approx(x * x + y * y + H(u), rel=1e-7, abs=1e-9)
@@ -74,8 +79,8 @@ def test_unicycle_saturated_control_minimises_per_channel(lams, rng):
         hmin = 0.0
         for c in range(2):
             grid = np.linspace(-lams[c], lams[c], 20001)[1:-1]
-            Hc = [U_channel(q, lams[c]) + a[c] * q for q in (u[c], )]
-            Ug = 2 * lams[c] * grid * np.arctanh(grid / lams[c]) + lams[c] ** 2 * np.log1p(-(grid / lams[c]) ** 2)
+            Hc = [U_channel(q, lams[c]) + a[c] * q for q in (u[c],)]
+            Ug = 2 * lams[c] * grid * np.arctanh(grid / lams[c]) + lams[c] ** 2 * np.log1p(-((grid / lams[c]) ** 2))
             assert Hc[0] <= np.min(Ug + a[c] * grid) + 1e-9 and abs(u[c]) < lams[c]
             hmin += Hc[0]
         e = uni_terms(z, W, lams)[0]
@@ -96,17 +101,18 @@ def test_integrator_sigma_and_stabiliser_against_finite_differences(lam, rng):
     for _ in range(4):
         x, y = rng.normal(size=2) * 1.5
         W = rng.normal(size=(1, 3)) + np.array([[1.0, 0.0, 1.0]])
-        e, m, ups, sig, wd = int_terms(x, y, W, lam, u=(x, y))     # u along z~: the switch fires
+        e, m, ups, sig, wd = int_terms(x, y, W, lam, u=(x, y))  # u along z~: the switch fires
         assert ups == 1.0
         np.testing.assert_allclose(sig, fd(lambda V: int_terms(x, y, V, lam)[0], W), rtol=1e-6, atol=1e-8)  # de/dW
         assert m == pytest.approx(1 + sig @ sig)
-        wd_learn = -ALPHA * sig * e / m ** 2 - ALPHA * F * W[0]                                         # (23)
+        wd_learn = -ALPHA * sig * e / m**2 - ALPHA * F * W[0]  # (23)
         np.testing.assert_allclose(int_terms(x, y, W, lam, stabiliser=False)[4], wd_learn, rtol=1e-12, atol=1e-14)
         # the stabiliser: W' += -alpha d(dK^T g u^(W))/dW, dK = 2 z~, u^ the saturated goal control
 
         def decay(V):
             u = K._sat_radial(*K._grad2(V, 0, x, y), lam)
             return 2 * x * u[0] + 2 * y * u[1]
+
         np.testing.assert_allclose(wd - wd_learn, -ALPHA * fd(decay, W), rtol=1e-6, atol=1e-8)
 
 
@@ -116,16 +122,18 @@ def test_unicycle_sigma_and_stabiliser_against_finite_differences(lams, rng):
         z = random_unicycle_state(rng)
         x, y, c, s, C, S = z
         W = rng.normal(size=(1, 10))
-        e, m, ups, sig, wd = uni_terms(z, W, lams, u=(1e3, 1e3) if (x * C + y * S) + (s * C - c * S) > 0
-                                       else (-1e3, -1e3))
+        e, m, ups, sig, wd = uni_terms(
+            z, W, lams, u=(1e3, 1e3) if (x * C + y * S) + (s * C - c * S) > 0 else (-1e3, -1e3)
+        )
         np.testing.assert_allclose(sig, fd(lambda V: uni_terms(z, V, lams)[0], W), rtol=1e-6, atol=1e-8)
-        wd_learn = -ALPHA * sig * e / m ** 2 - ALPHA * F * W[0]
+        wd_learn = -ALPHA * sig * e / m**2 - ALPHA * F * W[0]
         assert ups == 1.0
 
         def decay(V):
             g = K._grad4(V, 0, x, y, c, s)
             v, w = K._sat1(C * g[0] + S * g[1], lams[0]), K._sat1(C * g[3] - S * g[2], lams[1])
             return 2 * ((x * C + y * S) * v + (s * C - c * S) * w)
+
         np.testing.assert_allclose(wd - wd_learn, -ALPHA * fd(decay, W), rtol=1e-6, atol=1e-8)
 
 
@@ -143,8 +151,12 @@ def test_saturated_terms_tend_to_the_papers_as_lambda_grows(rng):
             np.testing.assert_allclose(wd, ref_w, rtol=tol, atol=tol)
         assert int_terms(x, y, W, np.inf, u=u)[0] == pytest.approx(ref[0], rel=1e-14)
         gv = rng.normal(size=2)
-        np.testing.assert_allclose(K._control2_sat(W, 0, x, y, gv[0], gv[1], 1e6, 0.0),
-                                   K._control2(W, 0, x, y, gv[0], gv[1]), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            K._control2_sat(W, 0, x, y, gv[0], gv[1], 1e6, 0.0),
+            K._control2(W, 0, x, y, gv[0], gv[1]),
+            rtol=1e-9,
+            atol=1e-12,
+        )
         z = random_unicycle_state(rng)
         W4 = rng.normal(size=(1, 10))
         ref_s, ref_w = np.zeros(10), np.zeros(10)
@@ -153,8 +165,12 @@ def test_saturated_terms_tend_to_the_papers_as_lambda_grows(rng):
         np.testing.assert_allclose([e, m, ups], ref, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(sig, ref_s, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(wd, ref_w, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(K._control4_sat(W4, 0, *z, gv[0], gv[1], 1e6, 1e6, 0.0),
-                                   K._control4(W4, 0, *z, gv[0], gv[1]), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            K._control4_sat(W4, 0, *z, gv[0], gv[1], 1e6, 1e6, 0.0),
+            K._control4(W4, 0, *z, gv[0], gv[1]),
+            rtol=1e-9,
+            atol=1e-12,
+        )
 
 
 def test_saturated_commands_stay_in_their_bounds(rng):
@@ -196,26 +212,27 @@ def test_gyroscopic_term_leaves_the_total_potential_derivative_unchanged(lam, rn
         assert np.any(G != 0)
         k = rng.uniform(0.1, 3.0)
         u0 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, 0.0) for i in range(N)])
-        for gate in (False, True):          # the issue's fixed-sense term, and critic-sat's gated one
+        for gate in (False, True):  # the issue's fixed-sense term, and critic-sat's gated one
             u1 = np.array([K._control2_sat(W, i, *(p[i] - goals[i]), *G[i], lam, k, gate) for i in range(N)])
             change = np.max(np.abs(u1 - u0))
             if not gate:
-                assert change > 1e-3                                    # the term acts ...
+                assert change > 1e-3  # the term acts ...
             acted += change > 1e-3
             dV0, dV1 = np.einsum("ij,ij->", G, u0), np.einsum("ij,ij->", G, u1)
             scale = np.einsum("ij,ij->i", np.abs(G), np.abs(u1)).sum()
-            assert abs(dV1 - dV0) <= 1e-12 * scale                      # ... and adds nothing to dV/dt
+            assert abs(dV1 - dV0) <= 1e-12 * scale  # ... and adds nothing to dV/dt
         rot = np.array([K.rotation2(*G[i], lam, k) for i in range(N)])
         np.testing.assert_allclose(np.einsum("ij,ij->i", G, rot), 0.0, atol=1e-12 * np.abs(G).max() * np.abs(rot).max())
-        if lam == np.inf:                                               # the issue's u_rot = -k J G
+        if lam == np.inf:  # the issue's u_rot = -k J G
             np.testing.assert_allclose(rot, -k * G @ np.array([[0.0, -1.0], [1.0, 0.0]]).T, rtol=1e-15)
-    assert acted > 25                   # all 20 ungated and some of the gated teams
+    assert acted > 25  # all 20 ungated and some of the gated teams
 
 
 # -- symmetric swaps in MuJoCo: the plain critic stalls, the gyroscopic term resolves them ------------------
 
-SWAP = dict(dynamics="integrator", vmax=1.0, control_period=0.01, duration=40.0, end_when_reached=True,
-            stop_on_violation=True)
+SWAP = dict(
+    dynamics="integrator", vmax=1.0, control_period=0.01, duration=40.0, end_when_reached=True, stop_on_violation=True
+)
 
 
 def swap_config(n, **kw):
@@ -243,14 +260,22 @@ def test_gyroscopic_term_resolves_symmetric_swaps_the_critic_deadlocks_in(n):
         assert res.summary["all_reached"] and res.summary["collision_free"], (cfg.method, res.summary["reached"])
         assert res.summary["sim_seconds"] < 20.0
         speeds = np.linalg.norm(res.log["controls"], axis=2)
-        assert speeds.max() <= cfg.vmax * (1 + 1e-6)            # bounded commands never exceed their limit
+        assert speeds.max() <= cfg.vmax * (1 + 1e-6)  # bounded commands never exceed their limit
 
 
 def test_unicycle_saturated_commands_within_limits_in_the_log():
     import mj_saferl
 
-    cfg = mj_saferl.resolve(dynamics="unicycle", robots=6, scenario="antipodal", method="critic-sat", vmax=1.0,
-                            turn_rate_max=4.0, control_period=0.01, duration=5.0)
+    cfg = mj_saferl.resolve(
+        dynamics="unicycle",
+        robots=6,
+        scenario="antipodal",
+        method="critic-sat",
+        vmax=1.0,
+        turn_rate_max=4.0,
+        control_period=0.01,
+        duration=5.0,
+    )
     res = mj_saferl.run_episode(cfg)
     u = res.log["controls"]
     assert np.abs(u[..., 0]).max() <= 1.0 * (1 + 1e-6) and np.abs(u[..., 1]).max() <= 4.0 * (1 + 1e-6)
@@ -270,7 +295,7 @@ def test_rotation_gate_removes_the_standoff_a_fixed_sense_rotation_makes():
     free = K._control2_sat(W, 0, *z, *G, 1.0, 0.5, True)
     assert np.hypot(*stuck) < 1e-3 and np.hypot(*free) > 0.99
     d = -np.array(K._grad2(W, 0, *z))
-    assert np.dot(free, d) > 0                                      # towards the goal's side
+    assert np.dot(free, d) > 0  # towards the goal's side
     assert abs(np.dot(free, G) - np.dot(K._control2_sat(W, 0, *z, *G, 1.0, 0.0), G)) < 1e-9 * np.hypot(*G)
     # a symmetric standoff (goal straight behind the neighbour) keeps the whole roundabout
     assert K.rotation_gate(1.0, 0.0, 5.0, 0.0) == 1.0 and K.rotation_gate(-1.0, 0.0, 5.0, 0.0) == 0.0
@@ -288,13 +313,13 @@ def test_unicycle_roundabout_turns_to_the_goal_side_where_the_gate_would_stop():
     G = g[0]
     W = np.zeros((1, 10))
     a, b = np.triu_indices(4)
-    W[0] = 5.0 * (a == b)                                            # sqrt(q) ||z~||^2, q = 25
+    W[0] = 5.0 * (a == b)  # sqrt(q) ||z~||^2, q = 25
     C, S = np.cos(th), np.sin(th)
     bearing = (goal - p) / np.linalg.norm(goal - p)
     z = (p[0] - goal[0], p[1] - goal[1], C - bearing[0], S - bearing[1], C, S)
-    d = -np.array(K._grad4(W, 0, *z[:4])[:2])                        # the critic's goal direction
-    assert K.rotation_gate(*d, *G) == 0.0                            # the integrator's gate: no turn
-    assert K.rotation_side(*d, *G) < -0.5                            # signed: turn left
+    d = -np.array(K._grad4(W, 0, *z[:4])[:2])  # the critic's goal direction
+    assert K.rotation_gate(*d, *G) == 0.0  # the integrator's gate: no turn
+    assert K.rotation_side(*d, *G) < -0.5  # signed: turn left
     v0, w0 = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 0.0)
     v, w = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0)
     assert w - w0 > 1.0 and abs(w) <= 4.0 and v == v0
@@ -315,8 +340,8 @@ def test_repulsion_radius_sets_the_range_of_10_and_nothing_else():
         st = K.robot_state(goals=np.zeros((3, 2)), W=np.zeros((3, 3)), p=p.copy())
         assert K.critic_step(P, st, K.counters(), K.workspace(3)) == K.RUNNING
         Rr = 1.0 if R_rep is None else R_rep
-        d2 = ((p[:, None] - p[None]) ** 2).sum(-1) + np.diag([9.0] * 3)   # (no self pair)
-        V = np.where(d2 < Rr ** 2, ((d2 - Rr ** 2) / (d2 - 0.01)) ** 2, 0.0).sum(1)   # (10), R_rep for R, by hand
+        d2 = ((p[:, None] - p[None]) ** 2).sum(-1) + np.diag([9.0] * 3)  # (no self pair)
+        V = np.where(d2 < Rr**2, ((d2 - Rr**2) / (d2 - 0.01)) ** 2, 0.0).sum(1)  # (10), R_rep for R, by hand
         np.testing.assert_allclose(st.V, V, rtol=1e-12)
         np.testing.assert_allclose(st.gV, potential_and_gradient(p, Rr, 0.1)[1], rtol=1e-12, atol=1e-12)
         assert (V[1] > 0) == (R_rep is None) and V[2] > 0

@@ -1,4 +1,5 @@
 """Config resolution, TOML round trip, and each bad input rejected with a one-line error."""
+
 import numpy as np
 import pytest
 
@@ -18,8 +19,14 @@ def test_defaults_and_presets():
 
 
 def test_toml_round_trip(tmp_path):
-    c = resolve(dynamics="unicycle", robots=4, seed=3, goals=[[3, 0], [0, 3], [-3, 0], [0, -3]],
-                starts=[[0, 0], [1, 0], [0, 1], [1, 1]], headings=[0, 1, 2, 3])
+    c = resolve(
+        dynamics="unicycle",
+        robots=4,
+        seed=3,
+        goals=[[3, 0], [0, 3], [-3, 0], [0, -3]],
+        starts=[[0, 0], [1, 0], [0, 1], [1, 1]],
+        headings=[0, 1, 2, 3],
+    )
     f = tmp_path / "c.toml"
     f.write_text(to_toml(c))
     assert resolve(file=f) == c
@@ -46,10 +53,14 @@ BAD = [
     (dict(timestep=0.002, control_period=0.003), r"control_period: got 0.003 .* whole multiple"),
     (dict(robots=0), r"robots: got 0, expected >= 1"),
     (dict(robots=2.5), r"robots: got 2.5, expected an integer"),
-    (dict(robots=3, starts=[[0, 0], [0.05, 0], [2, 2]]),
-     r"starts: robots 0 and 1 start 0.05 apart, expected > safety_distance r = 0.1 \(Assumption 2.1\)"),
-    (dict(robots=2, goals=[[0, 0], [0.8, 0]], strict_assumptions=True),
-     r"goals: robots 0 and 1 have goals 0.8 apart, expected > detection_radius R = 1 \(Assumption 2.4\)"),
+    (
+        dict(robots=3, starts=[[0, 0], [0.05, 0], [2, 2]]),
+        r"starts: robots 0 and 1 start 0.05 apart, expected > safety_distance r = 0.1 \(Assumption 2.1\)",
+    ),
+    (
+        dict(robots=2, goals=[[0, 0], [0.8, 0]], strict_assumptions=True),
+        r"goals: robots 0 and 1 have goals 0.8 apart, expected > detection_radius R = 1 \(Assumption 2.4\)",
+    ),
     (dict(robots=40, goal_circle_radius=4.0, strict_assumptions=True), r"goals: robots .*\(Assumption 2.4\)"),
     (dict(robots=3, starts=[[0, 0], [1, 1]]), r"starts: got shape \(2, 2\), expected \(3, 2\) for robots = 3"),
     (dict(robots=2, goals=[[0, 0], [5, "a"]]), r"goals: got .* expected a list of numbers"),
@@ -98,8 +109,8 @@ def test_scenario_layouts_satisfy_assumptions(scenario, n):
     off = np.eye(n, dtype=bool)
     ds = np.linalg.norm(e.starts[:, None] - e.starts[None], axis=-1)
     dg = np.linalg.norm(e.goals[:, None] - e.goals[None], axis=-1)
-    assert ds[~off].min() > c.safety_distance            # Assumption 2.1
-    assert dg[~off].min() > c.detection_radius           # Assumption 2.4
+    assert ds[~off].min() > c.safety_distance  # Assumption 2.1
+    assert dg[~off].min() > c.detection_radius  # Assumption 2.4
     if scenario == "antipodal":
         np.testing.assert_allclose(np.linalg.norm(e.goals + e.starts, axis=1), 0, atol=0.3)
 
@@ -132,16 +143,20 @@ def test_goals_closer_than_R_warn_once_and_run(capsys):
     shared = dict(robots=2, goals=[[0.0, 0.0], [0.0, 0.0]], starts=[[-1.0, 0.0], [1.0, 0.0]], duration=0.2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        cfg = resolve(**shared)                                 # shared goals, as in crowd examples
+        cfg = resolve(**shared)  # shared goals, as in crowd examples
     msgs = [str(w.message) for w in caught if issubclass(w.category, AssumptionWarning)]
-    assert len(msgs) == 1 and "robots 0 and 1 have goals 0 apart" in msgs[0] and "convergence guarantee does not apply" in msgs[0]
+    assert (
+        len(msgs) == 1
+        and "robots 0 and 1 have goals 0 apart" in msgs[0]
+        and "convergence guarantee does not apply" in msgs[0]
+    )
     res = run_episode(cfg)
     assert res.summary["collision_free"] and res.summary["min_distance"] > cfg.safety_distance
     with pytest.raises(ConfigError, match=r"Assumption 2.4"):
         resolve(**shared, strict_assumptions=True)
     with pytest.raises(ConfigError, match=r"Assumption 2.1"), warnings.catch_warnings():
         warnings.simplefilter("ignore", AssumptionWarning)
-        resolve(**{**shared, "starts": [[0.0, 0.5], [0.05, 0.5]]})   # starts within r are still refused
+        resolve(**{**shared, "starts": [[0.0, 0.5], [0.05, 0.5]]})  # starts within r are still refused
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         assert cli.main(["config", "--set", "goals=[[0, 0], [0.5, 0]]", "--robots", "2"]) == 0

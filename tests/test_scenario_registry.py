@@ -1,5 +1,6 @@
 """The scenario registry: every registered layout (parametrised over the registry) compiles, steps and keeps
 its seeded layouts; a layout function from outside the package runs in campaign and compare workers."""
+
 import hashlib
 import textwrap
 
@@ -67,7 +68,7 @@ RECORDED = {
     "warehouse-integrator-2": "df20088e1684699e",
     "warehouse-unicycle-0": "68ad24604ce2e5c1",
     "warehouse-unicycle-1": "c256d0544e63c997",
-    "warehouse-unicycle-2": "31f681022c567b19"
+    "warehouse-unicycle-2": "31f681022c567b19",
 }
 
 
@@ -133,12 +134,23 @@ def test_scenario_by_import_path_in_campaign_and_compare(tmp_path, monkeypatch):
     from mj_saferl.experiments.campaign import run_campaign
     from mj_saferl.experiments.compare import run_compare
 
-    tasks = [{"id": f"s{s}", "cell": "ring", "robots": 5, "seed": s, "duration": 0.2, "scenario": "userscen:ring"}
-             for s in range(2)]
-    camp = run_campaign(tasks, tmp_path / "camp", workers=2, progress=False)   # spawn workers
+    tasks = [
+        {"id": f"s{s}", "cell": "ring", "robots": 5, "seed": s, "duration": 0.2, "scenario": "userscen:ring"}
+        for s in range(2)
+    ]
+    camp = run_campaign(tasks, tmp_path / "camp", workers=2, progress=False)  # spawn workers
     assert [r["error"] for r in camp.rows] == ["", ""]
-    res, _ = run_compare(["critic"], ["userscen:ring"], [4], ["integrator"], seeds=2, overrides={"duration": 0.2},
-                         out=tmp_path / "cmp", workers=2, progress=False)
+    res, _ = run_compare(
+        ["critic"],
+        ["userscen:ring"],
+        [4],
+        ["integrator"],
+        seeds=2,
+        overrides={"duration": 0.2},
+        out=tmp_path / "cmp",
+        workers=2,
+        progress=False,
+    )
     assert [(r["error"], r["scenario"]) for r in res.rows] == [("", "userscen:ring")] * 2
 
 

@@ -1,4 +1,5 @@
 """The fast paths compute what the straightforward versions compute."""
+
 import numpy as np
 import pytest
 
@@ -19,7 +20,7 @@ def test_state_views_match_indexing(kind):
     np.testing.assert_array_equal(sim.velocities(), v[sim.dadr[:, :2]])
     p = sim.positions()
     sim.step()
-    assert not np.array_equal(p, sim.positions())   # a copy, not a view that moves on
+    assert not np.array_equal(p, sim.positions())  # a copy, not a view that moves on
     if kind == "unicycle":
         np.testing.assert_array_equal(sim.headings(), q[sim.qadr[:, 2]])
 
@@ -28,7 +29,7 @@ def test_kdtree_paths_match_dense():
     rng = np.random.default_rng(2)
     p = rng.uniform(-6, 6, (300, 2))
     active = rng.random(300) > 0.1
-    d_ij = neighbour_pairs(p, 1.0, active)    # KD-tree (300 > DENSE_LIMIT)
+    d_ij = neighbour_pairs(p, 1.0, active)  # KD-tree (300 > DENSE_LIMIT)
     a, b = np.triu_indices(300, 1)
     keep = active[a] & active[b] & (np.linalg.norm(p[a] - p[b], axis=1) <= 1.0)
     assert set(zip(d_ij[0], d_ij[1])) == set(zip(a[keep], b[keep]))

@@ -1,4 +1,5 @@
 """mj-saferl view / run --view: what can be checked without a display."""
+
 import numpy as np
 import pytest
 
@@ -24,7 +25,7 @@ def test_replay_state_sequence_equals_the_log(run_dir):
     body = [m.body(f"robot{i}_base").id for i in range(rep.n)]
     for k in range(len(rep.times)):
         rep.show(k)
-        assert np.allclose(d.geom_xpos[hull, :2], pos[k], atol=1e-12)        # world positions, not just qpos
+        assert np.allclose(d.geom_xpos[hull, :2], pos[k], atol=1e-12)  # world positions, not just qpos
         yaw = np.arctan2(d.xmat[body, 3], d.xmat[body, 0])
         assert np.allclose(np.angle(np.exp(1j * (yaw - th[k]))), 0, atol=1e-9)
     assert rep.index_at(rep.times[-1] + 1) == len(rep.times) - 1 and rep.index_at(-1) == 0
@@ -34,7 +35,7 @@ def test_view_refuses_cleanly_without_display(run_dir, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")
-    assert cli.main(["view", str(run_dir)]) == 6   # EXIT_CODES: the environment (no display)
+    assert cli.main(["view", str(run_dir)]) == 6  # EXIT_CODES: the environment (no display)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no display" in err[0] and "Traceback" not in err[0]
     # run --view refuses before anything runs (no run directory appears)

@@ -5,6 +5,7 @@ is [x~^2, x~ y~, y~^2] (3 terms), for the unicycle's n = 4 it is 10 terms.
 The compiled kernel writes these terms out per model (mj_saferl.kernel); this class is the
 NumPy form the tests check it against.
 """
+
 from __future__ import annotations
 
 import numpy as np

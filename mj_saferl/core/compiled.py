@@ -4,12 +4,13 @@ The first episode after installing (or after the kernel's source changed) compil
 that takes tens of seconds on a small machine and used to happen silently inside the loop's wall time. Here it
 happens up front, with a one-line notice on stderr, and its time counts as startup.
 """
+
 from __future__ import annotations
 
 import sys
 import time
 
-COMPILE_ESTIMATE_S = 30   # measured first compile of kernel.run on this project's 2-core machines (docs/performance.md)
+COMPILE_ESTIMATE_S = 30  # measured first compile of kernel.run on this project's 2-core machines (docs/performance.md)
 
 
 def _cached(dispatcher, sig) -> bool | None:
@@ -19,7 +20,7 @@ def _cached(dispatcher, sig) -> bool | None:
         from numba.core.caching import NullCache
 
         cache = dispatcher._cache
-        if isinstance(cache, NullCache):   # cache=False: every new signature is a real compile
+        if isinstance(cache, NullCache):  # cache=False: every new signature is a real compile
             return False
         key = cache._index_key(sig, dispatcher.targetctx.codegen())
         return key in cache._cache_file._load_index()
@@ -41,8 +42,9 @@ def ensure_compiled(calls, stream=None) -> float:
     t0 = time.perf_counter()
     cold = [fn for fn, sig in todo if _cached(fn, sig) is False]
     if cold:
-        print(f"mj-saferl: compiling the kernel (once per install, ~{COMPILE_ESTIMATE_S} s) ...", file=stream,
-              flush=True)
+        print(
+            f"mj-saferl: compiling the kernel (once per install, ~{COMPILE_ESTIMATE_S} s) ...", file=stream, flush=True
+        )
     for fn, sig in todo:
         fn.compile(sig)
     dt = time.perf_counter() - t0

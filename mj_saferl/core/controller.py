@@ -3,6 +3,7 @@
 No simulator: the NumPy-facing form of ``kernel.critic_step``. Robot i's update and control use only its
 own state z_i, its own weights W^_i and the positions of robots j with ||p_i - p_j|| <= R.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,8 +29,18 @@ class SafeCriticController:
     (None: params.stabiliser_switch). params.learning "extrapolated" adds Bellman-error extrapolation.
     """
 
-    def __init__(self, dynamics: Dynamics, goals, W0, R: float, r: float, params: CriticParams,
-                 heading_mode: str = "bearing", goal_headings=None, switch_on_applied: bool | None = None):
+    def __init__(
+        self,
+        dynamics: Dynamics,
+        goals,
+        W0,
+        R: float,
+        r: float,
+        params: CriticParams,
+        heading_mode: str = "bearing",
+        goal_headings=None,
+        switch_on_applied: bool | None = None,
+    ):
         self.dynamics = dynamics
         self.basis = QuadraticBasis(dynamics.n)
         self.goals = np.array(goals, dtype=float)
@@ -42,7 +53,7 @@ class SafeCriticController:
         if switch_on_applied is None:
             switch_on_applied = params.stabiliser_switch == "applied"
         self.switch_on_applied = switch_on_applied
-        params.extrapolation(dynamics.n)   # checks params.learning before the first step
+        params.extrapolation(dynamics.n)  # checks params.learning before the first step
         self._steps = 0
         if heading_mode not in HEADING_MODES:
             raise ValueError(f"heading_mode: got {heading_mode!r}, expected one of {HEADING_MODES}")
@@ -64,14 +75,27 @@ class SafeCriticController:
         P = self.params
         kw = P.kernel_params(n)
         kw["switch_applied"] = self.switch_on_applied
-        KP = kernel.params(model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE, R=self.R, r=self.r,
-                           heading_fixed=self.heading_mode == "fixed", learn=True, dt=dt, **kw)
+        KP = kernel.params(
+            model=kernel.INTEGRATOR if n == 2 else kernel.UNICYCLE,
+            R=self.R,
+            r=self.r,
+            heading_fixed=self.heading_mode == "fixed",
+            learn=True,
+            dt=dt,
+            **kw,
+        )
         C = kernel.counters()
-        C.ints[kernel.K] = self._steps     # selects this step's extrapolation states (in turn)
+        C.ints[kernel.K] = self._steps  # selects this step's extrapolation states (in turn)
         self._steps += 1
         gh = self.goal_headings if hasattr(self, "goal_headings") else None
-        st = kernel.robot_state(goals=self.goals, W=self.W, goal_th=gh, active=np.asarray(active, dtype=bool),
-                                p=p, th=np.ascontiguousarray(th, dtype=float))
+        st = kernel.robot_state(
+            goals=self.goals,
+            W=self.W,
+            goal_th=gh,
+            active=np.asarray(active, dtype=bool),
+            p=p,
+            th=np.ascontiguousarray(th, dtype=float),
+        )
         status = kernel.critic_step(KP, st, C, kernel.workspace(N))
         if status == kernel.UNDEFINED:
             raise undefined_error(C.ints, C.floats, self.r)

@@ -5,6 +5,7 @@ and unicycle, both with f = 0; any other Dynamics: the generic NumPy form, ``cor
 paper's law (23) only); row i is robot i. Shapes: ``z (N, n)`` states, ``zt (N, n)`` the error
 z~ = z - z^d, ``W (N, eta)`` the weights W^_i.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -54,11 +55,16 @@ class CriticParams:
     def kernel_params(self, n: int, learn: bool = True) -> dict:
         """The critic's keyword arguments of ``kernel.params`` for state size n (learn False: no extrapolation,
         the weights do not move anyway)."""
-        return {"alpha": self.alpha, "F": self.F, "stabiliser": self.stabiliser, "margin": self.stabiliser_margin,
-                "switch_applied": self.stabiliser_switch == "applied",
-                "extrapolation": self.extrapolation(n) if learn else None,
-                "extrapolation_gain": self.extrapolation_gain,
-                "extrapolation_per_step": self.extrapolation_per_step if learn and self.learning != "paper" else None}
+        return {
+            "alpha": self.alpha,
+            "F": self.F,
+            "stabiliser": self.stabiliser,
+            "margin": self.stabiliser_margin,
+            "switch_applied": self.stabiliser_switch == "applied",
+            "extrapolation": self.extrapolation(n) if learn else None,
+            "extrapolation_gain": self.extrapolation_gain,
+            "extrapolation_per_step": self.extrapolation_per_step if learn and self.learning != "paper" else None,
+        }
 
     def extrapolation(self, n: int):
         """The (P, 6) extrapolation states for kernel.params (state size n), or None with learning "paper"."""
@@ -67,6 +73,7 @@ class CriticParams:
         if self.learning == "paper":
             return None
         from . import kernel
+
         return kernel.extrapolation_set(n, self.extrapolation_points, self.extrapolation_radius)
 
 
@@ -77,12 +84,12 @@ CRITIC_DEFAULTS = CriticParams()
 class CriticTerms:
     """Every intermediate of one evaluation (all per robot)."""
 
-    grad: np.ndarray      # dphi^T W, (N, n)
-    e: np.ndarray         # Bellman residual (22), (N,)
-    sigma: np.ndarray     # sigma_i, (N, eta)
-    m: np.ndarray         # m_i = ||sigma||^2 + 1, (N,)
-    upsilon: np.ndarray   # Upsilon_i in {0, 1}, (N,)
-    W_dot: np.ndarray     # right-hand side of (23) + stabiliser, (N, eta)
+    grad: np.ndarray  # dphi^T W, (N, n)
+    e: np.ndarray  # Bellman residual (22), (N,)
+    sigma: np.ndarray  # sigma_i, (N, eta)
+    m: np.ndarray  # m_i = ||sigma||^2 + 1, (N,)
+    upsilon: np.ndarray  # Upsilon_i in {0, 1}, (N,)
+    W_dot: np.ndarray  # right-hand side of (23) + stabiliser, (N, eta)
 
 
 def check_kernel_model(dyn: Dynamics, n: int) -> None:
@@ -92,12 +99,15 @@ def check_kernel_model(dyn: Dynamics, n: int) -> None:
     from .dynamics import INTEGRATOR, UNICYCLE
 
     if dyn not in (INTEGRATOR, UNICYCLE) or dyn.n != n:
-        raise ValueError(f"dynamics: got {dyn.name!r} (n = {dyn.n}) with a basis of n = {n}, expected the kernel's "
-                         "integrator or unicycle (other models run through the episode's generic path)")
+        raise ValueError(
+            f"dynamics: got {dyn.name!r} (n = {dyn.n}) with a basis of n = {n}, expected the kernel's "
+            "integrator or unicycle (other models run through the episode's generic path)"
+        )
 
 
-def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W,
-                 u_switch=None, goal_headings=None) -> CriticTerms:
+def critic_terms(
+    basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, zt, W, u_switch=None, goal_headings=None
+) -> CriticTerms:
     """Evaluate (22), (23) and the stabiliser for every robot (``kernel.critic_terms_all``, the
     arithmetic of the episode loop's Algorithm 1), with params.learning's extrapolation terms.
 
@@ -114,17 +124,32 @@ def critic_terms(basis: QuadraticBasis, params: CriticParams, dyn: Dynamics, z, 
     z, zt, W = (np.ascontiguousarray(a, dtype=float) for a in (z, zt, W))
     use = u_switch is not None
     us = np.ascontiguousarray(u_switch if use else np.zeros((len(z), 2)), dtype=float)
-    if dyn not in (INTEGRATOR, UNICYCLE):   # any other f, g: the generic (22)/(23) (the kernel's are f = 0)
+    if dyn not in (INTEGRATOR, UNICYCLE):  # any other f, g: the generic (22)/(23) (the kernel's are f = 0)
         if params.learning != "paper":
-            raise ValueError(f"learning: got {params.learning!r} for dynamics {dyn.name!r}, expected 'paper' (the "
-                             "generic path of other models has no extrapolation)")
-        u_hat = us if use else generic.control(basis, dyn, z, zt, W, np.zeros((len(z), 2)))   # (20)
-        e, sigma, m, ups, W_dot = generic.terms(basis, dyn, z, zt, W, u_hat, float(params.alpha), float(params.F),
-                                                bool(params.stabiliser), float(params.stabiliser_margin))
+            raise ValueError(
+                f"learning: got {params.learning!r} for dynamics {dyn.name!r}, expected 'paper' (the "
+                "generic path of other models has no extrapolation)"
+            )
+        u_hat = us if use else generic.control(basis, dyn, z, zt, W, np.zeros((len(z), 2)))  # (20)
+        e, sigma, m, ups, W_dot = generic.terms(
+            basis,
+            dyn,
+            z,
+            zt,
+            W,
+            u_hat,
+            float(params.alpha),
+            float(params.F),
+            bool(params.stabiliser),
+            float(params.stabiliser_margin),
+        )
         return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
     gh = np.zeros(len(z)) if goal_headings is None else np.ascontiguousarray(goal_headings, dtype=float)
-    P = kernel.params(model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE,
-                      heading_fixed=goal_headings is not None, **params.kernel_params(basis.n))
+    P = kernel.params(
+        model=kernel.INTEGRATOR if basis.n == 2 else kernel.UNICYCLE,
+        heading_fixed=goal_headings is not None,
+        **params.kernel_params(basis.n),
+    )
     e, m, ups, sigma, W_dot = kernel.critic_terms_all(P, z, zt, W, us, use, gh)
     return CriticTerms(basis.grad_value(zt, W), e, sigma, m, ups, W_dot)
 

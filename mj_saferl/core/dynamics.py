@@ -2,6 +2,7 @@
 
 Every function takes states ``z: (N, n)`` and returns ``f: (N, n)`` or ``g: (N, n, m)``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -5,6 +5,7 @@ The kernel's written-out fast paths cover the paper's two models (f = 0); a robo
 physics, audit and logging stay in the compiled loop. Arrays: one row per robot; z, zt (N, n), W (N, eta),
 gV (N, 2) = dV_ii/dp_i of the repulsive potential (10) (position part of z).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,15 +37,15 @@ def terms(basis: QuadraticBasis, dyn: Dynamics, z, zt, W, u_hat, alpha, F, stabi
     sigma = dphi (f - 1/2 g g^T dV),  m = ||sigma||^2 + 1,  dV = dphi^T W
     W_dot = -alpha sigma e / m^2 - alpha F W              (23)
           + alpha/2 Upsilon dphi g g^T dK,  dK = 2 z~, Upsilon = 1 iff dK^T (f + g u^) >= -c ||dK||^2."""
-    J = basis.dphi(zt)                                     # (N, eta, n)
-    f, g = dyn.f(z), dyn.g(z)                              # (N, n), (N, n, m)
-    dV = np.einsum("nki,nk->ni", J, W)                     # dphi^T W (N, n)
+    J = basis.dphi(zt)  # (N, eta, n)
+    f, g = dyn.f(z), dyn.g(z)  # (N, n), (N, n, m)
+    dV = np.einsum("nki,nk->ni", J, W)  # dphi^T W (N, n)
     gTdV = np.einsum("nim,ni->nm", g, dV)
     e = np.einsum("ni,ni->n", zt, zt) + np.einsum("ni,ni->n", dV, f) - 0.25 * np.einsum("nm,nm->n", gTdV, gTdV)
     drift = f - 0.5 * np.einsum("nim,nm->ni", g, gTdV)
     sigma = np.einsum("nki,ni->nk", J, drift)
     m = 1.0 + np.einsum("nk,nk->n", sigma, sigma)
-    W_dot = -alpha * sigma * (e / m ** 2)[:, None] - alpha * F * W
+    W_dot = -alpha * sigma * (e / m**2)[:, None] - alpha * F * W
     ups = np.zeros(len(z))
     if stabiliser:
         dK = 2.0 * zt
@@ -62,13 +63,28 @@ def control(basis: QuadraticBasis, dyn: Dynamics, z, zt, W, gV):
     return -0.5 * np.einsum("nim,ni->nm", dyn.g(z), dV)
 
 
-def critic_step(basis: QuadraticBasis, dyn: Dynamics, z, zt, W, gV, active, *, alpha, F, stabiliser, margin,
-                switch_applied: bool, learn: bool, dt: float):
+def critic_step(
+    basis: QuadraticBasis,
+    dyn: Dynamics,
+    z,
+    zt,
+    W,
+    gV,
+    active,
+    *,
+    alpha,
+    F,
+    stabiliser,
+    margin,
+    switch_applied: bool,
+    learn: bool,
+    dt: float,
+):
     """Lines 3-4 of Algorithm 1 for every active robot: W^_i by an Euler step of (23) (in place), then (21)
     with the new W^. Inactive rows: u = 0, W kept. Returns u (N, m)."""
     a = np.asarray(active, dtype=bool)
     za, zta, Wa, gVa = z[a], zt[a], W[a], gV[a]
-    u_hat = control(basis, dyn, za, zta, Wa, gVa if switch_applied else np.zeros_like(gVa))   # (21) or (20)
+    u_hat = control(basis, dyn, za, zta, Wa, gVa if switch_applied else np.zeros_like(gVa))  # (21) or (20)
     *_, W_dot = terms(basis, dyn, za, zta, Wa, u_hat, alpha, F, stabiliser, margin)
     if learn:
         W[a] = Wa + dt * W_dot

@@ -17,6 +17,7 @@ Sim), :class:`RobotState` (per-robot arrays), :class:`Counters` (the mutable int
 Neighbours come from a uniform cell grid (cell >= R, counting sort, O(N) per step); up to
 ``DENSE_MAX`` robots the grid is a single cell, i.e. all pairs.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -34,68 +35,95 @@ DENSE_MAX = 64
 # status codes of run()
 RUNNING, FINISHED, VIOLATION, NONFINITE, UNDEFINED = 0, 1, 2, 3, 4
 # the model ids the kernel dispatches on (Params.model)
-INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2   # GENERIC: u comes from Python (core.generic)
+INTEGRATOR, UNICYCLE, GENERIC = 0, 1, 2  # GENERIC: u comes from Python (core.generic)
 # integer counters Counters.ints[...]
-(K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND,
- AUDITED) = range(13)
+(K, STEPS, NLOG, CONTACTS, NVIOL, NVSTEPS, STOPPED, BAD_ROBOT, BAD_WHAT, FIRST_I, FIRST_J, FIRST_KIND, AUDITED) = range(
+    13
+)
 # ... and the obstacle audit's (obstacles.audit_obstacles' ost = ints[OBS_NVIOL:OBS_CONTACTS]), robot-obstacle contacts
 OBS_NVIOL, OBS_NVSTEPS, OBS_FIRST_I, OBS_FIRST_K, OBS_FIRST_KIND, OBS_CONTACTS = range(13, 19)
 # float counters Counters.floats[...] (obstacles.audit_obstacles' ofs = floats[OBS_MIN_DIST:])
 TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
-EXTRAP_W = 6   # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
-ROT_FADE = 0.3   # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
+EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
+ROT_FADE = 0.3  # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
 
 
 class Params(NamedTuple):
     """The episode's constants (units: m, s, rad); immutable inside the kernel. Build with :func:`params`."""
 
-    model: int               # INTEGRATOR, UNICYCLE (the written-out per-robot math) or GENERIC (external u)
-    has_heading: bool        # the state carries a heading (read from qpos, logged)
-    R: float                 # detection radius
-    r: float                 # safety distance
-    alpha: float             # learning rate of (23)
-    F: float                 # F_i of (23)
-    stabiliser: bool         # the Section IV stabilising term
-    margin: float            # its switch margin c
-    switch_applied: bool     # Upsilon judges the applied control (21), else the goal controller (20)
-    heading_fixed: bool      # unicycle q^d: the fixed goal heading, else the bearing to the goal
-    learn: bool              # Euler step of (23) on W^
-    dt: float                # control period
-    timestep: float          # physics step
-    goal_radius: float       # removes: the goal region's radius
-    vmax: float              # speed limit (inf: none)
-    wmax: float              # unicycle turn-rate limit (inf: none)
-    reach_tol: float         # end_when_reached: distance that counts as at the goal
-    removes: bool            # Section IV-B: robots inside their goal region leave the scene
+    model: int  # INTEGRATOR, UNICYCLE (the written-out per-robot math) or GENERIC (external u)
+    has_heading: bool  # the state carries a heading (read from qpos, logged)
+    R: float  # detection radius
+    r: float  # safety distance
+    alpha: float  # learning rate of (23)
+    F: float  # F_i of (23)
+    stabiliser: bool  # the Section IV stabilising term
+    margin: float  # its switch margin c
+    switch_applied: bool  # Upsilon judges the applied control (21), else the goal controller (20)
+    heading_fixed: bool  # unicycle q^d: the fixed goal heading, else the bearing to the goal
+    learn: bool  # Euler step of (23) on W^
+    dt: float  # control period
+    timestep: float  # physics step
+    goal_radius: float  # removes: the goal region's radius
+    vmax: float  # speed limit (inf: none)
+    wmax: float  # unicycle turn-rate limit (inf: none)
+    reach_tol: float  # end_when_reached: distance that counts as at the goal
+    removes: bool  # Section IV-B: robots inside their goal region leave the scene
     stop_on_violation: bool  # stop at the first audited violation
-    substeps: int            # physics steps per control step
-    log_every: int           # control steps per log row
-    n_ctrl: int              # control steps of the episode
-    external: bool           # u comes from Python: run() does one control step per call
-    drive_unicycle: bool     # (v, omega) -> the x/y servos along the heading and the yaw servo
-    end_when_reached: bool   # end when every active robot is within reach_tol of its goal
+    substeps: int  # physics steps per control step
+    log_every: int  # control steps per log row
+    n_ctrl: int  # control steps of the episode
+    external: bool  # u comes from Python: run() does one control step per call
+    drive_unicycle: bool  # (v, omega) -> the x/y servos along the heading and the yaw servo
+    end_when_reached: bool  # end when every active robot is within reach_tol of its goal
     extrapolation: np.ndarray  # (P, 6) the learning law "extrapolated"'s states (extrapolation_set); (0, 6): "paper"
-    alpha_ext: float         # their learning rate, alpha * extrapolation_gain
-    extrap_q: int            # how many of them each control step evaluates, in turn
-    saturate: bool           # the saturation-aware critic: input cost U(u) with lambda = vmax (, wmax)
-    rotation_gain: float     # k of the gyroscopic term (integrator) / the turn-rate roundabout (unicycle); 0: none
-    state_weight: float      # the saturation-aware critic's state cost q ||z~||^2
-    R_rep: float             # range of the repulsion (10) (R: the paper's; sensing stays within R)
-    obstacles: _ob.Packed    # static obstacles and their grid (obstacles.pack; empty: none)
+    alpha_ext: float  # their learning rate, alpha * extrapolation_gain
+    extrap_q: int  # how many of them each control step evaluates, in turn
+    saturate: bool  # the saturation-aware critic: input cost U(u) with lambda = vmax (, wmax)
+    rotation_gain: float  # k of the gyroscopic term (integrator) / the turn-rate roundabout (unicycle); 0: none
+    state_weight: float  # the saturation-aware critic's state cost q ||z~||^2
+    R_rep: float  # range of the repulsion (10) (R: the paper's; sensing stays within R)
+    obstacles: _ob.Packed  # static obstacles and their grid (obstacles.pack; empty: none)
 
 
-def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float = np.inf, r: float = 0.0,
-           alpha: float = 0.0, F: float = 0.0, stabiliser: bool = False, margin: float = 0.0,
-           switch_applied: bool = True, heading_fixed: bool = False, learn: bool = True, dt: float = 0.0,
-           timestep: float = 0.0, goal_radius: float = 0.0, vmax: float | None = None,
-           wmax: float | None = None, reach_tol: float = 0.0, removes: bool = False,
-           stop_on_violation: bool = False, substeps: int = 1, log_every: int = 1, n_ctrl: int = 0,
-           external: bool = False, drive_unicycle: bool = False, end_when_reached: bool = False,
-           extrapolation=None, extrapolation_gain: float = 1.0, extrapolation_per_step: int | None = None,
-           saturate: bool = False, rotation_gain: float = 0.0, state_weight: float = 1.0,
-           obstacles: _ob.Packed | None = None, repulsion_radius: float | None = None) -> Params:
+def params(
+    *,
+    model: int = INTEGRATOR,
+    has_heading: bool | None = None,
+    R: float = np.inf,
+    r: float = 0.0,
+    alpha: float = 0.0,
+    F: float = 0.0,
+    stabiliser: bool = False,
+    margin: float = 0.0,
+    switch_applied: bool = True,
+    heading_fixed: bool = False,
+    learn: bool = True,
+    dt: float = 0.0,
+    timestep: float = 0.0,
+    goal_radius: float = 0.0,
+    vmax: float | None = None,
+    wmax: float | None = None,
+    reach_tol: float = 0.0,
+    removes: bool = False,
+    stop_on_violation: bool = False,
+    substeps: int = 1,
+    log_every: int = 1,
+    n_ctrl: int = 0,
+    external: bool = False,
+    drive_unicycle: bool = False,
+    end_when_reached: bool = False,
+    extrapolation=None,
+    extrapolation_gain: float = 1.0,
+    extrapolation_per_step: int | None = None,
+    saturate: bool = False,
+    rotation_gain: float = 0.0,
+    state_weight: float = 1.0,
+    obstacles: _ob.Packed | None = None,
+    repulsion_radius: float | None = None,
+) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model.
 
@@ -110,18 +138,41 @@ def params(*, model: int = INTEGRATOR, has_heading: bool | None = None, R: float
     q = len(ext) if extrapolation_per_step is None else int(extrapolation_per_step)
     if len(ext) and not 1 <= q <= len(ext):
         raise ValueError(f"extrapolation_per_step: got {extrapolation_per_step!r}, expected 1 .. {len(ext)}")
-    return Params(model=int(model), has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
-                  R=float(R), r=float(r), alpha=float(alpha), F=float(F), stabiliser=bool(stabiliser),
-                  margin=float(margin), switch_applied=bool(switch_applied), heading_fixed=bool(heading_fixed),
-                  learn=bool(learn), dt=float(dt), timestep=float(timestep), goal_radius=float(goal_radius),
-                  vmax=np.inf if vmax is None else float(vmax), wmax=np.inf if wmax is None else float(wmax),
-                  reach_tol=float(reach_tol), removes=bool(removes), stop_on_violation=bool(stop_on_violation),
-                  substeps=int(substeps), log_every=int(log_every), n_ctrl=int(n_ctrl), external=bool(external),
-                  drive_unicycle=bool(drive_unicycle), end_when_reached=bool(end_when_reached),
-                  extrapolation=ext, alpha_ext=float(alpha) * float(extrapolation_gain), extrap_q=int(q),
-                  saturate=bool(saturate), rotation_gain=float(rotation_gain), state_weight=float(state_weight),
-                  R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
-                  obstacles=_ob.pack((), r, R) if obstacles is None else obstacles)
+    return Params(
+        model=int(model),
+        has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
+        R=float(R),
+        r=float(r),
+        alpha=float(alpha),
+        F=float(F),
+        stabiliser=bool(stabiliser),
+        margin=float(margin),
+        switch_applied=bool(switch_applied),
+        heading_fixed=bool(heading_fixed),
+        learn=bool(learn),
+        dt=float(dt),
+        timestep=float(timestep),
+        goal_radius=float(goal_radius),
+        vmax=np.inf if vmax is None else float(vmax),
+        wmax=np.inf if wmax is None else float(wmax),
+        reach_tol=float(reach_tol),
+        removes=bool(removes),
+        stop_on_violation=bool(stop_on_violation),
+        substeps=int(substeps),
+        log_every=int(log_every),
+        n_ctrl=int(n_ctrl),
+        external=bool(external),
+        drive_unicycle=bool(drive_unicycle),
+        end_when_reached=bool(end_when_reached),
+        extrapolation=ext,
+        alpha_ext=float(alpha) * float(extrapolation_gain),
+        extrap_q=int(q),
+        saturate=bool(saturate),
+        rotation_gain=float(rotation_gain),
+        state_weight=float(state_weight),
+        R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
+        obstacles=_ob.pack((), r, R) if obstacles is None else obstacles,
+    )
 
 
 class MjViews(NamedTuple):
@@ -133,15 +184,15 @@ class MjViews(NamedTuple):
     qpos: np.ndarray
     ctrl: np.ndarray
     sensordata: np.ndarray
-    contact_adr: int              # the contact sensor's entry in sensordata
-    obstacle_contact_adr: int     # the robot-obstacle contact sensor's entry (-1: no obstacles)
-    warnings: np.ndarray          # mjData.warning.number
-    bad_warnings: np.ndarray      # the instability warnings that stop the episode
-    qx: np.ndarray                # qpos address of each robot's x, y, yaw
+    contact_adr: int  # the contact sensor's entry in sensordata
+    obstacle_contact_adr: int  # the robot-obstacle contact sensor's entry (-1: no obstacles)
+    warnings: np.ndarray  # mjData.warning.number
+    bad_warnings: np.ndarray  # the instability warnings that stop the episode
+    qx: np.ndarray  # qpos address of each robot's x, y, yaw
     qy: np.ndarray
     qth: np.ndarray
-    act: np.ndarray               # (N, n_act) actuator ids
-    hull_geom: np.ndarray         # each robot's colliding geom
+    act: np.ndarray  # (N, n_act) actuator ids
+    hull_geom: np.ndarray  # each robot's colliding geom
     geom_contype: np.ndarray
     geom_conaffinity: np.ndarray
 
@@ -168,10 +219,19 @@ def robot_state(*, goals, W, goal_th=None, active=None, p=None, th=None) -> Robo
     """A RobotState for N = len(goals) robots; the arrays not given are allocated (zeros; all active)."""
     goals = np.ascontiguousarray(goals, dtype=float)
     N = len(goals)
-    return RobotState(goals=goals, goal_th=np.zeros(N) if goal_th is None else np.asarray(goal_th, dtype=float),
-                      W=W, active=np.ones(N, dtype=bool) if active is None else active, arrival=np.full(N, np.nan),
-                      u=np.zeros((N, 2)), p=np.zeros((N, 2)) if p is None else p, th=np.zeros(N) if th is None else th,
-                      p_prev=np.zeros((N, 2)), gV=np.zeros((N, 2)), V=np.zeros(N))
+    return RobotState(
+        goals=goals,
+        goal_th=np.zeros(N) if goal_th is None else np.asarray(goal_th, dtype=float),
+        W=W,
+        active=np.ones(N, dtype=bool) if active is None else active,
+        arrival=np.full(N, np.nan),
+        u=np.zeros((N, 2)),
+        p=np.zeros((N, 2)) if p is None else p,
+        th=np.zeros(N) if th is None else th,
+        p_prev=np.zeros((N, 2)),
+        gV=np.zeros((N, 2)),
+        V=np.zeros(N),
+    )
 
 
 class Counters(NamedTuple):
@@ -209,12 +269,15 @@ def mj_step_function():
     import mujoco
 
     here = os.path.dirname(mujoco.__file__)
-    libs = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
-                  + glob.glob(os.path.join(here, "mujoco.dll")))
+    libs = sorted(
+        glob.glob(os.path.join(here, "libmujoco.so*"))
+        + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+        + glob.glob(os.path.join(here, "mujoco.dll"))
+    )
     if not libs:
         raise ImportError(f"the MuJoCo shared library was not found next to {mujoco.__file__}")
     fn = ctypes.CDLL(libs[0]).mj_step
-    fn.argtypes = [ctypes.c_uint64, ctypes.c_uint64]   # the two pointers, passed as addresses
+    fn.argtypes = [ctypes.c_uint64, ctypes.c_uint64]  # the two pointers, passed as addresses
     fn.restype = None
     return fn
 
@@ -226,6 +289,7 @@ def mj_step_function():
 # z~_a z~_b (a <= b, row-major: x^2, xy, xc, xs, y^2, yc, ys, c^2, cs, s^2), f = 0 and
 # g(z) = [[C, 0], [S, 0], [0, -S], [0, C]] with C, S = cos th, sin th of the robot's own heading.
 # Scalars and small tuples only: these run N times per control step.
+
 
 @nb.njit(cache=True, inline="always")
 def _grad2(W, i, x, y):
@@ -242,16 +306,28 @@ def _dphi_v2(x, y, v0, v1):
 @nb.njit(cache=True, inline="always")
 def _grad4(W, i, x, y, c, s):
     w = W[i]
-    return (2.0 * w[0] * x + w[1] * y + w[2] * c + w[3] * s,
-            w[1] * x + 2.0 * w[4] * y + w[5] * c + w[6] * s,
-            w[2] * x + w[5] * y + 2.0 * w[7] * c + w[8] * s,
-            w[3] * x + w[6] * y + w[8] * c + 2.0 * w[9] * s)
+    return (
+        2.0 * w[0] * x + w[1] * y + w[2] * c + w[3] * s,
+        w[1] * x + 2.0 * w[4] * y + w[5] * c + w[6] * s,
+        w[2] * x + w[5] * y + 2.0 * w[7] * c + w[8] * s,
+        w[3] * x + w[6] * y + w[8] * c + 2.0 * w[9] * s,
+    )
 
 
 @nb.njit(cache=True, inline="always")
 def _dphi_v4(x, y, c, s, v0, v1, v2, v3):
-    return (2.0 * x * v0, x * v1 + y * v0, x * v2 + c * v0, x * v3 + s * v0, 2.0 * y * v1,
-            y * v2 + c * v1, y * v3 + s * v1, 2.0 * c * v2, c * v3 + s * v2, 2.0 * s * v3)
+    return (
+        2.0 * x * v0,
+        x * v1 + y * v0,
+        x * v2 + c * v0,
+        x * v3 + s * v0,
+        2.0 * y * v1,
+        y * v2 + c * v1,
+        y * v3 + s * v1,
+        2.0 * c * v2,
+        c * v3 + s * v2,
+        2.0 * s * v3,
+    )
 
 
 @nb.njit(cache=True, inline="always")
@@ -273,19 +349,19 @@ def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
 @nb.njit(cache=True, inline="always")
 def state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """terms_integrator at one state with the rates given as scalars (the trajectory's and the extrapolation's)."""
-    gx, gy = _grad2(W, i, x, y)                               # dphi^T W  (= g^T dphi^T W, g = I)
-    e = x * x + y * y - 0.25 * (gx * gx + gy * gy)            # (22) with f = 0
-    sg = _dphi_v2(x, y, -0.5 * gx, -0.5 * gy)                 # sigma = dphi (f - 1/2 g g^T dphi^T W)
+    gx, gy = _grad2(W, i, x, y)  # dphi^T W  (= g^T dphi^T W, g = I)
+    e = x * x + y * y - 0.25 * (gx * gx + gy * gy)  # (22) with f = 0
+    sg = _dphi_v2(x, y, -0.5 * gx, -0.5 * gy)  # sigma = dphi (f - 1/2 g g^T dphi^T W)
     m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
     sigma[0], sigma[1], sigma[2] = sg
     _learn(W, i, sigma, e, m, alpha, F, wdot)
     ups = 0.0
-    if stabiliser:   # K = z~^T z~, dK = 2 z~; Upsilon = 0 iff dK^T (f + g u^) < -c ||dK||^2
+    if stabiliser:  # K = z~^T z~, dK = 2 z~; Upsilon = 0 iff dK^T (f + g u^) < -c ||dK||^2
         if 2.0 * (x * u0 + y * u1) + margin * 4.0 * (x * x + y * y) >= 0.0:
             ups = 1.0
-            st = _dphi_v2(x, y, 2.0 * x, 2.0 * y)             # dphi g g^T dK
+            st = _dphi_v2(x, y, 2.0 * x, 2.0 * y)  # dphi g g^T dK
             for k in range(3):
-                wdot[k] += 0.5 * alpha * st[k]                # + alpha/2 Upsilon dphi g g^T dK
+                wdot[k] += 0.5 * alpha * st[k]  # + alpha/2 Upsilon dphi g g^T dK
     return e, m, ups
 
 
@@ -298,21 +374,21 @@ def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot):
 @nb.njit(cache=True, inline="always")
 def state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """terms_unicycle at one state with the rates given as scalars."""
-    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)                 # dphi^T W
-    a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
-    e = x * x + y * y + c * c + s * s - 0.25 * (a0 * a0 + a1 * a1)   # (22) with f = 0
-    sg = _dphi_v4(x, y, c, s, -0.5 * C * a0, -0.5 * S * a0, 0.5 * S * a1, -0.5 * C * a1)   # -1/2 dphi g g^T dphi^T W
+    g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)  # dphi^T W
+    a0, a1 = C * g0 + S * g1, C * g3 - S * g2  # g^T dphi^T W
+    e = x * x + y * y + c * c + s * s - 0.25 * (a0 * a0 + a1 * a1)  # (22) with f = 0
+    sg = _dphi_v4(x, y, c, s, -0.5 * C * a0, -0.5 * S * a0, 0.5 * S * a1, -0.5 * C * a1)  # -1/2 dphi g g^T dphi^T W
     m = 1.0
     for k in range(10):
         sigma[k] = sg[k]
         m += sg[k] * sg[k]
     _learn(W, i, sigma, e, m, alpha, F, wdot)
     ups = 0.0
-    if stabiliser:   # dK = 2 z~; dK^T g u^ = 2 (x C u0 + y S u0 - c S u1 + s C u1)
+    if stabiliser:  # dK = 2 z~; dK^T g u^ = 2 (x C u0 + y S u0 - c S u1 + s C u1)
         decay = 2.0 * ((x * C + y * S) * u0 + (s * C - c * S) * u1)
         if decay + margin * 4.0 * (x * x + y * y + c * c + s * s) >= 0.0:
             ups = 1.0
-            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)   # g^T dK
+            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)  # g^T dK
             st = _dphi_v4(x, y, c, s, C * b0, S * b0, -S * b1, C * b1)
             for k in range(10):
                 wdot[k] += 0.5 * alpha * st[k]
@@ -329,7 +405,7 @@ def _control2(W, i, x, y, gvx, gvy):
 @nb.njit(cache=True, inline="always")
 def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
-    g0 += gvx                                                 # V_ii depends on the position part only
+    g0 += gvx  # V_ii depends on the position part only
     g1 += gvy
     return -0.5 * (C * g0 + S * g1), -0.5 * (C * g3 - S * g2)
 
@@ -344,7 +420,7 @@ def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
 # acts in y, so sigma = dphi(-1/2 g g^T dphi^T W^) has no y^2 component and w_2 never moves; the stabiliser
 # at the z_k, where (20) fails to decrease K, is what pushes W^ out of them.
 
-EXTRAP_GOLDEN = np.pi * (3.0 - np.sqrt(5.0))   # rad, the unicycle's heading step between extrapolation states
+EXTRAP_GOLDEN = np.pi * (3.0 - np.sqrt(5.0))  # rad, the unicycle's heading step between extrapolation states
 
 
 def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
@@ -356,8 +432,9 @@ def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
     unicycle (n = 4): a_k = 2 pi k / P and headings th_k = k * EXTRAP_GOLDEN (the golden angle, so that
     every P gives headings spread over the circle and not aligned with the positions)."""
     if points < 1 or not radius > 0:
-        raise ValueError(f"extrapolation: got points = {points!r}, radius = {radius!r}, expected points >= 1 and "
-                         "radius > 0")
+        raise ValueError(
+            f"extrapolation: got points = {points!r}, radius = {radius!r}, expected points >= 1 and radius > 0"
+        )
     k = np.arange(points)
     a = k * np.pi / points if n == 2 else 2 * np.pi * k / points
     th = np.zeros(points) if n == 2 else k * EXTRAP_GOLDEN
@@ -379,15 +456,14 @@ def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabilise
         k = (k0 + j) % P
         x, y = X[k, 0], X[k, 1]
         if model == INTEGRATOR:
-            u0, u1 = _control2(W, i, x, y, 0.0, 0.0)                          # (20) at z_k
+            u0, u1 = _control2(W, i, x, y, 0.0, 0.0)  # (20) at z_k
             e, _, _ = state_terms_integrator(x, y, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
         else:
             C, S = X[k, 2], X[k, 3]
             cd, sd = (cdf, sdf) if heading_fixed else (X[k, 4], X[k, 5])
-            c, s = C - cd, S - sd                                             # z~_k = z_k - z^d
+            c, s = C - cd, S - sd  # z~_k = z_k - z^d
             u0, u1 = _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
-            e, _, _ = state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin,
-                                           sig_k, w_k)
+            e, _, _ = state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
         e2 += e * e
         for j2 in range(len(w_k)):
             wdot[j2] += inv * w_k[j2]
@@ -404,6 +480,7 @@ def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabilise
 # The integrator's disc ||u|| <= lam uses the radial form: U depends on ||u|| only, u = -lam tanh(||a|| /
 # (2 lam)) a / ||a||, minimum -2 lam^2 ln cosh(||a|| / (2 lam)). lam = inf gives the paper's terms.
 # Every function takes (state, W, lam) and nothing of the loop, so other learning laws can call them.
+
 
 @nb.njit(cache=True, inline="always")
 def _lncosh(x):
@@ -454,8 +531,11 @@ def _sat_radial_jac(a0, a1, lam):
     th = np.tanh(rho)
     radial, tangential = 0.5 * (1.0 - th * th), lam * th / n
     h0, h1 = a0 / n, a1 / n
-    return (radial * h0 * h0 + tangential * h1 * h1, (radial - tangential) * h0 * h1,
-            radial * h1 * h1 + tangential * h0 * h0)
+    return (
+        radial * h0 * h0 + tangential * h1 * h1,
+        (radial - tangential) * h0 * h1,
+        radial * h1 * h1 + tangential * h0 * h0,
+    )
 
 
 @nb.njit(cache=True)
@@ -464,35 +544,34 @@ def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, 
     the stabiliser.
 
     (x, y) = z~; (u0, u1) = the control the switch judges. Writes sigma, W_dot (3,); returns (e, m, Upsilon)."""
-    a0, a1 = _grad2(W, i, x, y)                               # a = g^T dphi^T W (g = I)
-    e = q * (x * x + y * y) + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)   # (22s), f = 0
-    s0, s1 = _sat_radial(a0, a1, lam)                         # u^ = the saturated goal control
-    sg = _dphi_v2(x, y, s0, s1)                               # sigma = de/dW = dphi (f + g u^)
+    a0, a1 = _grad2(W, i, x, y)  # a = g^T dphi^T W (g = I)
+    e = q * (x * x + y * y) + _hmin1(np.sqrt(a0 * a0 + a1 * a1), lam)  # (22s), f = 0
+    s0, s1 = _sat_radial(a0, a1, lam)  # u^ = the saturated goal control
+    sg = _dphi_v2(x, y, s0, s1)  # sigma = de/dW = dphi (f + g u^)
     m = 1.0 + sg[0] * sg[0] + sg[1] * sg[1] + sg[2] * sg[2]
     sigma[0], sigma[1], sigma[2] = sg
-    _learn(W, i, sigma, e, m, alpha, F, wdot)                 # (23)
+    _learn(W, i, sigma, e, m, alpha, F, wdot)  # (23)
     ups = 0.0
-    if stabiliser:   # as terms_integrator; -d(dK^T g u^)/dW = dphi g M g^T dK
+    if stabiliser:  # as terms_integrator; -d(dK^T g u^)/dW = dphi g M g^T dK
         if 2.0 * (x * u0 + y * u1) + margin * 4.0 * (x * x + y * y) >= 0.0:
             ups = 1.0
             m00, m01, m11 = _sat_radial_jac(a0, a1, lam)
-            b0, b1 = 2.0 * x, 2.0 * y                         # g^T dK
+            b0, b1 = 2.0 * x, 2.0 * y  # g^T dK
             st = _dphi_v2(x, y, m00 * b0 + m01 * b1, m01 * b0 + m11 * b1)
             for k in range(3):
-                wdot[k] += alpha * st[k]                      # lam = inf: M = I/2, the paper's term
+                wdot[k] += alpha * st[k]  # lam = inf: M = I/2, the paper's term
     return e, m, ups
 
 
 @nb.njit(cache=True)
-def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot,
-                       q=1.0):
+def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q=1.0):
     """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w) and state cost
     q ||z~||^2; sigma, W_dot (10,)."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
-    a0, a1 = C * g0 + S * g1, C * g3 - S * g2                 # g^T dphi^T W
-    e = q * (x * x + y * y + c * c + s * s) + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)   # (22s), f = 0
-    v, w = _sat1(a0, lam_v), _sat1(a1, lam_w)                 # u^
-    sg = _dphi_v4(x, y, c, s, C * v, S * v, -S * w, C * w)    # sigma = dphi g u^
+    a0, a1 = C * g0 + S * g1, C * g3 - S * g2  # g^T dphi^T W
+    e = q * (x * x + y * y + c * c + s * s) + _hmin1(a0, lam_v) + _hmin1(a1, lam_w)  # (22s), f = 0
+    v, w = _sat1(a0, lam_v), _sat1(a1, lam_w)  # u^
+    sg = _dphi_v4(x, y, c, s, C * v, S * v, -S * w, C * w)  # sigma = dphi g u^
     m = 1.0
     for k in range(10):
         sigma[k] = sg[k]
@@ -503,7 +582,7 @@ def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, s
         decay = 2.0 * ((x * C + y * S) * u0 + (s * C - c * S) * u1)
         if decay + margin * 4.0 * (x * x + y * y + c * c + s * s) >= 0.0:
             ups = 1.0
-            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)   # g^T dK
+            b0, b1 = 2.0 * (C * x + S * y), 2.0 * (C * s - S * c)  # g^T dK
             # -du_c/da_c = 1/2 sech^2(a_c / (2 lam_c)) per channel (1/2 for lam = inf)
             t0 = 0.0 if lam_v == np.inf else np.tanh(a0 / (2.0 * lam_v))
             t1 = 0.0 if lam_w == np.inf else np.tanh(a1 / (2.0 * lam_w))
@@ -529,7 +608,7 @@ def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
     cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
     if cphi <= 0.0:
         return 0.0
-    tau = (d0 * gvy - d1 * gvx) / (nd * ng)               # d^ . (-J G^), -J G = (G_y, -G_x)
+    tau = (d0 * gvy - d1 * gvx) / (nd * ng)  # d^ . (-J G^), -J G = (G_y, -G_x)
     return cphi * min(1.0, max(0.0, 1.0 + tau / eps))
 
 
@@ -567,7 +646,7 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     t = 1.0
     if lam != np.inf:
         sr, ss = s0 * r0 + s1 * r1, s0 * s0 + s1 * s1
-        if ss + 2.0 * sr + rr > lam * lam:    # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
+        if ss + 2.0 * sr + rr > lam * lam:  # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
             t = (-sr + np.sqrt(max(sr * sr - rr * (ss - lam * lam), 0.0))) / rr
     return s0 + t * r0, s1 + t * r1
 
@@ -585,7 +664,7 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
     if cphi <= 0.0:
         return 0.0
-    tau = (d0 * gvy - d1 * gvx) / (nd * ng)               # d^ . (-J G^), -J G = (G_y, -G_x)
+    tau = (d0 * gvy - d1 * gvx) / (nd * ng)  # d^ . (-J G^), -J G = (G_y, -G_x)
     return cphi * min(1.0, max(-1.0, 1.0 + tau / eps))
 
 
@@ -601,7 +680,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     v = _sat1(C * g0 + S * g1, lam_v)
     w = _sat1(C * g3 - S * g2, lam_w)
     if k != 0.0:
-        gd0, gd1 = g0 - gvx, g1 - gvy                         # the critic's own position gradient
+        gd0, gd1 = g0 - gvx, g1 - gvy  # the critic's own position gradient
         q = rotation_side(-gd0, -gd1, gvx, gvy) if gate else 1.0
         w += q * k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
         if lam_w != np.inf:
@@ -639,17 +718,17 @@ def _robots(P, st, k0, wd, z6):
     sat, krot, q = P.saturate, P.rotation_gain, P.state_weight
     lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
     plain = not sat and krot == 0.0
-    krot_hat = krot if applied else 0.0          # the judged control: (21) itself, or the goal controller (20)
+    krot_hat = krot if applied else 0.0  # the judged control: (21) itself, or the goal controller (20)
     W, gV, p, th, goals, goal_th, active, u = st.W, st.gV, st.p, st.th, st.goals, st.goal_th, st.active, st.u
     N, eta = W.shape
     sigma = np.empty(eta)
-    for i in range(N):                                         # (22)-(23) at the robot's own state
+    for i in range(N):  # (22)-(23) at the robot's own state
         if not active[i]:
             continue
         x, y, c, s, C, S = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
-        z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S   # z~ = z - z^d
+        z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S  # z~ = z - z^d
         gvx, gvy = (gV[i, 0], gV[i, 1]) if applied else (0.0, 0.0)
-        u0, u1 = _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)   # u^: (21) or (20)
+        u0, u1 = _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)  # u^: (21) or (20)
         wdi = wd[i]
         if model == INTEGRATOR:
             if sat:
@@ -661,23 +740,37 @@ def _robots(P, st, k0, wd, z6):
         else:
             state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
     X = P.extrapolation
-    if X.shape[0] > 0:                                         # (22)-(23) at the extrapolation states
+    if X.shape[0] > 0:  # (22)-(23) at the extrapolation states
         hf = hfix and model != INTEGRATOR
         sig_k, w_k = np.empty(eta), np.empty(eta)
         for i in range(N):
             if active[i]:
                 cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
-                extrapolate(model, i, W, X, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, stab, margin, sig_k, w_k,
-                            wd[i])
+                extrapolate(model, i, W, X, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, stab, margin, sig_k, w_k, wd[i])
     for i in range(N):
         if not active[i]:
             u[i, 0] = u[i, 1] = 0.0
             continue
         if learn:
             for k in range(eta):
-                W[i, k] += dt * wd[i, k]                       # line 3: Euler step of (23)
-        u[i, 0], u[i, 1] = _control(model, plain, W, i, z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5],
-                                    gV[i, 0], gV[i, 1], lv, lw, krot)   # line 4: (21) with the updated W^
+                W[i, k] += dt * wd[i, k]  # line 3: Euler step of (23)
+        u[i, 0], u[i, 1] = _control(
+            model,
+            plain,
+            W,
+            i,
+            z6[i, 0],
+            z6[i, 1],
+            z6[i, 2],
+            z6[i, 3],
+            z6[i, 4],
+            z6[i, 5],
+            gV[i, 0],
+            gV[i, 1],
+            lv,
+            lw,
+            krot,
+        )  # line 4: (21) with the updated W^
 
 
 @nb.njit(cache=True)
@@ -699,18 +792,33 @@ def critic_terms_all(P, z, zt, W, u_switch, use_switch, goal_th):
             e[i], m[i], ups[i] = terms_integrator(x, y, W, i, u0, u1, P, sigma[i], wdot[i])
         else:
             x, y, c, s, C, S = zt[i, 0], zt[i, 1], zt[i, 2], zt[i, 3], z[i, 2], z[i, 3]
-            u0, u1 = ((u_switch[i, 0], u_switch[i, 1]) if use_switch
-                      else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0))
+            u0, u1 = (u_switch[i, 0], u_switch[i, 1]) if use_switch else _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
             e[i], m[i], ups[i] = terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma[i], wdot[i])
         if n_ext > 0:
             hf = P.heading_fixed and P.model != INTEGRATOR
             cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
-            extrapolate(P.model, i, W, P.extrapolation, 0, n_ext, cdf, sdf, hf, P.alpha_ext, P.stabiliser, P.margin,
-                        sig_k, w_k, wdot[i])
+            extrapolate(
+                P.model,
+                i,
+                W,
+                P.extrapolation,
+                0,
+                n_ext,
+                cdf,
+                sdf,
+                hf,
+                P.alpha_ext,
+                P.stabiliser,
+                P.margin,
+                sig_k,
+                w_k,
+                wdot[i],
+            )
     return e, m, ups, sigma, wdot
 
 
 # -- neighbours ----------------------------------------------------------------------------
+
 
 @nb.njit(cache=True)
 def workspace(N):
@@ -784,7 +892,7 @@ def pairs_within(p, active, radius, dense, ws):
         ps[t, 0], ps[t, 1] = p[idx[a], 0], p[idx[a], 1]
         fill[cell[a]] += 1
     cnt = _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd)
-    if cnt > len(pi):   # full: the arrays never change inside the scan (cheaper loop), so grow and scan again
+    if cnt > len(pi):  # full: the arrays never change inside the scan (cheaper loop), so grow and scan again
         pi, pj, pd = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64), np.empty(2 * cnt)
         cnt = _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd)
     return (idx, pi, pj, pd), cnt
@@ -840,7 +948,7 @@ def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
         if d <= r:
             return k
         d2 = d * d
-        s = min(0.0, (d2 - R * R) / (d2 - r * r))           # (10), before squaring
+        s = min(0.0, (d2 - R * R) / (d2 - r * r))  # (10), before squaring
         V[i] += s * s
         V[j] += s * s
         # dV_ij/dp_i = 2 s (R^2 - r^2)/(d^2 - r^2)^2 * 2 (p_i - p_j); dV_ij/dp_j is its negative
@@ -861,7 +969,7 @@ def _error_s(has_heading, heading_fixed, px, py, th, gx, gy, goal_th):
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
     if heading_fixed:
         cd, sd = np.cos(goal_th), np.sin(goal_th)
-    else:   # the unit vector to the goal (= cos, sin of its bearing; (1, 0) at the goal, as atan2(0, 0) = 0)
+    else:  # the unit vector to the goal (= cos, sin of its bearing; (1, 0) at the goal, as atan2(0, 0) = 0)
         dx, dy = gx - px, gy - py
         d = np.sqrt(dx * dx + dy * dy)
         cd, sd = (dx / d, dy / d) if d > 0.0 else (1.0, 0.0)
@@ -884,25 +992,27 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     """critic_step on given candidate pairs (a superset of the active pairs within R)."""
     p, active, W = st.p, st.active, st.W
     N = p.shape[0]
-    k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)   # (10) with range R_rep <= R
+    k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10) with range R_rep <= R
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
     O = P.obstacles
-    if len(O.kind):   # static obstacles within R_o: (10) on the surface distance, the robot's term alone
+    if len(O.kind):  # static obstacles within R_o: (10) on the surface distance, the robot's term alone
         bad = np.empty(2)
-        i = _ob.obstacle_potential(p, active, O.sense, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start,
-                                   O.items, st.V, st.gV, bad)
-        if i >= 0:   # FIRST_J = -1 - obstacle index marks an obstacle
+        i = _ob.obstacle_potential(
+            p, active, O.sense, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items, st.V, st.gV, bad
+        )
+        if i >= 0:  # FIRST_J = -1 - obstacle index marks an obstacle
             C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = i, -1 - int(bad[0]), bad[1]
             return UNDEFINED
     n_ext = P.extrapolation.shape[0]
-    k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0   # this control step's extrapolation states, in turn
+    k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)))
     return RUNNING
 
 
 # -- the audit: centre and swept distance of every pair, every physics step --------------------
+
 
 @nb.njit(cache=True)
 def audit_step(p0, p1, active, t, r, R, C, ws, dense):
@@ -927,7 +1037,7 @@ def audit_step(p0, p1, active, t, r, R, C, ws, dense):
             reach2 = max(reach2, dx * dx + dy * dy)
     reach = 2.0 * np.sqrt(reach2)
     radius = np.inf if dense else max(r, R) + reach
-    if first:   # the step's start is a sample too
+    if first:  # the step's start is a sample too
         (_, pi, pj, pd), cnt = pairs_within(p0, active, radius, dense, ws)
         for k in range(cnt):
             fst[MIN_DIST] = min(fst[MIN_DIST], pd[k])
@@ -946,7 +1056,7 @@ def audit_step(p0, p1, active, t, r, R, C, ws, dense):
         if vv > 0.0:
             s = min(1.0, max(0.0, -(d0x * dvx + d0y * dvy) / vv))
         cx, cy = d0x + s * dvx, d0y + s * dvy
-        ds = min(np.sqrt(cx * cx + cy * cy), dc)       # the segment's end is the sample
+        ds = min(np.sqrt(cx * cx + cy * cy), dc)  # the segment's end is the sample
         fst[MIN_SWEPT] = min(fst[MIN_SWEPT], ds)
         if ds <= r:
             nbad += 1
@@ -957,12 +1067,13 @@ def audit_step(p0, p1, active, t, r, R, C, ws, dense):
         ist[NVSTEPS] += 1
         if ist[FIRST_I] < 0:
             ist[FIRST_I], ist[FIRST_J] = pi[worst], pj[worst]
-            ist[FIRST_KIND] = 0 if pd[worst] <= r else 1        # 0 centre, 1 swept
+            ist[FIRST_KIND] = 0 if pd[worst] <= r else 1  # 0 centre, 1 swept
             fst[FIRST_T], fst[FIRST_D] = t, worst_d
     return nbad, (ws, cnt)
 
 
 # -- the loop ------------------------------------------------------------------------------
+
 
 @nb.njit(cache=True)
 def _read(qpos, qx, qy, qth, has_heading, p, th):
@@ -987,7 +1098,7 @@ def read_and_arrive(P, M, st, C):
     if P.removes:
         p, goals, active, u = st.p, st.goals, st.active, st.u
         for i in range(len(M.qx)):
-            if active[i] and (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= P.goal_radius ** 2:
+            if active[i] and (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= P.goal_radius**2:
                 active[i] = False
                 st.arrival[i] = C.floats[TIME]
                 M.geom_contype[M.hull_geom[i]] = 0
@@ -1093,10 +1204,10 @@ def run(k_end, mj_step, P, M, st, C, L):
         for i in range(N):
             if active[i]:
                 any_active = True
-                all_reached = all_reached and ((p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2
-                                               <= P.reach_tol ** 2)
-        last = (k == P.n_ctrl or not any_active or ist[STOPPED] == 1
-                or (P.end_when_reached and all_reached))
+                all_reached = all_reached and (
+                    (p[i, 0] - goals[i, 0]) ** 2 + (p[i, 1] - goals[i, 1]) ** 2 <= P.reach_tol**2
+                )
+        last = k == P.n_ctrl or not any_active or ist[STOPPED] == 1 or (P.end_when_reached and all_reached)
         if not last and not P.external:
             if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt) == UNDEFINED:
                 return UNDEFINED
@@ -1110,13 +1221,13 @@ def run(k_end, mj_step, P, M, st, C, L):
                         ist[BAD_WHAT], ist[BAD_ROBOT] = BAD_WEIGHTS, i
                         return NONFINITE
         if not last:
-            limit(P, u)   # the log holds the commands the actuators get
+            limit(P, u)  # the log holds the commands the actuators get
         if k % P.log_every == 0 or last:
             _log(P, L, C, st, t, ws[1], ws[2], ws[3], cnt)
         if last:
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(P.substeps):
-            write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)   # the held command, at the current heading
+            write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)  # the held command, at the current heading
             p_prev[:] = p
             mj_step(M.m_addr, M.d_addr)
             fst[TIME] = fst[TIME] + P.timestep
@@ -1134,10 +1245,25 @@ def run(k_end, mj_step, P, M, st, C, L):
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
             nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P.r, P.R, C, ws, dense)
-            if has_obstacles:   # every robot's step against the static obstacles
-                nbad += _ob.audit_obstacles(p_prev, p, active, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy,
-                                            O.start, O.items, O.reach, ist[OBS_NVIOL:OBS_CONTACTS], fst[OBS_MIN_DIST:],
-                                            fst[TIME])
+            if has_obstacles:  # every robot's step against the static obstacles
+                nbad += _ob.audit_obstacles(
+                    p_prev,
+                    p,
+                    active,
+                    O.kind,
+                    O.geo,
+                    O.safe,
+                    O.origin,
+                    O.h,
+                    O.gx,
+                    O.gy,
+                    O.start,
+                    O.items,
+                    O.reach,
+                    ist[OBS_NVIOL:OBS_CONTACTS],
+                    fst[OBS_MIN_DIST:],
+                    fst[TIME],
+                )
             if nbad and P.stop_on_violation:
                 ist[STOPPED] = 1
                 break
@@ -1148,6 +1274,7 @@ def run(k_end, mj_step, P, M, st, C, L):
 
 
 # -- per-robot views for mj_saferl.envs ----------------------------------------------------------
+
 
 @nb.njit(cache=True)
 def error_vectors(P, p, th, goals, goal_th, out):

@@ -20,6 +20,7 @@ The static grid (``cells``) lists, for each square cell of side h, the obstacles
 within ``reach`` of the cell: a robot's candidates are the list of its cell, O(1) per robot however many
 obstacles there are.
 """
+
 from __future__ import annotations
 
 import math
@@ -31,7 +32,7 @@ import numpy as np
 
 DISC, BOX, SEGMENT = 0, 1, 2
 KINDS = {"disc": DISC, "box": BOX, "segment": SEGMENT}
-DEFAULT_WALL_THICKNESS = 0.02   # m, a segment wall's full thickness unless given
+DEFAULT_WALL_THICKNESS = 0.02  # m, a segment wall's full thickness unless given
 
 
 class ObstacleError(ValueError):
@@ -43,19 +44,22 @@ class Obstacle:
     """One static obstacle. kind: "disc" | "box" | "segment"; safety_distance: r_o (None: the config's r)."""
 
     kind: str
-    centre: tuple[float, float] = (0.0, 0.0)       # disc, box
-    radius: float = 0.0                             # disc
-    half_sizes: tuple[float, float] = (0.0, 0.0)    # box
-    yaw: float = 0.0                                # box, radians
-    a: tuple[float, float] = (0.0, 0.0)             # segment end points
+    centre: tuple[float, float] = (0.0, 0.0)  # disc, box
+    radius: float = 0.0  # disc
+    half_sizes: tuple[float, float] = (0.0, 0.0)  # box
+    yaw: float = 0.0  # box, radians
+    a: tuple[float, float] = (0.0, 0.0)  # segment end points
     b: tuple[float, float] = (0.0, 0.0)
-    thickness: float = DEFAULT_WALL_THICKNESS       # segment
+    thickness: float = DEFAULT_WALL_THICKNESS  # segment
     safety_distance: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The TOML table of this obstacle (only the keys its kind uses)."""
-        keys = {"disc": ("centre", "radius"), "box": ("centre", "half_sizes", "yaw"),
-                "segment": ("a", "b", "thickness")}[self.kind]
+        keys = {
+            "disc": ("centre", "radius"),
+            "box": ("centre", "half_sizes", "yaw"),
+            "segment": ("a", "b", "thickness"),
+        }[self.kind]
         out: dict[str, Any] = {"kind": self.kind}
         for k in keys:
             v = getattr(self, k)
@@ -100,8 +104,10 @@ def parse(value, where: str = "obstacles") -> tuple[Obstacle, ...]:
             raise ObstacleError(f"{w}.kind: got {kind!r}, expected one of {sorted(_KEYS)}")
         extra = set(o) - _KEYS[kind] - {"kind", "safety_distance"}
         if extra:
-            raise ObstacleError(f"{w}: unknown key {sorted(extra)[0]!r} for a {kind}, expected "
-                                f"{sorted(_KEYS[kind] | {'safety_distance'})}")
+            raise ObstacleError(
+                f"{w}: unknown key {sorted(extra)[0]!r} for a {kind}, expected "
+                f"{sorted(_KEYS[kind] | {'safety_distance'})}"
+            )
         required = _KEYS[kind] - {"yaw", "thickness"}
         missing = required - set(o)
         if missing:
@@ -109,14 +115,23 @@ def parse(value, where: str = "obstacles") -> tuple[Obstacle, ...]:
         sd = o.get("safety_distance")
         sd = None if sd is None else _num(w, "safety_distance", sd, positive=True)
         if kind == "disc":
-            ob = Obstacle("disc", centre=_pt(w, "centre", o["centre"]), radius=_num(w, "radius", o["radius"], True),
-                          safety_distance=sd)
+            ob = Obstacle(
+                "disc",
+                centre=_pt(w, "centre", o["centre"]),
+                radius=_num(w, "radius", o["radius"], True),
+                safety_distance=sd,
+            )
         elif kind == "box":
             hs = _pt(w, "half_sizes", o["half_sizes"])
             if not (hs[0] > 0 and hs[1] > 0):
                 raise ObstacleError(f"{w}.half_sizes: got {list(hs)}, expected both > 0")
-            ob = Obstacle("box", centre=_pt(w, "centre", o["centre"]), half_sizes=hs,
-                          yaw=_num(w, "yaw", o.get("yaw", 0.0)), safety_distance=sd)
+            ob = Obstacle(
+                "box",
+                centre=_pt(w, "centre", o["centre"]),
+                half_sizes=hs,
+                yaw=_num(w, "yaw", o.get("yaw", 0.0)),
+                safety_distance=sd,
+            )
         else:
             a, b = _pt(w, "a", o["a"]), _pt(w, "b", o["b"])
             if a == b:
@@ -138,23 +153,23 @@ def arena_walls(half_x: float, half_y: float, thickness: float = DEFAULT_WALL_TH
 class Packed(NamedTuple):
     """What the kernel reads (see the module docstring)."""
 
-    kind: np.ndarray    # (M,) int64
-    geo: np.ndarray     # (M, 6)
-    safe: np.ndarray    # (M,) r_o
+    kind: np.ndarray  # (M,) int64
+    geo: np.ndarray  # (M, 6)
+    safe: np.ndarray  # (M,) r_o
     origin: np.ndarray  # (2,) lower-left corner of the grid
-    h: float            # cell side, m
-    gx: int             # cells along x
-    gy: int             # cells along y
-    start: np.ndarray   # (gx*gy + 1,) CSR offsets into items
-    items: np.ndarray   # obstacle indices, cell by cell
-    reach: float        # every obstacle within this distance of a cell is in its list
-    sense: float        # R_o <= reach: the range of an obstacle's term of (10) in the critic
+    h: float  # cell side, m
+    gx: int  # cells along x
+    gy: int  # cells along y
+    start: np.ndarray  # (gx*gy + 1,) CSR offsets into items
+    items: np.ndarray  # obstacle indices, cell by cell
+    reach: float  # every obstacle within this distance of a cell is in its list
+    sense: float  # R_o <= reach: the range of an obstacle's term of (10) in the critic
 
 
 def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float, sense: float | None = None) -> Packed:
     """Arrays and the static grid for the kernel. reach: the sensing radius the lists must cover (>= R);
     sense: the range R_o of the critic's obstacle term of (10) (default: reach), at most reach."""
-    checked = sense is not None   # then every r_o must be below it (else the term of (10) is not a barrier)
+    checked = sense is not None  # then every r_o must be below it (else the term of (10) is not a barrier)
     sense = float(reach) if sense is None else float(sense)
     if not 0 < sense <= reach:
         raise ValueError(f"sense: got {sense!r}, expected 0 < sense <= reach = {reach!r}")
@@ -172,8 +187,9 @@ def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float, s
         else:
             geo[k, :5] = (*o.a, *o.b, o.thickness / 2)
     if M == 0:
-        return Packed(kind, geo, safe, np.zeros(2), 1.0, 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int64), reach,
-                      sense)
+        return Packed(
+            kind, geo, safe, np.zeros(2), 1.0, 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int64), reach, sense
+        )
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for k in range(M):
         blo, bhi = _bounds(kind[k], geo[k])
@@ -181,13 +197,14 @@ def pack(obstacles: tuple[Obstacle, ...], default_safety: float, reach: float, s
     lo, hi = lo - reach, hi + reach
     h = max(reach, 1e-3)
     gx, gy = int((hi[0] - lo[0]) / h) + 1, int((hi[1] - lo[1]) / h) + 1
-    while gx * gy > 4 * M + 4096:   # bounded memory for sparse, wide scenes
+    while gx * gy > 4 * M + 4096:  # bounded memory for sparse, wide scenes
         h *= 1.5
         gx, gy = int((hi[0] - lo[0]) / h) + 1, int((hi[1] - lo[1]) / h) + 1
     if checked and np.any(safe >= sense):
         k = int(np.argmax(safe >= sense))
-        raise ObstacleError(f"obstacles[{k}].safety_distance: got {safe[k]:g}, expected < the obstacle detection "
-                            f"radius R_o = {sense:g}")
+        raise ObstacleError(
+            f"obstacles[{k}].safety_distance: got {safe[k]:g}, expected < the obstacle detection radius R_o = {sense:g}"
+        )
     start, items = _grid(kind, geo, lo, h, gx, gy, reach)
     return Packed(kind, geo, safe, lo, h, gx, gy, start, items, reach, sense)
 
@@ -237,6 +254,7 @@ def _grid(kind, geo, lo, h, gx, gy, reach):
 
 # -- geometry (compiled; one obstacle, one point or one segment) ------------------------------
 
+
 @nb.njit(cache=True, inline="always")
 def _point_segment(px, py, ax, ay, bx, by):
     """Closest point of segment ab to p: (qx, qy)."""
@@ -261,7 +279,7 @@ def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
         qx, qy = _point_segment(px, py, g0, g1, g2, g3)
         vx, vy = px - qx, py - qy
         L = np.sqrt(vx * vx + vy * vy)
-        if L == 0.0:   # on the centre line: any normal of the segment
+        if L == 0.0:  # on the centre line: any normal of the segment
             dx, dy = g2 - g0, g3 - g1
             n = np.sqrt(dx * dx + dy * dy)
             return -g4, -dy / n, dx / n
@@ -313,8 +331,12 @@ def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
         u = ((ax - p0x) * d1y - (ay - p0y) * d1x) / den
         if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
             return 0.0
-    best = min(_pseg2(p0x, p0y, ax, ay, bx, by), _pseg2(p1x, p1y, ax, ay, bx, by),
-               _pseg2(ax, ay, p0x, p0y, p1x, p1y), _pseg2(bx, by, p0x, p0y, p1x, p1y))
+    best = min(
+        _pseg2(p0x, p0y, ax, ay, bx, by),
+        _pseg2(p1x, p1y, ax, ay, bx, by),
+        _pseg2(ax, ay, p0x, p0y, p1x, p1y),
+        _pseg2(bx, by, p0x, p0y, p1x, p1y),
+    )
     return np.sqrt(best)
 
 
@@ -359,8 +381,12 @@ def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
     d1 = _sd(kind, g0, g1, g2, g3, g4, g5, p1x, p1y)[0]
     if meets and t0 <= t1:
         return min(d0, d1, 0.0)
-    best = min(_pseg2(-hx, -hy, l0x, l0y, l1x, l1y), _pseg2(hx, -hy, l0x, l0y, l1x, l1y),
-               _pseg2(hx, hy, l0x, l0y, l1x, l1y), _pseg2(-hx, hy, l0x, l0y, l1x, l1y))
+    best = min(
+        _pseg2(-hx, -hy, l0x, l0y, l1x, l1y),
+        _pseg2(hx, -hy, l0x, l0y, l1x, l1y),
+        _pseg2(hx, hy, l0x, l0y, l1x, l1y),
+        _pseg2(-hx, hy, l0x, l0y, l1x, l1y),
+    )
     return min(d0, d1, np.sqrt(best))
 
 
@@ -403,7 +429,7 @@ def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, 
                 bad[0], bad[1] = k, d
                 return i
             d2, ro2 = d * d, ro * ro
-            S = min(0.0, (d2 - R2) / (d2 - ro2))                 # (10) with d = d_o, r = r_o
+            S = min(0.0, (d2 - R2) / (d2 - ro2))  # (10) with d = d_o, r = r_o
             V[i] += S * S
             # dV/dp = 2 S dS/dd grad d,  dS/dd = 2 d (R^2 - r_o^2) / (d^2 - r_o^2)^2
             coef = 4.0 * S * d * (R2 - ro2) / ((d2 - ro2) * (d2 - ro2))
@@ -441,9 +467,23 @@ def audit_obstacles(p0, p1, active, kind, geo, safe, origin, h, gx, gy, start, i
             dc, _, _ = _sd_at(kind, geo, k, p1[i, 0], p1[i, 1])
             ofs[0] = min(ofs[0], dc)
             if dc - step > safe[k] and dc - step >= ofs[1]:
-                continue   # the distance is 1-Lipschitz: the step stays above dc - step, no news
-            ds = min(dc, _sw(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5],
-                             p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1]))
+                continue  # the distance is 1-Lipschitz: the step stays above dc - step, no news
+            ds = min(
+                dc,
+                _sw(
+                    kind[k],
+                    geo[k, 0],
+                    geo[k, 1],
+                    geo[k, 2],
+                    geo[k, 3],
+                    geo[k, 4],
+                    geo[k, 5],
+                    p0[i, 0],
+                    p0[i, 1],
+                    p1[i, 0],
+                    p1[i, 1],
+                ),
+            )
             ofs[1] = min(ofs[1], ds)
             if ds <= safe[k]:
                 nbad += 1
@@ -512,11 +552,17 @@ def polygon(o: Obstacle, inflate: float = 0.0, sides: int = 16) -> list[tuple[fl
     if o.kind == "box":
         c, s = math.cos(o.yaw), math.sin(o.yaw)
         hx, hy = o.half_sizes[0] + inflate, o.half_sizes[1] + inflate
-        return [(o.centre[0] + c * x - s * y, o.centre[1] + s * x + c * y)
-                for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
+        return [
+            (o.centre[0] + c * x - s * y, o.centre[1] + s * x + c * y)
+            for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))
+        ]
     (ax, ay), (bx, by) = o.a, o.b
     L = math.hypot(bx - ax, by - ay)
     ux, uy = (bx - ax) / L, (by - ay) / L
     w = o.thickness / 2 + inflate
-    return [(ax - w * ux + w * uy, ay - w * uy - w * ux), (bx + w * ux + w * uy, by + w * uy - w * ux),
-            (bx + w * ux - w * uy, by + w * uy + w * ux), (ax - w * ux - w * uy, ay - w * uy + w * ux)]
+    return [
+        (ax - w * ux + w * uy, ay - w * uy - w * ux),
+        (bx + w * ux + w * uy, by + w * uy - w * ux),
+        (bx + w * ux - w * uy, by + w * uy + w * ux),
+        (ax - w * ux - w * uy, ay - w * uy + w * ux),
+    ]

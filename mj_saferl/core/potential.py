@@ -3,6 +3,7 @@
 NumPy-facing API over the compiled kernel (``mj_saferl.kernel``), which the episode loop runs.
 Arrays: ``positions (N, 2)`` metres; pairs are index arrays ``(i, j)`` with i < j.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,7 @@ class PotentialUndefined(ValueError):
     """A pair is at centre distance <= r, where (10) is not defined (it would silently return 0)."""
 
 
-def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None = None,
-                    dense: bool | None = None):
+def neighbour_pairs(positions: np.ndarray, R: float, active: np.ndarray | None = None, dense: bool | None = None):
     """Pairs (i, j), i < j, of active robots with ||p_i - p_j|| <= R, and their distances.
 
     Returns ``(i, j, d)`` as arrays of equal length. All pairs up to ``DENSE_LIMIT`` robots (or with
@@ -51,12 +51,16 @@ def undefined_error(ist, fst, r: float) -> PotentialUndefined:
     """The error for a kernel status UNDEFINED: the pair (or robot and obstacle) it left in ist / fst."""
     if int(ist[kernel.FIRST_J]) < 0:
         k = -1 - int(ist[kernel.FIRST_J])
-        return PotentialUndefined(f"repulsive potential (10) undefined: robot {int(ist[kernel.FIRST_I])} at surface "
-                                  f"distance {float(fst[kernel.BAD_D]):.6g} from obstacle {k}, "
-                                  "within its safety distance r_o")
-    return PotentialUndefined(f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
-                              f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} "
-                              f"<= r = {r:g}")
+        return PotentialUndefined(
+            f"repulsive potential (10) undefined: robot {int(ist[kernel.FIRST_I])} at surface "
+            f"distance {float(fst[kernel.BAD_D]):.6g} from obstacle {k}, "
+            "within its safety distance r_o"
+        )
+    return PotentialUndefined(
+        f"repulsive potential (10) undefined: robots {int(ist[kernel.FIRST_I])} and "
+        f"{int(ist[kernel.FIRST_J])} at centre distance {float(fst[kernel.BAD_D]):.6g} "
+        f"<= r = {r:g}"
+    )
 
 
 def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:
@@ -69,8 +73,7 @@ def _check_defined(d: np.ndarray, r: float, i=None, j=None) -> None:
         )
 
 
-def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np.ndarray | None = None,
-                           pairs=None):
+def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np.ndarray | None = None, pairs=None):
     """V_ii(p) = sum_j V_ij and dV_ii/dp_i for every robot (``kernel.potential_gradient``).
 
     Returns ``(V (N,), grad (N, 2))``. Raises PotentialUndefined if any sensed pair is within r.
@@ -83,5 +86,5 @@ def potential_and_gradient(positions: np.ndarray, R: float, r: float, active: np
     act = np.ones(len(p), dtype=bool) if active is None else np.asarray(active, dtype=bool)
     k = kernel.potential_gradient(p, act, i, j, d, len(i), float(R), float(r), V, grad)
     if k >= 0:
-        _check_defined(d[k:k + 1], r, i[k:k + 1], j[k:k + 1])
+        _check_defined(d[k : k + 1], r, i[k : k + 1], j[k : k + 1])
     return V, grad

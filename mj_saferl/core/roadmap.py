@@ -27,6 +27,7 @@ obstacle counterpart). RVO2's own examples give their agents a roadmap for exact
 The roadmap steers; it does not keep anyone safe (the critic's barrier, the guard, ORCA's and the CBF's
 obstacle constraints do that, unchanged).
 """
+
 from __future__ import annotations
 
 import math
@@ -36,12 +37,12 @@ import numpy as np
 
 from .obstacles import Obstacle, _sd, _sw, pack, polygon
 
-WAYPOINT_MODES = ("none", "roadmap")   # Config.waypoints: track the goal, or the roadmap's waypoint
-DEFAULT_CLEARANCE = 0.1   # m beyond r_o: the roadmap's segments keep this far from every obstacle surface
-NODE_FACTOR = 1.5         # nodes sit at least NODE_FACTOR x clearance beyond r_o (the edges along a face see)
-ROBOT_FACTOR = 0.5        # a robot's segments keep ROBOT_FACTOR x clearance beyond r_o
-BAND_SLACK = 0.02         # m: a robot inside the clearance band sees along segments this much closer
-DISC_SIDES = 8            # a disc's nodes: the vertices of its circumscribed octagon
+WAYPOINT_MODES = ("none", "roadmap")  # Config.waypoints: track the goal, or the roadmap's waypoint
+DEFAULT_CLEARANCE = 0.1  # m beyond r_o: the roadmap's segments keep this far from every obstacle surface
+NODE_FACTOR = 1.5  # nodes sit at least NODE_FACTOR x clearance beyond r_o (the edges along a face see)
+ROBOT_FACTOR = 0.5  # a robot's segments keep ROBOT_FACTOR x clearance beyond r_o
+BAND_SLACK = 0.02  # m: a robot inside the clearance band sees along segments this much closer
+DISC_SIDES = 8  # a disc's nodes: the vertices of its circumscribed octagon
 
 
 @nb.njit(cache=True)
@@ -51,7 +52,7 @@ def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
     bx0, bx1, by0, by1 = min(px, qx), max(px, qx), min(py, qy), max(py, qy)
     for k in range(len(kind)):
         if bx1 < lo[k, 0] or bx0 > hi[k, 0] or by1 < lo[k, 1] or by0 > hi[k, 1]:
-            continue   # the segment's box misses the obstacle's grown box: farther than thr[k]
+            continue  # the segment's box misses the obstacle's grown box: farther than thr[k]
         g = geo[k]
         t = thr[k]
         if rel:
@@ -88,8 +89,8 @@ def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, out):
         cost = np.empty(V)
         for j in range(V):
             dj = math.hypot(nodes[j, 0] - px, nodes[j, 1] - py)
-            cost[j] = dj + D[i, j] if dj >= 1e-6 else np.inf   # skip a node the robot stands on
-        for j in np.argsort(cost):   # the cheapest node it sees: test in order of cost, stop at the first
+            cost[j] = dj + D[i, j] if dj >= 1e-6 else np.inf  # skip a node the robot stands on
+        for j in np.argsort(cost):  # the cheapest node it sees: test in order of cost, stop at the first
             if not np.isfinite(cost[j]):
                 break
             if _sees(kind, geo, lo, hi, thr, True, px, py, nodes[j, 0], nodes[j, 1]):
@@ -104,8 +105,14 @@ class Roadmap:
     clearance: m beyond r_o that the roadmap's segments keep; node_distance: m from the surface of the nodes
     where there is room."""
 
-    def __init__(self, obstacles: tuple[Obstacle, ...], safe: np.ndarray, goals: np.ndarray,
-                 clearance: float = DEFAULT_CLEARANCE, node_distance: float = 0.0):
+    def __init__(
+        self,
+        obstacles: tuple[Obstacle, ...],
+        safe: np.ndarray,
+        goals: np.ndarray,
+        clearance: float = DEFAULT_CLEARANCE,
+        node_distance: float = 0.0,
+    ):
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
@@ -118,12 +125,13 @@ class Roadmap:
         self.thr = self.safe + clearance
         self.thr_robot = self.safe + ROBOT_FACTOR * clearance
         self.clearance, self.node_distance = float(clearance), float(node_distance)
-        self.goals = np.array(goals, dtype=float, order="C")   # a copy: the final goals, never steered
+        self.goals = np.array(goals, dtype=float, order="C")  # a copy: the final goals, never steered
         M, N = len(self.kind), len(self.goals)
         self.lo, self.hi = np.zeros((M, 2)), np.zeros((M, 2))
         for k, o in enumerate(self.obstacles):
             v = np.asarray(polygon(o))
             self.lo[k], self.hi[k] = v.min(0) - self.thr[k], v.max(0) + self.thr[k]
+
         def free(x, y):
             return all(_sd(self.kind[k], *self.geo[k], x, y)[0] > self.thr[k] for k in range(M))
 
@@ -131,8 +139,9 @@ class Roadmap:
         for o, s in zip(self.obstacles, self.safe):
             near = float(s) + NODE_FACTOR * clearance
             far = max(near, self.node_distance)
-            for xy_far, xy_near in zip(polygon(o, inflate=far, sides=DISC_SIDES),
-                                       polygon(o, inflate=near, sides=DISC_SIDES)):
+            for xy_far, xy_near in zip(
+                polygon(o, inflate=far, sides=DISC_SIDES), polygon(o, inflate=near, sides=DISC_SIDES)
+            ):
                 xy = xy_far if free(*xy_far) else xy_near if free(*xy_near) else None
                 if xy is not None:
                     nodes.append(xy)
@@ -140,15 +149,26 @@ class Roadmap:
         V = len(self.nodes)
         pts = np.ascontiguousarray(np.vstack([self.nodes, self.goals]))
         W = _edges(self.kind, self.geo, self.lo, self.hi, self.thr, pts)
-        W[V:, V:] = 0.0   # goals are ends, not corners: no goal-to-goal shortcuts
-        dist = dijkstra(csr_matrix(W), directed=False, indices=np.arange(V, V + N))   # (N, V + N)
+        W[V:, V:] = 0.0  # goals are ends, not corners: no goal-to-goal shortcuts
+        dist = dijkstra(csr_matrix(W), directed=False, indices=np.arange(V, V + N))  # (N, V + N)
         self.D = np.ascontiguousarray(dist[:, :V])
         self.edges = int(np.count_nonzero(W[:V, :V])) // 2
 
     def waypoints(self, p: np.ndarray, active: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Update out (N, 2) in place: each active robot's waypoint from its position p (N, 2)."""
-        _waypoints(self.kind, self.geo, self.lo, self.hi, self.thr_robot, self.nodes, self.D, self.goals,
-                   np.ascontiguousarray(p, dtype=float), np.asarray(active, dtype=bool), out)
+        _waypoints(
+            self.kind,
+            self.geo,
+            self.lo,
+            self.hi,
+            self.thr_robot,
+            self.nodes,
+            self.D,
+            self.goals,
+            np.ascontiguousarray(p, dtype=float),
+            np.asarray(active, dtype=bool),
+            out,
+        )
         return out
 
     def connects(self, starts: np.ndarray) -> np.ndarray:
@@ -183,5 +203,9 @@ class Roadmap:
         raise ValueError(f"roadmap: robot {i} did not reach its goal in {max_len} waypoints")
 
     def summary(self) -> dict:
-        return {"nodes": int(len(self.nodes)), "edges": self.edges, "clearance": self.clearance,
-                "node_distance": self.node_distance}
+        return {
+            "nodes": int(len(self.nodes)),
+            "edges": self.edges,
+            "clearance": self.clearance,
+            "node_distance": self.node_distance,
+        }

@@ -13,6 +13,7 @@ its convention is that importing the environment package registers its ids (as `
 
 Both need the optional extra: ``pip install 'mj-saferl[envs]'`` (pettingzoo, gymnasium).
 """
+
 from __future__ import annotations
 
 from .core import ENV_DEFAULTS, SHIELDS, EnvCore, env_config
@@ -49,7 +50,7 @@ def register() -> None:
 
 try:
     register()
-except ImportError:   # gymnasium not installed: parallel_env / SingleRobotEnv say what to install when used
+except ImportError:  # gymnasium not installed: parallel_env / SingleRobotEnv say what to install when used
     pass
 
 __all__ = [

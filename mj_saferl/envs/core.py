@@ -7,6 +7,7 @@ advanced by the kernel's external mode (exactly one control step with the given 
 (centre and swept distance of every pair, every physics step), MuJoCo's contact count and the log are the
 same ground truth as ``mj-saferl run``; :meth:`EnvCore.summary` gives summary.json's fields so far.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,7 +25,7 @@ from ..experiments.compare import UNICYCLE_TURN_RATE_MAX
 from ..safety.audit import NonFiniteError, check_finite
 
 SHIELDS = (None, "guard", "critic")
-NEIGHBOUR_FEATURES = 5   # per neighbour: relative position (2), relative velocity (2), valid (1)
+NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocity (2), valid (1)
 # what an env episode uses unless given: the comparison's speed limit (and unicycle turn-rate limit), so the
 # action box is finite; violations are recorded (cost), not an exception
 ENV_DEFAULTS = {"vmax": COMPARE_DEFAULTS["vmax"], "stop_on_violation": False}
@@ -50,7 +51,7 @@ def env_config(config: Config | None = None, file=None, **fields) -> Config:
     over = {k: v for k, v in ENV_DEFAULTS.items() if k not in given}
     from ..robots import get_robot
 
-    if isinstance(dyn, str) and get_robot(dyn).heading and "turn_rate_max" not in given:   # (resolve checks dyn)
+    if isinstance(dyn, str) and get_robot(dyn).heading and "turn_rate_max" not in given:  # (resolve checks dyn)
         over["turn_rate_max"] = UNICYCLE_TURN_RATE_MAX
     rest = {k: v for k, v in fields.items() if k not in ("dynamics", "preset")}
     return resolve(dynamics=fields.get("dynamics"), preset=fields.get("preset"), file=file, **{**over, **rest})
@@ -105,7 +106,7 @@ def entry_point(dispatcher, *args):
         if sig not in dispatcher.overloads:
             dispatcher.compile(sig)
         return dispatcher.overloads[sig].entry_point
-    except Exception:   # any numba internals that differ: the ordinary (slower) call is still right
+    except Exception:  # any numba internals that differ: the ordinary (slower) call is still right
         return dispatcher
 
 
@@ -182,6 +183,7 @@ def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, 
 # (and MuJoCo's ctypes mj_step another ~5 us). The arrays are shared with Python (EnvCore keeps references),
 # so Python (the guard, a Python method, summary()) reads and writes the same buffers.
 
+
 @structref.register
 class _EnvStateType(nbtypes.StructRef):
     def preprocess_fields(self, fields):
@@ -192,9 +194,41 @@ class _EnvState(structref.StructRefProxy):
     """The env step's arrays and groups (fields: _STATE_FIELDS), for the compiled functions below."""
 
 
-_STATE_FIELDS = ("fn", "run_args", "arrive_args", "critic_args", "P", "rs", "C", "qvel", "dadr", "v", "z", "z0",
-                 "rep", "done", "was_active", "nb_d", "nb_j", "nbr", "dmin", "ows", "obs", "reward", "cost", "newly",
-                 "shield_change", "shield_acc", "radius", "K", "cost_r", "dt", "reach_tol", "removes", "n_new")
+_STATE_FIELDS = (
+    "fn",
+    "run_args",
+    "arrive_args",
+    "critic_args",
+    "P",
+    "rs",
+    "C",
+    "qvel",
+    "dadr",
+    "v",
+    "z",
+    "z0",
+    "rep",
+    "done",
+    "was_active",
+    "nb_d",
+    "nb_j",
+    "nbr",
+    "dmin",
+    "ows",
+    "obs",
+    "reward",
+    "cost",
+    "newly",
+    "shield_change",
+    "shield_acc",
+    "radius",
+    "K",
+    "cost_r",
+    "dt",
+    "reach_tol",
+    "removes",
+    "n_new",
+)
 structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
 
 # codes of _pre / _post / _env_step
@@ -215,8 +249,24 @@ def _observe_state(S):
     """The observation of the current state into S.obs (and S.z, S.dmin, the neighbour rows)."""
     st = S.rs
     _velocities(S.qvel, S.dadr, S.v)
-    S.ows = _observe(S.P, st.p, st.th, S.v, st.active, st.goals, st.goal_th, S.z, S.ows, S.radius, S.K, S.nb_d,
-                     S.nb_j, S.nbr, S.dmin, S.obs)
+    S.ows = _observe(
+        S.P,
+        st.p,
+        st.th,
+        S.v,
+        st.active,
+        st.goals,
+        st.goal_th,
+        S.z,
+        S.ows,
+        S.radius,
+        S.K,
+        S.nb_d,
+        S.nb_j,
+        S.nbr,
+        S.dmin,
+        S.obs,
+    )
 
 
 @nb.njit(cache=True)
@@ -276,8 +326,23 @@ def _post(S):
     if not kernel.read_and_arrive(*S.arrive_args):
         return BAD_STATE
     _observe_state(S)
-    S.n_new = _outcome(S.z0, st.u, S.dt, S.dmin, S.cost_r, st.p, st.goals, S.reach_tol, S.removes, S.was_active,
-                       st.active, S.done, S.reward, S.cost, S.newly)
+    S.n_new = _outcome(
+        S.z0,
+        st.u,
+        S.dt,
+        S.dmin,
+        S.cost_r,
+        st.p,
+        st.goals,
+        S.reach_tol,
+        S.removes,
+        S.was_active,
+        st.active,
+        S.done,
+        S.reward,
+        S.cost,
+        S.newly,
+    )
     return STOPPED if status == kernel.VIOLATION else OK
 
 
@@ -323,16 +388,22 @@ class EnvCore:
 
         robot = get_robot(cfg.dynamics)
         if cfg.vmax is None or (robot.heading and cfg.turn_rate_max is None):
-            raise ConfigError("vmax: the env's action box needs finite limits; expected vmax (and turn_rate_max "
-                              "for unicycles), got None")
+            raise ConfigError(
+                "vmax: the env's action box needs finite limits; expected vmax (and turn_rate_max "
+                "for unicycles), got None"
+            )
         if shield == "guard" and cfg.guard:
             raise ConfigError("shield: 'guard' and Config guard = true both filter the commands; expected one")
-        if cfg.waypoints != "none":   # the agents choose the commands: nothing here would track the waypoints
-            raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected 'none' in an env (the policy sets the "
-                              "commands; it may read the roadmap itself, mj_saferl.core.roadmap)")
+        if cfg.waypoints != "none":  # the agents choose the commands: nothing here would track the waypoints
+            raise ConfigError(
+                f"waypoints: got {cfg.waypoints!r}, expected 'none' in an env (the policy sets the "
+                "commands; it may read the roadmap itself, mj_saferl.core.roadmap)"
+            )
         if robot.kernel_model not in ("integrator", "unicycle"):
-            raise ConfigError(f"dynamics: got {cfg.dynamics!r}, expected a robot type the compiled kernel runs "
-                              "(integrator, unicycle): the env steps the kernel directly")
+            raise ConfigError(
+                f"dynamics: got {cfg.dynamics!r}, expected a robot type the compiled kernel runs "
+                "(integrator, unicycle): the env steps the kernel directly"
+            )
         self.cfg, self.shield, self.K, self.cost_margin = cfg, shield, int(neighbours), float(cost_margin)
         self.n = 4 if robot.kernel_model == "unicycle" else 2
         self.N = cfg.robots
@@ -342,7 +413,7 @@ class EnvCore:
         else:
             self.action_low = np.array([-cfg.vmax, -cfg.vmax])
         self.b = None
-        self._live = False   # reset() done and the episode not ended
+        self._live = False  # reset() done and the episode not ended
 
     # -- episode ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -354,12 +425,12 @@ class EnvCore:
         self.episode_cfg = cfg
         self.b = b = build_episode(cfg, external=True, guard=self.shield == "guard" or cfg.guard)
         run = b.run
-        run.ensure_compiled()   # a first compile says so (once per install)
+        run.ensure_compiled()  # a first compile says so (once per install)
         N = self.N
-        self.done = np.zeros(N, dtype=bool)        # terminated: at the goal (integrator) or left the scene (unicycle)
+        self.done = np.zeros(N, dtype=bool)  # terminated: at the goal (integrator) or left the scene (unicycle)
         self.n_done = 0
         self.truncated = False
-        self.ended = None                          # why the whole episode ended early, or None
+        self.ended = None  # why the whole episode ended early, or None
         self.stopped = False
         self.z = np.zeros((N, self.n))
         self.rep = np.zeros((N, 2))
@@ -375,15 +446,40 @@ class EnvCore:
         st, P = run.st, run.P
         K1 = max(self.K, 1)
         fields = dict(
-            fn=run.mj_step, run_args=(P, run.M, st, run.C, run.L), arrive_args=(P, run.M, st, run.C),
-            critic_args=(P, st, run.C, run.ws), P=P, rs=st, C=run.C, qvel=b.sim.data.qvel,
-            dadr=np.ascontiguousarray(b.sim.dadr[:, :2], dtype=np.int64), v=np.zeros((N, 2)), z=self.z,
-            z0=np.zeros((N, self.n)), rep=self.rep, done=self.done, was_active=np.zeros(N, dtype=bool),
-            nb_d=np.zeros((N, K1)), nb_j=np.zeros((N, K1), np.int64), nbr=np.zeros((N, self.K, NEIGHBOUR_FEATURES)),
-            dmin=self.dmin, ows=kernel.workspace(N), obs=self._obs, reward=self._reward, cost=self._cost,
-            newly=self._newly, shield_change=self.shield_change, shield_acc=self.shield_acc,
-            radius=float(max(cfg.detection_radius, self._cost_r)), K=self.K, cost_r=float(self._cost_r),
-            dt=float(b.dt), reach_tol=float(cfg.reach_tolerance), removes=self.n == 4, n_new=0)
+            fn=run.mj_step,
+            run_args=(P, run.M, st, run.C, run.L),
+            arrive_args=(P, run.M, st, run.C),
+            critic_args=(P, st, run.C, run.ws),
+            P=P,
+            rs=st,
+            C=run.C,
+            qvel=b.sim.data.qvel,
+            dadr=np.ascontiguousarray(b.sim.dadr[:, :2], dtype=np.int64),
+            v=np.zeros((N, 2)),
+            z=self.z,
+            z0=np.zeros((N, self.n)),
+            rep=self.rep,
+            done=self.done,
+            was_active=np.zeros(N, dtype=bool),
+            nb_d=np.zeros((N, K1)),
+            nb_j=np.zeros((N, K1), np.int64),
+            nbr=np.zeros((N, self.K, NEIGHBOUR_FEATURES)),
+            dmin=self.dmin,
+            ows=kernel.workspace(N),
+            obs=self._obs,
+            reward=self._reward,
+            cost=self._cost,
+            newly=self._newly,
+            shield_change=self.shield_change,
+            shield_acc=self.shield_acc,
+            radius=float(max(cfg.detection_radius, self._cost_r)),
+            K=self.K,
+            cost_r=float(self._cost_r),
+            dt=float(b.dt),
+            reach_tol=float(cfg.reach_tolerance),
+            removes=self.n == 4,
+            n_new=0,
+        )
         self._S = S = _EnvState(*(fields[f] for f in _STATE_FIELDS))
         # the compiled calls of the hot path without numba's per-call type dispatch
         self._f_step = entry_point(_env_step, S, self._obs[:, :2].astype(np.float64), self._all, True, 1, True)
@@ -394,7 +490,7 @@ class EnvCore:
             raise NonFiniteError("the start state is not finite")
         self._ushape = (N, 2)
         self._add_rep = self.shield == "critic"
-        self._critic_mode = 1 if self._add_rep else 2   # _pre's critic: always, or when robots not given are live
+        self._critic_mode = 1 if self._add_rep else 2  # _pre's critic: always, or when robots not given are live
         # the one-call step: no guard, and every robot given or the others run by the critic in the kernel
         self._fusable = {True: b.guard is None, False: b.guard is None and b.method is None}
         self.n_new = 0
@@ -423,10 +519,11 @@ class EnvCore:
         guard's and Python methods' path) for every step: the same results (a test compares them)."""
         t0 = time.perf_counter()
         if not self._live:
-            raise RuntimeError("step: call reset() first" if self.b is None else
-                               "step: the episode has ended; call reset()")
+            raise RuntimeError(
+                "step: call reset() first" if self.b is None else "step: the episode has ended; call reset()"
+            )
         N = self.N
-        u = np.ascontiguousarray(u, dtype=np.float64)   # the compiled calls take C-ordered float64 / bool
+        u = np.ascontiguousarray(u, dtype=np.float64)  # the compiled calls take C-ordered float64 / bool
         if u.shape != self._ushape:
             raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
         if given is None:
@@ -443,13 +540,13 @@ class EnvCore:
             code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
         if code:
             if code == UNDEFINED_PAIR:
-                self.ended = "undefined"   # a sensed pair within r: (10) is undefined there
+                self.ended = "undefined"  # a sensed pair within r: (10) is undefined there
                 self._live = False
                 return self._end_now()
             if code != STOPPED:
                 self._live = False
                 self._raise_code(code, u, g, all_given)
-            self.stopped = True   # only with Config stop_on_violation = true
+            self.stopped = True  # only with Config stop_on_violation = true
             self.ended = "safety_violation"
         self.n_new = n_new
         if n_new:
@@ -472,15 +569,17 @@ class EnvCore:
             if critic and kernel.critic_step(*S.critic_args) == kernel.UNDEFINED:
                 return UNDEFINED_PAIR, 0, run.k
             critic = 0
-            run.u[:] = b.method.control(run.time(), run.p.copy(), run.th.copy() if self.n == 4 else None,
-                                        b.sim.velocities(), run.active.copy())
+            run.u[:] = b.method.control(
+                run.time(), run.p.copy(), run.th.copy() if self.n == 4 else None, b.sim.velocities(), run.active.copy()
+            )
         code = self._f_pre(S, u, g, all_given, critic, add_rep)
         if code != OK:
             return code, 0, run.k
-        if b.guard is not None:   # the sampled-data guard on every command (beyond the paper)
+        if b.guard is not None:  # the sampled-data guard on every command (beyond the paper)
             u_nom = run.u.copy()
-            run.u[:], _ = b.guard.filter(run.p, run.u, run.active, velocities=b.sim.velocities(),
-                                         headings=run.th if self.n == 4 else None)
+            run.u[:], _ = b.guard.filter(
+                run.p, run.u, run.active, velocities=b.sim.velocities(), headings=run.th if self.n == 4 else None
+            )
             _shield_account(S, False, True, g, run.u - u_nom)
         return self._f_post(S)
 
@@ -489,7 +588,7 @@ class EnvCore:
         if code == BAD_COMMAND:
             check_finite("action", u if all_given else u[g], run.time())
             check_finite("control", run.u, run.time())
-        if code == KERNEL_NONFINITE:   # (MuJoCo's instability warnings included)
+        if code == KERNEL_NONFINITE:  # (MuJoCo's instability warnings included)
             from ..experiments.episode import _raise_nonfinite
 
             _raise_nonfinite(run, b.dyn, b.sim)
@@ -506,7 +605,7 @@ class EnvCore:
         if int(run.ist[kernel.NLOG]) and run.logs["time"][int(run.ist[kernel.NLOG]) - 1] == run.time():
             return
         P = run.P
-        run.P = P._replace(n_ctrl=run.k)          # this step is the last: log it, step no physics
+        run.P = P._replace(n_ctrl=run.k)  # this step is the last: log it, step no physics
         try:
             run.run(run.k + 1)
         finally:
@@ -538,9 +637,16 @@ class EnvCore:
         log = {k: np.array(v) for k, v in self.log().items()}
         if not len(log["time"]) or log["time"][-1] < run.time():
             z = np.sqrt(np.einsum("ij,ij->i", self.z, self.z))
-            now = {"time": run.time(), "positions": run.p, "headings": run.th, "weights": run.W, "controls": run.u,
-                   "min_distance": float(np.min(self.dmin)) if self.N > 1 else np.inf,
-                   "max_error": float(np.max(z[run.active])) if run.active.any() else 0.0, "errors": z,
-                   "active": run.active}
+            now = {
+                "time": run.time(),
+                "positions": run.p,
+                "headings": run.th,
+                "weights": run.W,
+                "controls": run.u,
+                "min_distance": float(np.min(self.dmin)) if self.N > 1 else np.inf,
+                "max_error": float(np.max(z[run.active])) if run.active.any() else 0.0,
+                "errors": z,
+                "active": run.active,
+            }
             log = {k: np.concatenate([v, np.asarray(now[k], dtype=v.dtype)[None]]) for k, v in log.items()}
         return EpisodeResult(self.episode_cfg, self.summary(), log)

@@ -1,4 +1,5 @@
 """PettingZoo ParallelEnv over the episode kernel: every robot an agent, one step = one control period."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,9 +7,8 @@ import numpy as np
 try:
     from gymnasium import spaces
     from pettingzoo import ParallelEnv
-except ImportError as exc:   # pragma: no cover - the message is the point
-    raise ImportError(f"mj_saferl.envs needs pettingzoo and gymnasium ({exc}); "
-                      "pip install 'mj-saferl[envs]'") from None
+except ImportError as exc:  # pragma: no cover - the message is the point
+    raise ImportError(f"mj_saferl.envs needs pettingzoo and gymnasium ({exc}); pip install 'mj-saferl[envs]'") from None
 
 from .core import ENV_OPTIONS, EnvCore, env_config
 
@@ -39,9 +39,17 @@ class MultiRobotParallelEnv(ParallelEnv):
 
     metadata = {"name": "mj_saferl_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
 
-    def __init__(self, shield: str | None = None, neighbours: int = 4, cost_margin: float = 0.0,
-                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480), config=None,
-                 file=None, **fields):
+    def __init__(
+        self,
+        shield: str | None = None,
+        neighbours: int = 4,
+        cost_margin: float = 0.0,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 480),
+        config=None,
+        file=None,
+        **fields,
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or 'rgb_array'")
         cfg = env_config(config, file, **fields)
@@ -85,22 +93,24 @@ class MultiRobotParallelEnv(ParallelEnv):
         u = self._u
         agents = self.agents
         if actions:
-            if len(actions) == len(agents) and list(actions) == agents:   # the usual call: every live agent, in order
+            if len(actions) == len(agents) and list(actions) == agents:  # the usual call: every live agent, in order
                 try:
                     u[self._rows if len(agents) < len(u) else slice(None)] = np.concatenate(
-                        list(actions.values())).reshape(len(agents), 2)
-                except ValueError:   # not (2,) arrays: the general path's shape check says what came
+                        list(actions.values())
+                    ).reshape(len(agents), 2)
+                except ValueError:  # not (2,) arrays: the general path's shape check says what came
                     u[self._rows] = np.asarray(list(actions.values()), dtype=float).reshape(len(agents), 2)
             else:
-                u[:] = 0.0   # a live agent without an action holds still
+                u[:] = 0.0  # a live agent without an action holds still
                 index = self._index
                 u[[index[a] for a in actions]] = np.asarray(list(actions.values()), dtype=float).reshape(
-                    len(actions), 2)
+                    len(actions), 2
+                )
         else:
             u[:] = 0.0
-        obs, reward, cost, term, trunc = core.step(u)   # finished robots' rows are held at 0 by the core
+        obs, reward, cost, term, trunc = core.step(u)  # finished robots' rows are held at 0 by the core
         ended = core.ended is not None
-        if len(agents) == core.N:   # every agent live: rows in order
+        if len(agents) == core.N:  # every agent live: rows in order
             o, rew, cst, chg, te = obs, reward, cost, core.shield_change, term
         else:
             ids = self._rows

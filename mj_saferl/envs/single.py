@@ -1,4 +1,5 @@
 """Gymnasium single-agent view: one learning robot among robots run by any registered method."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +7,7 @@ import numpy as np
 try:
     import gymnasium as gym
     from gymnasium import spaces
-except ImportError as exc:   # pragma: no cover
+except ImportError as exc:  # pragma: no cover
     raise ImportError(f"mj_saferl.envs needs gymnasium ({exc}); pip install 'mj-saferl[envs]'") from None
 
 from .core import EnvCore, env_config
@@ -23,9 +24,18 @@ class SingleRobotEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, learner: int = 0, shield: str | None = None, neighbours: int = 4, cost_margin: float = 0.0,
-                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480), config=None,
-                 file=None, **fields):
+    def __init__(
+        self,
+        learner: int = 0,
+        shield: str | None = None,
+        neighbours: int = 4,
+        cost_margin: float = 0.0,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 480),
+        config=None,
+        file=None,
+        **fields,
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or 'rgb_array'")
         cfg = env_config(config, file, **fields)
@@ -46,8 +56,11 @@ class SingleRobotEnv(gym.Env):
         """seed: the episode's Config seed; None draws the next one from the env's generator (Gymnasium's
         np_random, seeded by the last given seed)."""
         super().reset(seed=seed)
-        ep_seed = self.core.cfg.seed if seed is None and not hasattr(self, "_seeded") else (
-            seed if seed is not None else int(self.np_random.integers(2**31)))
+        ep_seed = (
+            self.core.cfg.seed
+            if seed is None and not hasattr(self, "_seeded")
+            else (seed if seed is not None else int(self.np_random.integers(2**31)))
+        )
         self._seeded = True
         obs = self.core.reset(int(ep_seed))
         return obs[self.learner], {"episode_seed": int(ep_seed)}

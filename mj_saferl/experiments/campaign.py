@@ -12,6 +12,7 @@ results in completion order; :class:`LocalBackend` (processes on this machine, s
 The results table's columns are :data:`COLUMNS` unless a ``columns`` dict (name -> type) is given, e.g.
 :mod:`mj_saferl.compare` adds the method, the scenario and the metrics of :mod:`mj_saferl.metrics`.
 """
+
 from __future__ import annotations
 
 import csv
@@ -33,14 +34,27 @@ from ..artefacts import write_text
 from ..config import ConfigError
 
 RESULTS = "results.csv"
-LOCK = ".mj_saferl.lock"   # held (flock, exclusive) by the one process writing a campaign / comparison directory
+LOCK = ".mj_saferl.lock"  # held (flock, exclusive) by the one process writing a campaign / comparison directory
 
 # row columns, in CSV order, with their types (for reading back)
 COLUMNS: dict[str, type] = {
-    "id": str, "cell": str, "seed": int, "robots": int, "dynamics": str,
-    "collision_free": bool, "min_distance": float, "robot_contacts": int, "reached": int, "all_reached": bool,
-    "violations": int, "min_swept_distance": float, "mujoco_warnings": int, "guard_modified": int,
-    "sim_seconds": float, "wall_seconds": float, "error": str,
+    "id": str,
+    "cell": str,
+    "seed": int,
+    "robots": int,
+    "dynamics": str,
+    "collision_free": bool,
+    "min_distance": float,
+    "robot_contacts": int,
+    "reached": int,
+    "all_reached": bool,
+    "violations": int,
+    "min_swept_distance": float,
+    "mujoco_warnings": int,
+    "guard_modified": int,
+    "sim_seconds": float,
+    "wall_seconds": float,
+    "error": str,
 }
 _TASK_KEYS = ("id", "cell")
 
@@ -69,6 +83,7 @@ class Task:
 
 # -- one task ---------------------------------------------------------------------------------
 
+
 def _num(v):
     return "" if v is None else v
 
@@ -90,7 +105,7 @@ def run_task(task, metrics: Callable | None = None) -> dict:
     try:
         cfg = mj_saferl.resolve(**task.config)
         row.update(seed=cfg.seed, robots=cfg.robots, dynamics=cfg.dynamics)
-        result = mj_saferl.run_episode(cfg, out=None, progress=False, reuse=True)   # one episode at a time here
+        result = mj_saferl.run_episode(cfg, out=None, progress=False, reuse=True)  # one episode at a time here
         _flatten(row, result.summary)
         if metrics is not None:
             row.update(metrics(result))
@@ -109,12 +124,18 @@ def run_task(task, metrics: Callable | None = None) -> dict:
 
 
 def _flatten(row: dict, s: dict) -> None:
-    row.update(collision_free=_num(s["collision_free"]), min_distance=_num(s["min_distance"]),
-               robot_contacts=int(s["robot_contacts"]), reached=int(s["reached"]),
-               all_reached=bool(s["all_reached"]), sim_seconds=float(s["sim_seconds"]),
-               violations=_num(s.get("violations")), min_swept_distance=_num(s.get("min_swept_distance")),
-               mujoco_warnings=sum(s.get("mujoco_warnings", {}).values()),
-               guard_modified=_num((s.get("guard") or {}).get("modified")))
+    row.update(
+        collision_free=_num(s["collision_free"]),
+        min_distance=_num(s["min_distance"]),
+        robot_contacts=int(s["robot_contacts"]),
+        reached=int(s["reached"]),
+        all_reached=bool(s["all_reached"]),
+        sim_seconds=float(s["sim_seconds"]),
+        violations=_num(s.get("violations")),
+        min_swept_distance=_num(s.get("min_swept_distance")),
+        mujoco_warnings=sum(s.get("mujoco_warnings", {}).values()),
+        guard_modified=_num((s.get("guard") or {}).get("modified")),
+    )
 
 
 def _error_text(exc: BaseException) -> str:
@@ -143,6 +164,7 @@ class _Guarded:
 
 # -- backends ---------------------------------------------------------------------------------
 
+
 class SerialBackend:
     """Runs tasks one after the other in this process (debugging, tests, a single core)."""
 
@@ -154,7 +176,7 @@ class SerialBackend:
         pass
 
 
-PR_SET_PDEATHSIG = 1   # linux/prctl.h
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def _worker_init(parent: int) -> None:
@@ -174,9 +196,10 @@ def _worker_init(parent: int) -> None:
             armed = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
         except (OSError, AttributeError):
             armed = False
-    if os.getppid() != parent:       # the parent died before the signal was armed
+    if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
     if not armed:
+
         def watch():
             while True:
                 if os.getppid() != parent:
@@ -200,8 +223,12 @@ class LocalBackend:
     def map(self, fn: Callable, tasks: Iterable) -> Iterator:
         import multiprocessing
 
-        ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_worker_init, initargs=(os.getpid(),))
+        ex = ProcessPoolExecutor(
+            self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
         it = iter(tasks)
         pending = set()
         try:
@@ -256,9 +283,14 @@ class RayBackend:
         self.ray = ray
         self.owned = not ray.is_initialized()
         if self.owned:
-            check_ray_address(address)   # an unreachable cluster: one line now, not minutes of retries
-            ray.init(address=address, num_cpus=None if address else workers,
-                     include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+            check_ray_address(address)  # an unreachable cluster: one line now, not minutes of retries
+            ray.init(
+                address=address,
+                num_cpus=None if address else workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level="ERROR",
+            )
         self.workers = max(1, int(workers or ray.cluster_resources().get("CPU", 1)))
 
     def map(self, fn: Callable, tasks: Iterable) -> Iterator:
@@ -284,7 +316,7 @@ class RayBackend:
                     yield ray.get(ref)
                 fill()
         finally:
-            for ref in pending:       # interrupted: nobody will record these
+            for ref in pending:  # interrupted: nobody will record these
                 ray.cancel(ref, force=True)
 
     def close(self) -> None:
@@ -293,7 +325,7 @@ class RayBackend:
         self.owned = False
 
 
-RAY_CONNECT_TIMEOUT = 3.0   # s: how long check_ray_address waits for the cluster's port to answer
+RAY_CONNECT_TIMEOUT = 3.0  # s: how long check_ray_address waits for the cluster's port to answer
 
 
 def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
@@ -306,10 +338,11 @@ def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT)
         return
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")
-    host = host.strip("[]")   # [::1]:6379
+    host = host.strip("[]")  # [::1]:6379
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ConfigError(f"--address: got {address!r}, expected host:port or ray://host:port of a running Ray "
-                          "cluster, or auto")
+        raise ConfigError(
+            f"--address: got {address!r}, expected host:port or ray://host:port of a running Ray cluster, or auto"
+        )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout):
             pass
@@ -318,8 +351,10 @@ def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT)
             why = f"no answer in {timeout:g} s"
         else:
             why = exc.strerror or type(exc).__name__
-        raise ConfigError(f"--address: cannot reach a Ray cluster at {address!r} ({why}), expected a running one "
-                          "(ray start --head), or no --address for a local instance") from None
+        raise ConfigError(
+            f"--address: cannot reach a Ray cluster at {address!r} ({why}), expected a running one "
+            "(ray start --head), or no --address for a local instance"
+        ) from None
 
 
 BACKENDS = ("local", "serial", "ray")
@@ -344,11 +379,12 @@ def get_backend(backend=None, workers: int | None = None, address: str | None = 
 
 # -- one writer per directory ------------------------------------------------------------------
 
+
 class DirectoryLocked(RuntimeError):
     """Another process is writing this campaign / comparison directory."""
 
 
-_HELD: dict[str, list] = {}   # realpath -> [fd, depth]: this process's locks (re-entrant: compare -> campaign)
+_HELD: dict[str, list] = {}  # realpath -> [fd, depth]: this process's locks (re-entrant: compare -> campaign)
 
 
 @contextmanager
@@ -383,8 +419,10 @@ def lock_dir(out_dir: str | Path):
         except OSError:
             holder = "?"
         os.close(fd)
-        raise DirectoryLocked(f"--out: {out_dir} is being written by another mj-saferl process (pid {holder}); "
-                              "expected one writer per directory (wait for it, or use another --out)") from None
+        raise DirectoryLocked(
+            f"--out: {out_dir} is being written by another mj-saferl process (pid {holder}); "
+            "expected one writer per directory (wait for it, or use another --out)"
+        ) from None
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -392,13 +430,13 @@ def lock_dir(out_dir: str | Path):
         yield
     finally:
         _HELD.pop(key, None)
-        os.close(fd)            # releases the lock
+        os.close(fd)  # releases the lock
 
 
 def _flock(fd: int) -> None:
     try:
         import fcntl
-    except ImportError:        # not POSIX: a lock byte via msvcrt
+    except ImportError:  # not POSIX: a lock byte via msvcrt
         import msvcrt
 
         try:
@@ -410,6 +448,7 @@ def _flock(fd: int) -> None:
 
 
 # -- results file -----------------------------------------------------------------------------
+
 
 def _fmt(v) -> str:
     if v is None:
@@ -444,8 +483,10 @@ def _read_results(path: Path, columns: dict) -> list[dict]:
         if header is None:
             return []
         if header != list(columns):
-            raise ConfigError(f"{path}: header {header[:4]}... differs from the expected columns "
-                              f"{list(columns)[:4]}...; expected a results table this command wrote (or a new --out)")
+            raise ConfigError(
+                f"{path}: header {header[:4]}... differs from the expected columns "
+                f"{list(columns)[:4]}...; expected a results table this command wrote (or a new --out)"
+            )
         for rec in reader:
             if len(rec) != len(header):
                 continue
@@ -464,8 +505,10 @@ def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
     try:
         return _read_results(path, columns)
     except (UnicodeDecodeError, csv.Error) as exc:
-        raise ConfigError(f"{path}: not a results table ({type(exc).__name__}: {exc}); expected a CSV this command "
-                          "wrote (or a new --out)") from None
+        raise ConfigError(
+            f"{path}: not a results table ({type(exc).__name__}: {exc}); expected a CSV this command "
+            "wrote (or a new --out)"
+        ) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read it ({exc.strerror or exc})") from None
 
@@ -482,7 +525,7 @@ class _RowAppender:
         csv.writer(buf).writerow(values)
         data = buf.getvalue().encode("utf-8")
         n = os.write(self.fd, data)
-        if n != len(data):   # a short write (disk full): cut it off again, report it
+        if n != len(data):  # a short write (disk full): cut it off again, report it
             os.ftruncate(self.fd, os.lseek(self.fd, 0, os.SEEK_END) - n)
             raise OSError(errno.ENOSPC, "short write to results.csv (disk full?)")
 
@@ -505,6 +548,7 @@ def _open_results(path: Path, columns: dict = COLUMNS):
 
 
 # -- summaries --------------------------------------------------------------------------------
+
 
 def summarise(rows: list[dict]) -> dict:
     """Counts of one cell: episodes, errors, violations, contacts, collision-free and all-reached fractions.
@@ -561,6 +605,7 @@ def write_summaries(out_dir: str | Path, rows: list[dict]) -> dict:
 
 # -- the campaign -----------------------------------------------------------------------------
 
+
 @dataclass
 class CampaignResult:
     """rows: the rows of the given tasks (results.csv order); ran / skipped: task ids; summaries per cell."""
@@ -586,10 +631,19 @@ def _sigterm_as_interrupt():
     return signal.signal(signal.SIGTERM, handler)
 
 
-def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progress: bool = True,
-                 runner: Callable | None = None, backend=None, retry_errors: bool = False,
-                 columns: dict = COLUMNS, address: str | None = None, label: str = "campaign",
-                 owner_files: tuple = (RESULTS,)) -> CampaignResult:
+def run_campaign(
+    tasks,
+    out_dir: str | Path,
+    workers: int | None = None,
+    progress: bool = True,
+    runner: Callable | None = None,
+    backend=None,
+    retry_errors: bool = False,
+    columns: dict = COLUMNS,
+    address: str | None = None,
+    label: str = "campaign",
+    owner_files: tuple = (RESULTS,),
+) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
     tasks: Tasks or dicts (see :class:`Task`); ids must be unique. workers: processes of the default
@@ -610,10 +664,11 @@ def run_campaign(tasks, out_dir: str | Path, workers: int | None = None, progres
     with lock_dir(out_dir):
         entries = [e.name for e in out_dir.iterdir() if e.name != LOCK]
         if entries and not any(f in entries for f in owner_files):
-            raise ConfigError(f"--out: {out_dir} is not empty and has no {' or '.join(owner_files)}, expected a new "
-                              "directory or one this command wrote (to resume)")
-        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address,
-                             label)
+            raise ConfigError(
+                f"--out: {out_dir} is not empty and has no {' or '.join(owner_files)}, expected a new "
+                "directory or one this command wrote (to resume)"
+            )
+        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label)
 
 
 def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label):
@@ -635,7 +690,7 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), initial=len(skipped), desc=f"{label} {out_dir.name}", unit="ep")
-    be = get_backend(backend, workers, address) if todo else None   # (a Ray instance is started only if needed)
+    be = get_backend(backend, workers, address) if todo else None  # (a Ray instance is started only if needed)
     fh, writer = _open_results(out_dir / RESULTS, columns)
     previous = _sigterm_as_interrupt()
     errors = 0

@@ -10,6 +10,7 @@ methods: mean +- sample std of each metric over the episodes where it is finite,
 Every method runs under the same limits: vmax = 1 m/s (and turn_rate_max = 4 rad/s on unicycles), safety
 violations are recorded and the episode goes on (stop_on_violation = false); ``overrides`` (``--set``) change them.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,7 @@ DEFAULTS = {"vmax": 1.0, "stop_on_violation": False, "duration": 60.0, "end_when
 MANIFEST = "compare.json"
 REPORT = "report.md"
 PLOTS = ("success_rate.png", "makespan.png", "min_distance.png")
-WALL_COLUMNS = ("wall_seconds", "wall_per_sim_second")   # the columns that differ between identical runs
+WALL_COLUMNS = ("wall_seconds", "wall_per_sim_second")  # the columns that differ between identical runs
 
 
 def metric_columns() -> dict:
@@ -54,9 +55,9 @@ def task_config(method: str, dynamics: str, scenario: str, robots: int, seed: in
     over = settings(overrides)
     from ..robots import get_robot
 
-    if get_robot(dynamics).heading:   # the same turn-rate limit for every robot type with a heading
+    if get_robot(dynamics).heading:  # the same turn-rate limit for every robot type with a heading
         over = {"turn_rate_max": UNICYCLE_TURN_RATE_MAX, **over}
-    if "method_options" in over:   # (--set method.KEY=VALUE) each method gets the options it declares
+    if "method_options" in over:  # (--set method.KEY=VALUE) each method gets the options it declares
         over = {**over, "method_options": method_options_for(method, over["method_options"])}
     return {**over, "method": method, "dynamics": dynamics, "scenario": scenario, "robots": robots, "seed": seed}
 
@@ -69,7 +70,7 @@ def method_options_for(method: str, options) -> dict | None:
 
     cls = options_type(method)
     if not isinstance(options, dict):
-        return options   # (resolve says what is wrong with it)
+        return options  # (resolve says what is wrong with it)
     known = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
     return {k: v for k, v in options.items() if k in known}
 
@@ -91,17 +92,26 @@ def _check_method_options(methods, options) -> None:
 
     for k in options:
         if k not in known:
-            raise ConfigError(f"--set method.{k}: no compared method has this option{_suggest(k, known)}, expected "
-                              f"one of {sorted(known)} ({', '.join(f'{o}: {m}' for o, m in known.items())})")
+            raise ConfigError(
+                f"--set method.{k}: no compared method has this option{_suggest(k, known)}, expected "
+                f"one of {sorted(known)} ({', '.join(f'{o}: {m}' for o, m in known.items())})"
+            )
 
 
 def compare_tasks(methods, scenarios, robots, dynamics, seeds, overrides=None) -> list[Task]:
     """The cross product as tasks, in a stable order."""
-    return [Task(f"{m}/{d}/{sc}/N{n}/s{s}", f"{m}/{d}/{sc}/N{n}", task_config(m, d, sc, n, s, overrides))
-            for d in dynamics for n in robots for sc in scenarios for m in methods for s in seeds]
+    return [
+        Task(f"{m}/{d}/{sc}/N{n}/s{s}", f"{m}/{d}/{sc}/N{n}", task_config(m, d, sc, n, s, overrides))
+        for d in dynamics
+        for n in robots
+        for sc in scenarios
+        for m in methods
+        for s in seeds
+    ]
 
 
 # -- one episode ------------------------------------------------------------------------------
+
 
 def _cast(t: type, v):
     if v is None or v == "":
@@ -127,6 +137,7 @@ def run_compare_task(task) -> dict:
 
 # -- validation -------------------------------------------------------------------------------
 
+
 def _check_names(flag: str, values: Sequence, valid) -> None:
     if not values:
         raise ConfigError(f"{flag}: got an empty list, expected one or more of {sorted(valid)}")
@@ -144,7 +155,7 @@ def _check_method_available(name: str) -> None:
 
     from ..methods import method_info
 
-    info = method_info(name)   # an import path must import now
+    info = method_info(name)  # an import path must import now
     if isinstance(info.factory, str):
         module, _, attr = info.factory.partition(":")
         try:
@@ -163,15 +174,19 @@ def check_out_dir(out: Path, settings_: dict, cols: dict) -> None:
         return
     manifest = out / MANIFEST
     if not manifest.exists():
-        raise ConfigError(f"--out: {out} is not empty and has no {MANIFEST}, expected a new directory or one "
-                          "written by mj-saferl compare")
+        raise ConfigError(
+            f"--out: {out} is not empty and has no {MANIFEST}, expected a new directory or one "
+            "written by mj-saferl compare"
+        )
     try:
         old = json.loads(manifest.read_text())["settings"]
     except (ValueError, KeyError, TypeError):
         raise ConfigError(f"--out: {manifest} is unreadable, expected a comparison manifest") from None
     if old != json.loads(json.dumps(settings_)):
-        raise ConfigError(f"--out: {out} was run with settings {old}, got {settings_}; expected the same "
-                          "settings to resume (or a new --out)")
+        raise ConfigError(
+            f"--out: {out} was run with settings {old}, got {settings_}; expected the same "
+            "settings to resume (or a new --out)"
+        )
     results = out / RESULTS
     if results.exists() and results.stat().st_size:
         header = results.open().readline().rstrip("\r\n").split(",")
@@ -184,20 +199,20 @@ def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> lis
     from ..robots import ROBOTS
     from ..methods import METHODS, is_import_path
 
-    _check_names("--methods", methods, [*METHODS, *filter(is_import_path, methods)])   # or "pkg.mod:Class"
+    _check_names("--methods", methods, [*METHODS, *filter(is_import_path, methods)])  # or "pkg.mod:Class"
     _check_names("--scenarios", scenarios, [*SCENARIOS, *filter(is_import_path, scenarios)])
     _check_names("--dynamics", dynamics, [*ROBOTS, *filter(is_import_path, dynamics)])
     if not robots or len(set(robots)) != len(robots):
         raise ConfigError(f"--robots: got {list(robots)}, expected one or more distinct N")
     if not seeds:
         raise ConfigError("--seeds: got no seeds, expected at least 1")
-    json.dumps(settings(overrides))   # the manifest must hold them
+    json.dumps(settings(overrides))  # the manifest must hold them
     for m in methods:
         _check_method_available(m)
     if "method_options" in (overrides or {}):
         _check_method_options(methods, overrides["method_options"])
     tasks = compare_tasks(methods, scenarios, robots, dynamics, seeds, overrides)
-    for t in tasks[:: len(seeds)]:    # one Config per cell: bad --set keys and values, layouts, vmax...
+    for t in tasks[:: len(seeds)]:  # one Config per cell: bad --set keys and values, layouts, vmax...
         resolve(**t.config)
     check_out_dir(Path(out), settings(overrides), columns())
     return tasks
@@ -205,12 +220,26 @@ def validate(methods, scenarios, robots, dynamics, seeds, overrides, out) -> lis
 
 # -- the comparison ---------------------------------------------------------------------------
 
+
 def command_line(methods, scenarios, robots, dynamics, seeds, overrides, out) -> str:
     """An equivalent ``mj-saferl compare`` command (for calls from Python)."""
     s = list(seeds)
-    parts = ["mj-saferl", "compare", "--methods", ",".join(methods), "--scenarios", ",".join(scenarios),
-             "--robots", ",".join(map(str, robots)), "--dynamics", ",".join(dynamics),
-             "--seeds", str(len(s)), "--seed-start", str(s[0] if s else 0)]
+    parts = [
+        "mj-saferl",
+        "compare",
+        "--methods",
+        ",".join(methods),
+        "--scenarios",
+        ",".join(scenarios),
+        "--robots",
+        ",".join(map(str, robots)),
+        "--dynamics",
+        ",".join(dynamics),
+        "--seeds",
+        str(len(s)),
+        "--seed-start",
+        str(s[0] if s else 0),
+    ]
     for k, v in (overrides or {}).items():
         if k == "method_options" and isinstance(v, dict):
             parts += [x for o, ov in v.items() for x in ("--set", f"method.{o}={json.dumps(ov)}")]
@@ -219,10 +248,23 @@ def command_line(methods, scenarios, robots, dynamics, seeds, overrides, out) ->
     return shlex.join(parts + ["--out", str(out)])
 
 
-def run_compare(methods, scenarios, robots, dynamics, seeds: int = 20, seed_start: int = 0, overrides=None,
-                out="runs/compare", workers: int | None = None, backend: str | None = None, address: str | None = None,
-                progress: bool = True, command: str | None = None, runner: Callable | None = None,
-                retry_errors: bool = False):
+def run_compare(
+    methods,
+    scenarios,
+    robots,
+    dynamics,
+    seeds: int = 20,
+    seed_start: int = 0,
+    overrides=None,
+    out="runs/compare",
+    workers: int | None = None,
+    backend: str | None = None,
+    address: str | None = None,
+    progress: bool = True,
+    command: str | None = None,
+    runner: Callable | None = None,
+    retry_errors: bool = False,
+):
     """Validate, run what is not in ``out/results.csv`` yet, write the report and the plots.
 
     backend: None or "local" (processes; workers=1 runs in this process), or "ray" (address: a running
@@ -237,24 +279,36 @@ def run_compare(methods, scenarios, robots, dynamics, seeds: int = 20, seed_star
     tasks = validate(methods, scenarios, robots, dynamics, seed_list, overrides, out)
     out = Path(out)
     command = command or command_line(methods, scenarios, robots, dynamics, seed_list, overrides, out)
-    with lock_dir(out):   # one writer per directory, from the manifest to the report
-        check_out_dir(out, settings(overrides), columns())   # again, under the lock
+    with lock_dir(out):  # one writer per directory, from the manifest to the report
+        check_out_dir(out, settings(overrides), columns())  # again, under the lock
         return _run_compare(tasks, out, command, overrides, workers, backend, address, progress, runner, retry_errors)
 
 
 def _run_compare(tasks, out, command, overrides, workers, backend, address, progress, runner, retry_errors):
     manifest = out / MANIFEST
     commands = json.loads(manifest.read_text()).get("commands", []) if manifest.exists() else []
-    write_text(manifest, json.dumps({"settings": settings(overrides), "commands": commands + [command]}, indent=2)
-               + "\n")
-    res = run_campaign(tasks, out, workers=workers, progress=progress, runner=runner or run_compare_task,
-                       backend=None if backend == "local" else backend, address=address, columns=columns(),
-                       retry_errors=retry_errors, label="compare", owner_files=(RESULTS, MANIFEST))
+    write_text(
+        manifest, json.dumps({"settings": settings(overrides), "commands": commands + [command]}, indent=2) + "\n"
+    )
+    res = run_campaign(
+        tasks,
+        out,
+        workers=workers,
+        progress=progress,
+        runner=runner or run_compare_task,
+        backend=None if backend == "local" else backend,
+        address=address,
+        columns=columns(),
+        retry_errors=retry_errors,
+        label="compare",
+        owner_files=(RESULTS, MANIFEST),
+    )
     report = write_report(out, res.rows, tasks, command, settings(overrides))
     return res, report
 
 
 # -- report -----------------------------------------------------------------------------------
+
 
 def _finite(rows, col) -> np.ndarray:
     v = [r[col] for r in rows if isinstance(r.get(col), (int, float)) and not isinstance(r.get(col), bool)]
@@ -293,17 +347,26 @@ def write_report(out, rows, tasks, command: str, common: dict) -> Path:
     groups = _groups(rows, tasks)
     methods = list(dict.fromkeys(t.config["method"] for t in tasks))
     lines = [
-        "# Method comparison", "",
-        f"Command: `{command}`", "",
-        "Common settings for every method: " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in common.items())
-        + (f"; unicycles also turn_rate_max = {UNICYCLE_TURN_RATE_MAX:g} rad/s" if "turn_rate_max" not in common
-           else "") + ". Safety violations are recorded and the episode goes on unless stop_on_violation = true.",
+        "# Method comparison",
+        "",
+        f"Command: `{command}`",
+        "",
+        "Common settings for every method: "
+        + ", ".join(f"{k} = {json.dumps(v)}" for k, v in common.items())
+        + (
+            f"; unicycles also turn_rate_max = {UNICYCLE_TURN_RATE_MAX:g} rad/s"
+            if "turn_rate_max" not in common
+            else ""
+        )
+        + ". Safety violations are recorded and the episode goes on unless stop_on_violation = true.",
         "",
         f"{len(rows)} episodes. Numbers: mean ± sample std over the episodes where the metric is finite "
         "((n=k) when fewer than all); yes/no metrics as counts. success = episodes that met the success "
         "criterion of mj_saferl.metrics; violations = episodes with at least one safety violation (total in "
-        "brackets); errors = episodes that raised (see results.csv `error`).", "",
-        "Plots: " + ", ".join(f"[{p}]({p})" for p in PLOTS), "",
+        "brackets); errors = episodes that raised (see results.csv `error`).",
+        "",
+        "Plots: " + ", ".join(f"[{p}]({p})" for p in PLOTS),
+        "",
     ]
     for (d, n, sc), g in groups:
         ms = [m for m in methods if m in g]
@@ -314,8 +377,12 @@ def write_report(out, rows, tasks, command: str, common: dict) -> Path:
 
         row("episodes", lambda rs: str(len(rs)))
         row("success", lambda rs: f"{_count(rs, lambda r: r.get('success') is True)}/{len(rs)}")
-        row("violations", lambda rs: f"{_count(rs, lambda r: (r['violations'] or 0) > 0)} "
-                                     f"[{sum(int(r['violations'] or 0) for r in rs)}]")
+        row(
+            "violations",
+            lambda rs: (
+                f"{_count(rs, lambda r: (r['violations'] or 0) > 0)} [{sum(int(r['violations'] or 0) for r in rs)}]"
+            ),
+        )
         row("deadlocks", lambda rs: f"{_count(rs, lambda r: r.get('deadlock') is True)}")
         row("errors", lambda rs: f"{_count(rs, lambda r: bool(r['error']))}")
         for k, t in metrics.items():
@@ -332,11 +399,23 @@ def write_report(out, rows, tasks, command: str, common: dict) -> Path:
     path = out / REPORT
     write_text(path, "\n".join(lines))
     r = common.get("safety_distance", Config.safety_distance)
-    _plot(out / PLOTS[0], groups, methods, "success rate",
-          lambda rs: _count(rs, lambda x: x.get("success") is True) / len(rs), bars=True)
+    _plot(
+        out / PLOTS[0],
+        groups,
+        methods,
+        "success rate",
+        lambda rs: _count(rs, lambda x: x.get("success") is True) / len(rs),
+        bars=True,
+    )
     _plot(out / PLOTS[1], groups, methods, "makespan, s (finite only)", lambda rs: _finite(rs, "makespan"))
-    _plot(out / PLOTS[2], groups, methods, "min distance, m", lambda rs: _finite(rs, "min_distance"),
-          hline=(r, f"r = {r:g}"))
+    _plot(
+        out / PLOTS[2],
+        groups,
+        methods,
+        "min distance, m",
+        lambda rs: _finite(rs, "min_distance"),
+        hline=(r, f"r = {r:g}"),
+    )
     return path
 
 
@@ -360,8 +439,7 @@ def _plot(path: Path, groups, methods, ylabel: str, values: Callable, bars: bool
             data = [values(g[m]) for m in ms]
             for i, (m, v) in enumerate(zip(ms, data)):
                 if v.size:
-                    ax.boxplot([v], positions=[i], widths=0.6, showfliers=False,
-                               medianprops={"color": colors[m]})
+                    ax.boxplot([v], positions=[i], widths=0.6, showfliers=False, medianprops={"color": colors[m]})
                     jitter = np.random.default_rng(i).uniform(-0.15, 0.15, v.size)
                     ax.plot(i + jitter, v, ".", color=colors[m], alpha=0.6, ms=4)
                 else:
@@ -374,7 +452,7 @@ def _plot(path: Path, groups, methods, ylabel: str, values: Callable, bars: bool
         ax.set_title(f"{d}, N={n}, {sc}", fontsize=9)
         ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(axis="y", alpha=0.3)
-    for ax in axes[len(groups):]:
+    for ax in axes[len(groups) :]:
         ax.set_visible(False)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)

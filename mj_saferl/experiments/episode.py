@@ -1,4 +1,5 @@
 """The episode loop: scenario + MuJoCo + Algorithm 1 -> recorded trajectory, summary and run directory."""
+
 from __future__ import annotations
 
 import shutil
@@ -44,8 +45,14 @@ def _finish_out(tmp: Path, out: Path, overwrite: bool = False) -> None:
     finish_out(tmp, out, overwrite)
 
 
-def run_episode(config: Config, out: str | Path | None = None, overwrite: bool = False,
-                progress: bool | None = None, live=None, reuse: bool = False) -> EpisodeResult:
+def run_episode(
+    config: Config,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+    progress: bool | None = None,
+    live=None,
+    reuse: bool = False,
+) -> EpisodeResult:
     """Run one episode of ``config``; if ``out`` is given, write the run directory there.
 
     The directory is filled under a temporary name and renamed when complete, so it is either
@@ -71,7 +78,7 @@ def run_episode(config: Config, out: str | Path | None = None, overwrite: bool =
             _finish_out(tmp, Path(out), overwrite)
             result.out = Path(out)
         if stopped is not None:
-            stopped.result = result   # the recorded run up to the stop (written with its status, see STATUSES)
+            stopped.result = result  # the recorded run up to the stop (written with its status, see STATUSES)
             raise stopped
         return result
     except BaseException:
@@ -91,7 +98,7 @@ def log_bytes(N: int, n: int, eta: int, samples: int) -> int:
     return samples * per
 
 
-_MJ_STEP: list = []   # MuJoCo's mj_step through ctypes, looked up once per process
+_MJ_STEP: list = []  # MuJoCo's mj_step through ctypes, looked up once per process
 
 
 def _mj_step():
@@ -100,37 +107,54 @@ def _mj_step():
     return _MJ_STEP[0]
 
 
-_ENSURED: set = set()   # (model, has_heading, external) whose kernel functions this process compiled or loaded
+_ENSURED: set = set()  # (model, has_heading, external) whose kernel functions this process compiled or loaded
 
 
 class _Run:
     """The typed groups of one episode that mj_saferl.core.kernel.run reads and writes (see its docstring):
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
-    def __init__(self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool,
-                 obstacles=None):
+    def __init__(
+        self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool, obstacles=None
+    ):
         N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
         self.robot, self.basis = robot, QuadraticBasis(n)
         model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
         learn = cfg.method != "potential-optimal"
         critic = CriticParams.from_config(cfg).kernel_params(n, learn and model != kernel.GENERIC)
         self.P = kernel.params(
-            model=model, has_heading=robot.heading,
-            R=cfg.detection_radius, r=cfg.safety_distance,
-            heading_fixed=cfg.heading_mode == "fixed", learn=learn,
-            dt=substeps * cfg.timestep, timestep=cfg.timestep, goal_radius=cfg.goal_radius, vmax=cfg.vmax,
-            wmax=cfg.turn_rate_max, reach_tol=cfg.reach_tolerance,
-            removes=robot.removes_at_goal,   # Section IV-B: arriving robots leave the scene
-            stop_on_violation=cfg.stop_on_violation, substeps=substeps, log_every=log_every, n_ctrl=n_ctrl,
-            external=external or model == kernel.GENERIC, drive_unicycle=sim.robot.drive == "unicycle",
-            end_when_reached=cfg.end_when_reached, obstacles=obstacles,
-            saturate=cfg.saturation_aware, rotation_gain=cfg.rotation_gain, state_weight=cfg.state_weight,
-            repulsion_radius=cfg.repulsion_radius, **critic)
+            model=model,
+            has_heading=robot.heading,
+            R=cfg.detection_radius,
+            r=cfg.safety_distance,
+            heading_fixed=cfg.heading_mode == "fixed",
+            learn=learn,
+            dt=substeps * cfg.timestep,
+            timestep=cfg.timestep,
+            goal_radius=cfg.goal_radius,
+            vmax=cfg.vmax,
+            wmax=cfg.turn_rate_max,
+            reach_tol=cfg.reach_tolerance,
+            removes=robot.removes_at_goal,  # Section IV-B: arriving robots leave the scene
+            stop_on_violation=cfg.stop_on_violation,
+            substeps=substeps,
+            log_every=log_every,
+            n_ctrl=n_ctrl,
+            external=external or model == kernel.GENERIC,
+            drive_unicycle=sim.robot.drive == "unicycle",
+            end_when_reached=cfg.end_when_reached,
+            obstacles=obstacles,
+            saturate=cfg.saturation_aware,
+            rotation_gain=cfg.rotation_gain,
+            state_weight=cfg.state_weight,
+            repulsion_radius=cfg.repulsion_radius,
+            **critic,
+        )
         if cfg.method == "potential-optimal":
-            W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)   # W^T phi(z~) = ||z~||^2, fixed
+            W = QuadraticBasis(n).identity_weights()[None, :].repeat(N, 0)  # W^T phi(z~) = ||z~||^2, fixed
         else:
             W = np.array(ep.W0, dtype=float)
-            if cfg.weight_init_optimal:   # sqrt(q) ||z~||^2, the unconstrained optimum for Q = q I (integrator)
+            if cfg.weight_init_optimal:  # sqrt(q) ||z~||^2, the unconstrained optimum for Q = q I (integrator)
                 a, b = np.triu_indices(n)
                 W += np.sqrt(cfg.state_weight) * (a == b).astype(float)[None, :]
         self.C = kernel.counters(sim.time())
@@ -138,11 +162,17 @@ class _Run:
         # logs preallocated at their final size (trimmed at the end); weights, controls and errors in float32
         # (figures only: 7 significant digits), positions and times in float64 (audits and videos re-read them)
         S = log_samples(n_ctrl, log_every)
-        self.L = kernel.Logs(time=np.zeros(S), positions=np.zeros((S, N, 2)),
-                             headings=np.zeros((S, N) if n == 4 else (S, 0)),
-                             weights=np.zeros((S, N, eta), np.float32), controls=np.zeros((S, N, 2), np.float32),
-                             min_distance=np.zeros(S), max_error=np.zeros(S), errors=np.zeros((S, N), np.float32),
-                             active=np.zeros((S, N), bool))
+        self.L = kernel.Logs(
+            time=np.zeros(S),
+            positions=np.zeros((S, N, 2)),
+            headings=np.zeros((S, N) if n == 4 else (S, 0)),
+            weights=np.zeros((S, N, eta), np.float32),
+            controls=np.zeros((S, N, 2), np.float32),
+            min_distance=np.zeros(S),
+            max_error=np.zeros(S),
+            errors=np.zeros((S, N), np.float32),
+            active=np.zeros((S, N), bool),
+        )
         self.logs = self.L._asdict()
         gh = ep.goal_headings if ep.goal_headings is not None else np.zeros(N)
         self.st = kernel.robot_state(goals=ep.goals, W=W, goal_th=gh)
@@ -160,13 +190,15 @@ class _Run:
         from ..core.compiled import ensure_compiled
 
         key = (self.P.model, self.P.has_heading, self.P.external)
-        if key in _ENSURED:   # the argument types depend on these only: typing them again costs ~50 ms
+        if key in _ENSURED:  # the argument types depend on these only: typing them again costs ~50 ms
             return 0.0
         _ENSURED.add(key)
         calls = [(kernel.run, (self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L))]
         if self.P.external:
-            calls += [(kernel.critic_step, (self.P, self.st, self.C, self.ws)),
-                      (kernel.read_and_arrive, (self.P, self.M, self.st, self.C))]
+            calls += [
+                (kernel.critic_step, (self.P, self.st, self.C, self.ws)),
+                (kernel.read_and_arrive, (self.P, self.M, self.st, self.C)),
+            ]
         return ensure_compiled(calls)
 
     def critic_step(self) -> int:
@@ -177,14 +209,27 @@ class _Run:
         P, st, dyn = self.P, self.st, self.robot.dynamics
         self.ws, cnt = kernel.pairs_within(st.p, st.active, P.R, len(st.p) <= kernel.DENSE_MAX, self.ws)
         _, pi, pj, pd = self.ws
-        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)   # (10)
+        k = kernel.potential_gradient(st.p, st.active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10)
         if k >= 0:
             self.ist[kernel.FIRST_I], self.ist[kernel.FIRST_J], self.fst[kernel.BAD_D] = pi[k], pj[k], pd[k]
             return kernel.UNDEFINED
         z, zt = generic.errors(dyn, st.p, st.th if P.has_heading else None, st.goals, st.goal_th, P.heading_fixed)
-        u = generic.critic_step(self.basis, dyn, z, zt, st.W, st.gV, st.active, alpha=P.alpha, F=P.F,
-                                stabiliser=P.stabiliser, margin=P.margin, switch_applied=P.switch_applied,
-                                learn=P.learn, dt=P.dt)
+        u = generic.critic_step(
+            self.basis,
+            dyn,
+            z,
+            zt,
+            st.W,
+            st.gV,
+            st.active,
+            alpha=P.alpha,
+            F=P.F,
+            stabiliser=P.stabiliser,
+            margin=P.margin,
+            switch_applied=P.switch_applied,
+            learn=P.learn,
+            dt=P.dt,
+        )
         st.u[:] = generic.servo_targets(dyn, z, u, self.robot.drive) * st.active[:, None]
         return kernel.RUNNING
 
@@ -218,16 +263,15 @@ class Built:
     n_ctrl: int
     substeps: int
     dt: float
-    roadmap: object = None   # core.roadmap.Roadmap with waypoints = "roadmap" among obstacles (else None)
+    roadmap: object = None  # core.roadmap.Roadmap with waypoints = "roadmap" among obstacles (else None)
 
 
-def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None,
-                  reuse: bool = False) -> Built:
+def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None, reuse: bool = False) -> Built:
     """Scenario, scene, guard, method and kernel arrays of one episode of ``cfg``.
 
     external: Python gives the commands once per control step (default: when there is a guard or a
     Python method); guard: build the safety guard (default ``cfg.guard``); reuse: the Sim's (see run_episode)."""
-    from ..sim import Sim   # MuJoCo is imported only when an episode runs
+    from ..sim import Sim  # MuJoCo is imported only when an episode runs
     from ..viz.render import robot_colors
 
     robot = get_robot(cfg.dynamics)
@@ -236,32 +280,65 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     obstacles = obstacle_pack(cfg, ep.obstacles)
     N, R, r = cfg.robots, cfg.detection_radius, cfg.safety_distance
     extent = 1.25 * max(float(np.max(np.abs(ep.starts))), float(np.max(np.abs(ep.goals)))) + R
-    if ep.obstacles:   # the floor covers the obstacles too
+    if ep.obstacles:  # the floor covers the obstacles too
         extent = max(extent, *(float(np.max(np.abs(v))) + R for v in obstacle_polygons(ep.obstacles)))
     limits = robot.ctrl_limits(cfg.vmax, cfg.turn_rate_max)
-    sim = Sim(robot, N, hull_radius=r / 2, timestep=cfg.timestep, half_extent=extent,
-              robot_file=Path(cfg.robot_file) if cfg.robot_file else None, ctrl_limits=limits,
-              starts=ep.starts, goals=ep.goals, colors=robot_colors(N), obstacles=ep.obstacles, reuse=reuse)
+    sim = Sim(
+        robot,
+        N,
+        hull_radius=r / 2,
+        timestep=cfg.timestep,
+        half_extent=extent,
+        robot_file=Path(cfg.robot_file) if cfg.robot_file else None,
+        ctrl_limits=limits,
+        starts=ep.starts,
+        goals=ep.goals,
+        colors=robot_colors(N),
+        obstacles=ep.obstacles,
+        reuse=reuse,
+    )
     sim.set_pose(ep.starts, ep.headings)
     substeps = int(round(cfg.control_period / cfg.timestep))
     dt = substeps * cfg.timestep
     sg = None
-    if cfg.guard if guard is None else guard:   # (Config.method "critic+guard" implies it)
-        reason = check_step_size(r, R, dt, sim.servo_lag(), cfg.vmax, cfg.guard_margin, cfg.timestep,
-                                 cfg.turn_rate_max if robot.guard == "unicycle" else None)
+    if cfg.guard if guard is None else guard:  # (Config.method "critic+guard" implies it)
+        reason = check_step_size(
+            r,
+            R,
+            dt,
+            sim.servo_lag(),
+            cfg.vmax,
+            cfg.guard_margin,
+            cfg.timestep,
+            cfg.turn_rate_max if robot.guard == "unicycle" else None,
+        )
         if reason:  # the loaded model's own servo lag (a custom robot_file may differ from the shipped one)
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
-        sg = SafetyGuard(r, R, dt, sim.servo_lag(), cfg.vmax, margin=cfg.guard_margin, gamma=cfg.guard_gamma,
-                         dynamics=robot.guard, turn_rate_max=cfg.turn_rate_max, timestep=cfg.timestep,
-                         obstacles=obstacles)
+        sg = SafetyGuard(
+            r,
+            R,
+            dt,
+            sim.servo_lag(),
+            cfg.vmax,
+            margin=cfg.guard_margin,
+            gamma=cfg.guard_gamma,
+            dynamics=robot.guard,
+            turn_rate_max=cfg.turn_rate_max,
+            timestep=cfg.timestep,
+            obstacles=obstacles,
+        )
     method = None
     if cfg.method not in KERNEL_METHODS:
-        method = make_method(cfg.method, MethodSetup(cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt,
-                                                     cfg.vmax, cfg.turn_rate_max, ep.obstacles))
+        method = make_method(
+            cfg.method,
+            MethodSetup(
+                cfg, cfg.dynamics, ep.goals, ep.goal_headings, R, r, dt, cfg.vmax, cfg.turn_rate_max, ep.obstacles
+            ),
+        )
     n_ctrl = int(round(cfg.duration / dt))
     log_every = max(1, int(round(cfg.log_interval / dt)))
     roadmap = episode_roadmap(cfg, ep, obstacles, method)
-    if external is None:   # Python controls once per control step (the roadmap steers at the control rate)
+    if external is None:  # Python controls once per control step (the roadmap steers at the control rate)
         external = sg is not None or method is not None or roadmap is not None
     run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles)
     return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt, roadmap)
@@ -273,8 +350,10 @@ def episode_roadmap(cfg: Config, ep, obstacles, method):
     if cfg.waypoints != "roadmap" or not ep.obstacles:
         return None
     if method is not None and not isinstance(getattr(method, "goals", None), np.ndarray):
-        raise ConfigError(f"waypoints: got 'roadmap' with method {cfg.method!r}, which has no goals array to "
-                          "steer; expected waypoints = 'none' for it")
+        raise ConfigError(
+            f"waypoints: got 'roadmap' with method {cfg.method!r}, which has no goals array to "
+            "steer; expected waypoints = 'none' for it"
+        )
     from ..core.roadmap import Roadmap
 
     return Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance, node_distance=obstacles.sense)
@@ -294,6 +373,7 @@ def steer(b: Built, waypoints: np.ndarray):
 
     def restore():
         goals[:] = final
+
     return restore
 
 
@@ -336,14 +416,18 @@ def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -
         "safety_distance": cfg.safety_distance,
         "detection_radius": cfg.detection_radius,
         **audit,
-        "robot_contacts": contacts - audit["obstacle_contacts"],   # robot-robot (obstacles counted apart)
+        "robot_contacts": contacts - audit["obstacle_contacts"],  # robot-robot (obstacles counted apart)
         # false once a violation or contact was seen; null (unknown) for a run stopped by a non-finite state
-        "collision_free": False if contacts or audit["violations"] else (
-            None if isinstance(stopped, NonFiniteError) else True),
+        "collision_free": False
+        if contacts or audit["violations"]
+        else (None if isinstance(stopped, NonFiniteError) else True),
         "status": _status(stopped),
         "reached": reached,
-        "reach_rule": (f"entered the goal region of radius {cfg.goal_radius:g} m" if removes
-                       else f"within {cfg.reach_tolerance:g} m of the goal at the end"),
+        "reach_rule": (
+            f"entered the goal region of radius {cfg.goal_radius:g} m"
+            if removes
+            else f"within {cfg.reach_tolerance:g} m of the goal at the end"
+        ),
         "all_reached": reached == N,
         "arrival_times": [None if np.isnan(a) else float(a) for a in arrival] if removes else None,
         # the last iteration always logs
@@ -355,7 +439,7 @@ def episode_summary(b: Built, log: dict, stopped, wall: float, startup: float) -
         "speed_limit": cfg.vmax,
         "guard": b.guard.summary() if b.guard is not None else None,
         "method": cfg.method,
-        "method_options": cfg.method_options,   # the method's own options, defaults filled ([method] table)
+        "method_options": cfg.method_options,  # the method's own options, defaults filled ([method] table)
         "method_info": b.method.summary() if hasattr(b.method, "summary") else None,
         "waypoints": b.roadmap.summary() if b.roadmap is not None else None,
     }
@@ -366,14 +450,14 @@ def _simulate(cfg: Config, progress, t_start: float, live=None, reuse: bool = Fa
     b = build_episode(cfg, reuse=reuse)
     robot, dyn, sim, guard, method, run, n_ctrl = b.robot, b.dyn, b.sim, b.guard, b.method, b.run, b.n_ctrl
     r = cfg.safety_distance
-    run.ensure_compiled()   # before the clock: a first compile says so and counts as startup, not loop time
+    run.ensure_compiled()  # before the clock: a first compile says so and counts as startup, not loop time
     startup = time.perf_counter() - t_start
     bar = _progress_bar(progress, n_ctrl, cfg)
     t_loop = time.perf_counter()
-    frame = max(1, round(1 / (30 * b.dt)))   # control steps per live frame
+    frame = max(1, round(1 / (30 * b.dt)))  # control steps per live frame
     waypoints = b.ep.goals.copy() if b.roadmap is not None else None
     status = kernel.RUNNING
-    failure = None   # a NonFiniteError / PotentialUndefined: the run is recorded up to it, then it is raised
+    failure = None  # a NonFiniteError / PotentialUndefined: the run is recorded up to it, then it is raised
     try:
         while status == kernel.RUNNING:
             if run.P.external:
@@ -391,31 +475,41 @@ def _simulate(cfg: Config, progress, t_start: float, live=None, reuse: bool = Fa
                             status = kernel.UNDEFINED
                             break
                     else:
-                        run.u[:] = method.control(run.time(), run.p.copy(),
-                                                  run.th.copy() if sim.has_heading else None,
-                                                  sim.velocities(), run.active.copy())
+                        run.u[:] = method.control(
+                            run.time(),
+                            run.p.copy(),
+                            run.th.copy() if sim.has_heading else None,
+                            sim.velocities(),
+                            run.active.copy(),
+                        )
                         run.u[~run.active] = 0.0
-                        if run.P.model == kernel.GENERIC:   # the robot type's own map from u to its servos
+                        if run.P.model == kernel.GENERIC:  # the robot type's own map from u to its servos
                             z = dyn.state(run.p, run.th if sim.has_heading else None)
                             run.u[:] = generic.servo_targets(dyn, z, run.u, robot.drive) * run.active[:, None]
                     check_finite("control", run.u, run.time())
                     check_finite("weights", run.W, run.time())
-                    if guard is not None:   # beyond the paper: keep pairs apart between samples
-                        run.u[:], _ = guard.filter(run.p, run.u, run.active, velocities=sim.velocities(),
-                                                   headings=run.th if sim.has_heading else None)
+                    if guard is not None:  # beyond the paper: keep pairs apart between samples
+                        run.u[:], _ = guard.filter(
+                            run.p,
+                            run.u,
+                            run.active,
+                            velocities=sim.velocities(),
+                            headings=run.th if sim.has_heading else None,
+                        )
                 status = run.run(run.k + 1)
             else:
                 status = run.run(run.k + (2000 if live is None else frame))
             bad = sim.diverged()
             if bad:
-                raise NonFiniteError(f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
-                                     "the commands were too large for the timestep "
-                                     f"(max |u| = {np.max(np.abs(run.u)):.4g})")
+                raise NonFiniteError(
+                    f"MuJoCo reported an unstable simulation ({bad}) by t = {sim.time():.6g} s: "
+                    "the commands were too large for the timestep "
+                    f"(max |u| = {np.max(np.abs(run.u)):.4g})"
+                )
             if bar is not None:
                 bar.update(min(run.k, n_ctrl) - bar.n)
-            if (live is not None and (not run.P.external or run.k % frame == 0)
-                    and live(sim, run.time()) is False):
-                live = None   # the viewer was closed: the episode goes on
+            if live is not None and (not run.P.external or run.k % frame == 0) and live(sim, run.time()) is False:
+                live = None  # the viewer was closed: the episode goes on
         if status == kernel.NONFINITE:
             _raise_nonfinite(run, dyn, sim)
         if status == kernel.UNDEFINED:
@@ -426,12 +520,11 @@ def _simulate(cfg: Config, progress, t_start: float, live=None, reuse: bool = Fa
     audit = _audit_summary(run)
     if failure is None and status == kernel.VIOLATION:
         fv = audit["first_violation"]
-        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"],
-                                  fv.get("safety_distance", r))
+        stopped = SafetyViolation(fv["time"], fv["pair"], fv["distance"], fv["kind"], fv.get("safety_distance", r))
     wall = time.perf_counter() - t_loop
     if bar is not None:
         bar.close()
-    log = episode_log(run, sim.has_heading)   # views: no second copy of a large log
+    log = episode_log(run, sim.has_heading)  # views: no second copy of a large log
     summary = episode_summary(b, log, stopped, wall, startup)
     return EpisodeResult(cfg, summary, log), sim, stopped
 
@@ -440,24 +533,37 @@ def _audit_summary(run: _Run) -> dict:
     ist, fst = run.ist, run.fst
     first = None
     if ist[kernel.FIRST_I] >= 0:
-        first = {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
-                 "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+        first = {
+            "time": float(fst[kernel.FIRST_T]),
+            "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
+            "distance": float(fst[kernel.FIRST_D]),
+            "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept",
+        }
     O = run.P.obstacles
     if ist[kernel.OBS_FIRST_I] >= 0 and (first is None or fst[kernel.OBS_FIRST_T] < first["time"]):
         k = int(ist[kernel.OBS_FIRST_K])
-        first = {"time": float(fst[kernel.OBS_FIRST_T]), "pair": [int(ist[kernel.OBS_FIRST_I]), k],
-                 "distance": float(fst[kernel.OBS_FIRST_D]), "kind": "obstacle",
-                 "how": "centre" if ist[kernel.OBS_FIRST_KIND] == 0 else "swept", "safety_distance": float(O.safe[k])}
+        first = {
+            "time": float(fst[kernel.OBS_FIRST_T]),
+            "pair": [int(ist[kernel.OBS_FIRST_I]), k],
+            "distance": float(fst[kernel.OBS_FIRST_D]),
+            "kind": "obstacle",
+            "how": "centre" if ist[kernel.OBS_FIRST_KIND] == 0 else "swept",
+            "safety_distance": float(O.safe[k]),
+        }
     # no pair ever (robots = 1, or all but one left): null, not Infinity (strict JSON)
-    return {"min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
-            "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
-            "violations": int(ist[kernel.NVIOL] + ist[kernel.OBS_NVIOL]),
-            "violating_steps": int(ist[kernel.NVSTEPS] + ist[kernel.OBS_NVSTEPS]), "first_violation": first,
-            # static obstacles (robot centre to surface): counted apart, and in the totals above
-            "obstacles": len(O.kind), "obstacle_violations": int(ist[kernel.OBS_NVIOL]),
-            "min_obstacle_distance": _finite_or_none(fst[kernel.OBS_MIN_DIST]),
-            "min_obstacle_swept_distance": _finite_or_none(fst[kernel.OBS_MIN_SWEPT]),
-            "obstacle_contacts": int(ist[kernel.OBS_CONTACTS])}
+    return {
+        "min_distance": _finite_or_none(fst[kernel.MIN_DIST]),
+        "min_swept_distance": _finite_or_none(fst[kernel.MIN_SWEPT]),
+        "violations": int(ist[kernel.NVIOL] + ist[kernel.OBS_NVIOL]),
+        "violating_steps": int(ist[kernel.NVSTEPS] + ist[kernel.OBS_NVSTEPS]),
+        "first_violation": first,
+        # static obstacles (robot centre to surface): counted apart, and in the totals above
+        "obstacles": len(O.kind),
+        "obstacle_violations": int(ist[kernel.OBS_NVIOL]),
+        "min_obstacle_distance": _finite_or_none(fst[kernel.OBS_MIN_DIST]),
+        "min_obstacle_swept_distance": _finite_or_none(fst[kernel.OBS_MIN_SWEPT]),
+        "obstacle_contacts": int(ist[kernel.OBS_CONTACTS]),
+    }
 
 
 def obstacle_pack(cfg: Config, obstacles):
@@ -475,10 +581,12 @@ def obstacle_polygons(obstacles):
     return [np.asarray(polygon(o)) for o in obstacles]
 
 
-STATUSES = {"completed": "ran to its end (duration, or every robot at its goal)",
-            "safety_violation": "stopped at the first safety violation (stop_on_violation)",
-            "non_finite": "stopped: a state, control or weight became non-finite, or MuJoCo diverged",
-            "potential_undefined": "stopped: a pair came within r, where the potential (10) is undefined"}
+STATUSES = {
+    "completed": "ran to its end (duration, or every robot at its goal)",
+    "safety_violation": "stopped at the first safety violation (stop_on_violation)",
+    "non_finite": "stopped: a state, control or weight became non-finite, or MuJoCo diverged",
+    "potential_undefined": "stopped: a pair came within r, where the potential (10) is undefined",
+}
 
 
 def _status(stopped) -> str:
@@ -504,7 +612,7 @@ def _raise_nonfinite(run: _Run, dyn, sim) -> None:
         check_finite("state", dyn.state(sim.positions(), sim.headings()), t)
     check_finite("control", run.u, t)
     check_finite("weights", run.W, t)
-    raise NonFiniteError(f"a non-finite value appeared at t = {t:.6g} s")   # not reached: one of the above raises
+    raise NonFiniteError(f"a non-finite value appeared at t = {t:.6g} s")  # not reached: one of the above raises
 
 
 def _write(result: EpisodeResult, sim, d: Path) -> None:
@@ -512,7 +620,7 @@ def _write(result: EpisodeResult, sim, d: Path) -> None:
     sim.save_xml(d / "model.xml")
     (d / "config.toml").write_text(to_toml(result.config))
     np.savez_compressed(d / "log.npz", **result.log)
-    (d / "summary.json").write_text(dumps(result.summary))   # strict JSON: null, never NaN / Infinity
+    (d / "summary.json").write_text(dumps(result.summary))  # strict JSON: null, never NaN / Infinity
 
 
 def _progress_bar(progress, total: int, cfg: Config):

@@ -5,12 +5,13 @@ Each distinct (method, dynamics, N, scenario, control period) of the tasks is ca
 second times the task's duration, plus the cell's startup. It is an upper bound for episodes that end early
 (``end_when_reached``, unicycles that all arrive) and assumes the calibration's rate holds for the whole episode.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import time
 
-CALIBRATION_SECONDS = 0.5   # simulated seconds of each calibration episode
+CALIBRATION_SECONDS = 0.5  # simulated seconds of each calibration episode
 
 
 def _key(cfg) -> tuple:
@@ -29,15 +30,16 @@ def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
         cfg = resolve(**Task.from_any(t).config)
         k = _key(cfg)
         if k not in rates:
-            short = dataclasses.replace(cfg, duration=max(CALIBRATION_SECONDS, cfg.control_period),
-                                        stop_on_violation=False)
+            short = dataclasses.replace(
+                cfg, duration=max(CALIBRATION_SECONDS, cfg.control_period), stop_on_violation=False
+            )
             t0 = time.perf_counter()
             try:
                 s = run_episode(short, progress=False).summary
-                if s["startup_seconds"] > 1.0:   # this process loaded (or compiled) the kernel: once, not per episode
+                if s["startup_seconds"] > 1.0:  # this process loaded (or compiled) the kernel: once, not per episode
                     s = run_episode(short, progress=False).summary
                 rates[k] = (s["wall_seconds"] / max(s["sim_seconds"], 1e-9), s["startup_seconds"])
-            except Exception:   # noqa: BLE001 - the campaign itself will report it; estimate from wall time
+            except Exception:  # noqa: BLE001 - the campaign itself will report it; estimate from wall time
                 rates[k] = ((time.perf_counter() - t0) / short.duration, 0.0)
         per_s, start = rates[k]
         total += start + per_s * cfg.duration
@@ -51,6 +53,8 @@ def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str) 
         d = f"{seconds / 60:.1f} min"
     else:
         d = f"{seconds / 3600:.1f} h"
-    return (f"{what}: {n_tasks} episodes on {workers} worker{'s' if workers != 1 else ''}, estimated at most {d} "
-            f"(calibrated on {CALIBRATION_SECONDS:g} s of each of {cells} cell{'s' if cells != 1 else ''}; "
-            "episodes that end when every robot arrives take less; finished ones are skipped)")
+    return (
+        f"{what}: {n_tasks} episodes on {workers} worker{'s' if workers != 1 else ''}, estimated at most {d} "
+        f"(calibrated on {CALIBRATION_SECONDS:g} s of each of {cells} cell{'s' if cells != 1 else ''}; "
+        "episodes that end when every robot arrives take less; finished ones are skipped)"
+    )

@@ -1,5 +1,6 @@
 """The per-episode metrics of a recorded trajectory (arrival, path, cost, deadlock): pure functions of
 the episode log."""
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -17,24 +18,38 @@ import numpy as np
 # the control period the control also changes within a segment, and the left sum samples it.
 
 METRIC_COLUMNS: dict[str, type] = {
-    "success": bool, "fraction_at_goal": float, "violations": int, "min_distance": float,
-    "min_swept_distance": float, "robot_contacts": int, "makespan": float, "mean_time_to_goal": float,
-    "path_length": float, "path_ratio": float, "control_effort": float, "cost_J": float,
-    "cost_ratio": float, "deadlock": bool, "deadlock_time": float, "wall_per_sim_second": float,
-    "obstacle_violations": int, "obstacle_contacts": int, "min_obstacle_swept_distance": float,
+    "success": bool,
+    "fraction_at_goal": float,
+    "violations": int,
+    "min_distance": float,
+    "min_swept_distance": float,
+    "robot_contacts": int,
+    "makespan": float,
+    "mean_time_to_goal": float,
+    "path_length": float,
+    "path_ratio": float,
+    "control_effort": float,
+    "cost_J": float,
+    "cost_ratio": float,
+    "deadlock": bool,
+    "deadlock_time": float,
+    "wall_per_sim_second": float,
+    "obstacle_violations": int,
+    "obstacle_contacts": int,
+    "min_obstacle_swept_distance": float,
 }
 LOG_KEYS = ("time", "positions", "controls", "errors", "active")
 TIME_SLACK = 1e-9  # s, rounding of the sample times when comparing a duration with the deadlock window
-DEADLOCK_WINDOW = 5.0     # s, the window over which pending robots must make net progress toward their goals
-DEADLOCK_SPEED = 0.01     # m/s, the net progress per pending robot the window asks for ...
-DEADLOCK_FRACTION = 0.1   # ... or this fraction of its remaining distance, whichever is less
+DEADLOCK_WINDOW = 5.0  # s, the window over which pending robots must make net progress toward their goals
+DEADLOCK_SPEED = 0.01  # m/s, the net progress per pending robot the window asks for ...
+DEADLOCK_FRACTION = 0.1  # ... or this fraction of its remaining distance, whichever is less
 
 
 class _Traj(NamedTuple):
-    t: np.ndarray       # (S,) s
-    p: np.ndarray       # (S, N, 2) m
-    u: np.ndarray       # (S, N, m)
-    e: np.ndarray       # (S, N) ||z~||, float64
+    t: np.ndarray  # (S,) s
+    p: np.ndarray  # (S, N, 2) m
+    u: np.ndarray  # (S, N, m)
+    e: np.ndarray  # (S, N) ||z~||, float64
     active: np.ndarray  # (S, N) bool
 
 
@@ -60,8 +75,10 @@ def _traj(log) -> _Traj:
     bad = np.flatnonzero(~(np.diff(t) > 0))
     if bad.size:
         k = int(bad[0])
-        raise ValueError(f"log['time']: got time[{k + 1}] = {t[k + 1]!r} after time[{k}] = {t[k]!r}, "
-                         "expected strictly increasing sample times")
+        raise ValueError(
+            f"log['time']: got time[{k + 1}] = {t[k + 1]!r} after time[{k}] = {t[k]!r}, "
+            "expected strictly increasing sample times"
+        )
     return _Traj(np.asarray(t, float), np.asarray(p, float), u, np.asarray(e, float), np.asarray(act, bool))
 
 
@@ -86,7 +103,7 @@ def _robot(config):
 
     try:
         return get_robot(config.dynamics)
-    except ConfigError as exc:   # name the argument: config.dynamics
+    except ConfigError as exc:  # name the argument: config.dynamics
         raise ValueError(f"config.{exc}") from None
 
 
@@ -186,7 +203,7 @@ def cost_J(log) -> np.ndarray:
     ``control_effort`` (left Riemann sum, held control) plus the trapezoid rule for ||z~||^2,
     sum_k (e_k^2 + e_{k+1}^2) / 2 (t_{k+1} - t_k) over the segments where robot i is active at sample k."""
     tr = _traj(log)
-    e2 = tr.e ** 2
+    e2 = tr.e**2
     return control_effort(tr) + np.sum(0.5 * (e2[:-1] + e2[1:]) * _held(tr), axis=0)
 
 
@@ -194,13 +211,19 @@ def cost_ratio(log, config) -> np.ndarray:
     """(N,) integrator: J_i / V*(z~_i(t_0)) with V*(z~) = ||z~||^2, the optimal cost of the
     unconstrained problem (NaN where z~_i(t_0) = 0); unicycle: NaN."""
     tr = _traj(log)
-    if _robot(config).kernel_model != "integrator":   # V* = ||z~||^2 is the integrator's (f = 0)
+    if _robot(config).kernel_model != "integrator":  # V* = ||z~||^2 is the integrator's (f = 0)
         return np.full(tr.p.shape[1], np.nan)
     return _ratio(cost_J(tr), tr.e[0] ** 2)
 
 
-def deadlock(log, config, goals, window: float = DEADLOCK_WINDOW, speed: float = DEADLOCK_SPEED,
-             fraction: float = DEADLOCK_FRACTION) -> tuple[bool, float]:
+def deadlock(
+    log,
+    config,
+    goals,
+    window: float = DEADLOCK_WINDOW,
+    speed: float = DEADLOCK_SPEED,
+    fraction: float = DEADLOCK_FRACTION,
+) -> tuple[bool, float]:
     """(deadlocked, start time in s or NaN): no net progress toward the goals over a window.
 
     A window runs from a sample t_k to the first sample t_k' >= t_k + ``window``. The robots it
@@ -217,12 +240,14 @@ def deadlock(log, config, goals, window: float = DEADLOCK_WINDOW, speed: float =
     the start of the first one. Windows that would end after the last sample are not judged.
     """
     if not (window > 0 and speed > 0 and 0 < fraction <= 1):
-        raise ValueError(f"deadlock: got window = {window!r}, speed = {speed!r}, fraction = {fraction!r}, "
-                         "expected window, speed > 0 and 0 < fraction <= 1")
+        raise ValueError(
+            f"deadlock: got window = {window!r}, speed = {speed!r}, fraction = {fraction!r}, "
+            "expected window, speed > 0 and 0 < fraction <= 1"
+        )
     tr = _traj(log)
-    dist = _norms(tr.p - _goals(goals, tr.p.shape[1]))                  # (S, N) m
-    pending = tr.active & ~_near_goal(tr, config, goals)                # (S, N) should still be moving
-    end = np.searchsorted(tr.t, tr.t + window - TIME_SLACK)              # first sample >= t_k + window
+    dist = _norms(tr.p - _goals(goals, tr.p.shape[1]))  # (S, N) m
+    pending = tr.active & ~_near_goal(tr, config, goals)  # (S, N) should still be moving
+    end = np.searchsorted(tr.t, tr.t + window - TIME_SLACK)  # first sample >= t_k + window
     k = np.flatnonzero(end < len(tr.t))
     if not k.size:
         return False, float("nan")
@@ -249,17 +274,24 @@ def per_robot_metrics(log, config, goals) -> dict[str, np.ndarray]:
     the same names)."""
     tr = _traj(log)
     ttg = time_to_goal(tr, config, goals)
-    return {"at_goal": ~np.isnan(ttg), "time_to_goal": ttg, "path_length": path_length(tr),
-            "path_ratio": path_ratio(tr, goals), "control_effort": control_effort(tr), "cost_J": cost_J(tr),
-            "cost_ratio": cost_ratio(tr, config)}
+    return {
+        "at_goal": ~np.isnan(ttg),
+        "time_to_goal": ttg,
+        "path_length": path_length(tr),
+        "path_ratio": path_ratio(tr, goals),
+        "control_effort": control_effort(tr),
+        "cost_J": cost_J(tr),
+        "cost_ratio": cost_ratio(tr, config),
+    }
 
 
 def _opt_float(v):
     return None if v is None else float(v)
 
 
-def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = DEADLOCK_WINDOW,
-                    deadlock_speed: float = DEADLOCK_SPEED) -> dict:
+def episode_metrics(
+    log, summary: dict, config, goals, deadlock_window: float = DEADLOCK_WINDOW, deadlock_speed: float = DEADLOCK_SPEED
+) -> dict:
     """One flat row with the keys and types of METRIC_COLUMNS.
 
     success: every robot at goal at the end; fraction_at_goal: the fraction that is (see
@@ -278,7 +310,7 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
         "success": bool(r["at_goal"].all()),
         "fraction_at_goal": float(r["at_goal"].mean()),
         "violations": int(_summary(summary, "violations")),
-        "min_distance": _opt_float(_summary(summary, "min_distance")),   # None: no pair (robots = 1)
+        "min_distance": _opt_float(_summary(summary, "min_distance")),  # None: no pair (robots = 1)
         "min_swept_distance": _opt_float(_summary(summary, "min_swept_distance")),
         "robot_contacts": int(_summary(summary, "robot_contacts")),
         "makespan": float(np.max(r["time_to_goal"])),
@@ -290,12 +322,14 @@ def episode_metrics(log, summary: dict, config, goals, deadlock_window: float = 
         # static obstacles (0 / None without): also counted in violations; contacts apart from robot_contacts
         "obstacle_violations": int(summary.get("obstacle_violations", 0)),
         "obstacle_contacts": int(summary.get("obstacle_contacts", 0)),
-        "min_obstacle_swept_distance": float("nan") if summary.get("min_obstacle_swept_distance") is None
-        else float(summary["min_obstacle_swept_distance"]),   # NaN: no obstacle
+        "min_obstacle_swept_distance": float("nan")
+        if summary.get("min_obstacle_swept_distance") is None
+        else float(summary["min_obstacle_swept_distance"]),  # NaN: no obstacle
     }
 
 
 # -- learning: how close the critic comes to the optimum (issue 12) ------------------------------
+
 
 def weight_error(log, W_star) -> np.ndarray:
     """(S, N) ||W^_i(t_k) - W*||_inf over the logged samples; W_star: (eta,) or (N, eta), e.g. the integrator's
@@ -332,5 +366,5 @@ def frozen_policy_ratio(W) -> np.ndarray:
     P = np.stack([np.stack([W[:, 0], W[:, 1] / 2], -1), np.stack([W[:, 1] / 2, W[:, 2]], -1)], -2)
     lam = np.linalg.eigvalsh(P)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(lam > 0, (1 + lam ** 2) / (2 * lam), np.inf)
+        r = np.where(lam > 0, (1 + lam**2) / (2 * lam), np.inf)
     return r.max(axis=1)

@@ -9,6 +9,7 @@ the critic's own error of heading_mode "bearing". T_a is the time the robot ente
 first; the crossing step counts in proportion (linear interpolation of the distance). No speed limit, no
 neighbours. The integrator's optimum is closed-form: V*(z~) = ||z~||^2 (``integrator_optimal_cost``).
 """
+
 from __future__ import annotations
 
 import numba as nb
@@ -53,11 +54,11 @@ def _rollout(u, k0, x, y, th, goal_radius, hold, dt, X):
         for _ in range(hold):
             xn, yn, thn = x + dt * v * np.cos(th), y + dt * v * np.sin(th), th + dt * w
             dn = np.sqrt(xn * xn + yn * yn)
-            if dn <= goal_radius:   # the step enters the goal region at fraction lam
+            if dn <= goal_radius:  # the step enters the goal region at fraction lam
                 lam = (d - goal_radius) / (d - dn) if d > dn else 1.0
                 if store:
                     X[K, 3] = k
-                return J + lam * dt * (uu + l0)   # l0: the state cost at the step's start (the rest is ~lam^2)
+                return J + lam * dt * (uu + l0)  # l0: the state cost at the step's start (the rest is ~lam^2)
             l1 = _running(xn, yn, thn, dn)
             J += dt * (uu + 0.5 * (l0 + l1))
             x, y, th, d, l0 = xn, yn, thn, dn, l1
@@ -112,8 +113,17 @@ def _turn_then_go(x0, y0, th0, K, hold, dt, goal_radius, speed=1.0):
     return u
 
 
-def unicycle_optimal_cost(start, heading, goal, goal_radius: float = 1.0, horizon: float = 30.0,
-                          hold: float = 0.1, dt: float = 0.01, guesses=(), maxiter: int = 500) -> dict:
+def unicycle_optimal_cost(
+    start,
+    heading,
+    goal,
+    goal_radius: float = 1.0,
+    horizon: float = 30.0,
+    hold: float = 0.1,
+    dt: float = 0.01,
+    guesses=(),
+    maxiter: int = 500,
+) -> dict:
     """The numerical optimum of one unicycle's problem (see the module docstring).
 
     start, goal: (2,) m; heading: rad; hold: s per control piece; dt: s Euler step; guesses: extra initial
@@ -126,24 +136,36 @@ def unicycle_optimal_cost(start, heading, goal, goal_radius: float = 1.0, horizo
     x0, y0 = float(start[0] - goal[0]), float(start[1] - goal[1])
     steps = max(1, round(hold / dt))
     K = int(np.ceil(horizon / (steps * dt)))
-    inits = [_turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius),
-             _turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius, speed=2.0)]
+    inits = [
+        _turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius),
+        _turn_then_go(x0, y0, float(heading), K, steps, dt, goal_radius, speed=2.0),
+    ]
     for g in guesses:
         g = np.asarray(g, float)[:K]
         u = np.zeros((K, 2))
-        u[:len(g)] = g
+        u[: len(g)] = g
         inits.append(u.ravel())
     best = None
     args = (x0, y0, float(heading), float(goal_radius), steps, float(dt), 1e-6)
     for u0 in inits:
-        res = minimize(_unicycle_grad, u0, args=args, jac=True, method="L-BFGS-B",
-                       options={"maxiter": maxiter, "maxcor": 30, "ftol": 1e-10, "gtol": 1e-6})
+        res = minimize(
+            _unicycle_grad,
+            u0,
+            args=args,
+            jac=True,
+            method="L-BFGS-B",
+            options={"maxiter": maxiter, "maxcor": 30, "ftol": 1e-10, "gtol": 1e-6},
+        )
         if best is None or res.fun < best.fun:
             best = res
-    assert best is not None   # inits holds at least the two turn-then-go guesses
+    assert best is not None  # inits holds at least the two turn-then-go guesses
     u = best.x.reshape(K, 2)
-    return {"J": float(best.fun), "u": u, "reached": _reached(best.x, x0, y0, float(heading), goal_radius, steps, dt),
-            "starts": len(inits)}
+    return {
+        "J": float(best.fun),
+        "u": u,
+        "reached": _reached(best.x, x0, y0, float(heading), goal_radius, steps, dt),
+        "starts": len(inits),
+    }
 
 
 def _reached(u, x0, y0, th0, goal_radius, hold, dt) -> bool:

@@ -9,6 +9,7 @@ filesystem root, a symlink, a non-empty directory without the marker.
 A run is filled under ``.NAME.incomplete-PID`` beside the target (never the target itself) and renamed
 when complete; stale temporary directories of processes that no longer exist are removed.
 """
+
 from __future__ import annotations
 
 import errno
@@ -21,7 +22,7 @@ from ..config import ConfigError
 
 MARKER = ".mj_saferl-run"
 MARKER_FORMAT = "mj_saferl-run 1"
-RUN_FILES = ("summary.json", "config.toml")   # with the marker: what a replaceable run directory must hold
+RUN_FILES = ("summary.json", "config.toml")  # with the marker: what a replaceable run directory must hold
 _TMP = re.compile(r"^\.(?P<name>.+)\.(?:incomplete|replaced)-(?P<pid>\d+)$")
 
 
@@ -99,8 +100,14 @@ def clean_stale(parent: Path, name: str) -> list[Path]:
         return removed
     for e in entries:
         m = _TMP.match(e.name)
-        if (m is None or m["name"] != name or _pid_alive(int(m["pid"])) or e.is_symlink()
-                or not e.is_dir() or not has_marker(e)):
+        if (
+            m is None
+            or m["name"] != name
+            or _pid_alive(int(m["pid"]))
+            or e.is_symlink()
+            or not e.is_dir()
+            or not has_marker(e)
+        ):
             continue
         shutil.rmtree(e, ignore_errors=True)
         removed.append(e)
@@ -119,7 +126,7 @@ def check_out(out: Path, overwrite: bool) -> Path:
     p = _abs(out)
     try:
         why = forbidden_reason(p)
-    except OSError as exc:       # e.g. a name longer than the filesystem allows
+    except OSError as exc:  # e.g. a name longer than the filesystem allows
         raise _oserror("create", p, exc) from None
     if why:
         raise ConfigError(f"out: {out} {why}; expected a new directory (or a run directory mj-saferl wrote)")
@@ -129,8 +136,10 @@ def check_out(out: Path, overwrite: bool) -> Path:
             raise ConfigError(f"out: {out} exists and is not a directory, expected a new or empty directory")
         if exists and any(p.iterdir()):
             if not overwrite:
-                raise ConfigError(f"out: {out} exists and is not empty, expected a new or empty directory "
-                                  "(or overwrite=True for a run directory mj-saferl wrote)")
+                raise ConfigError(
+                    f"out: {out} exists and is not empty, expected a new or empty directory "
+                    "(or overwrite=True for a run directory mj-saferl wrote)"
+                )
             why = replaceable_reason(p)
             if why:
                 raise ConfigError(f"out: {out} {why}; refusing to replace it even with overwrite=True")
@@ -151,7 +160,7 @@ def prepare_out(out: Path, overwrite: bool) -> Path:
     assert tmp != p and tmp.parent == p.parent
     try:
         if tmp.exists() and not tmp.is_symlink() and has_marker(tmp):
-            shutil.rmtree(tmp)              # our own process's leftover (a previous run in this process)
+            shutil.rmtree(tmp)  # our own process's leftover (a previous run in this process)
         tmp.mkdir()
         write_marker(tmp)
     except OSError as exc:
@@ -167,6 +176,6 @@ def finish_out(tmp: Path, out: Path, overwrite: bool) -> None:
     if p.exists() and any(p.iterdir()):
         aside = p.parent / f".{p.name}.replaced-{os.getpid()}"
         os.replace(p, aside)
-    os.replace(tmp, p)     # an empty directory at p is replaced atomically
+    os.replace(tmp, p)  # an empty directory at p is replaced atomically
     if aside is not None:
         shutil.rmtree(aside)

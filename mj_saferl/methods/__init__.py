@@ -30,6 +30,7 @@ safety guard after it (``guard = true``), ``potential-optimal`` is (21) with the
 W^T phi = ||z~||^2 and learning off: the optimal value of the unconstrained problem for the integrator, a
 heuristic for the unicycle.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -51,10 +52,20 @@ import numpy as np
 # saturated value, which grows linearly far out; measured: unicycle heading weights 5 -> 0.01 in a standoff,
 # docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md).
 CRITIC_SAT_DEFAULTS = {
-    "integrator": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 1.0, "learning": "paper",
-                   "alpha": 0.1},
-    "unicycle": {"state_weight": 25.0, "weight_init_optimal": True, "rotation_gain": 2.0, "learning": "paper",
-                 "alpha": 0.1},
+    "integrator": {
+        "state_weight": 25.0,
+        "weight_init_optimal": True,
+        "rotation_gain": 1.0,
+        "learning": "paper",
+        "alpha": 0.1,
+    },
+    "unicycle": {
+        "state_weight": 25.0,
+        "weight_init_optimal": True,
+        "rotation_gain": 2.0,
+        "learning": "paper",
+        "alpha": 0.1,
+    },
 }
 
 
@@ -62,25 +73,26 @@ CRITIC_SAT_DEFAULTS = {
 class MethodSetup:
     """Everything a method may know before the episode starts (units: m, s, rad)."""
 
-    config: Any                       # the episode's Config (its method_options: also setup.options)
-    dynamics: str                     # "integrator" | "unicycle"
-    goals: np.ndarray                 # (N, 2)
+    config: Any  # the episode's Config (its method_options: also setup.options)
+    dynamics: str  # "integrator" | "unicycle"
+    goals: np.ndarray  # (N, 2)
     goal_headings: np.ndarray | None  # (N,) unicycle only
-    R: float                          # detection radius
-    r: float                          # safety distance (centre to centre; hulls have radius r/2)
-    dt: float                         # control period
-    vmax: float | None                # speed limit (also the actuators' ctrlrange)
-    turn_rate_max: float | None       # unicycle turn-rate limit
-    obstacles: tuple = ()             # mj_saferl.core.obstacles.Obstacle's of the episode (static)
-    options: Any = None               # the method's Options instance (None: its defaults, or it has none)
+    R: float  # detection radius
+    r: float  # safety distance (centre to centre; hulls have radius r/2)
+    dt: float  # control period
+    vmax: float | None  # speed limit (also the actuators' ctrlrange)
+    turn_rate_max: float | None  # unicycle turn-rate limit
+    obstacles: tuple = ()  # mj_saferl.core.obstacles.Obstacle's of the episode (static)
+    options: Any = None  # the method's Options instance (None: its defaults, or it has none)
 
 
 @runtime_checkable
 class Method(Protocol):
     """What a method's factory returns: ``control`` once per control period (``summary`` is optional)."""
 
-    def control(self, t: float, positions: np.ndarray, headings: np.ndarray | None, velocities: np.ndarray,
-                active: np.ndarray) -> np.ndarray:
+    def control(
+        self, t: float, positions: np.ndarray, headings: np.ndarray | None, velocities: np.ndarray, active: np.ndarray
+    ) -> np.ndarray:
         """u (N, m) from positions (N, 2) m, headings (N,) rad (None for integrators), velocities (N, 2) m/s
         and active (N,) bool; rows of inactive robots are ignored."""
         ...
@@ -89,40 +101,61 @@ class Method(Protocol):
 @dataclass(frozen=True)
 class MethodInfo:
     description: str
-    factory: str | Callable | None     # "module:Class" (imported when used), a callable, or None (kernel)
+    factory: str | Callable | None  # "module:Class" (imported when used), a callable, or None (kernel)
     needs_vmax: bool = False
-    extra: str | None = None           # the optional dependency group that provides it
-    implies: dict = field(default_factory=dict)   # Config fields the method sets
+    extra: str | None = None  # the optional dependency group that provides it
+    implies: dict = field(default_factory=dict)  # Config fields the method sets
     defaults: dict = field(default_factory=dict)  # {dynamics: {Config field: value}} set unless given
-    options: type | None = None        # its options dataclass (None: the factory's ``Options`` attribute, if any)
-    aliases: dict = field(default_factory=dict)   # deprecated flat Config keys of release 0.1 -> option names
+    options: type | None = None  # its options dataclass (None: the factory's ``Options`` attribute, if any)
+    aliases: dict = field(default_factory=dict)  # deprecated flat Config keys of release 0.1 -> option names
 
 
 METHODS: dict[str, MethodInfo] = {
     "critic": MethodInfo("the paper's safe critic: (21) with online learning (23) and the Section IV stabiliser", None),
-    "critic+guard": MethodInfo("the critic with the sampled-data safety guard between (21) and the actuators "
-                               "(beyond the paper; mj_saferl.guard)", None, needs_vmax=True, implies={"guard": True}),
-    "critic-sat": MethodInfo("the saturation-aware critic (beyond the paper): input cost U(u) = 2 int lambda "
-                             "atanh(v/lambda) dv with lambda = vmax (and turn_rate_max), u = -lambda tanh(g^T dV/(2 "
-                             "lambda)), its Bellman residual and law (23); the gyroscopic term (integrator) or the "
-                             "turn-rate roundabout (unicycle); the sampled-data guard after it",
-                             None, needs_vmax=True, implies={"guard": True, "saturation_aware": True},
-                             defaults=CRITIC_SAT_DEFAULTS),
-    "potential-optimal": MethodInfo("(21) with the fixed value ||z~||^2 and no learning: the optimal unconstrained "
-                                    "value for the integrator (u = -z~ - dV_ii/dp / 2); for the unicycle only a "
-                                    "heuristic (not its optimum, docs/learning.md)", None),
-    "orca": MethodInfo("ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
-                       "mj_saferl.methods.orca:OrcaMethod", needs_vmax=True, extra="baselines",
-                       aliases={"orca_time_horizon": "time_horizon", "si_projection": "si_projection"}),
-    "cbf": MethodInfo("decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of "
-                      "the goal controller", "mj_saferl.methods.cbf:CbfMethod", needs_vmax=True, extra="baselines",
-                      aliases={"cbf_gamma": "gamma", "si_projection": "si_projection"}),
+    "critic+guard": MethodInfo(
+        "the critic with the sampled-data safety guard between (21) and the actuators "
+        "(beyond the paper; mj_saferl.guard)",
+        None,
+        needs_vmax=True,
+        implies={"guard": True},
+    ),
+    "critic-sat": MethodInfo(
+        "the saturation-aware critic (beyond the paper): input cost U(u) = 2 int lambda "
+        "atanh(v/lambda) dv with lambda = vmax (and turn_rate_max), u = -lambda tanh(g^T dV/(2 "
+        "lambda)), its Bellman residual and law (23); the gyroscopic term (integrator) or the "
+        "turn-rate roundabout (unicycle); the sampled-data guard after it",
+        None,
+        needs_vmax=True,
+        implies={"guard": True, "saturation_aware": True},
+        defaults=CRITIC_SAT_DEFAULTS,
+    ),
+    "potential-optimal": MethodInfo(
+        "(21) with the fixed value ||z~||^2 and no learning: the optimal unconstrained "
+        "value for the integrator (u = -z~ - dV_ii/dp / 2); for the unicycle only a "
+        "heuristic (not its optimum, docs/learning.md)",
+        None,
+    ),
+    "orca": MethodInfo(
+        "ORCA, the C++ RVO2 library through PyPI pyrvo; preferred velocity to the goal",
+        "mj_saferl.methods.orca:OrcaMethod",
+        needs_vmax=True,
+        extra="baselines",
+        aliases={"orca_time_horizon": "time_horizon", "si_projection": "si_projection"},
+    ),
+    "cbf": MethodInfo(
+        "decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of the goal controller",
+        "mj_saferl.methods.cbf:CbfMethod",
+        needs_vmax=True,
+        extra="baselines",
+        aliases={"cbf_gamma": "gamma", "si_projection": "si_projection"},
+    ),
 }
 KERNEL_METHODS = ("critic", "critic+guard", "critic-sat", "potential-optimal")
 
 
-def register_method(name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False,
-                    options: type | None = None) -> None:
+def register_method(
+    name: str, factory: str | Callable, description: str = "", needs_vmax: bool = False, options: type | None = None
+) -> None:
     """Add a method: factory(setup) -> object with ``control``; ``Config(method=name)`` then runs it in this
     process (workers started by spawn or Ray do not see it: name the factory by import path there).
     ``options``: its options dataclass (default: the factory's ``Options`` attribute, if any)."""
@@ -136,10 +169,11 @@ def register_method(name: str, factory: str | Callable, description: str = "", n
 
 
 def is_import_path(name: str) -> bool:
-    """"pkg.mod:Attr": a method (or scenario, robot type) named by where it is defined."""
+    """ "pkg.mod:Attr": a method (or scenario, robot type) named by where it is defined."""
     module, sep, attr = name.partition(":")
-    return bool(sep and module and attr and all(part.isidentifier() for part in module.split("."))
-                and attr.isidentifier())
+    return bool(
+        sep and module and attr and all(part.isidentifier() for part in module.split(".")) and attr.isidentifier()
+    )
 
 
 def import_path(name: str, field_: str = "method"):
@@ -166,12 +200,16 @@ def method_info(name: str) -> MethodInfo:
         obj = import_path(name)
         if not callable(obj):
             from ..config import ConfigError
+
             raise ConfigError(f"method: got {name!r}, which is not callable; expected a factory(setup) -> Method")
         doc = (getattr(obj, "__doc__", None) or name).strip().splitlines()[0]
         return MethodInfo(doc, name, needs_vmax=bool(getattr(obj, "needs_vmax", False)))
     from ..config import ConfigError, _suggest
-    raise ConfigError(f"method: got {name!r}{_suggest(name, METHODS)}, expected one of {sorted(METHODS)} "
-                      "or an import path 'package.module:Factory'")
+
+    raise ConfigError(
+        f"method: got {name!r}{_suggest(name, METHODS)}, expected one of {sorted(METHODS)} "
+        "or an import path 'package.module:Factory'"
+    )
 
 
 def make_method(name: str, setup: MethodSetup):
@@ -187,18 +225,19 @@ def make_method(name: str, setup: MethodSetup):
         except ImportError as exc:
             hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
             raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None
-    if setup.options is None:   # the options of setup.config (a Config's method_options), else the defaults
+    if setup.options is None:  # the options of setup.config (a Config's method_options), else the defaults
         opts = build_options(name, getattr(setup.config, "method_options", None))
         if opts is not None:
             setup = dataclasses.replace(setup, options=opts)
     try:
         return factory(setup)
-    except ImportError as exc:   # a factory that imports its package on construction (e.g. orca: pyrvo)
+    except ImportError as exc:  # a factory that imports its package on construction (e.g. orca: pyrvo)
         hint = f" (pip install 'mj-saferl[{info.extra}]')" if info.extra else ""
         raise ImportError(f"method {name!r} needs a package that is not installed: {exc}{hint}") from None
 
 
 # -- per-method options ----------------------------------------------------------------------------------
+
 
 def check_range(options, name: str, low: float, high: float | None = None, unit: str = "") -> None:
     """For an options dataclass's ``__post_init__``: ValueError("name: got v, expected > low [unit]") unless
@@ -229,6 +268,7 @@ def options_type(name: str) -> type | None:
     cls = getattr(factory, "Options", None) if factory is not None else None
     if cls is not None and not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
         from ..config import ConfigError
+
         raise ConfigError(f"method: {name!r} declares Options = {cls!r}, expected a dataclass")
     return cls
 
@@ -250,8 +290,9 @@ def _coerce_option(label: str, hint: Any, value: Any) -> Any:
             raise ConfigError(f"{label}: got {value!r}, expected a finite number")
         return float(value)
     if hint is int:
-        if isinstance(value, bool) or not (isinstance(value, (int, np.integer))
-                                           or isinstance(value, float) and value.is_integer()):
+        if isinstance(value, bool) or not (
+            isinstance(value, (int, np.integer)) or isinstance(value, float) and value.is_integer()
+        ):
             raise ConfigError(f"{label}: got {_short(value)}, expected an integer")
         return int(value)
     if hint is bool and not isinstance(value, bool):
@@ -275,22 +316,25 @@ def build_options(name: str, given: dict | None = None):
     if cls is None:
         if given:
             k = next(iter(given))
-            where = " (the critic's settings are Config fields, e.g. alpha)" if method_info(name).factory is None \
-                else ""
-            raise ConfigError(f"method.{k}: method {name!r} takes no options{where}, expected no [method] keys "
-                              "but name")
+            where = (
+                " (the critic's settings are Config fields, e.g. alpha)" if method_info(name).factory is None else ""
+            )
+            raise ConfigError(
+                f"method.{k}: method {name!r} takes no options{where}, expected no [method] keys but name"
+            )
         return None
     known = [f.name for f in dataclasses.fields(cls) if f.init]
     hints = typing.get_type_hints(cls)
     values = {}
     for k, v in given.items():
         if k not in known:
-            raise ConfigError(f"method.{k}: unknown option of method {name!r}{_suggest(k, known)}, expected one of "
-                              f"{known}")
+            raise ConfigError(
+                f"method.{k}: unknown option of method {name!r}{_suggest(k, known)}, expected one of {known}"
+            )
         values[k] = _coerce_option(f"method.{k}", hints.get(k), v)
     try:
         return cls(**values)
-    except (ValueError, TypeError) as exc:   # the dataclass's own range checks: "KEY: got ..., expected ..."
+    except (ValueError, TypeError) as exc:  # the dataclass's own range checks: "KEY: got ..., expected ..."
         msg = str(exc)
         head = msg.split(":", 1)[0]
         raise ConfigError(f"method.{msg}" if head in known else f"method options of {name!r}: {msg}") from None
@@ -309,17 +353,21 @@ def resolve_options(name: str, given: dict | None = None, flat: dict | None = No
     """``Config.method_options`` of method ``name``: ``given`` plus the deprecated flat keys ``flat`` that
     the method maps (one ConfigDeprecationWarning each), checked by :func:`build_options`, defaults filled."""
     if given is not None and not isinstance(given, dict):
-        build_options(name, given)   # raises: names what was expected
+        build_options(name, given)  # raises: names what was expected
     given = dict(given or {})
     aliases = METHODS[name].aliases if name in METHODS else {}
     for k, v in (flat or {}).items():
         target = aliases.get(k) or next(info.aliases[k] for info in METHODS.values() if k in info.aliases)
         if k in aliases:
-            given.setdefault(target, v)   # the new spelling wins where both are given
+            given.setdefault(target, v)  # the new spelling wins where both are given
             what = "mapped to it"
         else:
             what = f"ignored: method {name!r} has no such option"
-        warnings.warn(f"{k}: a flat key of release 0.1, write method.{target} instead ([method] table in TOML, "
-                      f"--set method.{target}=...); {what}", ConfigDeprecationWarning, stacklevel=4)
+        warnings.warn(
+            f"{k}: a flat key of release 0.1, write method.{target} instead ([method] table in TOML, "
+            f"--set method.{target}=...); {what}",
+            ConfigDeprecationWarning,
+            stacklevel=4,
+        )
     opts = build_options(name, given)
     return None if opts is None else dataclasses.asdict(opts)

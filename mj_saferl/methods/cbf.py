@@ -18,6 +18,7 @@ outward normal): -n^T u_i <= gamma h_io, the robot's whole condition (the obstac
 
 Options (``[method]`` table, ``--set method.KEY=VALUE``): :class:`CbfOptions`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,14 +29,14 @@ from . import MethodSetup, check_range
 from .planner import PlannerOptions, PointPlanner, goal_velocity
 from ..core.potential import neighbour_pairs
 
-CBF_GAIN = 1.0         # 1/s: u_nom = -k (p - goal), the paper's u* = -z~ for the integrator
+CBF_GAIN = 1.0  # 1/s: u_nom = -k (p - goal), the paper's u* = -z~ for the integrator
 
 
 @dataclass(frozen=True)
 class CbfOptions(PlannerOptions):
     """The CBF filter's options: :class:`~mj_saferl.methods.planner.PlannerOptions` and the class-K gain."""
 
-    gamma: float = 10.0           # class-K gain of the barrier condition h' >= -gamma h, 1/s
+    gamma: float = 10.0  # class-K gain of the barrier condition h' >= -gamma h, 1/s
 
     def __post_init__(self):
         super().__post_init__()
@@ -57,9 +58,9 @@ class CbfMethod(PointPlanner):
         self.Ds = 2 * self.radius
         st = clarabel.DefaultSettings()
         st.verbose = False
-        st.iterative_refinement_enable = False   # ~30 % faster on these tiny, well-scaled blocks
+        st.iterative_refinement_enable = False  # ~30 % faster on these tiny, well-scaled blocks
         st.equilibrate_enable = False
-        st.presolve_enable = False               # required for data updates of a kept solver
+        st.presolve_enable = False  # required for data updates of a kept solver
         st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-7
         self.settings = st
         self._cache = None
@@ -72,26 +73,28 @@ class CbfMethod(PointPlanner):
         # one row per (robot, neighbour): -2 (p_i - p_j)^T u_i <= gamma h_ij / 2, rows grouped by robot
         own = np.concatenate([a, b])
         G = -2.0 * (points[own] - points[np.concatenate([b, a])])
-        rhs = 0.5 * self.gamma * (np.concatenate([d, d]) ** 2 - self.Ds ** 2)
-        if self.obstacles:   # and per sensed obstacle: -n^T u_i <= gamma (d_o - D_o)
+        rhs = 0.5 * self.gamma * (np.concatenate([d, d]) ** 2 - self.Ds**2)
+        if self.obstacles:  # and per sensed obstacle: -n^T u_i <= gamma (d_o - D_o)
             from ..core.obstacles import sensed
+
             P = self.packed
-            rob, obs, do, n = sensed(points, active, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy,
-                                     P.start, P.items)
+            rob, obs, do, n = sensed(
+                points, active, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start, P.items
+            )
             own, G = np.concatenate([own, rob]), np.vstack([G, -n])
             rhs = np.concatenate([rhs, self.gamma * (do - (P.safe[obs] + self.l + self.buffer))])
         if len(own) == 0:
             return u
         order = np.argsort(own, kind="stable")
         own, G, rhs = own[order], G[order], rhs[order]
-        robots, block = np.unique(own, return_inverse=True)   # robots with neighbours, row -> block
+        robots, block = np.unique(own, return_inverse=True)  # robots with neighbours, row -> block
         x = self._solve(G, rhs, block, u[robots])
-        if x is None:   # some block is infeasible: solve robot by robot, stop the infeasible ones
+        if x is None:  # some block is infeasible: solve robot by robot, stop the infeasible ones
             self.infeasible_calls += 1
             x = np.zeros((len(robots), 2))
             for k in range(len(robots)):
                 rows = block == k
-                xk = self._solve(G[rows], rhs[rows], np.zeros(rows.sum(), int), u[robots[k:k + 1]])
+                xk = self._solve(G[rows], rhs[rows], np.zeros(rows.sum(), int), u[robots[k : k + 1]])
                 if xk is None:
                     self.infeasible_stops += 1
                 else:
@@ -117,7 +120,7 @@ class CbfMethod(PointPlanner):
             solver.update(q=-unom.ravel(), A=data, b=rhs)
         else:
             # A: K half-plane rows, then 3 cone rows per block (s = (vmax, x, y)); CSC column by column
-            nnz = np.repeat(cnt + 1, 2)                 # columns 2k, 2k+1: the block's rows + one cone row
+            nnz = np.repeat(cnt + 1, 2)  # columns 2k, 2k+1: the block's rows + one cone row
             indptr = np.concatenate([[0], np.cumsum(nnz)])
             loc = np.arange(K) - (np.cumsum(cnt) - cnt)[block]
             col0, col1 = indptr[2 * block] + loc, indptr[2 * block + 1] + loc
@@ -139,6 +142,12 @@ class CbfMethod(PointPlanner):
         return np.asarray(sol.x).reshape(n, 2)
 
     def summary(self) -> dict:
-        return {**super().summary(), "gamma": self.gamma, "barrier_distance": self.Ds, "class_k": "linear",
-                "qp_calls": self.qp_calls, "infeasible_calls": self.infeasible_calls,
-                "infeasible_stops": self.infeasible_stops}
+        return {
+            **super().summary(),
+            "gamma": self.gamma,
+            "barrier_distance": self.Ds,
+            "class_k": "linear",
+            "qp_calls": self.qp_calls,
+            "infeasible_calls": self.infeasible_calls,
+            "infeasible_stops": self.infeasible_stops,
+        }

@@ -12,6 +12,7 @@ r_o - r/2, so that a planned disc kept off the polygon keeps its centre r_o + l 
 
 Options (``[method]`` table, ``--set method.KEY=VALUE``): :class:`OrcaOptions`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -22,14 +23,14 @@ from . import MethodSetup, check_range
 from .planner import PlannerOptions, PointPlanner, goal_velocity
 
 ORCA_STOP_TIME = 0.05  # s: the preferred velocity is proportional to the goal error within vmax * this
-PARK = 1.0e3           # m: where ORCA keeps inactive robots
+PARK = 1.0e3  # m: where ORCA keeps inactive robots
 
 
 @dataclass(frozen=True)
 class OrcaOptions(PlannerOptions):
     """ORCA's options: :class:`~mj_saferl.methods.planner.PlannerOptions` and RVO2's time horizon."""
 
-    time_horizon: float = 2.0     # RVO2 time horizon tau (agents and obstacles), s
+    time_horizon: float = 2.0  # RVO2 time horizon tau (agents and obstacles), s
 
     def __post_init__(self):
         super().__post_init__()
@@ -54,6 +55,7 @@ class OrcaMethod(PointPlanner):
             self.sim.add_agent(tuple(self.park[i]))
         if self.obstacles:
             from ..core.obstacles import polygon
+
             for o, r_o in zip(self.obstacles, self.packed.safe):
                 self.sim.add_obstacle(polygon(o, inflate=max(0.0, r_o - setup.r / 2)))
             self.sim.process_obstacles()
@@ -74,5 +76,9 @@ class OrcaMethod(PointPlanner):
         return u
 
     def summary(self) -> dict:
-        return {**super().summary(), "time_horizon": self.tau, "neighbour_distance": self.R,
-                "preferred_velocity_gain": self.gain}
+        return {
+            **super().summary(),
+            "time_horizon": self.tau,
+            "neighbour_distance": self.R,
+            "preferred_velocity_gain": self.gain,
+        }

@@ -21,6 +21,7 @@ Both plan a velocity for a single-integrator point per robot:
 
 Options (the ``[method]`` table): :class:`PlannerOptions`, extended by each method's own dataclass.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ from . import MethodSetup, check_range
 class PlannerOptions:
     """Options of every velocity-planning baseline."""
 
-    si_projection: float = 0.05   # unicycles: look-ahead distance l of the si -> unicycle map, m
+    si_projection: float = 0.05  # unicycles: look-ahead distance l of the si -> unicycle map, m
 
     def __post_init__(self):
         from ..config import MAX_LENGTH
@@ -49,8 +50,9 @@ def goal_velocity(points: np.ndarray, goals: np.ndarray, gain: float, vmax: floa
     return u * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
 
 
-def si_to_unicycle(dp: np.ndarray, headings: np.ndarray, l: float, vmax: float,
-                   turn_rate_max: float | None) -> np.ndarray:
+def si_to_unicycle(
+    dp: np.ndarray, headings: np.ndarray, l: float, vmax: float, turn_rate_max: float | None
+) -> np.ndarray:
     """(forward speed, turn rate) (N, 2) that move p + l (cos th, sin th) with velocity dp (N, 2);
     rows scaled (whole, keeping the direction of dp) to |v| <= vmax and |w| <= turn_rate_max."""
     c, s = np.cos(headings), np.sin(headings)
@@ -73,21 +75,22 @@ class PointPlanner:
         from ..robots import get_robot
 
         self.options = setup.options if setup.options is not None else self.Options()
-        self.unicycle = get_robot(setup.dynamics).drive == "unicycle"   # plans for p + l (cos th, sin th)
+        self.unicycle = get_robot(setup.dynamics).drive == "unicycle"  # plans for p + l (cos th, sin th)
         self.l = float(self.options.si_projection) if self.unicycle else 0.0
         self.goals = np.asarray(setup.goals, dtype=float)
         self.vmax, self.turn_rate_max = float(setup.vmax), setup.turn_rate_max
         self.R, self.dt = float(setup.R), float(setup.dt)
-        tau = get_robot(setup.dynamics).servo_lag(getattr(setup.config, "robot_file", None))   # m / kv of the model
+        tau = get_robot(setup.dynamics).servo_lag(getattr(setup.config, "robot_file", None))  # m / kv of the model
         self.buffer = self.vmax * (2 * tau + self.dt)
-        self.radius = setup.r / 2 + self.l + self.buffer   # per robot, around the planned point
+        self.radius = setup.r / 2 + self.l + self.buffer  # per robot, around the planned point
         self.obstacles = tuple(setup.obstacles)
         if self.obstacles:
             from ..core.obstacles import pack
             from ..scenarios import obstacle_safety_distance
+
             self.packed = pack(self.obstacles, obstacle_safety_distance(setup.config), self.R)
         self.calls = 0
-        self._last = None   # (t, headings) of the previous call: the unicycle's turn rate
+        self._last = None  # (t, headings) of the previous call: the unicycle's turn rate
 
     def control(self, t, positions, headings, velocities, active):
         self.calls += 1
@@ -109,5 +112,9 @@ class PointPlanner:
         raise NotImplementedError
 
     def summary(self) -> dict:
-        return {"calls": self.calls, "agent_radius": self.radius, "buffer": self.buffer,
-                "si_projection": self.l if self.unicycle else None}
+        return {
+            "calls": self.calls,
+            "agent_radius": self.radius,
+            "buffer": self.buffer,
+            "si_projection": self.l if self.unicycle else None,
+        }

@@ -10,6 +10,7 @@ still in the kernel.
 Register one with :func:`register_robot`, or name it by import path (``dynamics = "mypkg.myrobot:ROBOT"``),
 which also reaches spawn and Ray workers.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,16 +19,17 @@ from pathlib import Path
 from ..core.basis import QuadraticBasis
 from ..core.dynamics import Dynamics
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"   # the shipped MJCF files (package data)
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the shipped MJCF files (package data)
 KERNEL_MODELS = ("integrator", "unicycle", "generic")
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant (m / kv of a robot file;
-                      # also the longest physics step, config.MAX_TIMESTEP)
-ROBOT_PREFIX = "robot{}_"   # element names of robot i in a scene: robot_name(3, "hull") = "robot3_hull"
+# also the longest physics step, config.MAX_TIMESTEP)
+ROBOT_PREFIX = "robot{}_"  # element names of robot i in a scene: robot_name(3, "hull") = "robot3_hull"
 
 
 def robot_name(i: int, part: str) -> str:
     """The scene's name of robot i's element ``part`` (a name in the robot file)."""
     return ROBOT_PREFIX.format(i) + part
+
 
 DRIVES = ("direct", "unicycle")
 
@@ -63,8 +65,10 @@ class RobotType:
         if self.drive not in DRIVES:
             raise ValueError(f"drive: got {self.drive!r}, expected one of {DRIVES}")
         if self.dynamics.n not in (2, 4) or self.dynamics.m != 2:
-            raise ValueError(f"dynamics: got n = {self.dynamics.n}, m = {self.dynamics.m}; expected planar robots: "
-                             "n = 2 (x, y) or n = 4 (x, y, cos th, sin th), m = 2")
+            raise ValueError(
+                f"dynamics: got n = {self.dynamics.n}, m = {self.dynamics.m}; expected planar robots: "
+                "n = 2 (x, y) or n = 4 (x, y, cos th, sin th), m = 2"
+            )
         if len(self.joints) != (3 if self.heading else 2):
             raise ValueError(f"joints: got {self.joints}, expected (x, y{', yaw' if self.heading else ''})")
 
@@ -99,7 +103,7 @@ _SERVO_LAGS: dict[tuple, float] = {}
 def _servo_lag(robot: RobotType, path: str) -> float:
     key = (robot.name, robot.joints, robot.actuators, robot.body, path)
     if key not in _SERVO_LAGS:
-        from ..sim import Sim   # MuJoCo: only when a servo lag is asked for (guard, baselines)
+        from ..sim import Sim  # MuJoCo: only when a servo lag is asked for (guard, baselines)
 
         _SERVO_LAGS[key] = Sim(robot, 1, hull_radius=0.05, timestep=0.002, robot_file=Path(path)).servo_lag()
     return _SERVO_LAGS[key]
@@ -126,8 +130,11 @@ def get_robot(name: str) -> RobotType:
     if is_import_path(name):
         rt = import_path(name, "dynamics")
         if not isinstance(rt, RobotType):
-            raise ConfigError(f"dynamics: got {name!r}, which is a {type(rt).__name__}; expected a "
-                              "mj_saferl.robots.RobotType")
+            raise ConfigError(
+                f"dynamics: got {name!r}, which is a {type(rt).__name__}; expected a mj_saferl.robots.RobotType"
+            )
         return rt
-    raise ConfigError(f"dynamics: got {name!r}{_suggest(str(name), ROBOTS)}, expected one of {sorted(ROBOTS)} "
-                      "or an import path 'package.module:ROBOT'")
+    raise ConfigError(
+        f"dynamics: got {name!r}{_suggest(str(name), ROBOTS)}, expected one of {sorted(ROBOTS)} "
+        "or an import path 'package.module:ROBOT'"
+    )

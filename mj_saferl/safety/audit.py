@@ -14,6 +14,7 @@ A pair-step is a violation when its centre distance at the sample, or its swept 
 
 Arrays: ``positions (N, 2)`` metres, one row per robot; ``active (N,)`` bool.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -28,19 +29,28 @@ class SafetyViolation(RuntimeError):
     """Two robots came within r of each other, or a robot within r_o of an obstacle's surface (kind
     "obstacle"; pair = (robot, obstacle index)), at a sample or between samples."""
 
-    result: Any = None   # the recorded run up to the violation, when run_episode raised it
+    result: Any = None  # the recorded run up to the violation, when run_episode raised it
 
     def __init__(self, time: float, pair: tuple[int, int], distance: float, kind: str, r: float):
-        self.time, self.pair, self.distance, self.kind, self.r = float(time), (int(pair[0]), int(pair[1])), \
-            float(distance), kind, float(r)
+        self.time, self.pair, self.distance, self.kind, self.r = (
+            float(time),
+            (int(pair[0]), int(pair[1])),
+            float(distance),
+            kind,
+            float(r),
+        )
         if kind == "obstacle":
-            super().__init__(f"safety violation at t = {self.time:.6g} s: robot {self.pair[0]} came "
-                             f"{self.distance:.6g} m from the surface of obstacle {self.pair[1]}, <= its r_o = "
-                             f"{self.r:g} (kind 'obstacle')")
+            super().__init__(
+                f"safety violation at t = {self.time:.6g} s: robot {self.pair[0]} came "
+                f"{self.distance:.6g} m from the surface of obstacle {self.pair[1]}, <= its r_o = "
+                f"{self.r:g} (kind 'obstacle')"
+            )
             return
         where = "at the sample" if kind == "centre" else "between samples (swept segments)"
-        super().__init__(f"safety violation at t = {self.time:.6g} s: robots {self.pair[0]} and {self.pair[1]} "
-                         f"came {self.distance:.6g} m apart {where}, <= r = {self.r:g} (kind {kind!r})")
+        super().__init__(
+            f"safety violation at t = {self.time:.6g} s: robots {self.pair[0]} and {self.pair[1]} "
+            f"came {self.distance:.6g} m apart {where}, <= r = {self.r:g} (kind {kind!r})"
+        )
 
 
 class NonFiniteError(FloatingPointError):
@@ -71,7 +81,7 @@ def check_finite(name: str, array, time: float) -> None:
 
     name: what it is ("state", "control", "weights", ...); array: (N, ...) one row per robot.
     """
-    if np.isfinite(array).all():   # the per-step fast path
+    if np.isfinite(array).all():  # the per-step fast path
         return
     a = np.atleast_1d(np.asarray(array, dtype=float))
     rows2 = a.reshape(len(a), -1)
@@ -79,8 +89,10 @@ def check_finite(name: str, array, time: float) -> None:
     i = int(rows[0])
     row = rows2[i]
     more = f" (and {len(rows) - 1} other robots)" if len(rows) > 1 else ""
-    raise NonFiniteError(f"{name} of robot {i} became non-finite at t = {float(time):.6g} s: "
-                         f"{np.array2string(row, precision=4, threshold=8)}{more}")
+    raise NonFiniteError(
+        f"{name} of robot {i} became non-finite at t = {float(time):.6g} s: "
+        f"{np.array2string(row, precision=4, threshold=8)}{more}"
+    )
 
 
 class Auditor:
@@ -96,8 +108,9 @@ class Auditor:
     violation and min_distance and min_swept_distance are exact whenever they are below R.
     """
 
-    def __init__(self, r: float, R: float | None = None, stop_on_violation: bool = False,
-                 dense_limit: int = DENSE_LIMIT):
+    def __init__(
+        self, r: float, R: float | None = None, stop_on_violation: bool = False, dense_limit: int = DENSE_LIMIT
+    ):
         if not r > 0:
             raise ValueError(f"r: got {r!r}, expected > 0")
         self.r = float(r)
@@ -125,7 +138,7 @@ class Auditor:
         if self._ws is None or len(self._ws[0]) != n:
             self._ws = kernel.workspace(n)
         nbad, _ = kernel.audit_step(p0, p1, act, float(time), self.r, self._R, self._C, self._ws, n <= self.dense_limit)
-        if nbad and self.stop_on_violation:   # then this is the first violation
+        if nbad and self.stop_on_violation:  # then this is the first violation
             fv = self._first()
             assert fv is not None
             raise SafetyViolation(time, fv["pair"], fv["distance"], fv["kind"], self.r)
@@ -135,8 +148,12 @@ class Auditor:
         ist, fst = self._ist, self._fst
         if ist[kernel.FIRST_I] < 0:
             return None
-        return {"time": float(fst[kernel.FIRST_T]), "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
-                "distance": float(fst[kernel.FIRST_D]), "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept"}
+        return {
+            "time": float(fst[kernel.FIRST_T]),
+            "pair": [int(ist[kernel.FIRST_I]), int(ist[kernel.FIRST_J])],
+            "distance": float(fst[kernel.FIRST_D]),
+            "kind": "centre" if ist[kernel.FIRST_KIND] == 0 else "swept",
+        }
 
     def summary(self) -> dict:
         """min_distance (sampled centres), min_swept_distance, violations (pair-steps), first_violation."""

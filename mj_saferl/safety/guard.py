@@ -56,6 +56,7 @@ Margin: covers what the model leaves out: MuJoCo's discrete integration of the s
 of at most about vmax * timestep per robot), the rotation of n between samples, and the heading
 drift of unicycles. Default: 0.1 r + 2 vmax timestep (+ the unicycle term).
 """
+
 from __future__ import annotations
 
 import math
@@ -72,8 +73,14 @@ def servo_lag(mass: float, kv: float) -> float:
     return float(mass) / float(kv)
 
 
-def default_margin(r: float, vmax: float, timestep: float | None = None, control_period: float = 0.0,
-                   servo_lag: float = 0.0, turn_rate_max: float | None = None) -> float:
+def default_margin(
+    r: float,
+    vmax: float,
+    timestep: float | None = None,
+    control_period: float = 0.0,
+    servo_lag: float = 0.0,
+    turn_rate_max: float | None = None,
+) -> float:
     """0.1 r + 2 vmax timestep (+ 2 vmax turn_rate_max T (T / 2 + tau) for unicycles), metres."""
     m = 0.1 * r + 2.0 * vmax * (timestep or 0.0)
     if turn_rate_max:
@@ -81,9 +88,17 @@ def default_margin(r: float, vmax: float, timestep: float | None = None, control
     return m
 
 
-def check_step_size(r: float, R: float, control_period: float, servo_lag: float, vmax: float | None,
-                    margin: float | None = None, timestep: float | None = None,
-                    turn_rate_max: float | None = None, fraction: float = 0.5) -> str | None:
+def check_step_size(
+    r: float,
+    R: float,
+    control_period: float,
+    servo_lag: float,
+    vmax: float | None,
+    margin: float | None = None,
+    timestep: float | None = None,
+    turn_rate_max: float | None = None,
+    fraction: float = 0.5,
+) -> str | None:
     """Config-load rule: None if a guard with these numbers can keep pairs apart, else a one-line reason.
 
     A pair unsensed at one sample (x > R) can, by the next sample, have its stopping point
@@ -108,21 +123,28 @@ def check_step_size(r: float, R: float, control_period: float, servo_lag: float,
         return f"margin: r + margin = {r:g} + {margin:.4g} m is not below R = {R:g} m"
     reach = 2.0 * vmax * (T + tau)
     if reach > fraction * room:
-        return (f"step too large: relative motion per control period plus servo stopping distance "
-                f"2*vmax*(control_period + servo_lag) = 2*{vmax:g}*({T:g} + {tau:g}) = {reach:.4g} m exceeds "
-                f"{fraction:g}*(R - r - margin) = {fraction:g}*({R:g} - {r:g} - {margin:.4g}) = "
-                f"{fraction * room:.4g} m; "
-                f"lower vmax or control_period, or raise detection_radius")
+        return (
+            f"step too large: relative motion per control period plus servo stopping distance "
+            f"2*vmax*(control_period + servo_lag) = 2*{vmax:g}*({T:g} + {tau:g}) = {reach:.4g} m exceeds "
+            f"{fraction:g}*(R - r - margin) = {fraction:g}*({R:g} - {r:g} - {margin:.4g}) = "
+            f"{fraction * room:.4g} m; "
+            f"lower vmax or control_period, or raise detection_radius"
+        )
     if timestep is not None and margin < 2.0 * vmax * timestep:
-        return (f"margin: got {margin:.4g} m, below the servo integration error 2*vmax*timestep = "
-                f"2*{vmax:g}*{timestep:g} = {2 * vmax * timestep:.4g} m")
+        return (
+            f"margin: got {margin:.4g} m, below the servo integration error 2*vmax*timestep = "
+            f"2*{vmax:g}*{timestep:g} = {2 * vmax * timestep:.4g} m"
+        )
     if turn_rate_max is not None and turn_rate_max * T > 0.5:
-        return (f"turn_rate_max: heading change per control period turn_rate_max*control_period = "
-                f"{turn_rate_max:g}*{T:g} = {turn_rate_max * T:.4g} rad exceeds 0.5 rad")
+        return (
+            f"turn_rate_max: heading change per control period turn_rate_max*control_period = "
+            f"{turn_rate_max:g}*{T:g} = {turn_rate_max * T:.4g} rad exceeds 0.5 rad"
+        )
     return None
 
 
 # -- per-robot solvers --------------------------------------------------------------------------
+
 
 def _max_min_slack(A: np.ndarray, c: np.ndarray, vmax: float, sides: int = 64) -> np.ndarray:
     """u in the disc ||u|| <= vmax (inscribed polygon) maximising min_k (A_k.u - c_k): a small LP."""
@@ -149,16 +171,18 @@ def solve_disc_qp(u0: np.ndarray, A: np.ndarray, c: np.ndarray, vmax: float):
     """
     ux, uy = float(u0[0]), float(u0[1])
     tol = 1e-9 * max(1.0, vmax)
-    rows = [(float(a0), float(a1), min(float(ck), vmax))  # a unit normal can ask at most vmax in the disc
-            for (a0, a1), ck in zip(np.asarray(A, dtype=float), np.asarray(c, dtype=float))]
+    rows = [
+        (float(a0), float(a1), min(float(ck), vmax))  # a unit normal can ask at most vmax in the disc
+        for (a0, a1), ck in zip(np.asarray(A, dtype=float), np.asarray(c, dtype=float))
+    ]
     cands = [(ux, uy)]
     nu = math.hypot(ux, uy)
     if nu > 0:
         cands.append((ux * vmax / nu, uy * vmax / nu))
     for a0, a1, ck in rows:
         e = ck - (a0 * ux + a1 * uy)
-        cands.append((ux + e * a0, uy + e * a1))                       # foot on the line
-        rad = math.sqrt(max(vmax * vmax - ck * ck, 0.0))               # line-circle vertices
+        cands.append((ux + e * a0, uy + e * a1))  # foot on the line
+        rad = math.sqrt(max(vmax * vmax - ck * ck, 0.0))  # line-circle vertices
         cands.append((ck * a0 - rad * a1, ck * a1 + rad * a0))
         cands.append((ck * a0 + rad * a1, ck * a1 - rad * a0))
     m = len(rows)
@@ -167,7 +191,7 @@ def solve_disc_qp(u0: np.ndarray, A: np.ndarray, c: np.ndarray, vmax: float):
         for l in range(k + 1, m):
             b0, b1, cl = rows[l]
             det = a0 * b1 - a1 * b0
-            if abs(det) > 1e-12:                                       # line-line vertex
+            if abs(det) > 1e-12:  # line-line vertex
                 cands.append(((ck * b1 - cl * a1) / det, (a0 * cl - b0 * ck) / det))
     cands.sort(key=lambda q: (q[0] - ux) ** 2 + (q[1] - uy) ** 2)
     r2 = (vmax + tol) ** 2
@@ -204,6 +228,7 @@ def solve_speed_interval(v0: float, alpha: np.ndarray, c: np.ndarray, vmax: floa
 
 # -- the guard ----------------------------------------------------------------------------------
 
+
 class SafetyGuard:
     """Distributed sampled-data barrier filter for N robots of one dynamics.
 
@@ -219,9 +244,20 @@ class SafetyGuard:
     own past outputs (robots assumed at rest when the guard starts; :meth:`reset` restarts it).
     """
 
-    def __init__(self, r: float, R: float, control_period: float, servo_lag: float, vmax: float,
-                 margin: float | None = None, gamma: float = 0.5, dynamics: str = "integrator",
-                 turn_rate_max: float | None = None, timestep: float | None = None, obstacles=None):
+    def __init__(
+        self,
+        r: float,
+        R: float,
+        control_period: float,
+        servo_lag: float,
+        vmax: float,
+        margin: float | None = None,
+        gamma: float = 0.5,
+        dynamics: str = "integrator",
+        turn_rate_max: float | None = None,
+        timestep: float | None = None,
+        obstacles=None,
+    ):
         if dynamics not in GUARD_DYNAMICS:
             raise ValueError(f"dynamics: got {dynamics!r}, expected one of {GUARD_DYNAMICS}")
         if not 0 < gamma <= 1:
@@ -235,16 +271,26 @@ class SafetyGuard:
         self.r, self.R, self.T, self.tau = float(r), float(R), float(control_period), float(servo_lag)
         self.vmax, self.gamma, self.dynamics = float(vmax), float(gamma), dynamics
         self.turn_rate_max = None if turn_rate_max is None else float(turn_rate_max)
-        self.margin = float(default_margin(r, vmax, timestep, control_period, servo_lag,
-                                           turn_rate_max if dynamics == "unicycle" else None)
-                            if margin is None else margin)
+        self.margin = float(
+            default_margin(
+                r, vmax, timestep, control_period, servo_lag, turn_rate_max if dynamics == "unicycle" else None
+            )
+            if margin is None
+            else margin
+        )
         self.D = self.r + self.margin
         self.a = math.exp(-self.T / self.tau) if self.tau > 0 else 0.0
         self.b = self.tau * (1.0 - self.a)
         self._v: np.ndarray | None = None
-        self.obstacles = obstacles if obstacles is not None and len(obstacles.kind) else None   # obstacles.Packed
-        self.stats = {"calls": 0, "modified_steps": 0, "modified": 0, "constrained": 0, "infeasible": 0,
-                      "max_change": 0.0}
+        self.obstacles = obstacles if obstacles is not None and len(obstacles.kind) else None  # obstacles.Packed
+        self.stats = {
+            "calls": 0,
+            "modified_steps": 0,
+            "modified": 0,
+            "constrained": 0,
+            "infeasible": 0,
+            "max_change": 0.0,
+        }
 
     def reset(self, velocities=None) -> None:
         """Forget the predicted velocities (or set them, (N, 2) m/s)."""
@@ -260,9 +306,9 @@ class SafetyGuard:
         n = dp / xs[:, None]
         w = np.einsum("ij,ij->i", n, velocities[i] - velocities[j])
         D, T, b, tau = self.D, self.T, self.b, self.tau
-        cA = D - x - b * np.minimum(0.0, w)                                     # (A)
+        cA = D - x - b * np.minimum(0.0, w)  # (A)
         LA = np.where(cA <= 0, cA / (T - b), np.inf)
-        LB = self.gamma * (D - x - tau * w) / T                                # (B)
+        LB = self.gamma * (D - x - tau * w) / T  # (B)
         L = np.minimum(np.maximum(LA, LB), 2.0 * self.vmax)
         return i, j, n, L
 
@@ -275,13 +321,14 @@ class SafetyGuard:
 
         P = self.obstacles
         act = np.ones(len(positions), bool) if active is None else np.asarray(active, bool)
-        rob, obs, x, n = sensed(positions, act, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy,
-                                P.start, P.items)
+        rob, obs, x, n = sensed(
+            positions, act, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start, P.items
+        )
         w = np.einsum("ij,ij->i", n, velocities[rob])
         D, T, b, tau = P.safe[obs] + self.margin, self.T, self.b, self.tau
-        cA = D - x - b * np.minimum(0.0, w)                                     # (A)
+        cA = D - x - b * np.minimum(0.0, w)  # (A)
         LA = np.where(cA <= 0, cA / (T - b), np.inf)
-        LB = self.gamma * (D - x - tau * w) / T                                # (B)
+        LB = self.gamma * (D - x - tau * w) / T  # (B)
         return rob, n, np.minimum(np.maximum(LA, LB), self.vmax)
 
     def filter(self, positions, u_nominal, active=None, velocities=None, headings=None):
@@ -372,7 +419,7 @@ class SafetyGuard:
         st["calls"] += 1
         st["modified_steps"] += info["modified"] > 0
         st["modified"] += info["modified"]
-        st["constrained"] += info["constrained"]   # changed by a pair constraint (not only the speed bound)
+        st["constrained"] += info["constrained"]  # changed by a pair constraint (not only the speed bound)
         st["infeasible"] += infeasible
         st["max_change"] = max(st["max_change"], info["max_change"])
         return u, info

@@ -4,6 +4,7 @@ dense_random), the registry (:mod:`.registry`) and the seeded episode draw.
 Add one with ``@register_scenario("name")`` on ``layout(cfg, rng) -> (starts, goals, headings)``, or name a
 function by import path (``scenario = "mypkg.mymod:layout"``), which also reaches spawn and Ray workers.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,12 +19,28 @@ from .common import START_JITTER, layout_radius, random_starts, start_box
 from .dense_random import DENSE_GOAL_SPACING, dense_box
 from .registry import SCENARIOS, Scenario, checked_layout, get_scenario, register_scenario
 
-__all__ = ["SCENARIOS", "Scenario", "register_scenario", "get_scenario", "Episode", "make_episode",
-           "goal_positions", "start_positions", "layout_radius", "start_box", "random_starts", "dense_box",
-           "START_JITTER", "DENSE_GOAL_SPACING", "episode_obstacles", "check_clear_of_obstacles",
-           "obstacle_safety_distance", "obstacle_detection_radius"]
+__all__ = [
+    "SCENARIOS",
+    "Scenario",
+    "register_scenario",
+    "get_scenario",
+    "Episode",
+    "make_episode",
+    "goal_positions",
+    "start_positions",
+    "layout_radius",
+    "start_box",
+    "random_starts",
+    "dense_box",
+    "START_JITTER",
+    "DENSE_GOAL_SPACING",
+    "episode_obstacles",
+    "check_clear_of_obstacles",
+    "obstacle_safety_distance",
+    "obstacle_detection_radius",
+]
 
-_THROWAWAY = 2   # the stream of a layout whose starts are replaced by explicit ones
+_THROWAWAY = 2  # the stream of a layout whose starts are replaced by explicit ones
 
 
 def goal_positions(cfg: Config) -> np.ndarray:
@@ -38,7 +55,7 @@ def _draw(cfg: Config, rng: np.random.Generator):
     if cfg.starts is not None and cfg.goals is not None:
         return np.asarray(cfg.starts, dtype=float), np.asarray(cfg.goals, dtype=float), None
     sc = get_scenario(cfg.scenario)
-    if cfg.starts is not None:   # the layout only for its goals: the episode's rng is not touched
+    if cfg.starts is not None:  # the layout only for its goals: the episode's rng is not touched
         _, goals, _ = checked_layout(sc, cfg, np.random.default_rng([cfg.seed, _THROWAWAY]))
         return np.asarray(cfg.starts, dtype=float), goals, None
     starts, goals, headings = checked_layout(sc, cfg, rng)
@@ -56,12 +73,12 @@ def start_positions(cfg: Config, rng: np.random.Generator) -> np.ndarray:
 class Episode:
     """The concrete initial condition of one episode: arrays, one row per robot."""
 
-    starts: np.ndarray          # (N, 2)
-    goals: np.ndarray           # (N, 2)
+    starts: np.ndarray  # (N, 2)
+    goals: np.ndarray  # (N, 2)
     headings: np.ndarray | None  # (N,) unicycle start headings
     goal_headings: np.ndarray | None  # (N,) for heading_mode "fixed"
-    W0: np.ndarray              # (N, eta)
-    obstacles: tuple[Obstacle, ...] = ()   # the scenario's, the config's and the arena's walls
+    W0: np.ndarray  # (N, eta)
+    obstacles: tuple[Obstacle, ...] = ()  # the scenario's, the config's and the arena's walls
 
 
 def make_episode(cfg: Config, eta: int) -> Episode:
@@ -83,14 +100,18 @@ def make_episode(cfg: Config, eta: int) -> Episode:
         else:
             dp = goals - starts
             goal_headings = np.arctan2(dp[:, 1], dp[:, 0])
-    W0 = rng.normal(0.0, cfg.weight_init_std, size=(cfg.robots, eta)) if cfg.weight_init_std > 0 else np.zeros(
-        (cfg.robots, eta))
+    W0 = (
+        rng.normal(0.0, cfg.weight_init_std, size=(cfg.robots, eta))
+        if cfg.weight_init_std > 0
+        else np.zeros((cfg.robots, eta))
+    )
     obstacles = episode_obstacles(cfg)
     check_clear_of_obstacles(cfg, starts, "start", obstacles)
     return Episode(starts, goals, headings, goal_headings, W0, obstacles)
 
 
 # -- obstacles --------------------------------------------------------------------------------
+
 
 def obstacle_safety_distance(cfg: Config) -> float:
     """r_o of obstacles that do not state their own: obstacle_safety_distance, else r."""
@@ -122,6 +143,8 @@ def check_clear_of_obstacles(cfg: Config, points: np.ndarray, what: str, obstacl
         for i, (x, y) in enumerate(np.asarray(points, dtype=float)):
             d = surface_distance(P.kind[k], P.geo[k], x, y)[0]
             if d <= P.safe[k]:
-                raise ConfigError(f"obstacles: the {obstacles[k].kind} #{k} comes {d:.4g} m from the {what} of robot "
-                                  f"{i} at ({x:.4g}, {y:.4g}), expected > its safety distance r_o = {P.safe[k]:g} "
-                                  f"(Assumption {'2.1' if what == 'start' else '2.4'} extended to obstacles)")
+                raise ConfigError(
+                    f"obstacles: the {obstacles[k].kind} #{k} comes {d:.4g} m from the {what} of robot "
+                    f"{i} at ({x:.4g}, {y:.4g}), expected > its safety distance r_o = {P.safe[k]:g} "
+                    f"(Assumption {'2.1' if what == 'start' else '2.4'} extended to obstacles)"
+                )

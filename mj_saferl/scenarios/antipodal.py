@@ -1,4 +1,5 @@
 """Antipodal swap: starts on a circle, each goal diametrically opposite."""
+
 from __future__ import annotations
 
 from .common import circle, jitter

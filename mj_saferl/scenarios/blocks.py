@@ -1,4 +1,5 @@
 """Blocks: RVO2's Blocks example scaled to our robot, four groups crossing between four square obstacles."""
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,11 @@ def _unit(cfg) -> float:
 def obstacles(cfg):
     """RVO2's four squares [10, 40]^2 mirrored into each quadrant."""
     s = _unit(cfg)
-    return tuple(Obstacle("box", centre=(qx * 25 * s, qy * 25 * s), half_sizes=(15 * s, 15 * s))
-                 for qx in (1, -1) for qy in (1, -1))
+    return tuple(
+        Obstacle("box", centre=(qx * 25 * s, qy * 25 * s), half_sizes=(15 * s, 15 * s))
+        for qx in (1, -1)
+        for qy in (1, -1)
+    )
 
 
 def corners(cfg) -> np.ndarray:
@@ -35,8 +39,11 @@ def corners(cfg) -> np.ndarray:
     return starts
 
 
-@register_scenario("blocks", "RVO2's Blocks: four groups cross to the opposite corners between four square "
-                             "obstacles", obstacles=obstacles)
+@register_scenario(
+    "blocks",
+    "RVO2's Blocks: four groups cross to the opposite corners between four square obstacles",
+    obstacles=obstacles,
+)
 def layout(cfg, rng):
     c = corners(cfg)
-    return jitter(c, rng), -c, None   # RVO2: goal = -start
+    return jitter(c, rng), -c, None  # RVO2: goal = -start

@@ -1,4 +1,5 @@
 """Corridor: two teams swap ends through a corridor 0.8 m wide (8 hull diameters at r = 0.1) and 4 m long."""
+
 from __future__ import annotations
 
 import math
@@ -10,11 +11,11 @@ from .common import jitter
 from .obstacle_common import GOAL_SPACING, grid
 from .registry import register_scenario
 
-WIDTH, LENGTH = 0.8, 4.0   # m
+WIDTH, LENGTH = 0.8, 4.0  # m
 
 
 def obstacles(cfg):
-    L, w = LENGTH / 2, WIDTH / 2 + 0.01   # the walls' inner faces at +-WIDTH / 2 (thickness 2 cm)
+    L, w = LENGTH / 2, WIDTH / 2 + 0.01  # the walls' inner faces at +-WIDTH / 2 (thickness 2 cm)
     return (Obstacle("segment", a=(-L, w), b=(L, w)), Obstacle("segment", a=(-L, -w), b=(L, -w)))
 
 

@@ -1,4 +1,5 @@
 """Dense random: random starts and random goals, packed at the density limit of Assumptions 2.1 and 2.4."""
+
 from __future__ import annotations
 
 import math
@@ -19,10 +20,17 @@ def dense_box(cfg) -> float:
     return max(1.0, 0.5 * math.sqrt(1.6 * cfg.robots) * DENSE_GOAL_SPACING * cfg.detection_radius)
 
 
-@register_scenario("dense-random", "random starts and random goals, packed at the density limit of "
-                                   "Assumptions 2.1 and 2.4")
+@register_scenario(
+    "dense-random", "random starts and random goals, packed at the density limit of Assumptions 2.1 and 2.4"
+)
 def layout(cfg, rng):
-    goals = random_starts(cfg.robots, dense_box(cfg), DENSE_GOAL_SPACING * cfg.detection_radius,
-                          np.random.default_rng([cfg.seed, 1]), max_tries=2000, what="goals")   # their own stream
+    goals = random_starts(
+        cfg.robots,
+        dense_box(cfg),
+        DENSE_GOAL_SPACING * cfg.detection_radius,
+        np.random.default_rng([cfg.seed, 1]),
+        max_tries=2000,
+        what="goals",
+    )  # their own stream
     starts = random_starts(cfg.robots, dense_box(cfg), cfg.start_separation, rng, max_tries=2000)
     return starts, goals, None

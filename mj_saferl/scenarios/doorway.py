@@ -1,4 +1,5 @@
 """Doorway: a wall along x = 0 with one gap 0.8 m wide at y = 0; the team passes from left to right."""
+
 from __future__ import annotations
 
 import math
@@ -10,7 +11,7 @@ from .common import jitter
 from .obstacle_common import GOAL_SPACING, grid
 from .registry import register_scenario
 
-GAP, HEIGHT = 0.8, 12.0   # m: the gap, and the wall's least length
+GAP, HEIGHT = 0.8, 12.0  # m: the gap, and the wall's least length
 
 
 def _team(cfg) -> np.ndarray:

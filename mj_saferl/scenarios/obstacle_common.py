@@ -1,13 +1,14 @@
 """What the obstacle scenarios share: team grids spaced for Assumption 2.4, clearance from obstacles, and
 seeded rejection sampling of free points among them."""
+
 from __future__ import annotations
 
 import numpy as np
 
 from ..config import ConfigError
 
-GOAL_SPACING = 1.05   # x R: grid spacing of the teams (Assumption 2.4 with 5 % slack)
-CLEARANCE = 0.3       # m beyond r_o: sampled starts and goals keep this far from every obstacle surface
+GOAL_SPACING = 1.05  # x R: grid spacing of the teams (Assumption 2.4 with 5 % slack)
+CLEARANCE = 0.3  # m beyond r_o: sampled starts and goals keep this far from every obstacle surface
 
 
 def grid(n: int, cols: int, spacing: float) -> np.ndarray:
@@ -16,8 +17,16 @@ def grid(n: int, cols: int, spacing: float) -> np.ndarray:
     return np.column_stack([(k % cols) * spacing, (k // cols) * spacing]).astype(float)
 
 
-def sample_free(n: int, half: tuple[float, float], separation: float, obstacles, clearance: float,
-                rng: np.random.Generator, what: str, scenario: str) -> np.ndarray:
+def sample_free(
+    n: int,
+    half: tuple[float, float],
+    separation: float,
+    obstacles,
+    clearance: float,
+    rng: np.random.Generator,
+    what: str,
+    scenario: str,
+) -> np.ndarray:
     """n points uniform in the rectangle, pairwise > separation apart and > clearance from every obstacle
     surface (sequential rejection with a cell grid: O(n) expected)."""
     from ..core.obstacles import pack, surface_distance
@@ -39,6 +48,8 @@ def sample_free(n: int, half: tuple[float, float], separation: float, obstacles,
             cells.setdefault(key, []).append(i)
             break
         else:
-            raise ConfigError(f"robots: could not place {n} {what} {separation:g} m apart among the obstacles of "
-                              f"scenario {scenario}; expected fewer robots")
+            raise ConfigError(
+                f"robots: could not place {n} {what} {separation:g} m apart among the obstacles of "
+                f"scenario {scenario}; expected fewer robots"
+            )
     return pts

@@ -1,4 +1,5 @@
 """The paper's scenario (Section IV): goals equally spaced on a circle, random starts in a square."""
+
 from __future__ import annotations
 
 import math
@@ -15,10 +16,12 @@ def check(cfg) -> None:
     n = cfg.robots
     if cfg.starts is None and n > 1:
         box = start_box(cfg)
-        if n * (cfg.start_separation ** 2) * 0.9 > (2 * box) ** 2:
-            raise ConfigError(f"start_box: got {box!r}, too small to place {n} starts "
-                              f"{cfg.start_separation:g} apart; expected >= "
-                              f"{math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}")
+        if n * (cfg.start_separation**2) * 0.9 > (2 * box) ** 2:
+            raise ConfigError(
+                f"start_box: got {box!r}, too small to place {n} starts "
+                f"{cfg.start_separation:g} apart; expected >= "
+                f"{math.sqrt(n * 0.9) * cfg.start_separation / 2:.3g}"
+            )
 
 
 @register_scenario("paper", "goals equally spaced on a circle, random starts in a square (Section IV)", check=check)
@@ -34,6 +37,8 @@ def layout(cfg, rng):
                 starts[1] = c
                 break
         else:
-            raise ConfigError(f"close_start: could not place robot 1 {cfg.close_start:g} m from robot 0 clear of "
-                              f"the others; expected a larger start_box")
+            raise ConfigError(
+                f"close_start: could not place robot 1 {cfg.close_start:g} m from robot 0 clear of "
+                f"the others; expected a larger start_box"
+            )
     return starts, circle(cfg), None

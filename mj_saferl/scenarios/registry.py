@@ -8,6 +8,7 @@ it seeds from cfg.seed itself; goals must not depend on ``rng`` (validation comp
 to the generator changes the layouts of the same seeds, so that an old config.toml is refused instead of
 silently running a different episode.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,28 +22,32 @@ Layout = Callable[..., tuple]
 @dataclass(frozen=True)
 class Scenario:
     name: str
-    layout: Layout                          # (cfg, rng) -> (starts (N, 2), goals (N, 2), headings (N,) | None)
+    layout: Layout  # (cfg, rng) -> (starts (N, 2), goals (N, 2), headings (N,) | None)
     description: str = ""
     version: int = 1
-    check: Callable | None = None           # (cfg) -> None, raises ConfigError: checks before any layout is drawn
-    obstacles: Callable | None = None       # (cfg) -> the scenario's static obstacles (core.obstacles.Obstacle)
+    check: Callable | None = None  # (cfg) -> None, raises ConfigError: checks before any layout is drawn
+    obstacles: Callable | None = None  # (cfg) -> the scenario's static obstacles (core.obstacles.Obstacle)
 
 
 SCENARIOS: dict[str, Scenario] = {}
 
 
-def register_scenario(name: str, description: str = "", version: int = 1, check: Callable | None = None,
-                      obstacles: Callable | None = None):
+def register_scenario(
+    name: str, description: str = "", version: int = 1, check: Callable | None = None, obstacles: Callable | None = None
+):
     """Decorator: ``@register_scenario("ring") def layout(cfg, rng): ...`` makes ``scenario = "ring"`` work
     in this process. For spawn / Ray workers name it by import path instead: ``scenario = "pkg.mod:layout"``
     (the function may carry ``version`` / ``description`` / ``check`` / ``obstacles`` attributes).
     obstacles: (cfg) -> the scenario's static obstacles; its layout must keep starts and goals clear of them."""
+
     def deco(fn: Layout) -> Layout:
         if name in SCENARIOS and SCENARIOS[name].layout is not fn:
             raise ValueError(f"scenario: {name!r} is already registered")
-        SCENARIOS[name] = Scenario(name, fn, description or (fn.__doc__ or name).strip().splitlines()[0],
-                                   int(version), check, obstacles)
+        SCENARIOS[name] = Scenario(
+            name, fn, description or (fn.__doc__ or name).strip().splitlines()[0], int(version), check, obstacles
+        )
         return fn
+
     return deco
 
 
@@ -57,10 +62,18 @@ def get_scenario(name: str) -> Scenario:
         fn = import_path(name, "scenario")
         if not callable(fn):
             raise ConfigError(f"scenario: got {name!r}, which is not callable; expected layout(cfg, rng)")
-        return Scenario(name, fn, (fn.__doc__ or name).strip().splitlines()[0], int(getattr(fn, "version", 1)),
-                        getattr(fn, "check", None), getattr(fn, "obstacles", None))
-    raise ConfigError(f"scenario: got {name!r}{_suggest(name, SCENARIOS)}, expected one of {sorted(SCENARIOS)} "
-                      "or an import path 'package.module:layout'")
+        return Scenario(
+            name,
+            fn,
+            (fn.__doc__ or name).strip().splitlines()[0],
+            int(getattr(fn, "version", 1)),
+            getattr(fn, "check", None),
+            getattr(fn, "obstacles", None),
+        )
+    raise ConfigError(
+        f"scenario: got {name!r}{_suggest(name, SCENARIOS)}, expected one of {sorted(SCENARIOS)} "
+        "or an import path 'package.module:layout'"
+    )
 
 
 def checked_layout(sc: Scenario, cfg, rng: np.random.Generator):

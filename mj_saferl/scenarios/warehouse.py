@@ -1,4 +1,5 @@
 """Warehouse: a grid of shelves (2 m x 0.5 m boxes, 1.5 m aisles), random starts and goals in the aisles."""
+
 from __future__ import annotations
 
 import math
@@ -30,7 +31,15 @@ def layout(cfg, rng):
 
     _, half = shelves(cfg)
     obs, clear = episode_obstacles(cfg), obstacle_safety_distance(cfg) + CLEARANCE
-    goals = sample_free(cfg.robots, half, GOAL_SPACING * cfg.detection_radius, obs, clear,
-                        np.random.default_rng([cfg.seed, 1]), "goals", "warehouse")   # their own stream
+    goals = sample_free(
+        cfg.robots,
+        half,
+        GOAL_SPACING * cfg.detection_radius,
+        obs,
+        clear,
+        np.random.default_rng([cfg.seed, 1]),
+        "goals",
+        "warehouse",
+    )  # their own stream
     starts = sample_free(cfg.robots, half, cfg.start_separation, obs, clear, rng, "starts", "warehouse")
     return starts, goals, None

@@ -7,6 +7,7 @@ fig_weights.png        every robot's critic weights over time         (Figs 4 / 
 
 Robot colours are :func:`mj_saferl.render.robot_colors`, the same as in the video.
 """
+
 from __future__ import annotations
 
 import os
@@ -110,8 +111,11 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
             ax.axvline(a, color="0.6", ls=":", lw=0.8)
         ax.plot([], [], color="0.6", ls=":", lw=0.8, label="a robot arrives (leaves the scene)")
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel(r"max formation error $\max_i\|\tilde z_i\|$ [m]" if not run.robot.heading
-                  else r"max state error $\max_i\|\tilde z_i\|$")
+    ax.set_ylabel(
+        r"max formation error $\max_i\|\tilde z_i\|$ [m]"
+        if not run.robot.heading
+        else r"max state error $\max_i\|\tilde z_i\|$"
+    )
     ax.set_title(_title(run, "Formation error"), fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
@@ -121,7 +125,7 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
     d = np.asarray(run.min_distance, dtype=float)
     ok = np.isfinite(d)
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.8), gridspec_kw={"width_ratios": [3, 2]})
-    phys = run.summary.get("min_distance")   # over every physics step and pair (the audit; summary.json)
+    phys = run.summary.get("min_distance")  # over every physics step and pair (the audit; summary.json)
     k = int(np.argmin(np.where(ok, d, np.inf))) if ok.any() else None
     span = (float(t[0]), float(t[-1]))
     for ax, zoom in zip(axes, (False, True)):
@@ -129,18 +133,37 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
         ax.axhline(run.r, color="tab:red", ls="--", lw=1.2, label=f"safety distance r = {run.r:g} m")
         ax.axhline(run.R, color="tab:blue", ls="-.", lw=1.2, label=f"detection radius R = {run.R:g} m")
         if phys is not None:
-            ax.axhline(phys, color="tab:green", ls=":", lw=1.4,
-                       label=f"minimum over every physics step {phys:.4f} m (summary.json)")
+            ax.axhline(
+                phys,
+                color="tab:green",
+                ls=":",
+                lw=1.4,
+                label=f"minimum over every physics step {phys:.4f} m (summary.json)",
+            )
         if k is not None:
-            ax.plot(t[k], d[k], "o", color="tab:red" if d[k] <= run.r else "k", ms=4,
-                    label=f"logged minimum {d[k]:.4f} m at t = {t[k]:.2f} s")
-        if run.goal_regions and not ok.all():   # fewer than two robots left in the scene: no pair to measure
-            ax.fill_between(t, 0, 1, where=~ok, transform=ax.get_xaxis_transform(), color="0.9", lw=0,
-                            label="fewer than two robots in the scene")
+            ax.plot(
+                t[k],
+                d[k],
+                "o",
+                color="tab:red" if d[k] <= run.r else "k",
+                ms=4,
+                label=f"logged minimum {d[k]:.4f} m at t = {t[k]:.2f} s",
+            )
+        if run.goal_regions and not ok.all():  # fewer than two robots left in the scene: no pair to measure
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=~ok,
+                transform=ax.get_xaxis_transform(),
+                color="0.9",
+                lw=0,
+                label="fewer than two robots in the scene",
+            )
         ax.set_ylim(bottom=0)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("time t [s]")
-        if zoom and k is not None:   # around the closest approach: from the start to twice its time
+        if zoom and k is not None:  # around the closest approach: from the start to twice its time
             hi = min(span[1], max(2.0 * (t[k] - span[0]), 0.1 * (span[1] - span[0]))) + span[0]
             ax.set_xlim(span[0], hi)
             inside = ok & (t <= hi)
@@ -149,8 +172,9 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
         else:
             ax.set_xlim(*span)
             ax.set_ylabel("minimum distance between robots [m]")
-            ax.set_title(_title(run, "Closest pair of robots" + (" (active robots)" if run.goal_regions else "")),
-                         fontsize=10)
+            ax.set_title(
+                _title(run, "Closest pair of robots" + (" (active robots)" if run.goal_regions else "")), fontsize=10
+            )
     axes[1].legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     save(fig, "fig_min_distance.png")
 
@@ -161,7 +185,7 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
     from ..scenarios import episode_obstacles
 
     obstacles = episode_obstacles(run.cfg)
-    for o in obstacles:   # static obstacles, as the scene has them (discs drawn round)
+    for o in obstacles:  # static obstacles, as the scene has them (discs drawn round)
         if o.kind == "disc":
             ax.add_patch(plt.Circle(o.centre, o.radius, fc="0.55", ec="0.3", lw=0.8, zorder=1))
         else:
@@ -175,14 +199,15 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, color=colors[i], alpha=0.12, lw=0))
             ax.add_patch(plt.Circle(run.goals[i], run.cfg.goal_radius, fill=False, ec=colors[i], lw=0.8, ls="--"))
     ax.scatter(P[0, :, 0], P[0, :, 1], s=28, c=colors, marker="o", edgecolors="k", linewidths=0.6, zorder=3)
-    ax.scatter(run.goals[:, 0], run.goals[:, 1], s=60, c=colors, marker="*", edgecolors="k", linewidths=0.6,
-               zorder=3)
+    ax.scatter(run.goals[:, 0], run.goals[:, 1], s=60, c=colors, marker="*", edgecolors="k", linewidths=0.6, zorder=3)
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles = [Line2D([], [], marker="o", ls="", mfc="w", mec="k", label="start"),
-               Line2D([], [], marker="*", ms=10, ls="", mfc="w", mec="k", label="goal"),
-               Line2D([], [], color="0.3", lw=1.2, label="path")]
+    handles = [
+        Line2D([], [], marker="o", ls="", mfc="w", mec="k", label="start"),
+        Line2D([], [], marker="*", ms=10, ls="", mfc="w", mec="k", label="goal"),
+        Line2D([], [], color="0.3", lw=1.2, label="path"),
+    ]
     if run.goal_regions:
         handles.append(Patch(fc="0.85", ec="0.4", ls="--", label=f"goal region (radius {run.cfg.goal_radius:g} m)"))
     if obstacles:
@@ -198,12 +223,11 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
     save(fig, "fig_trajectories.png")
 
     # (4) critic weights (Figs 4 / 8): one small panel per component, one line per robot
-    W = np.asarray(run.log["weights"], dtype=float)        # (T, N, eta)
+    W = np.asarray(run.log["weights"], dtype=float)  # (T, N, eta)
     eta = W.shape[2]
     ncols = 3 if eta <= 3 else 5
     nrows = int(np.ceil(eta / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols + 1.6, 2.1 * nrows + 0.6), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols + 1.6, 2.1 * nrows + 0.6), sharex=True, squeeze=False)
     names = _component_names(eta)
     for j, ax in enumerate(axes.ravel()):
         if j >= eta:
@@ -214,8 +238,9 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
         if run.goal_regions and np.any(np.isfinite(arrivals)):
             for i in np.flatnonzero(np.isfinite(arrivals)):
                 ax.axvline(arrivals[i], color=colors[i], ls=":", lw=0.8, alpha=0.8)
-        ax.set_title(rf"$\hat W_{{i,{j + 1}}}$ ({names[j]})" if j < len(names) else rf"$\hat W_{{i,{j + 1}}}$",
-                     fontsize=8)
+        ax.set_title(
+            rf"$\hat W_{{i,{j + 1}}}$ ({names[j]})" if j < len(names) else rf"$\hat W_{{i,{j + 1}}}$", fontsize=8
+        )
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
         if j // ncols == nrows - 1 or j + ncols >= eta:
@@ -226,7 +251,6 @@ def _draw(run, plt, colors, t, arrivals, save) -> None:
     if run.goal_regions:
         handles.append(Line2D([], [], color="0.3", ls=":", lw=1, label="its arrival"))
     fig.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 0.95), frameon=False)
-    fig.suptitle(_title(run, f"Critic weights: {eta} components (panels), one line per robot (colour)"),
-                 fontsize=10)
+    fig.suptitle(_title(run, f"Critic weights: {eta} components (panels), one line per robot (colour)"), fontsize=10)
     fig.tight_layout()
     save(fig, "fig_weights.png")

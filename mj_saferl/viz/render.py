@@ -21,6 +21,7 @@ imported, usually long before a video is asked for, so this module makes the con
 (``mujoco.egl`` / ``mujoco.osmesa``) and drives ``MjrContext`` / ``MjvScene`` the way
 ``mujoco.Renderer`` does.
 """
+
 from __future__ import annotations
 
 import colorsys
@@ -48,8 +49,18 @@ class RenderError(RuntimeError):
 
 # ten well separated hues (the usual "category 10" set); beyond ten robots, evenly spaced hues
 # category-10 with its grey replaced by navy: grey is how arrived (faded) robots look
-_BASE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
-                "#8c564b", "#e377c2", "#1a1a66", "#bcbd22", "#17becf")
+_BASE_COLORS = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#1a1a66",
+    "#bcbd22",
+    "#17becf",
+)
 
 
 def robot_colors(n: int) -> np.ndarray:
@@ -59,7 +70,7 @@ def robot_colors(n: int) -> np.ndarray:
     alternating lightness, so neighbouring indices stay distinguishable.
     """
     if n <= len(_BASE_COLORS):
-        return np.array([[int(h[k:k + 2], 16) / 255.0 for k in (1, 3, 5)] for h in _BASE_COLORS[:n]]).reshape(n, 3)
+        return np.array([[int(h[k : k + 2], 16) / 255.0 for k in (1, 3, 5)] for h in _BASE_COLORS[:n]]).reshape(n, 3)
     out = np.empty((n, 3))
     for i in range(n):
         hue = (i * 0.618033988749895) % 1.0
@@ -91,17 +102,20 @@ print("ok")
 
 
 def _install_hint() -> str:
-    return ("install one of them: on Debian/Ubuntu `sudo apt-get install libegl1` (EGL, preferred) or "
-            "`sudo apt-get install libosmesa6` (OSMesa, software rendering), then retry; "
-            "MUJOCO_GL=egl or MUJOCO_GL=osmesa forces one")
+    return (
+        "install one of them: on Debian/Ubuntu `sudo apt-get install libegl1` (EGL, preferred) or "
+        "`sudo apt-get install libosmesa6` (OSMesa, software rendering), then retry; "
+        "MUJOCO_GL=egl or MUJOCO_GL=osmesa forces one"
+    )
 
 
 def _probe(backend: str) -> tuple[bool, str]:
     """Can a fresh Python make a MuJoCo GL context with this backend? (ok, reason if not)."""
     env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
     try:
-        p = subprocess.run([sys.executable, "-c", _PROBE, backend], env=env, capture_output=True, text=True,
-                           timeout=120)
+        p = subprocess.run(
+            [sys.executable, "-c", _PROBE, backend], env=env, capture_output=True, text=True, timeout=120
+        )
     except (OSError, subprocess.TimeoutExpired) as exc:
         return False, f"probe failed: {exc}"
     if p.returncode == 0 and p.stdout.strip().endswith("ok"):
@@ -121,8 +135,10 @@ def gl_backend() -> str:
     user = os.environ.get("MUJOCO_GL", "").strip().lower()
     if user:
         if user not in _USER_BACKENDS:
-            raise RenderError(f"MUJOCO_GL={user!r} is not an offscreen OpenGL backend MuJoCo knows; expected "
-                              "'egl' or 'osmesa' (or unset it to choose automatically: EGL, then OSMesa)")
+            raise RenderError(
+                f"MUJOCO_GL={user!r} is not an offscreen OpenGL backend MuJoCo knows; expected "
+                "'egl' or 'osmesa' (or unset it to choose automatically: EGL, then OSMesa)"
+            )
         return user
     platform = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
     if "OpenGL" in sys.modules and platform:
@@ -138,8 +154,13 @@ def gl_backend() -> str:
         reasons.append(f"{b}: {why}")
     if not candidates:
         reasons.append(f"PyOpenGL is already loaded for PYOPENGL_PLATFORM={platform!r}")
-    raise RenderError("offscreen rendering needs OpenGL, but neither EGL nor OSMesa works here ("
-                      + "; ".join(reasons) + "). To make videos, " + _install_hint() + ".")
+    raise RenderError(
+        "offscreen rendering needs OpenGL, but neither EGL nor OSMesa works here ("
+        + "; ".join(reasons)
+        + "). To make videos, "
+        + _install_hint()
+        + "."
+    )
 
 
 def _gl_context(width: int, height: int):
@@ -152,12 +173,12 @@ def _gl_context(width: int, height: int):
         ctx.make_current()
     except Exception as exc:  # ImportError, RuntimeError, PyOpenGL errors
         hint = _install_hint() if backend in _BACKENDS else "set MUJOCO_GL=egl or MUJOCO_GL=osmesa"
-        raise RenderError(f"cannot create a {backend} OpenGL context ({type(exc).__name__}: {exc}); "
-                          f"{hint}") from None
+        raise RenderError(f"cannot create a {backend} OpenGL context ({type(exc).__name__}: {exc}); {hint}") from None
     return ctx
 
 
 # -- the replayed run ---------------------------------------------------------------------------------
+
 
 class _Run:
     """What a replay needs from a run: config, summary, log arrays, goals, and the scene (path or XML)."""
@@ -181,8 +202,9 @@ class _Run:
         elif hasattr(source, "log") and hasattr(source, "config"):
             self.cfg, self.summary, self.log = source.config, source.summary, source.log
             out = getattr(source, "out", None)
-            self.model_path = Path(out) / "model.xml" if out is not None and (Path(out) / "model.xml").is_file() \
-                else None
+            self.model_path = (
+                Path(out) / "model.xml" if out is not None and (Path(out) / "model.xml").is_file() else None
+            )
             self.name = Path(out).name if out is not None else f"{self.cfg.dynamics}-x{self.cfg.robots}"
         else:
             raise TypeError(f"source: got {type(source).__name__}, expected a run directory path or an EpisodeResult")
@@ -191,8 +213,11 @@ class _Run:
         self.positions = np.asarray(self.log["positions"], dtype=float)
         self.n = self.positions.shape[1]
         self.headings = np.asarray(self.log["headings"], dtype=float) if "headings" in self.log else None
-        self.active = np.asarray(self.log["active"], dtype=bool) if "active" in self.log else \
-            np.ones(self.positions.shape[:2], dtype=bool)
+        self.active = (
+            np.asarray(self.log["active"], dtype=bool)
+            if "active" in self.log
+            else np.ones(self.positions.shape[:2], dtype=bool)
+        )
         self.min_distance = np.asarray(self.log["min_distance"], dtype=float)
         eta = int(np.asarray(self.log["weights"]).shape[2]) if "weights" in self.log else 1
         self.goals = np.asarray(make_episode(self.cfg, eta).goals, dtype=float)
@@ -201,7 +226,7 @@ class _Run:
         from ..robots import get_robot
 
         self.robot = get_robot(self.cfg.dynamics)
-        self.goal_regions = self.robot.removes_at_goal          # arrivals leave the scene: regions, "arrived"
+        self.goal_regions = self.robot.removes_at_goal  # arrivals leave the scene: regions, "arrived"
         self.heading_marker = bool(self.robot.render.get("heading_marker", self.robot.heading))
 
     def scene_spec(self):
@@ -213,16 +238,24 @@ class _Run:
                 spec.compile()
                 return spec
             except Exception as exc:  # noqa: BLE001 - MuJoCo's parse / compile errors
-                raise RunDirError(f"run directory: {self.model_path} does not load in MuJoCo "
-                                  f"({' '.join(str(exc).split())[:200]}); expected the model.xml mj-saferl run "
-                                  "wrote") from None
+                raise RunDirError(
+                    f"run directory: {self.model_path} does not load in MuJoCo "
+                    f"({' '.join(str(exc).split())[:200]}); expected the model.xml mj-saferl run "
+                    "wrote"
+                ) from None
         from ..sim import build_scene_xml
 
         from ..scenarios import episode_obstacles
 
-        xml = build_scene_xml(self.robot, self.n, self.r / 2, self.cfg.timestep, 8.0,
-                              Path(self.cfg.robot_file) if self.cfg.robot_file else None,
-                              obstacles=episode_obstacles(self.cfg))
+        xml = build_scene_xml(
+            self.robot,
+            self.n,
+            self.r / 2,
+            self.cfg.timestep,
+            8.0,
+            Path(self.cfg.robot_file) if self.cfg.robot_file else None,
+            obstacles=episode_obstacles(self.cfg),
+        )
         return mujoco.MjSpec.from_string(xml)
 
     def index_at(self, t):
@@ -234,7 +267,7 @@ class RunDirError(ConfigError):
     """A run directory (or its files) that cannot be replayed: named, with what is wrong."""
 
 
-LOG_KEYS = ("time", "positions", "min_distance", "max_error", "weights")   # what replays and figures read
+LOG_KEYS = ("time", "positions", "min_distance", "max_error", "weights")  # what replays and figures read
 
 
 def _read_summary(path: Path) -> dict:
@@ -244,8 +277,9 @@ def _read_summary(path: Path) -> dict:
     try:
         s = json.loads(path.read_text(encoding="utf-8"), parse_constant=bad_constant)
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise RunDirError(f"run directory: {path} is not valid JSON ({type(exc).__name__}: "
-                          f"{' '.join(str(exc).split())[:120]})") from None
+        raise RunDirError(
+            f"run directory: {path} is not valid JSON ({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
+        ) from None
     if not isinstance(s, dict):
         raise RunDirError(f"run directory: {path} holds a {type(s).__name__}, expected a JSON object")
     return s
@@ -256,8 +290,10 @@ def _read_log(path: Path) -> dict:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except Exception as exc:  # noqa: BLE001 - zipfile / zlib / numpy format errors of a damaged file
-        raise RunDirError(f"run directory: {path} cannot be read ({type(exc).__name__}: "
-                          f"{' '.join(str(exc).split())[:120]}); expected the log.npz mj-saferl run wrote") from None
+        raise RunDirError(
+            f"run directory: {path} cannot be read ({type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:120]}); expected the log.npz mj-saferl run wrote"
+        ) from None
 
 
 def _check_log(log: dict, cfg, name: str) -> None:
@@ -270,12 +306,12 @@ def _check_log(log: dict, cfg, name: str) -> None:
     if T < 1:
         raise RunDirError(f"log of {name}: time has shape {t.shape}, expected (T,) with T >= 1")
     N = cfg.robots
-    want = {"positions": (T, N, 2), "min_distance": (T,), "max_error": (T,), "active": (T, N),
-            "headings": (T, N)}
+    want = {"positions": (T, N, 2), "min_distance": (T,), "max_error": (T,), "active": (T, N), "headings": (T, N)}
     for k, shape in want.items():
         if k in log and np.shape(log[k]) != shape:
-            raise RunDirError(f"log of {name}: {k} has shape {np.shape(log[k])}, expected {shape} "
-                              f"(T = {T} samples, robots = {N})")
+            raise RunDirError(
+                f"log of {name}: {k} has shape {np.shape(log[k])}, expected {shape} (T = {T} samples, robots = {N})"
+            )
     W = np.asarray(log["weights"])
     if W.ndim != 3 or W.shape[:2] != (T, N):
         raise RunDirError(f"log of {name}: weights has shape {W.shape}, expected ({T}, {N}, eta)")
@@ -286,16 +322,18 @@ def _check_log(log: dict, cfg, name: str) -> None:
         bad = ~np.isfinite(a.reshape(T, -1)).all(axis=1)
         if bad.any():
             k0 = int(np.argmax(bad))
-            raise RunDirError(f"log of {name}: {k} is not finite from sample {k0} on; expected finite values "
-                              "(a run that stopped non-finite has nothing to draw after that)")
+            raise RunDirError(
+                f"log of {name}: {k} is not finite from sample {k0} on; expected finite values "
+                "(a run that stopped non-finite has nothing to draw after that)"
+            )
     if np.any(np.diff(t) < 0):
         raise RunDirError(f"log of {name}: time decreases, expected non-decreasing sample times")
 
 
-MAX_SIDE = 4096          # pixels, width and height (even: H.264 with yuv420p)
+MAX_SIDE = 4096  # pixels, width and height (even: H.264 with yuv420p)
 MAX_FPS = 240.0
 MAX_VIDEO_SECONDS = 3600.0
-MAX_FRAMES = 100_000     # ~1 h at 30 fps
+MAX_FRAMES = 100_000  # ~1 h at 30 fps
 
 
 def check_video_size(width, height, fps, video_seconds=None, prefix: str = "") -> None:
@@ -310,14 +348,16 @@ def check_video_size(width, height, fps, video_seconds=None, prefix: str = "") -
         if not 0 < video_seconds <= MAX_VIDEO_SECONDS:
             raise ConfigError(f"{k}: got {video_seconds!r}, expected > 0 and <= {MAX_VIDEO_SECONDS:g} s")
         if round(video_seconds * fps) > MAX_FRAMES:
-            raise ConfigError(f"{k}: {video_seconds:g} s at {fps:g} fps is {round(video_seconds * fps):,} frames, "
-                              f"expected at most {MAX_FRAMES:,}")
+            raise ConfigError(
+                f"{k}: {video_seconds:g} s at {fps:g} fps is {round(video_seconds * fps):,} frames, "
+                f"expected at most {MAX_FRAMES:,}"
+            )
 
 
-HUD_PASSES = 3          # overlay passes per text block: the floor under it from ~50 % to ~15 % of its brightness
-MAX_ID_LABELS = 40      # robots labelled with their index in video frames (more would clutter)
-QUIET_FRACTION = 0.02   # motion below this fraction of the run's peak speed counts as still
-QUIET_TAIL_S = 1.0      # seconds of stillness the video keeps after the last motion
+HUD_PASSES = 3  # overlay passes per text block: the floor under it from ~50 % to ~15 % of its brightness
+MAX_ID_LABELS = 40  # robots labelled with their index in video frames (more would clutter)
+QUIET_FRACTION = 0.02  # motion below this fraction of the run's peak speed counts as still
+QUIET_TAIL_S = 1.0  # seconds of stillness the video keeps after the last motion
 
 
 def quiet_end(log_time: np.ndarray, positions: np.ndarray, active: np.ndarray | None = None) -> float:
@@ -328,7 +368,7 @@ def quiet_end(log_time: np.ndarray, positions: np.ndarray, active: np.ndarray | 
     if len(t) < 3:
         return float(t[-1])
     dt = np.diff(t)
-    v = np.linalg.norm(np.diff(positions, axis=0), axis=2) / np.maximum(dt, 1e-12)[:, None]   # (T-1, N)
+    v = np.linalg.norm(np.diff(positions, axis=0), axis=2) / np.maximum(dt, 1e-12)[:, None]  # (T-1, N)
     if active is not None:
         v = np.where(active[1:], v, 0.0)
     speed = v.max(axis=1)
@@ -339,8 +379,9 @@ def quiet_end(log_time: np.ndarray, positions: np.ndarray, active: np.ndarray | 
     return float(min(t[-1], t[moving[-1] + 1] + QUIET_TAIL_S))
 
 
-def frame_times(log_time: np.ndarray, fps: float, video_seconds: float | None, t_end: float | None = None
-                ) -> np.ndarray:
+def frame_times(
+    log_time: np.ndarray, fps: float, video_seconds: float | None, t_end: float | None = None
+) -> np.ndarray:
     """Simulation times of the video frames: round(video_seconds * fps) frames evenly over the log up to t_end
     (default the log's end; see :func:`quiet_end`).
 
@@ -386,8 +427,8 @@ def _nice_step(span: float) -> float:
     raw = span / 10
     k = np.floor(np.log10(raw))
     for m in (1, 2, 5, 10):
-        if m * 10 ** k >= raw:
-            return float(m * 10 ** k)
+        if m * 10**k >= raw:
+            return float(m * 10**k)
     return float(10 ** (k + 1))
 
 
@@ -407,10 +448,18 @@ class ReplayRenderer:
 
     _Z_GRID, _Z_REGION, _Z_DETECT, _Z_TRAIL, _Z_SAFETY, _Z_MARK = 0.002, 0.006, 0.010, 0.014, 0.022, 0.026
 
-    def __init__(self, source, width: int = 1280, height: int = 720, show_detection: bool = False,
-                 shadows: bool = False, trail_seconds: float | None = None, antialias: bool = False,
-                 trail_segments: int | None = None):
-        gl_backend()        # before importing mujoco: an invalid MUJOCO_GL fails here with a clear message
+    def __init__(
+        self,
+        source,
+        width: int = 1280,
+        height: int = 720,
+        show_detection: bool = False,
+        shadows: bool = False,
+        trail_seconds: float | None = None,
+        antialias: bool = False,
+        trail_segments: int | None = None,
+    ):
+        gl_backend()  # before importing mujoco: an invalid MUJOCO_GL fails here with a clear message
         import mujoco
 
         for name, v in (("width", width), ("height", height)):
@@ -428,8 +477,13 @@ class ReplayRenderer:
         # framing: every start, goal and visited point, plus the discs that may stick out
         pts = np.concatenate([run.positions.reshape(-1, 2), run.goals])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        pad = max(0.06 * float(np.max(hi - lo)), 2 * run.r, run.cfg.goal_radius if run.goal_regions else 0.0,
-                  run.R if show_detection else 0.0, 0.2)
+        pad = max(
+            0.06 * float(np.max(hi - lo)),
+            2 * run.r,
+            run.cfg.goal_radius if run.goal_regions else 0.0,
+            run.R if show_detection else 0.0,
+            0.2,
+        )
         lo, hi = lo - pad, hi + pad
         aspect = self.width / self.height
         # text boxes: top-left (state, 3-4 lines), top-right (key, 1-2 lines), bottom-left (run, 1 line).
@@ -444,7 +498,7 @@ class ReplayRenderer:
         px = view_h / self.height
         centre = (lo + hi) / 2 + np.array([0.0, (top_px - bottom_px) / 2 * px])
         self.view = (centre, view_h)
-        px = view_h / self.height          # metres per pixel
+        px = view_h / self.height  # metres per pixel
         self.metres_per_pixel = px
         self.grid_step = _nice_step(view_h * 0.75)
 
@@ -460,8 +514,11 @@ class ReplayRenderer:
         rt = run.robot
         self._qx = np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[0])).id] for i in range(n)])
         self._qy = np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[1])).id] for i in range(n)])
-        self._qyaw = (np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[2])).id] for i in range(n)])
-                      if run.headings is not None else None)
+        self._qyaw = (
+            np.array([m.jnt_qposadr[m.joint(robot_name(i, rt.joints[2])).id] for i in range(n)])
+            if run.headings is not None
+            else None
+        )
         base = np.array([m.body(robot_name(i, rt.body)).id for i in range(n)])
         # slide qpos = world position - (body's rest position - joint ref); model.xml has ref = rest position
         self._offset = m.body_pos[base, :2] - np.stack([m.qpos0[self._qx], m.qpos0[self._qy]], axis=1)
@@ -471,7 +528,7 @@ class ReplayRenderer:
         self._heading = np.array([m.geom(f"viz{i}_heading").id for i in range(n)]) if run.heading_marker else None
         K = self.trail_segments
         self._trail = np.array([[m.geom(f"viz{i}_trail{k}").id for k in range(K)] for i in range(n)])
-        m.geom_sameframe[self._trail.ravel()] = 0       # positions written per frame into geom_pos/quat
+        m.geom_sameframe[self._trail.ravel()] = 0  # positions written per frame into geom_pos/quat
         self._rgba_active = m.geom_rgba.copy()
         self._rgba_hull_faded = np.concatenate([_blend(self.colors, 0.35), np.ones((n, 1))], axis=1)
         self._trail_width = 2.5 * px
@@ -489,7 +546,7 @@ class ReplayRenderer:
         for f in ("mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_HAZE", "mjRND_FOG"):
             self._scene.flags[getattr(mujoco.mjtRndFlag, f)] = False
         self._opt = mujoco.MjvOption()
-        self._opt.sitegroup[2] = 0   # model.xml's goal sites: the frame draws its own goal markers
+        self._opt.sitegroup[2] = 0  # model.xml's goal sites: the frame draws its own goal markers
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = m.camera("top").id
@@ -515,23 +572,38 @@ class ReplayRenderer:
         vis.headlight.diffuse = [0.0, 0.0, 0.0]
         vis.headlight.specular = [0.0, 0.0, 0.0]
         if shadows:
-            spec.worldbody.add_light(name="viz_sun", pos=[centre[0] - 3, centre[1] - 3, 15], dir=[0.2, 0.2, -1],
-                                     castshadow=True, diffuse=[0.3, 0.3, 0.3])
+            spec.worldbody.add_light(
+                name="viz_sun",
+                pos=[centre[0] - 3, centre[1] - 3, 15],
+                dir=[0.2, 0.2, -1],
+                castshadow=True,
+                diffuse=[0.3, 0.3, 0.3],
+            )
         half_w, half_h = view_h * aspect / 2, view_h / 2
         floor = spec.geom("floor")
         if floor is not None:
             floor.material = ""
             floor.rgba = list(_FLOOR_RGB) + [1.0]
             floor.pos = [centre[0], centre[1], 0]
-            floor.size = [half_w * 1.1, half_h * 1.1, max(half_w, half_h)]   # 3rd: render grid spacing
+            floor.size = [half_w * 1.1, half_h * 1.1, max(half_w, half_h)]  # 3rd: render grid spacing
         cam = spec.camera("top")
         cam.pos = [centre[0], centre[1], 5.0]
         cam.fovy = float(view_h)
         cam.proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
 
         def world_geom(name, gtype, size, pos, rgba, quat=(1, 0, 0, 0)):
-            spec.worldbody.add_geom(name=name, type=gtype, size=list(size), pos=list(pos), quat=list(quat),
-                                    rgba=list(rgba), contype=0, conaffinity=0, group=0, mass=0)
+            spec.worldbody.add_geom(
+                name=name,
+                type=gtype,
+                size=list(size),
+                pos=list(pos),
+                quat=list(quat),
+                rgba=list(rgba),
+                contype=0,
+                conaffinity=0,
+                group=0,
+                mass=0,
+            )
 
         # grid lines every grid_step metres (light grey)
         step = self.grid_step
@@ -545,47 +617,89 @@ class ReplayRenderer:
             c = 0.78 if abs(y) < 1e-9 else 0.86
             world_geom(f"viz_gridy{k}", G.mjGEOM_BOX, (half_w, lw, 1e-4), (centre[0], y, self._Z_GRID), (c, c, c, 1))
 
-        hull_r = max(run.r / 2, 4.5 * px)        # robots at least ~9 px across (drawn enlarged if need be)
+        hull_r = max(run.r / 2, 4.5 * px)  # robots at least ~9 px across (drawn enlarged if need be)
         self.hull_radius = hull_r
         diamond = max(7.0 * px, 0.6 * run.r)
         starts = run.positions[0]
         K = self.trail_segments
-        trail_rgb = _blend(self.colors[:, None, :], np.linspace(0.2, 1.0, K)[None, :])   # (N, K, 3)
+        trail_rgb = _blend(self.colors[:, None, :], np.linspace(0.2, 1.0, K)[None, :])  # (N, K, 3)
         for i in range(n):
             col = list(self.colors[i])
             gx, gy = run.goals[i]
             if run.goal_regions:
-                world_geom(f"viz{i}_region", G.mjGEOM_CYLINDER, (run.cfg.goal_radius, 1e-4, 0),
-                           (gx, gy, self._Z_REGION), list(_blend(col, 0.13)) + [1.0])
-            world_geom(f"viz{i}_goal", G.mjGEOM_BOX, (diamond / 1.414, diamond / 1.414, 1e-4),
-                       (gx, gy, self._Z_MARK), col + [1.0], quat=(np.cos(np.pi / 8), 0, 0, np.sin(np.pi / 8)))
-            world_geom(f"viz{i}_start", G.mjGEOM_CYLINDER, (2.5 * px, 1e-4, 0),
-                       (starts[i, 0], starts[i, 1], self._Z_MARK), list(_blend(col, 0.6)) + [1.0])
-            zt = self._Z_TRAIL + 0.001 * (i % 8)          # crossing trails of two robots do not z-fight
+                world_geom(
+                    f"viz{i}_region",
+                    G.mjGEOM_CYLINDER,
+                    (run.cfg.goal_radius, 1e-4, 0),
+                    (gx, gy, self._Z_REGION),
+                    list(_blend(col, 0.13)) + [1.0],
+                )
+            world_geom(
+                f"viz{i}_goal",
+                G.mjGEOM_BOX,
+                (diamond / 1.414, diamond / 1.414, 1e-4),
+                (gx, gy, self._Z_MARK),
+                col + [1.0],
+                quat=(np.cos(np.pi / 8), 0, 0, np.sin(np.pi / 8)),
+            )
+            world_geom(
+                f"viz{i}_start",
+                G.mjGEOM_CYLINDER,
+                (2.5 * px, 1e-4, 0),
+                (starts[i, 0], starts[i, 1], self._Z_MARK),
+                list(_blend(col, 0.6)) + [1.0],
+            )
+            zt = self._Z_TRAIL + 0.001 * (i % 8)  # crossing trails of two robots do not z-fight
             for k in range(K):
-                world_geom(f"viz{i}_trail{k}", G.mjGEOM_BOX, (1e-3, 1e-3, 1e-4),
-                           (starts[i, 0] + 1e-3, starts[i, 1], zt), list(trail_rgb[i, k]) + [0.0])
+                world_geom(
+                    f"viz{i}_trail{k}",
+                    G.mjGEOM_BOX,
+                    (1e-3, 1e-3, 1e-4),
+                    (starts[i, 0] + 1e-3, starts[i, 1], zt),
+                    list(trail_rgb[i, k]) + [0.0],
+                )
             body = spec.body(robot_name(i, run.robot.body))
             bz = float(body.pos[2])
             hull = spec.geom(robot_name(i, run.robot.hull))
             hull.rgba = col + [1.0]
-            hull.type = G.mjGEOM_CYLINDER      # a flat disc: lit evenly from above, exactly the robot's colour
+            hull.type = G.mjGEOM_CYLINDER  # a flat disc: lit evenly from above, exactly the robot's colour
             hull.size = [hull_r, 0.02, 0]
-            for g in body.geoms:              # the robot file's own markers (e.g. the unicycle's nose)
+            for g in body.geoms:  # the robot file's own markers (e.g. the unicycle's nose)
                 if g.name != robot_name(i, run.robot.hull):
                     g.rgba = [0, 0, 0, 0]
-            body.add_geom(name=f"viz{i}_safety", type=G.mjGEOM_CYLINDER, size=[run.r, 1e-4, 0],
-                          pos=[0, 0, self._Z_SAFETY - bz], rgba=list(_blend(col, 0.35)) + [1.0],
-                          contype=0, conaffinity=0, mass=0)
-            if self.show_detection:          # translucent: overlapping discs stay visible (slower)
-                body.add_geom(name=f"viz{i}_detect", type=G.mjGEOM_CYLINDER, size=[run.R, 1e-4, 0],
-                              pos=[0, 0, self._Z_DETECT - bz], rgba=col + [0.08], contype=0, conaffinity=0, mass=0)
+            body.add_geom(
+                name=f"viz{i}_safety",
+                type=G.mjGEOM_CYLINDER,
+                size=[run.r, 1e-4, 0],
+                pos=[0, 0, self._Z_SAFETY - bz],
+                rgba=list(_blend(col, 0.35)) + [1.0],
+                contype=0,
+                conaffinity=0,
+                mass=0,
+            )
+            if self.show_detection:  # translucent: overlapping discs stay visible (slower)
+                body.add_geom(
+                    name=f"viz{i}_detect",
+                    type=G.mjGEOM_CYLINDER,
+                    size=[run.R, 1e-4, 0],
+                    pos=[0, 0, self._Z_DETECT - bz],
+                    rgba=col + [0.08],
+                    contype=0,
+                    conaffinity=0,
+                    mass=0,
+                )
             if run.heading_marker:
                 L = 1.35 * hull_r
-                body.add_geom(name=f"viz{i}_heading", type=G.mjGEOM_BOX,
-                              size=[L / 2, max(1.2 * px, 0.15 * hull_r), 1e-3],
-                              pos=[L / 2, 0, 0.025], rgba=[0.08, 0.08, 0.08, 1], contype=0, conaffinity=0,
-                              mass=0)
+                body.add_geom(
+                    name=f"viz{i}_heading",
+                    type=G.mjGEOM_BOX,
+                    size=[L / 2, max(1.2 * px, 0.15 * hull_r), 1e-3],
+                    pos=[L / 2, 0, 0.025],
+                    rgba=[0.08, 0.08, 0.08, 1],
+                    contype=0,
+                    conaffinity=0,
+                    mass=0,
+                )
 
     # -- per frame ---------------------------------------------------------------------------------
     def _set_state(self, t: float, full_trail: bool = False) -> int:
@@ -602,19 +716,19 @@ class ReplayRenderer:
         tt = np.linspace(t_from, t, K + 1)
         idx = run.index_at(tt)
         idx[-1] = k
-        pts = run.positions[idx]                   # (K+1, N, 2)
+        pts = run.positions[idx]  # (K+1, N, 2)
         a, b = pts[:-1], pts[1:]
         mid = 0.5 * (a + b)
         dv = b - a
         length = np.sqrt(np.einsum("knj,knj->kn", dv, dv))
         ang = np.arctan2(dv[..., 1], dv[..., 0])
-        ids = self._trail.T                        # (K, N)
+        ids = self._trail.T  # (K, N)
         m.geom_pos[ids, 0] = mid[..., 0]
         m.geom_pos[ids, 1] = mid[..., 1]
         m.geom_quat[ids] = _yaw_quat(ang.ravel()).reshape(K, -1, 4)
         m.geom_size[ids, 0] = 0.5 * length + 0.5 * self._trail_width
         m.geom_size[ids, 1] = 0.5 * self._trail_width
-        m.geom_rgba[ids, 3] = (length > 1e-9).astype(float)   # zero-length segments: not drawn
+        m.geom_rgba[ids, 3] = (length > 1e-9).astype(float)  # zero-length segments: not drawn
         # arrived robots: faded, no discs
         act = run.active[k]
         if self._last_active is None or not np.array_equal(act, self._last_active):
@@ -665,8 +779,11 @@ class ReplayRenderer:
         mj.mjr_render(self._rect, self._scene, self._con)
         self._label_ids(k)
         labels, values, key, info = self._text(float(t), k)
-        for grid, a, b in ((mj.mjtGridPos.mjGRID_TOPLEFT, labels, values), (mj.mjtGridPos.mjGRID_TOPRIGHT, key, ""),
-                           (mj.mjtGridPos.mjGRID_BOTTOMLEFT, info, "")):
+        for grid, a, b in (
+            (mj.mjtGridPos.mjGRID_TOPLEFT, labels, values),
+            (mj.mjtGridPos.mjGRID_TOPRIGHT, key, ""),
+            (mj.mjtGridPos.mjGRID_BOTTOMLEFT, info, ""),
+        ):
             # MuJoCo's box is translucent: on the light floor one leaves grey labels on mid-grey; each further pass
             # darkens the same box (same layout, text redrawn in place)
             for _ in range(HUD_PASSES):
@@ -683,7 +800,7 @@ class ReplayRenderer:
         (cx, cy), vh = self.view
         vw = vh * self.width / self.height
         p = run.positions[k]
-        off = 0.6 * run.r + 4 * self.metres_per_pixel                # beside the safety disc
+        off = 0.6 * run.r + 4 * self.metres_per_pixel  # beside the safety disc
         x = 0.5 + (p[:, 0] + off - cx) / vw
         y = 0.5 + (p[:, 1] + off - cy) / vh
         dark = 0.55 * self.colors
@@ -713,10 +830,20 @@ class ReplayRenderer:
             pass
 
 
-def render_video(source, out_path: str | Path, width: int = 1280, height: int = 720, fps: float = 30,
-                 video_seconds: float | None = None, show_detection: bool = False, progress: bool | None = None,
-                 shadows: bool = False, trail_seconds: float | None = None, antialias: bool = False,
-                 crf: int = 20) -> Path:
+def render_video(
+    source,
+    out_path: str | Path,
+    width: int = 1280,
+    height: int = 720,
+    fps: float = 30,
+    video_seconds: float | None = None,
+    show_detection: bool = False,
+    progress: bool | None = None,
+    shadows: bool = False,
+    trail_seconds: float | None = None,
+    antialias: bool = False,
+    crf: int = 20,
+) -> Path:
     """Write an H.264 MP4 of a recorded run, seen from above; returns the path written.
 
     source: a run directory (summary.json, config.toml, log.npz, model.xml) or an EpisodeResult.
@@ -731,11 +858,19 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
     check_video_size(width, height, fps, video_seconds)
     out_path = Path(out_path)
     if out_path.is_symlink() or out_path.is_dir() or (out_path.exists() and mp4_problem(out_path)):
-        raise ConfigError(f"out: {out_path} exists and is not an MP4 video, expected a new file name (or a video "
-                          "to replace)")   # never write a video over someone's file
+        raise ConfigError(
+            f"out: {out_path} exists and is not an MP4 video, expected a new file name (or a video to replace)"
+        )  # never write a video over someone's file
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    with ReplayRenderer(source, width, height, show_detection=show_detection, shadows=shadows,
-                        trail_seconds=trail_seconds, antialias=antialias) as rr:
+    with ReplayRenderer(
+        source,
+        width,
+        height,
+        show_detection=show_detection,
+        shadows=shadows,
+        trail_seconds=trail_seconds,
+        antialias=antialias,
+    ) as rr:
         t_end = quiet_end(rr.run.time, rr.run.positions, rr.run.active)
         times = frame_times(rr.run.time, fps, video_seconds, t_end)
         span = float(times[-1] - rr.run.time[0])
@@ -749,14 +884,23 @@ def render_video(source, out_path: str | Path, width: int = 1280, height: int = 
         # include the moov index), then renamed: a full disk never leaves a video.mp4 that does not play
         part = partial_name(out_path)
         try:
-            writer = imageio.get_writer(str(part), format="FFMPEG", mode="I", fps=fps, codec="libx264",
-                                        quality=None, pixelformat="yuv420p", macro_block_size=2,
-                                        ffmpeg_log_level="error",
-                                        output_params=["-preset", "veryfast", "-crf", str(int(crf)),
-                                                       "-movflags", "+faststart"])
+            writer = imageio.get_writer(
+                str(part),
+                format="FFMPEG",
+                mode="I",
+                fps=fps,
+                codec="libx264",
+                quality=None,
+                pixelformat="yuv420p",
+                macro_block_size=2,
+                ffmpeg_log_level="error",
+                output_params=["-preset", "veryfast", "-crf", str(int(crf)), "-movflags", "+faststart"],
+            )
         except Exception as exc:
-            raise RenderError(f"cannot start the H.264 encoder for {out_path} ({exc}); expected imageio-ffmpeg "
-                              "installed (pip install imageio-ffmpeg)") from None
+            raise RenderError(
+                f"cannot start the H.264 encoder for {out_path} ({exc}); expected imageio-ffmpeg "
+                "installed (pip install imageio-ffmpeg)"
+            ) from None
         try:
             with atomic_path(out_path, check=mp4_problem) as tmp:
                 assert tmp == part

@@ -5,6 +5,7 @@ simulation) in the run's own ``model.xml``, at real time: space pauses, ``+`` / 
 backspace restarts. Without a display the command says so in one line (the viewer needs a desktop session:
 ``DISPLAY`` or ``WAYLAND_DISPLAY`` on Linux).
 """
+
 from __future__ import annotations
 
 import os
@@ -29,12 +30,16 @@ class NoDisplayError(RenderError):
 def display_problem() -> str | None:
     """Why the interactive viewer cannot open here, or None."""
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return ("no display (DISPLAY and WAYLAND_DISPLAY are not set): the interactive viewer needs a desktop "
-                "session; `mj-saferl render RUN` makes a video instead")
+        return (
+            "no display (DISPLAY and WAYLAND_DISPLAY are not set): the interactive viewer needs a desktop "
+            "session; `mj-saferl render RUN` makes a video instead"
+        )
     gl = os.environ.get("MUJOCO_GL", "").lower()
     if gl in ("egl", "osmesa"):
-        return (f"MUJOCO_GL={gl} selects headless rendering: the interactive viewer needs MUJOCO_GL unset or "
-                "glfw; `mj-saferl render RUN` makes a video instead")
+        return (
+            f"MUJOCO_GL={gl} selects headless rendering: the interactive viewer needs MUJOCO_GL unset or "
+            "glfw; `mj-saferl render RUN` makes a video instead"
+        )
     return None
 
 
@@ -68,16 +73,22 @@ class Replay:
         from ..robots.registry import robot_name
 
         # the robot type's joint names (x, y[, heading]) and the scene's name prefix, from the registry
-        dyn = load_toml(d / "config.toml").get("dynamics", "integrator") if (d / "config.toml").is_file() \
+        dyn = (
+            load_toml(d / "config.toml").get("dynamics", "integrator")
+            if (d / "config.toml").is_file()
             else ("integrator" if self.headings is None else "unicycle")
+        )
         joints = get_robot(dyn).joints
         m = self.model
         n = self.positions.shape[1]
         self.n = n
         self.qx = np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[0])).id] for i in range(n)])
         self.qy = np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[1])).id] for i in range(n)])
-        self.qth = (np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[2])).id] for i in range(n)])
-                    if self.headings is not None and len(joints) > 2 else None)
+        self.qth = (
+            np.array([m.jnt_qposadr[m.joint(robot_name(i, joints[2])).id] for i in range(n)])
+            if self.headings is not None and len(joints) > 2
+            else None
+        )
         self.q0 = m.key_qpos[0].copy() if m.nkey else m.qpos0.copy()
 
     def qpos(self, k: int) -> np.ndarray:
@@ -118,8 +129,10 @@ def view(run_dir, speed: float = 1.0, loop: bool = False) -> None:
         elif code == KEY_BACKSPACE:
             state["restart"] = True
 
-    print(f"viewing {run_dir}: {rep.times[-1]:.2f} s, {rep.n} robots; space: pause, +/-: speed, backspace: restart",
-          flush=True)
+    print(
+        f"viewing {run_dir}: {rep.times[-1]:.2f} s, {rep.n} robots; space: pause, +/-: speed, backspace: restart",
+        flush=True,
+    )
     t_sim = float(rep.times[0])
     with mujoco.viewer.launch_passive(rep.model, rep.data, key_callback=key) as v:
         last = time.perf_counter()
