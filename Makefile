@@ -40,10 +40,11 @@ bench: $(STAMP)
 	$(PY) scripts/bench_speed.py
 	$(PY) scripts/bench_render.py
 
-# lint: ruff's lint rules (no `ruff format --check`: the tree is not ruff-formatted, see pyproject.toml) and
+# lint: ruff's lint rules, ruff's formatting (`ruff format mj_saferl tests scripts examples` fixes it) and
 # mypy over the modules outside the numba kernel
 lint: $(DEV_STAMP)
 	$(VENV)/bin/ruff check mj_saferl tests scripts examples
+	$(VENV)/bin/ruff format --check mj_saferl tests scripts examples
 	$(VENV)/bin/mypy
 
 test: lint
