@@ -595,13 +595,9 @@ def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, s
 
 
 @nb.njit(cache=True, inline="always")
-def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
-    """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
-    critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
-    faded out linearly once the goal lies to the left of them by more than eps (d^ . t^ < -eps, t^ =
-    -J G^ the roundabout's direction). A fixed-sense rotation that opposes a goal on the left balances
-    the goal's tangential pull in a new, stable standoff; gated, the robot passes on the side of its
-    goal and the symmetric standoff (goal straight behind the neighbours) still turns right."""
+def _rotation_share(d0, d1, gvx, gvy, eps, low):
+    """cos phi = d^ . G^ (0 if the goal direction (d0, d1) does not run into the neighbours' G = (gvx, gvy))
+    times clip(1 + tau / eps, low, 1), tau = d^ . (-J G^): rotation_gate (low = 0) and rotation_side (low = -1)."""
     nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
     if nd == 0.0 or ng == 0.0:
         return 1.0 if ng > 0.0 else 0.0
@@ -609,7 +605,18 @@ def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
     if cphi <= 0.0:
         return 0.0
     tau = (d0 * gvy - d1 * gvx) / (nd * ng)  # d^ . (-J G^), -J G = (G_y, -G_x)
-    return cphi * min(1.0, max(0.0, 1.0 + tau / eps))
+    return cphi * min(1.0, max(low, 1.0 + tau / eps))
+
+
+@nb.njit(cache=True, inline="always")
+def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
+    """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
+    critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
+    faded out linearly once the goal lies to the left of them by more than eps (d^ . t^ < -eps, t^ =
+    -J G^ the roundabout's direction). A fixed-sense rotation that opposes a goal on the left balances
+    the goal's tangential pull in a new, stable standoff; gated, the robot passes on the side of its
+    goal and the symmetric standoff (goal straight behind the neighbours) still turns right."""
+    return _rotation_share(d0, d1, gvx, gvy, eps, 0.0)
 
 
 @nb.njit(cache=True, inline="always")
@@ -658,14 +665,7 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     the left of the neighbours by more than eps (tau < -eps), then turning left, to the goal's side. A unicycle
     facing its goal with a neighbour ahead has no tangential goal pull to slide past it (the integrator has), so
     fading the turn to 0 there (rotation_gate) leaves a standoff (measured: dense-random seed 103)."""
-    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
-    if nd == 0.0 or ng == 0.0:
-        return 1.0 if ng > 0.0 else 0.0
-    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
-    if cphi <= 0.0:
-        return 0.0
-    tau = (d0 * gvy - d1 * gvx) / (nd * ng)  # d^ . (-J G^), -J G = (G_y, -G_x)
-    return cphi * min(1.0, max(-1.0, 1.0 + tau / eps))
+    return _rotation_share(d0, d1, gvx, gvy, eps, -1.0)
 
 
 @nb.njit(cache=True, inline="always")
