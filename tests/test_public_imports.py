@@ -1,8 +1,6 @@
 """The public imports of release 0.1 (its README and its modules, before the subpackage layout of b12f445)
 still work after the restructure; tests/test_readme.py checks the names the README of today mentions."""
 
-import importlib
-
 import pytest
 
 # every mj_saferl name the README of 0.1 mentions (git show b12f445~1:README.md)
@@ -54,18 +52,11 @@ MODULES_0_1 = [
 
 
 @pytest.mark.parametrize("name", README_0_1 + MODULES_0_1)
-def test_a_public_name_of_release_0_1_imports(name):
-    parts = name.split(".")
-    for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
-        try:
-            obj = importlib.import_module(".".join(parts[:k]))
-        except ModuleNotFoundError:
-            continue
-        for attr in parts[k:]:
-            assert hasattr(obj, attr), f"{name}: {'.'.join(parts[:k])} has no {attr!r}"
-            obj = getattr(obj, attr)
-        return
-    pytest.fail(f"{name} does not import")
+def test_a_public_name_of_release_0_1_imports(name, import_dotted):
+    try:
+        import_dotted(name)
+    except LookupError as exc:
+        pytest.fail(f"{name}: {exc}")
 
 
 def test_the_moved_modules_are_the_new_ones():

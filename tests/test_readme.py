@@ -2,7 +2,6 @@
 written, each as its own script, in order, in one fresh directory (later snippets use earlier runs); the
 examples/ extensions run as documented in CONTRIBUTING.md."""
 
-import importlib
 import os
 import re
 import subprocess
@@ -24,7 +23,7 @@ def _env(extra=()):
     }
 
 
-def test_every_mj_saferl_name_in_the_readme_imports():
+def test_every_mj_saferl_name_in_the_readme_imports(import_dotted):
     names = set(re.findall(r"\bmj_saferl(?:\.[A-Za-z_]\w*)+", README))
     names |= {
         f"{m}.{n.strip()}"
@@ -33,18 +32,10 @@ def test_every_mj_saferl_name_in_the_readme_imports():
     }
     assert len(names) > 10
     for name in sorted(names):
-        parts = name.split(".")
-        for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
-            try:
-                obj = importlib.import_module(".".join(parts[:k]))
-            except ModuleNotFoundError:
-                continue
-            for attr in parts[k:]:
-                assert hasattr(obj, attr), f"README names {name}: {'.'.join(parts[:k])} has no {attr!r}"
-                obj = getattr(obj, attr)
-            break
-        else:
-            pytest.fail(f"README names {name}, which does not import")
+        try:
+            import_dotted(name)
+        except LookupError as exc:
+            pytest.fail(f"README names {name}: {exc}")
 
 
 def test_readme_has_the_snippets_this_test_knows():
