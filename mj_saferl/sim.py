@@ -509,7 +509,8 @@ class Sim:
         from .core.kernel import write_ctrl
 
         th = self.headings() if self.has_heading else np.zeros(self.n)
-        write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), th, self.robot.drive == "unicycle")
+        cs = np.column_stack((np.cos(th), np.sin(th)))
+        write_ctrl(self.data.ctrl, self.act, np.ascontiguousarray(u, dtype=float), cs, self.robot.drive == "unicycle")
 
     def step(self, nsteps: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, nsteps)

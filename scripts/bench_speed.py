@@ -87,29 +87,30 @@ def _t_scan(reps, p, active, radius, dense, ws):
 
 
 @nb.njit
-def _t_audit(reps, p0, p1, active, P, C, ws, dense):
+def _t_audit(reps, path, active, P, C, ws, dense, nl):
     c = 0
-    for _ in range(reps):
-        nbad, (w, cnt) = kernel.audit_step(p0, p1, active, 0.0, P.r, P.R, C, ws, dense)
+    for k in range(reps):  # consecutive steps of path (K, N, 2), as the loop audits them
+        a = k % (path.shape[0] - 1)
+        nbad, (w, cnt), nl = kernel.audit_step(path[a], path[a + 1], active, 0.0, P.r, P.R, C, ws, dense, nl)
         c += cnt
     return c
 
 
 @nb.njit
-def _t_critic(reps, P, st, C, pi, pj, pd, cnt):
+def _t_critic(reps, P, st, C, pi, pj, pd, cnt, cs):
     W0 = st.W.copy()
     for _ in range(reps):
         st.W[:] = W0
-        kernel._critic_pairs(P, st, C, pi, pj, pd, cnt)
+        kernel._critic_pairs(P, st, C, pi, pj, pd, cnt, cs)
     return st.u[0, 0]
 
 
 @nb.njit
-def _t_io(reps, P, M, p, th, u):
+def _t_io(reps, P, M, p, th, u, cs):
     for _ in range(reps):
-        kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th)
+        kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th, cs)
         kernel.limit(P, u)
-        kernel.write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)
+        kernel.write_ctrl(M.ctrl, M.act, u, cs, P.drive_unicycle)
     return p[0, 0]
 
 
@@ -136,11 +137,15 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
         drive_unicycle=dyn == "unicycle",
     )
     p, th = np.zeros((n, 2)), np.zeros(n)
-    kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th)
+    cs = np.zeros((n, 2))
+    kernel._read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, p, th, cs)
     active = np.ones(n, dtype=bool)
     dense = n <= kernel.DENSE_MAX
     reach = 2 * VMAX * cfg.timestep
-    p0 = p + np.random.default_rng(0).normal(0, VMAX * cfg.timestep / 2, p.shape)
+    # a path of physics steps at the speed limit, each robot straight in a direction of its own
+    ang = np.random.default_rng(0).uniform(0, 2 * np.pi, n)
+    vel = VMAX * cfg.timestep * np.column_stack((np.cos(ang), np.sin(ang)))
+    path = p[None] + np.arange(1001)[:, None, None] * vel[None]
     ws = kernel.workspace(n)
     reps = max(20, 20000 // n)
     radius = np.inf if dense else cfg.detection_radius + reach
@@ -153,16 +158,16 @@ def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
 
     C = kernel.counters()
     scan = per(_t_scan, p, active, radius, dense, ws)
-    audit = per(_t_audit, p0, p, active, P, C, ws, dense)
+    audit = per(_t_audit, path, active, P, C, ws, dense, kernel.neighbour_list(n))
     (_, pi, pj, pd), cnt = kernel.pairs_within(p, active, radius, dense, ws)
     W = np.random.default_rng(1).normal(0, 0.1, (n, 3 if nn == 2 else 10))
     goals = mj_saferl.scenarios.goal_positions(cfg)
     st = kernel.robot_state(goals=goals, W=W, active=active, p=p, th=th)
-    critic = per(_t_critic, P, st, C, pi, pj, pd, cnt)
-    io = per(_t_io, P, M, p.copy(), th.copy(), st.u)
+    critic = per(_t_critic, P, st, C, pi, pj, pd, cnt, cs)
+    io = per(_t_io, P, M, p.copy(), th.copy(), st.u, cs)
+    where = "all pairs" if dense else f"neighbour list; one grid scan alone {scan:.2f} µs"
     return [
-        ("pair scan (cell grid / all pairs)", scan),
-        ("audit: swept distances (scan included)", audit - scan),
+        (f"audit: candidate pairs ({where}) and swept distances", audit),
         ("Algorithm 1: potential (10), (22)-(23), (21)", critic),
         ("state read, limits, actuator write", io),
     ]
@@ -432,9 +437,17 @@ Each part of one physics step timed in its own compiled loop on the state at the
 - The critic per robot is a handful of scalar expressions of the quadratic basis (14) written out per model
   (`terms_integrator`, `terms_unicycle`): a generic version over index arrays cost ~175 ns per robot, the
   scalar one ~15 ns.
-- One pair scan per physics step: a cell grid (counting sort, each robot against its own cell and the
-  four cells ahead) at radius R + reach serves the audit of that step and the next control step's
-  neighbour sets; all pairs up to 64 robots.
+- The candidate pairs at radius R + reach serve the audit of a physics step and the next control step's
+  neighbour sets; all pairs up to 64 robots. Above, they come from a Verlet list (`kernel.listed_pairs`):
+  the pairs within 1.1 x that radius, found by a cell grid (counting sort, each robot against its own
+  cell and the four cells ahead) and kept until a robot has moved far enough since to bring a pair from
+  outside the list within the radius (at 1 m/s, every ~20 physics steps); every other step only filters
+  the list by distance.
+- `error_model="numpy"` (`mj_saferl/core/jit.py`): besides giving inf/nan for a division by zero (which
+  the finite checks report), it lets numba prune the reference counting in the per-robot loops (perf:
+  NRT_incref/NRT_decref were 3.7 % of the unicycle N = 1000 loop, now under 1 %).
+- The unicycle's heading cos/sin are computed once per physics step when the state is read, for the
+  critic, the log and the actuator write (they were computed twice).
 - The unicycle drives world-frame x/y velocity servos aimed along its heading before every physics step
   (MuJoCo's site transmission made mj_step O(N²): 20 ms for 1000 unicycles, no allocation at 10,000).
 - MuJoCo's arena is sized with N (`<size memory>`: 64 MiB + 5 bytes per geom pair, the broad phase's

@@ -136,3 +136,35 @@ def test_auditor_over_many_steps_matches_brute_force():
     assert s["violations"] == brute_viol > 0
     assert s["min_swept_distance"] == pytest.approx(brute_min)
     assert s["min_distance"] == pytest.approx(brute_c)
+
+
+def test_neighbour_list_gives_the_grid_scan_pairs_at_every_step():
+    """kernel.listed_pairs (the audit's Verlet list) returns exactly pairs_within's pairs and distances at
+    every step of a random walk: slow steps (the list is reused), jumps (rebuilt), robots leaving and
+    coming back (rebuilt), and more pairs than the list's first capacity."""
+    from mj_saferl.core import kernel
+
+    rng = np.random.default_rng(3)
+    N, radius = 300, 1.0
+    p = rng.uniform(0.0, 8.0, (N, 2))
+    active = np.ones(N, dtype=bool)
+    nl, ws, ws2 = kernel.neighbour_list(N), kernel.workspace(N), kernel.workspace(N)
+    reused = 0
+    for step in range(200):
+        if step == 120:  # crowd them: far more pairs than 16 N
+            p *= 0.25
+        scale = 0.3 if step % 50 == 49 else 0.003
+        p = p + rng.normal(0.0, scale, p.shape)
+        if step % 37 == 5:
+            active[rng.integers(0, N, 20)] = False
+        if step % 37 == 20:
+            active[:] = True
+        built = nl[2].copy()
+        (_, i1, j1, d1), c1, nl = kernel.listed_pairs(p, active, radius, nl, ws)
+        reused += bool(np.array_equal(built, nl[2]))
+        (_, i2, j2, d2), c2 = kernel.pairs_within(p, active, radius, False, ws2)
+        got = sorted(zip(i1[:c1].tolist(), j1[:c1].tolist(), d1[:c1].tolist()))
+        want = sorted(zip(i2[:c2].tolist(), j2[:c2].tolist(), d2[:c2].tolist()))
+        assert got == want, step
+    assert nl[4][0] > 16 * N  # the list grew
+    assert 150 < reused < 200  # most steps reuse the list, some rebuild it

@@ -25,10 +25,10 @@ import glob
 import os
 from typing import NamedTuple
 
-import numba as nb
 import numpy as np
 
 from . import obstacles as _ob
+from .jit import njit
 
 DENSE_MAX = 64
 
@@ -291,19 +291,19 @@ def mj_step_function():
 # Scalars and small tuples only: these run N times per control step.
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _grad2(W, i, x, y):
     """dphi(z~)^T W^_i, the gradient of V^ = W^T phi (19)."""
     return 2.0 * W[i, 0] * x + W[i, 1] * y, W[i, 1] * x + 2.0 * W[i, 2] * y
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _dphi_v2(x, y, v0, v1):
     """dphi(z~) v."""
     return 2.0 * x * v0, x * v1 + y * v0, 2.0 * y * v1
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _grad4(W, i, x, y, c, s):
     w = W[i]
     return (
@@ -314,7 +314,7 @@ def _grad4(W, i, x, y, c, s):
     )
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _dphi_v4(x, y, c, s, v0, v1, v2, v3):
     return (
         2.0 * x * v0,
@@ -330,7 +330,7 @@ def _dphi_v4(x, y, c, s, v0, v1, v2, v3):
     )
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _learn(W, i, sig, e, m, alpha, F, wdot):
     """(23): W' = -alpha (sigma / m^2) e - alpha F W;  m = ||sigma||^2 + 1 (given)."""
     c = -alpha * e / (m * m)
@@ -338,7 +338,7 @@ def _learn(W, i, sig, e, m, alpha, F, wdot):
         wdot[k] = c * sig[k] - alpha * F * W[i, k]
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
     """Robot i's Bellman residual (22), learning law (23) and Section IV stabiliser; returns (e, m, Upsilon).
 
@@ -346,7 +346,7 @@ def terms_integrator(x, y, W, i, u0, u1, P, sigma, wdot):
     return state_terms_integrator(x, y, W, i, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """terms_integrator at one state with the rates given as scalars (the trajectory's and the extrapolation's)."""
     gx, gy = _grad2(W, i, x, y)  # dphi^T W  (= g^T dphi^T W, g = I)
@@ -365,13 +365,13 @@ def state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stabiliser, margin, sig
     return e, m, ups
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P, sigma, wdot):
     """As terms_integrator for the unicycle: z~ = (x, y, c, s), heading cos/sin (C, S); sigma, W_dot (10,)."""
     return state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, P.alpha, P.F, P.stabiliser, P.margin, sigma, wdot)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, margin, sigma, wdot):
     """terms_unicycle at one state with the rates given as scalars."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)  # dphi^T W
@@ -395,14 +395,14 @@ def state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stabiliser, m
     return e, m, ups
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _control2(W, i, x, y, gvx, gvy):
     """(21): u = -1/2 g^T (dphi^T W^ + dV_ii/dz~), dV_ii/dp = (gvx, gvy); 0 gives the goal controller (20)."""
     gx, gy = _grad2(W, i, x, y)
     return -0.5 * (gx + gvx), -0.5 * (gy + gvy)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _control4(W, i, x, y, c, s, C, S, gvx, gvy):
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     g0 += gvx  # V_ii depends on the position part only
@@ -441,7 +441,7 @@ def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
     return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.cos(th), np.sin(th), -np.cos(a), -np.sin(a)])
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
     """wdot += (1/q) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
     and the Section IV stabiliser) over the q states k = k0 .. k0 + q - 1 (mod P) of X (P, 6), Upsilon_k judged on
@@ -482,7 +482,7 @@ def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabilise
 # Every function takes (state, W, lam) and nothing of the loop, so other learning laws can call them.
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _lncosh(x):
     """ln cosh x without overflow (large |x|) or cancellation (small |x|: log1p(2 sinh^2(x / 2)))."""
     ax = abs(x)
@@ -492,7 +492,7 @@ def _lncosh(x):
     return ax + np.log1p(np.exp(-2.0 * ax)) - np.log(2.0)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sat1(a, lam):
     """One channel of the saturated (21): -lam tanh(a / (2 lam)); -a / 2 for lam = inf."""
     if lam == np.inf:
@@ -500,7 +500,7 @@ def _sat1(a, lam):
     return -lam * np.tanh(a / (2.0 * lam))
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _hmin1(a, lam):
     """min_u U(u) + a u of one channel: -2 lam^2 ln cosh(a / (2 lam)); -a^2 / 4 for lam = inf."""
     if lam == np.inf:
@@ -508,7 +508,7 @@ def _hmin1(a, lam):
     return -2.0 * lam * lam * _lncosh(a / (2.0 * lam))
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sat_radial(a0, a1, lam):
     """The radial saturated (21) on the disc ||u|| <= lam: -lam tanh(||a|| / (2 lam)) a / ||a||."""
     n = np.sqrt(a0 * a0 + a1 * a1)
@@ -520,7 +520,7 @@ def _sat_radial(a0, a1, lam):
     return c * a0, c * a1
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sat_radial_jac(a0, a1, lam):
     """M = -d u / d a of _sat_radial (symmetric 2x2 as m00, m01, m11): 1/2 sech^2(rho) a^ a^T +
     (lam tanh(rho) / ||a||) (I - a^ a^T), rho = ||a|| / (2 lam); 1/2 I for lam = inf or a = 0."""
@@ -538,7 +538,7 @@ def _sat_radial_jac(a0, a1, lam):
     )
 
 
-@nb.njit(cache=True)
+@njit
 def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q=1.0):
     """terms_integrator for the input cost U (radial, ||u|| <= lam) and state cost q ||z~||^2: (22s), (23),
     the stabiliser.
@@ -563,7 +563,7 @@ def terms_integrator_sat(x, y, W, i, lam, u0, u1, alpha, F, stabiliser, margin, 
     return e, m, ups
 
 
-@nb.njit(cache=True)
+@njit
 def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, stabiliser, margin, sigma, wdot, q=1.0):
     """terms_unicycle for the input cost U per channel (|v| <= lam_v, |omega| <= lam_w) and state cost
     q ||z~||^2; sigma, W_dot (10,)."""
@@ -594,7 +594,7 @@ def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, s
     return e, m, ups
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _rotation_share(d0, d1, gvx, gvy, eps, low):
     """cos phi = d^ . G^ (0 if the goal direction (d0, d1) does not run into the neighbours' G = (gvx, gvy))
     times clip(1 + tau / eps, low, 1), tau = d^ . (-J G^): rotation_gate (low = 0) and rotation_side (low = -1)."""
@@ -608,7 +608,7 @@ def _rotation_share(d0, d1, gvx, gvy, eps, low):
     return cphi * min(1.0, max(low, 1.0 + tau / eps))
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
     """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
     critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
@@ -619,7 +619,7 @@ def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
     return _rotation_share(d0, d1, gvx, gvy, eps, 0.0)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def rotation2(gvx, gvy, lam, k):
     """The gyroscopic term u_rot = -k J dV_ii/dp (J the +90 deg rotation; the same sense for every robot):
     perpendicular to dV_ii/dp, so it adds nothing to dV/dt = sum_i dV_ii/dp_i . u_i. With a bound lam
@@ -635,7 +635,7 @@ def rotation2(gvx, gvy, lam, k):
     return c * gvy, -c * gvx
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     """The saturated (21) on the disc plus the gyroscopic term (times rotation_gate unless gate is False),
     shortened to stay in the disc:
@@ -658,7 +658,7 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     return s0 + t * r0, s1 + t * r1
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     """The unicycle's signed rotation_gate, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
     clip(1 + tau / eps, -1, 1): +1 (turn right, the common sense) unless the goal direction (d0, d1) lies to
@@ -668,7 +668,7 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     return _rotation_share(d0, d1, gvx, gvy, eps, -1.0)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k side sat(h . dV_ii/dp)
     (h = (C, S); turn right when the repulsion's gradient points ahead, left when the goal lies left of the
@@ -688,7 +688,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     return v, w
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
     """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
     else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
@@ -701,13 +701,14 @@ def _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
     return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
 
 
-@nb.njit(cache=True)
-def _robots(P, st, k0, wd, z6):
+@njit
+def _robots(P, st, k0, wd, z6, cs):
     """Algorithm 1, lines 3-4, for every active robot of RobotState st (st.gV = dV_ii/dp_i already computed):
     the error z~, (22)-(23) on W^_i (Euler step dt when learn), then (21). With P.extrapolation, (23) also
     averages over P.extrap_q of its states from k0 on (``extrapolate``). Inactive rows get u = 0 and keep W.
     P.saturate: the saturation-aware critic (lambda = P.vmax, P.wmax; state cost P.state_weight);
-    P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none). wd (N, eta), z6 (N, 6): scratch.
+    P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none). cs (N, 2): cos, sin of st.th (has_heading).
+    wd (N, eta), z6 (N, 6): scratch.
 
     Three passes over the robots with every constant read from P and st once, before them: the per-robot
     arithmetic sees scalars and plain arrays only (no tuple of arrays inside the loop; measured ~5x faster at
@@ -719,13 +720,14 @@ def _robots(P, st, k0, wd, z6):
     lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
     plain = not sat and krot == 0.0
     krot_hat = krot if applied else 0.0  # the judged control: (21) itself, or the goal controller (20)
-    W, gV, p, th, goals, goal_th, active, u = st.W, st.gV, st.p, st.th, st.goals, st.goal_th, st.active, st.u
+    W, gV, p, goals, goal_th, active, u = st.W, st.gV, st.p, st.goals, st.goal_th, st.active, st.u
     N, eta = W.shape
     sigma = np.empty(eta)
     for i in range(N):  # (22)-(23) at the robot's own state
         if not active[i]:
             continue
-        x, y, c, s, C, S = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        gx, gy = goals[i, 0], goals[i, 1]
+        x, y, c, s, C, S = _error_cs(has_h, hfix, p[i, 0], p[i, 1], cs[i, 0], cs[i, 1], gx, gy, goal_th[i])
         z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S  # z~ = z - z^d
         gvx, gvy = (gV[i, 0], gV[i, 1]) if applied else (0.0, 0.0)
         u0, u1 = _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)  # u^: (21) or (20)
@@ -773,7 +775,7 @@ def _robots(P, st, k0, wd, z6):
         )  # line 4: (21) with the updated W^
 
 
-@nb.njit(cache=True)
+@njit
 def critic_terms_all(P, z, zt, W, u_switch, use_switch, goal_th):
     """(e, m, Upsilon, sigma, W_dot) of every row without a learning step (tests, critic.critic_terms).
 
@@ -820,7 +822,7 @@ def critic_terms_all(P, z, zt, W, u_switch, use_switch, goal_th):
 # -- neighbours ----------------------------------------------------------------------------
 
 
-@nb.njit(cache=True)
+@njit
 def workspace(N):
     """Scratch arrays for pairs_within: (robot index, pair i, pair j, pair distance), sized so that
     they never grow for dense N and rarely for the grid."""
@@ -829,7 +831,7 @@ def workspace(N):
     return np.empty(N, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap)
 
 
-@nb.njit(cache=True)
+@njit
 def pairs_within(p, active, radius, dense, ws):
     """Pairs (i, j), i < j, of active robots with ||p_i - p_j|| <= radius, and their distances.
 
@@ -898,7 +900,7 @@ def pairs_within(p, active, radius, dense, ws):
     return (idx, pi, pj, pd), cnt
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
     """Pairs of sorted robot s with sorted robots t0 .. t1 - 1 within sqrt(r2); stores while there is room."""
     xi, yi = ps[s, 0], ps[s, 1]
@@ -913,7 +915,7 @@ def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
     return cnt
 
 
-@nb.njit(cache=True)
+@njit
 def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
     """Every pair once: each robot against the rest of its cell and the 4 cells ahead of it
     ((x, y+1), (x+1, y-1..y+1)); returns the count."""
@@ -933,7 +935,7 @@ def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
     return cnt
 
 
-@nb.njit(cache=True)
+@njit
 def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
     """V_ii = sum_j V_ij of (10) and dV_ii/dp_i over the pairs of active robots within R (Algorithm 1,
     line 2: robot i senses only those); returns the index of a pair with d <= r (where (10) is undefined)
@@ -961,10 +963,18 @@ def potential_gradient(p, active, pi, pj, pd, cnt, R, r, V, gV):
     return -1
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _error_s(has_heading, heading_fixed, px, py, th, gx, gy, goal_th):
     """z~ = z - z^d of one robot as (x, y, c, s) (c = s = 0 for the integrator) and its heading's (C, S).
     Unicycle q^d: the bearing from p to the goal, or the fixed goal heading."""
+    C, S = (np.cos(th), np.sin(th)) if has_heading else (1.0, 0.0)
+    return _error_cs(has_heading, heading_fixed, px, py, C, S, gx, gy, goal_th)
+
+
+@njit(inline="always")
+def _error_cs(has_heading, heading_fixed, px, py, C, S, gx, gy, goal_th):
+    """_error_s with the heading given as its (C, S) = (cos th, sin th) (the loop's _read computes them once
+    per physics step for the critic, the log and the actuator write)."""
     if not has_heading:
         return px - gx, py - gy, 0.0, 0.0, 1.0, 0.0
     if heading_fixed:
@@ -973,23 +983,26 @@ def _error_s(has_heading, heading_fixed, px, py, th, gx, gy, goal_th):
         dx, dy = gx - px, gy - py
         d = np.sqrt(dx * dx + dy * dy)
         cd, sd = (dx / d, dy / d) if d > 0.0 else (1.0, 0.0)
-    C, S = np.cos(th), np.sin(th)
     return px - gx, py - gy, C - cd, S - sd, C, S
 
 
-@nb.njit(cache=True)
+@njit
 def critic_step(P, st, C, ws):
     """Algorithm 1 for every active robot of RobotState st: sense neighbours inside R (line 2), update W^_i by
     (23) (line 3), compute (21) (line 4). Inactive rows get u = 0 and keep W. Returns a status code
     (UNDEFINED if a sensed pair is within r, with the pair in C.ints[FIRST_I/J], its distance in
     C.floats[BAD_D]). ws: a workspace(N)."""
     (_, pi, pj, pd), cnt = pairs_within(st.p, st.active, P.R, st.p.shape[0] <= DENSE_MAX, ws)
-    return _critic_pairs(P, st, C, pi, pj, pd, cnt)
+    cs = np.empty((st.p.shape[0], 2))
+    for i in range(st.p.shape[0]):
+        cs[i, 0], cs[i, 1] = np.cos(st.th[i]), np.sin(st.th[i])
+    return _critic_pairs(P, st, C, pi, pj, pd, cnt, cs)
 
 
-@nb.njit(cache=True)
-def _critic_pairs(P, st, C, pi, pj, pd, cnt):
-    """critic_step on given candidate pairs (a superset of the active pairs within R)."""
+@njit
+def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs):
+    """critic_step on given candidate pairs (a superset of the active pairs within R); cs (N, 2): cos, sin of
+    st.th."""
     p, active, W = st.p, st.active, st.W
     N = p.shape[0]
     k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10) with range R_rep <= R
@@ -1007,24 +1020,90 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
             return UNDEFINED
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
-    _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)))
+    _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)), cs)
     return RUNNING
 
 
 # -- the audit: centre and swept distance of every pair, every physics step --------------------
 
 
-@nb.njit(cache=True)
-def audit_step(p0, p1, active, t, r, R, C, ws, dense):
+VERLET_SKIN = 0.1  # the audit's neighbour list holds the pairs within (1 + VERLET_SKIN) x the radius it needs
+
+
+@njit
+def neighbour_list(N):
+    """The audit's Verlet list for N robots (``listed_pairs``): (pair i, pair j, the positions p_ref and the
+    active flags at which it was built, ints [pair count, built], floats [radius it was built with])."""
+    cap = max(16 * N, 16)
+    return (
+        np.empty(cap, np.int64),
+        np.empty(cap, np.int64),
+        np.zeros((N, 2)),
+        np.zeros(N, np.bool_),
+        np.zeros(2, np.int64),
+        np.zeros(1),
+    )
+
+
+@njit
+def listed_pairs(p, active, radius, nl, ws):
+    """pairs_within(p, active, radius, False, ws) - the same pairs and distances, in the list's order - from
+    the Verlet list nl (a neighbour_list), which is rebuilt on the grid with (1 + VERLET_SKIN) radius when
+    it cannot hold them: a pair within radius now was within radius + 2 d of the positions p_ref the list
+    was built at (d = the largest displacement of an active robot since), so the list holds every such pair
+    while radius + 2 d <= the radius it was built with and no robot became active since.
+    Returns ((idx, pi, pj, pd), count, nl) like pairs_within (ws and nl are replaced when they grow)."""
+    li, lj, pref, aref, ni, nf = nl
+    N = p.shape[0]
+    ok = ni[1] == 1
+    d2 = 0.0
+    for i in range(N):
+        if not ok:
+            break
+        if active[i]:
+            dx, dy = p[i, 0] - pref[i, 0], p[i, 1] - pref[i, 1]
+            d2 = max(d2, dx * dx + dy * dy)
+            ok = aref[i]
+    if not (ok and radius + 2.0 * np.sqrt(d2) <= nf[0]):
+        rb = (1.0 + VERLET_SKIN) * radius
+        ws, cnt = pairs_within(p, active, rb, False, ws)
+        if len(li) < cnt:
+            li, lj = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64)
+        li[:cnt] = ws[1][:cnt]
+        lj[:cnt] = ws[2][:cnt]
+        pref[:] = p
+        aref[:] = active
+        ni[0], ni[1], nf[0] = cnt, 1, rb
+        nl = (li, lj, pref, aref, ni, nf)
+    idx, pi, pj, pd = ws
+    if len(pi) < ni[0]:
+        pi, pj, pd = np.empty(ni[0], np.int64), np.empty(ni[0], np.int64), np.empty(ni[0])
+    r2 = radius * radius
+    cnt = 0
+    for k in range(ni[0]):
+        i, j = li[k], lj[k]
+        if active[i] and active[j]:
+            dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
+            d = dx * dx + dy * dy
+            if d <= r2:
+                pi[cnt], pj[cnt], pd[cnt] = i, j, np.sqrt(d)
+                cnt += 1
+    return (idx, pi, pj, pd), cnt, nl
+
+
+@njit
+def audit_step(p0, p1, active, t, r, R, C, ws, dense, nl):
     """Audit the step p0 -> p1 (positions (N, 2)) ending at time t against r (candidate pairs within R);
     C: Counters (running minima, violation counts, the first violation).
 
-    Returns (violation count, (ws, count)): the candidate pairs at p1 it used, which are every active
-    pair within R (the next control step's neighbours at these positions) and more.
+    Returns (violation count, (ws, count), nl): the candidate pairs at p1 it used, which are every active
+    pair within R (the next control step's neighbours at these positions) and more, and the Verlet list
+    nl (a neighbour_list(N), kept across the steps of one trajectory).
     Swept distance: closest approach of the two straight segments p_i(0)->p_i(1), p_j(0)->p_j(1).
     dense: all pairs (the loop uses it up to DENSE_MAX robots); else the pairs whose centres end within
     R + reach (reach = twice the largest displacement): no other pair can violate or lower the running
-    minima while they are below R (a pair's swept distance is at least its end distance - reach).
+    minima while they are below R (a pair's swept distance is at least its end distance - reach); they come
+    from nl (listed_pairs), which saves the grid scan on most steps.
     """
     ist, fst = C.ints, C.floats
     N = p1.shape[0]
@@ -1041,7 +1120,10 @@ def audit_step(p0, p1, active, t, r, R, C, ws, dense):
         (_, pi, pj, pd), cnt = pairs_within(p0, active, radius, dense, ws)
         for k in range(cnt):
             fst[MIN_DIST] = min(fst[MIN_DIST], pd[k])
-    ws, cnt = pairs_within(p1, active, radius, dense, ws)
+    if dense:
+        ws, cnt = pairs_within(p1, active, radius, dense, ws)
+    else:
+        ws, cnt, nl = listed_pairs(p1, active, radius, nl, ws)
     _, pi, pj, pd = ws
     nbad = 0
     worst = -1
@@ -1069,31 +1151,38 @@ def audit_step(p0, p1, active, t, r, R, C, ws, dense):
             ist[FIRST_I], ist[FIRST_J] = pi[worst], pj[worst]
             ist[FIRST_KIND] = 0 if pd[worst] <= r else 1  # 0 centre, 1 swept
             fst[FIRST_T], fst[FIRST_D] = t, worst_d
-    return nbad, (ws, cnt)
+    return nbad, (ws, cnt), nl
 
 
 # -- the loop ------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True)
-def _read(qpos, qx, qy, qth, has_heading, p, th):
-    """p (N, 2), th (N,) (has_heading) from qpos at the robots' addresses qx, qy, qth; False if not finite.
-    Arrays and a flag, not P and M: it runs every physics step."""
+@njit
+def _read(qpos, qx, qy, qth, has_heading, p, th, cs):
+    """p (N, 2), th (N,) and cs (N, 2) = cos, sin of th (has_heading) from qpos at the robots' addresses qx,
+    qy, qth; False if not finite. Arrays and a flag, not P and M: it runs every physics step."""
     ok = True
     for i in range(len(qx)):
         p[i, 0], p[i, 1] = qpos[qx[i]], qpos[qy[i]]
         if has_heading:
             th[i] = qpos[qth[i]]
+            cs[i, 0], cs[i, 1] = np.cos(th[i]), np.sin(th[i])
             ok = ok and np.isfinite(th[i])
         ok = ok and np.isfinite(p[i, 0]) and np.isfinite(p[i, 1])
     return ok
 
 
-@nb.njit(cache=True)
+@njit
 def read_and_arrive(P, M, st, C):
     """Read st.p, st.th from qpos (False if not finite); with P.removes (Section IV-B) robots inside their goal
     region leave the scene: inactive, no contacts, commands 0."""
-    if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th):
+    return _read_and_arrive(P, M, st, C, np.empty((len(M.qx), 2)))
+
+
+@njit
+def _read_and_arrive(P, M, st, C, cs):
+    """read_and_arrive, also writing cs (N, 2) = cos, sin of st.th (the loop's, for the whole physics step)."""
+    if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th, cs):
         return False
     if P.removes:
         p, goals, active, u = st.p, st.goals, st.active, st.u
@@ -1109,7 +1198,7 @@ def read_and_arrive(P, M, st, C):
     return True
 
 
-@nb.njit(cache=True)
+@njit
 def limit(P, u):
     """The robots' own limits on the commands, in place: integrator ||u|| <= vmax (scaled onto the disc);
     unicycle |v| <= vmax, |omega| <= wmax. The actuators' ctrlrange repeats them as a backstop."""
@@ -1125,22 +1214,23 @@ def limit(P, u):
             u[i, 1] = min(wmax, max(-wmax, u[i, 1]))
 
 
-@nb.njit(cache=True, inline="always")
-def write_ctrl(ctrl, act, u, th, drive_unicycle):
+@njit(inline="always")
+def write_ctrl(ctrl, act, u, cs, drive_unicycle):
     """Commands to the actuators: integrator (v_x, v_y) servos; unicycle (v, omega) -> the x/y velocity
-    servos (v cos th, v sin th) (no-slip: zero velocity across the heading) and the yaw-rate servo."""
+    servos (v cos th, v sin th) (no-slip: zero velocity across the heading; cs (N, 2) = cos, sin of th) and
+    the yaw-rate servo."""
     for i in range(act.shape[0]):
         if drive_unicycle:
-            ctrl[act[i, 0]] = u[i, 0] * np.cos(th[i])
-            ctrl[act[i, 1]] = u[i, 0] * np.sin(th[i])
+            ctrl[act[i, 0]] = u[i, 0] * cs[i, 0]
+            ctrl[act[i, 1]] = u[i, 0] * cs[i, 1]
             ctrl[act[i, 2]] = u[i, 1]
         else:
             ctrl[act[i, 0]] = u[i, 0]
             ctrl[act[i, 1]] = u[i, 1]
 
 
-@nb.njit(cache=True)
-def _log(P, L, C, st, t, pi, pj, pd, cnt):
+@njit
+def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
     the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
     ist = C.ints
@@ -1158,7 +1248,8 @@ def _log(P, L, C, st, t, pi, pj, pd, cnt):
             L.weights[s, i, c] = W[i, c]
         L.controls[s, i, 0], L.controls[s, i, 1] = u[i, 0], u[i, 1]
         L.active[s, i] = active[i]
-        x, y, c, s_, _, _ = _error_s(has_h, hfix, p[i, 0], p[i, 1], th[i], goals[i, 0], goals[i, 1], goal_th[i])
+        gx, gy = goals[i, 0], goals[i, 1]
+        x, y, c, s_, _, _ = _error_cs(has_h, hfix, p[i, 0], p[i, 1], cs[i, 0], cs[i, 1], gx, gy, goal_th[i])
         e2 = x * x + y * y + c * c + s_ * s_
         L.errors[s, i] = np.sqrt(e2)
         if active[i]:
@@ -1172,7 +1263,7 @@ def _log(P, L, C, st, t, pi, pj, pd, cnt):
     ist[NLOG] = s + 1
 
 
-@nb.njit(cache=True)
+@njit
 def run(k_end, mj_step, P, M, st, C, L):
     """Control steps C.ints[K] .. k_end - 1 of the episode (all of them with k_end > P.n_ctrl).
 
@@ -1189,14 +1280,16 @@ def run(k_end, mj_step, P, M, st, C, L):
     N = len(M.qx)
     dense = N <= DENSE_MAX
     qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
-    _read(qpos, qx, qy, qth, has_heading, p, th)
+    cs = np.zeros((N, 2))  # cos, sin of th: read with it every physics step
+    _read(qpos, qx, qy, qth, has_heading, p, th, cs)
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
+    nl = neighbour_list(N)
     O = P.obstacles
     has_obstacles = len(O.kind) > 0
     while ist[K] < k_end:
         k = ist[K]
-        if not read_and_arrive(P, M, st, C):
+        if not _read_and_arrive(P, M, st, C, cs):
             ist[BAD_WHAT] = BAD_STATE
             return NONFINITE
         t = fst[TIME]
@@ -1209,7 +1302,7 @@ def run(k_end, mj_step, P, M, st, C, L):
                 )
         last = k == P.n_ctrl or not any_active or ist[STOPPED] == 1 or (P.end_when_reached and all_reached)
         if not last and not P.external:
-            if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt) == UNDEFINED:
+            if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt, cs) == UNDEFINED:
                 return UNDEFINED
             for i in range(N):
                 for c in range(2):
@@ -1223,11 +1316,11 @@ def run(k_end, mj_step, P, M, st, C, L):
         if not last:
             limit(P, u)  # the log holds the commands the actuators get
         if k % P.log_every == 0 or last:
-            _log(P, L, C, st, t, ws[1], ws[2], ws[3], cnt)
+            _log(P, L, C, st, t, ws[1], ws[2], ws[3], cnt, cs)
         if last:
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(P.substeps):
-            write_ctrl(M.ctrl, M.act, u, th, P.drive_unicycle)  # the held command, at the current heading
+            write_ctrl(M.ctrl, M.act, u, cs, P.drive_unicycle)  # the held command, at the current heading
             p_prev[:] = p
             mj_step(M.m_addr, M.d_addr)
             fst[TIME] = fst[TIME] + P.timestep
@@ -1240,11 +1333,11 @@ def run(k_end, mj_step, P, M, st, C, L):
                     ist[K] += 1
                     ist[BAD_WHAT] = BAD_MUJOCO
                     return NONFINITE
-            if not _read(qpos, qx, qy, qth, has_heading, p, th):
+            if not _read(qpos, qx, qy, qth, has_heading, p, th, cs):
                 ist[K] += 1
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
-            nbad, (ws, cnt) = audit_step(p_prev, p, active, fst[TIME], P.r, P.R, C, ws, dense)
+            nbad, (ws, cnt), nl = audit_step(p_prev, p, active, fst[TIME], P.r, P.R, C, ws, dense, nl)
             if has_obstacles:  # every robot's step against the static obstacles
                 nbad += _ob.audit_obstacles(
                     p_prev,
@@ -1276,7 +1369,7 @@ def run(k_end, mj_step, P, M, st, C, L):
 # -- per-robot views for mj_saferl.envs ----------------------------------------------------------
 
 
-@nb.njit(cache=True)
+@njit
 def error_vectors(P, p, th, goals, goal_th, out):
     """z~_i = z_i - z^d_i of every robot into out (N, 2) integrator (x, y) / (N, 4) unicycle (x, y,
     cos th - cos th^d, sin th - sin th^d), the error the critic sees (Section IV-B)."""
@@ -1288,7 +1381,7 @@ def error_vectors(P, p, th, goals, goal_th, out):
             out[i, 2], out[i, 3] = c, s
 
 
-@nb.njit(cache=True)
+@njit
 def repulsive_control(P, st, out):
     """The potential's part of (21), -1/2 g^T dV_ii/dz~ (st.gV = dV_ii/dp_i from critic_step), of every active
     robot into out (N, 2); 0 for inactive rows. The weight part of (21) is left out (W^ = 0)."""

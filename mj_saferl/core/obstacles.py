@@ -27,8 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import numba as nb
 import numpy as np
+
+from .jit import njit
 
 DISC, BOX, SEGMENT = 0, 1, 2
 KINDS = {"disc": DISC, "box": BOX, "segment": SEGMENT}
@@ -220,7 +221,7 @@ def _bounds(kind: int, g: np.ndarray):
     return np.minimum(a, b) - g[4], np.maximum(a, b) + g[4]
 
 
-@nb.njit(cache=True)
+@njit
 def _in_cell(kind, g, lo, h, cx, cy, reach):
     """Whether the obstacle's surface may come within reach of cell (cx, cy): distance to the cell centre
     <= reach + half the cell diagonal."""
@@ -229,7 +230,7 @@ def _in_cell(kind, g, lo, h, cx, cy, reach):
     return d <= reach + h * np.sqrt(0.5)
 
 
-@nb.njit(cache=True)
+@njit
 def _grid(kind, geo, lo, h, gx, gy, reach):
     """CSR lists of the static grid: (start (gx*gy + 1,), items)."""
     start = np.zeros(gx * gy + 1, np.int64)
@@ -255,7 +256,7 @@ def _grid(kind, geo, lo, h, gx, gy, reach):
 # -- geometry (compiled; one obstacle, one point or one segment) ------------------------------
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _point_segment(px, py, ax, ay, bx, by):
     """Closest point of segment ab to p: (qx, qy)."""
     dx, dy = bx - ax, by - ay
@@ -266,7 +267,7 @@ def _point_segment(px, py, ax, ay, bx, by):
     return ax + t * dx, ay + t * dy
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
     """surface_distance on the obstacle's six geometry numbers (scalars: no array views in the hot loops)."""
     if kind == DISC:
@@ -302,26 +303,26 @@ def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
     return d, c * gxl - s * gyl, s * gxl + c * gyl
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sd_at(kind, geo, k, px, py):
     return _sd(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5], px, py)
 
 
-@nb.njit(cache=True)
+@njit
 def surface_distance(kind, g, px, py):
     """Signed distance d_o(p) from p to the obstacle's surface (negative inside) and its gradient
     (the outward unit normal at the closest surface point): (d, nx, ny). g: the obstacle's row of geo."""
     return _sd(kind, g[0], g[1], g[2], g[3], g[4], g[5], px, py)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _pseg2(px, py, ax, ay, bx, by):
     """Squared distance from p to segment ab."""
     qx, qy = _point_segment(px, py, ax, ay, bx, by)
     return (px - qx) * (px - qx) + (py - qy) * (py - qy)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
     """Distance between segments p0p1 and ab (0 if they cross)."""
     d1x, d1y, d2x, d2y = p1x - p0x, p1y - p0y, bx - ax, by - ay
@@ -340,7 +341,7 @@ def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
     return np.sqrt(best)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
     """swept_distance on the six geometry numbers."""
     if kind == DISC:
@@ -390,14 +391,14 @@ def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
     return min(d0, d1, np.sqrt(best))
 
 
-@nb.njit(cache=True)
+@njit
 def swept_distance(kind, g, p0x, p0y, p1x, p1y):
     """The smallest signed surface distance along the straight step p0 -> p1 (exact when the step stays
     outside; <= 0 when it enters the obstacle). g: the obstacle's row of geo."""
     return _sw(kind, g[0], g[1], g[2], g[3], g[4], g[5], p0x, p0y, p1x, p1y)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def cell_range(px, py, origin, h, gx, gy, start):
     """(first, last) offsets into items of the cell holding p; an empty range outside the grid."""
     cx, cy = int(np.floor((px - origin[0]) / h)), int(np.floor((py - origin[1]) / h))
@@ -407,7 +408,7 @@ def cell_range(px, py, origin, h, gx, gy, start):
     return start[c], start[c + 1]
 
 
-@nb.njit(cache=True)
+@njit
 def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items, V, gV, bad):
     """Add every sensed obstacle's term of (10) (generalised: d the signed surface distance, r_o its own
     safety distance) to V_ii and dV_ii/dp_i of each active robot; obstacles with d_o > R are not sensed.
@@ -438,7 +439,7 @@ def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, 
     return -1
 
 
-@nb.njit(cache=True)
+@njit
 def audit_obstacles(p0, p1, active, kind, geo, safe, origin, h, gx, gy, start, items, reach, ost, ofs, t):
     """Audit the step p0 -> p1 of every active robot against the obstacles: centre-to-surface distance at
     p1 and the swept distance of the straight step, against each obstacle's r_o.
@@ -514,7 +515,7 @@ def distance(o: Obstacle, points: np.ndarray, default_safety: float = 0.0) -> np
     return np.array([surface_distance(P.kind[0], P.geo[0], x, y)[0] for x, y in pts])
 
 
-@nb.njit(cache=True)
+@njit
 def sensed(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items):
     """Every (robot, obstacle) pair with the obstacle's surface within R of the active robot, as arrays:
     (robot (P,), obstacle (P,), signed distance d (P,), outward normal (P, 2)) — what the guard and the

@@ -121,6 +121,7 @@ class Auditor:
         self._ist, self._fst = self._C
         self._R = np.inf if self.R is None else float(self.R)
         self._ws = None
+        self._nl = kernel.neighbour_list(0)
 
     def update(self, time: float, prev_positions, positions, active=None) -> int:
         """Audit the step prev_positions -> positions ending at ``time``; returns its violation count.
@@ -136,8 +137,10 @@ class Auditor:
         if act.shape != (n,):
             raise ValueError(f"active: got shape {act.shape}, expected ({n},)")
         if self._ws is None or len(self._ws[0]) != n:
-            self._ws = kernel.workspace(n)
-        nbad, _ = kernel.audit_step(p0, p1, act, float(time), self.r, self._R, self._C, self._ws, n <= self.dense_limit)
+            self._ws, self._nl = kernel.workspace(n), kernel.neighbour_list(n)
+        nbad, (self._ws, _), self._nl = kernel.audit_step(
+            p0, p1, act, float(time), self.r, self._R, self._C, self._ws, n <= self.dense_limit, self._nl
+        )
         if nbad and self.stop_on_violation:  # then this is the first violation
             fv = self._first()
             assert fv is not None
