@@ -36,6 +36,7 @@ import numpy as np
 import mj_saferl
 import mj_saferl.scenarios
 from mj_saferl.core import kernel
+from mj_saferl.core.jit import entry_point
 from mj_saferl.experiments.episode import _simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -225,12 +226,16 @@ def bench_orca(n: int, repeats: int):
         v = VMAX * v / max(1e-9, float(np.linalg.norm(v)))
         sim.set_agent_pref_velocity(i, (float(v[0]), float(v[1])))
     k = 400 if n <= 100 else 100
+    # the compiled functions without numba's per-call type dispatch (mj_saferl.core.jit.entry_point), as a
+    # Python user stepping the controller every step would call them
+    step = entry_point(kernel.critic_step, P, st, C, ws)
+    advance = entry_point(_advance, p, u, cfg.timestep, VMAX)
     ours, orca = [], []
     for _ in range(repeats + 1):
         t = time.perf_counter()
         for _ in range(k):
-            kernel.critic_step(P, st, C, ws)
-            _advance(p, u, cfg.timestep, VMAX)
+            step(P, st, C, ws)
+            advance(p, u, cfg.timestep, VMAX)
         ours.append((time.perf_counter() - t) / k)
         t = time.perf_counter()
         for _ in range(k):
@@ -409,7 +414,8 @@ own C loop) on the same Sim right after the episode. Startup (scene build + comp
 
 Controller step alone against ORCA (pyrvo 0.4, C++ RVO2; both called once per step from Python; ours =
 `kernel.critic_step` — neighbours inside R, (10), (23), (21) for every robot — plus integrating the commands
-at the agents' speed limit, as `do_step` does):
+at the agents' speed limit, as `do_step` does; both of ours through `mj_saferl.core.jit.entry_point`, which
+skips numba's per-call type dispatch of critic_step's four structs, ~20 µs, more than its work at N = 100):
 
 {chr(10).join(orca) if orca else '- skipped'}
 

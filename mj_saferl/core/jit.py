@@ -15,3 +15,17 @@ import functools
 import numba as nb
 
 njit = functools.partial(nb.njit, cache=True, error_model="numpy")
+
+
+def entry_point(dispatcher, *args):
+    """The compiled function of a numba dispatcher for these arguments' types, to call without numba's
+    per-call type dispatch (measured ~20 µs for ``kernel.critic_step``'s four structs, more than its
+    work at N = 100): for Python code that calls the same kernel function with the same arrays every
+    step. Falls back to the dispatcher itself."""
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if sig not in dispatcher.overloads:
+            dispatcher.compile(sig)
+        return dispatcher.overloads[sig].entry_point
+    except Exception:  # any numba internals that differ: the ordinary (slower) call is still right
+        return dispatcher

@@ -994,8 +994,9 @@ def critic_step(P, st, C, ws):
     C.floats[BAD_D]). ws: a workspace(N)."""
     (_, pi, pj, pd), cnt = pairs_within(st.p, st.active, P.R, st.p.shape[0] <= DENSE_MAX, ws)
     cs = np.empty((st.p.shape[0], 2))
-    for i in range(st.p.shape[0]):
-        cs[i, 0], cs[i, 1] = np.cos(st.th[i]), np.sin(st.th[i])
+    if P.has_heading:
+        for i in range(st.p.shape[0]):
+            cs[i, 0], cs[i, 1] = np.cos(st.th[i]), np.sin(st.th[i])
     return _critic_pairs(P, st, C, pi, pj, pd, cnt, cs)
 
 
