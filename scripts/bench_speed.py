@@ -281,10 +281,13 @@ RSS10K = (
     HWM
     + """
 import json, mj_saferl
+# stop_on_violation=False: the controller alone's known discrete-time violations (docs/safety.md) are counted
+# and the episode runs its 20 s, so that the memory figure is the whole episode's
 cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, start_separation=5.0,
-                        turn_rate_max=4.0 if sys.argv[1] == "unicycle" else None)
+                        turn_rate_max=4.0 if sys.argv[1] == "unicycle" else None, stop_on_violation=False)
 s = mj_saferl.run_episode(cfg, progress=False).summary
-out = {k: s[k] for k in ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance")}
+keys = ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance", "violations")
+out = {k: s[k] for k in keys}
 print(json.dumps({**out, "hwm": hwm()}))
 """
 )
@@ -301,7 +304,8 @@ def rss_10k(dyn: str) -> str:
     return (
         f"- {dyn}: peak RSS {rss:.0f} MiB (target ≤ 2048 MiB: {'met' if rss <= 2048 else 'NOT met'}); "
         f"{wall:.0f} s wall, of which model build {s['startup_seconds']:.1f} s and {s['steps']} physics steps "
-        f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']}"
+        f"{s['wall_seconds']:.0f} s; collision-free {s['collision_free']} (pair-step violations "
+        f"{s['violations']}, closest approach {s['min_distance']:.4f} m)"
     )
 
 
@@ -421,9 +425,10 @@ skips numba's per-call type dispatch of critic_step's four structs, ~20 µs, mor
 
 Whole process: {process}
 
-10,000 robots, 20 s simulated (the paper layout with starts ≥ 5 m apart, vmax = 1 m/s: with the default
-0.5 m the controller alone's known discrete-time violations at this size — docs/safety.md — end the episode
-after ~13 s; logs at the default rate; peak RSS = the child's VmHWM):
+10,000 robots, 20 s simulated (the paper layout with starts ≥ 5 m apart, vmax = 1 m/s, the controller alone:
+its known discrete-time violations at this size — docs/safety.md — are counted, not stopped at
+(stop_on_violation off), so the memory figure covers the whole episode; logs at the default rate; peak RSS =
+the child's VmHWM):
 
 {chr(10).join(big) if big else '- skipped (--quick)'}
 
