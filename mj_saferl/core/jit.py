@@ -11,10 +11,13 @@ loop: 3.7 % of the loop's samples before, 0.7 % after; docs/performance.md).
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import numba as nb
 
-njit = functools.partial(nb.njit, cache=True, error_model="numpy")
+# typed Any: the type checker sees the decorated functions as plain callables (numba's Dispatcher stubs do not
+# describe calling or indexing them)
+njit: Any = functools.partial(nb.njit, cache=True, error_model="numpy")
 
 
 def entry_point(dispatcher, *args):
