@@ -513,10 +513,18 @@ class EnvCore:
         """One control period. u (N, 2): the commands of the robots in ``given`` (N,) bool (default all); the
         others are run by the Config's method (the critic (21)/(23) in the kernel, or a registered method).
 
-        Returns (obs (N, obs_dim), reward (N,), cost (N,), terminated (N,), truncated (bool)); rows of robots
-        that had already finished are not meaningful. Without a guard and a Python method the step is one
-        compiled call; ``fused=False`` takes the path with Python between the command and the physics (the
-        guard's and Python methods' path) for every step: the same results (a test compares them)."""
+        Returns (obs (N, obs_dim), reward (N,), cost (N,), terminated (N,), truncated (bool)), fresh arrays;
+        rows of robots that had already finished are not meaningful. Without a guard and a Python method the
+        step is one compiled call; ``fused=False`` takes the path with Python between the command and the
+        physics (the guard's and Python methods' path) for every step: the same results (a test compares
+        them)."""
+        self.advance(u, given, fused)
+        return self._obs.copy(), self._reward.copy(), self._cost.copy(), self._newly.copy(), self.truncated
+
+    def advance(self, u: np.ndarray, given: np.ndarray | None = None, fused: bool = True) -> None:
+        """:meth:`step` without its return values: the step's obs, reward, cost and terminated rows are left
+        in the buffers ``_obs``, ``_reward``, ``_cost``, ``_newly`` (overwritten by the next step; the API
+        views copy what they hand out), ``n_new`` robots finished in it."""
         t0 = time.perf_counter()
         if not self._live:
             raise RuntimeError(
@@ -541,8 +549,10 @@ class EnvCore:
         if code:
             if code == UNDEFINED_PAIR:
                 self.ended = "undefined"  # a sensed pair within r: (10) is undefined there
-                self._live = False
-                return self._end_now()
+                self._live, self.n_new = False, 0
+                self._end_now()
+                self.wall += time.perf_counter() - t0
+                return
             if code != STOPPED:
                 self._live = False
                 self._raise_code(code, u, g, all_given)
@@ -557,7 +567,6 @@ class EnvCore:
             self._live = False
             self._finish()
         self.wall += time.perf_counter() - t0
-        return self._obs.copy(), self._reward.copy(), self._cost.copy(), self._newly.copy(), self.truncated
 
     def _step_python(self, u, g, all_given, add_rep) -> int:
         """The env step with Python between the commands and the physics: a Python method for the robots not
@@ -594,10 +603,14 @@ class EnvCore:
             _raise_nonfinite(run, b.dyn, b.sim)
         raise NonFiniteError(f"a non-finite state appeared at t = {run.time():.6g} s")
 
-    def _end_now(self):
+    def _end_now(self) -> None:
+        """The episode ends before this period's physics (a sensed pair within r): the current state's obs, no
+        reward, the safety cost, every robot terminated."""
         self._finish()
-        obs = self.observe()
-        return obs, np.zeros(self.N), (self.dmin <= self._cost_r).astype(float), np.ones(self.N, dtype=bool), False
+        self._f_observe(self._S)
+        self._reward[:] = 0.0
+        self._cost[:] = self.dmin <= self._cost_r
+        self._newly[:] = True
 
     def _finish(self) -> None:
         """Let the kernel write the final log row (its last iteration) when the episode ends here."""

@@ -10,7 +10,7 @@ try:
 except ImportError as exc:  # pragma: no cover - the message is the point
     raise ImportError(f"mj_saferl.envs needs pettingzoo and gymnasium ({exc}); pip install 'mj-saferl[envs]'") from None
 
-from .core import ENV_OPTIONS, EnvCore, env_config
+from .core import ACC_STEPS, ENV_OPTIONS, EnvCore, env_config
 
 AGENT_PREFIX = "robot_"
 
@@ -108,18 +108,32 @@ class MultiRobotParallelEnv(ParallelEnv):
                 )
         else:
             u[:] = 0.0
-        obs, reward, cost, term, trunc = core.step(u)  # finished robots' rows are held at 0 by the core
-        ended = core.ended is not None
+        core.advance(u)  # finished robots' rows are held at 0 by the core
+        # the API's dicts, built with as little Python per agent as possible (at N = 10 they cost more than the
+        # physics): one fresh obs array whose rows are the agents' observations (no view of a buffer the next
+        # step overwrites), every other value a Python float / bool from one .tolist()
+        ended, trunc = core.ended is not None, core.truncated
         if len(agents) == core.N:  # every agent live: rows in order
-            o, rew, cst, chg, te = obs, reward, cost, core.shield_change, term
+            observations = dict(zip(agents, core._obs.copy()))
+            rew, cst = core._reward.tolist(), core._cost.tolist()
+            te, chg = core._newly, core.shield_change
         else:
             ids = self._rows
-            o, rew, cst, chg, te = obs[ids], reward[ids], cost[ids], core.shield_change[ids], term[ids]
-        observations = dict(zip(agents, o))
-        rewards = dict(zip(agents, rew.tolist()))
-        terminations = dict.fromkeys(agents, True) if ended else dict(zip(agents, te.tolist()))
-        truncations = dict.fromkeys(agents, bool(trunc))
-        infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst.tolist(), chg.tolist())}
+            observations = dict(zip(agents, core._obs[ids]))  # (fancy indexing copies)
+            rew, cst = core._reward[ids].tolist(), core._cost[ids].tolist()
+            te, chg = core._newly[ids], core.shield_change[ids]
+        rewards = dict(zip(agents, rew))
+        if ended:
+            terminations = dict.fromkeys(agents, True)
+        elif core.n_new:
+            terminations = dict(zip(agents, te.tolist()))
+        else:  # nobody finished in this period
+            terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, trunc)
+        if core.shield_acc[ACC_STEPS]:
+            infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst, chg.tolist())}
+        else:  # no shield has changed a command: shield_change is 0 for every robot
+            infos = {a: {"cost": c, "shield_change": 0.0} for a, c in zip(agents, cst)}
         if ended or trunc:
             self._set_agents([])
         elif core.n_new:
