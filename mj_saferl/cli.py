@@ -355,25 +355,35 @@ def cmd_campaign(args) -> int:
     for t in tasks[:: max(1, args.seeds)]:  # validate every cell before anything runs
         resolve(**t.config)
     be = _backend(args)
-    _print_estimate(tasks, args, "campaign")
-    res = run_campaign(tasks, args.out, workers=args.workers, progress=not args.no_progress, **be)
+    workers = _print_estimate(tasks, args, "campaign")
+    res = run_campaign(tasks, args.out, workers=workers, progress=not args.no_progress, **be)
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={_round(v)}" for k, v in s.items() if not isinstance(v, dict)))
     return _errors_exit(res.rows, args.out)
 
 
-def _print_estimate(tasks, args, what: str) -> None:
-    """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate)."""
+def _print_estimate(tasks, args, what: str) -> int | None:
+    """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate).
+    Returns the worker count to run with: --workers, or (local backend, --workers not given) the automatic
+    choice of :func:`~mj_saferl.experiments.estimate.choose_workers`, said in one line when it is this process;
+    None: the backend's default (every core)."""
     if getattr(args, "no_estimate", False) or not tasks:
-        return
+        return args.workers
     import os
 
-    from .experiments.estimate import describe, estimate_seconds
+    from .experiments.estimate import choose_workers, describe, estimate_seconds, in_process_note
 
-    workers = args.workers or os.cpu_count() or 1
-    seconds, cells = estimate_seconds(tasks, workers)
-    print(describe(len(tasks), seconds, cells, workers, what), flush=True)
+    serial, cells = estimate_seconds(tasks, 1)
+    cores = os.cpu_count() or 1
+    workers = args.workers
+    if workers is None and args.backend == "local":
+        workers = choose_workers(serial, cores)
+        if workers == 1 and cores > 1:
+            print(in_process_note(serial, cores, what), flush=True)
+    shown = workers or cores
+    print(describe(len(tasks), serial / shown, cells, shown, what), flush=True)
+    return workers
 
 
 def cell_name(dynamics: str, robots: int, scenario: str, mode: str) -> str:
@@ -397,7 +407,8 @@ def _add_backend_args(p: argparse.ArgumentParser) -> None:
         "--workers",
         type=int,
         default=None,
-        help="processes, or CPUs of a local Ray instance (default: all cores; 1 with local: in-process)",
+        help="processes, or CPUs of a local Ray instance (default: local: 1, in this process, when the estimate says "
+        "worker processes would not finish sooner, else all cores; ray: all cores; 1 with local: in-process)",
     )
     p.add_argument(
         "--backend",
@@ -452,7 +463,7 @@ def cmd_compare(args) -> int:
     tasks = validate(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds, _parse_set(args.set), args.out
     )
-    _print_estimate(tasks, args, "compare")
+    workers = _print_estimate(tasks, args, "compare")
     res, report = run_compare(
         flag("methods"),
         flag("scenarios"),
@@ -462,7 +473,7 @@ def cmd_compare(args) -> int:
         seed_start=args.first_seed,
         overrides=_parse_set(args.set),
         out=args.out,
-        workers=args.workers,
+        workers=workers,
         **be,
         progress=not args.no_progress,
         command=shlex.join(["mj-saferl", *args.argv]),

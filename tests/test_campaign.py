@@ -135,52 +135,198 @@ def test_safety_violation_row_keeps_the_partial_summary(monkeypatch):
     assert row["robots"] == 3 and row["sim_seconds"] == 0.25
 
 
-def test_sigterm_stops_workers_and_keeps_rows(tmp_path):
-    """A killed campaign (SIGTERM: kill, a batch scheduler) keeps its rows and leaves no worker running."""
-    import os
-    import signal
+def _descendants(pid: int) -> list[int]:
+    """Every process below pid (children, their children, ...), from /proc."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = [int(k) for k in open(f"/proc/{p}/task/{p}/children").read().split()]
+        except FileNotFoundError:
+            continue
+        out += kids
+        todo += kids
+    return out
+
+
+def _running(pids: list[int]) -> list[int]:
+    """The pids that exist and are not zombies."""
+    alive = []
+    for k in pids:
+        try:
+            state = open(f"/proc/{k}/stat").read().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            continue
+        if state != "Z":
+            alive.append(k)
+    return alive
+
+
+def _campaign_process(out, start_method: str):
+    """A campaign of 40 tiny episodes on 2 local workers in a child process; returns it once a row is written
+    and every worker runs, with its descendants (the workers, and with forkserver the server)."""
     import subprocess
     import sys
     import time
 
-    out = tmp_path / "camp"
     code = (
-        "from mj_saferl.experiments.campaign import Task, run_campaign\n"
+        "from mj_saferl.experiments.campaign import LocalBackend, Task, run_campaign\n"
         "ts = [Task(f's{s}', 'c', dict(robots=3, duration=3.0, seed=s)) for s in range(40)]\n"
-        f"run_campaign(ts, {str(out)!r}, workers=2, progress=False)\n"
+        f"run_campaign(ts, {str(out)!r}, backend=LocalBackend(2, {start_method!r}), progress=False)\n"
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    kids = []
+    deadline = time.time() + 180
+    f = out / "results.csv"
+    while time.time() < deadline:
+        if f.exists() and len(f.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.1)
+    return p, _descendants(p.pid)
+
+
+def _kill_all(p, pids) -> None:
+    import os
+    import signal
+
+    for k in [p.pid, *pids]:
+        try:
+            os.kill(k, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    p.wait()
+
+
+@pytest.mark.parametrize("start_method", ["forkserver", "spawn"])
+def test_sigterm_stops_workers_and_keeps_rows(tmp_path, start_method):
+    """A killed campaign (SIGTERM: kill, a batch scheduler) keeps its rows and leaves no worker running."""
+    import signal
+    import time
+
+    out = tmp_path / "camp"
+    p, procs = _campaign_process(out, start_method)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline:
-            f = out / "results.csv"
-            if f.exists() and len(f.read_text().splitlines()) >= 2:
-                break
-            time.sleep(0.1)
-        kids = [int(k) for k in open(f"/proc/{p.pid}/task/{p.pid}/children").read().split()]
-        assert kids, "expected worker processes"
+        assert len(procs) >= 2, "expected worker processes"
         p.send_signal(signal.SIGTERM)
         p.wait(timeout=60)
         time.sleep(1.0)
-        alive = []
-        for k in kids:
-            try:
-                state = open(f"/proc/{k}/stat").read().split()[2]
-            except FileNotFoundError:
-                continue
-            if state != "Z":
-                alive.append(k)
-        assert alive == []
+        assert _running(procs) == []
     finally:
-        for k in [p.pid, *kids]:
-            try:
-                os.kill(k, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        p.wait()
+        _kill_all(p, procs)
     rows = (out / "results.csv").read_text().splitlines()
     assert 2 <= len(rows) < 41
+
+
+@pytest.mark.parametrize("start_method", ["forkserver", "spawn"])
+def test_sigkilled_campaign_takes_its_workers_along(tmp_path, start_method):
+    """SIGKILL gives the campaign no chance to end its workers: they (and the fork server) die with it
+    (prctl(PR_SET_PDEATHSIG) chained campaign -> server -> worker), and stop writing rows."""
+    import signal
+    import time
+
+    out = tmp_path / "camp"
+    p, procs = _campaign_process(out, start_method)
+    try:
+        workers = [k for k in procs if _descendants(k) == []]
+        assert len(workers) >= 2 and (start_method == "spawn" or len(procs) > len(workers)), procs
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=60)
+        deadline = time.time() + 10
+        while _running(procs) and time.time() < deadline:
+            time.sleep(0.1)
+        assert _running(procs) == []
+        n = len((out / "results.csv").read_text().splitlines())
+        time.sleep(1.0)
+        assert len((out / "results.csv").read_text().splitlines()) == n < 41
+    finally:
+        _kill_all(p, procs)
+
+
+def forked_worker_probe(task):
+    """A runner that reports how its worker process started (from the fork server? warmed there?)."""
+    import os
+    import sys
+
+    server = sys.modules.get("mj_saferl.experiments.warm")
+    row = run_task(task)
+    row["error"] = (
+        "no server"
+        if server is None
+        else f"parent is server: {os.getppid() == server.SERVER_PID}; warm: {server.WARM_ERROR or 'ok'}; "
+        f"armed: {server.ARMED}"
+    )
+    return row
+
+
+def test_forkserver_workers_start_warm_and_give_the_serial_rows(tmp_path):
+    """The default local backend on Linux forks its workers from one server that has run the warm-up episodes
+    (so a worker's first episode does not load the kernel); the rows equal an in-process campaign's."""
+    from mj_saferl.experiments.campaign import START_METHOD, LocalBackend
+
+    assert START_METHOD == "forkserver" and LocalBackend(2).start_method == "forkserver"
+    probe = run_campaign(
+        tiny_tasks()[:2], tmp_path / "p", backend=LocalBackend(1), progress=False, runner=forked_worker_probe
+    )
+    assert [r["error"] for r in probe.rows] == ["parent is server: True; warm: ok; armed: True"] * 2
+    r1 = run_campaign(tiny_tasks(), tmp_path / "one", backend=LocalBackend(1), progress=False)
+    r2 = run_campaign(tiny_tasks(), tmp_path / "two", workers=1, progress=False)
+    assert strip_wall(r1.rows) == strip_wall(r2.rows)
+    with pytest.raises(ValueError, match="start_method: got 'fork'"):
+        LocalBackend(2, "fork")
+
+
+def test_worker_init_refuses_a_process_not_forked_for_this_campaign():
+    """_worker_init in a process that is not a worker of the given campaign exits at once (here: a fork
+    whose parent is not that campaign, and a 'forkserver' worker without the server module)."""
+    import os
+
+    from mj_saferl.experiments.campaign import _worker_init
+
+    for args in [(1, "spawn"), (os.getpid(), "forkserver")]:
+        pid = os.fork()
+        if pid == 0:  # the child: _worker_init must os._exit(1); reaching the next line is a failure
+            try:
+                _worker_init(*args)
+            finally:
+                os._exit(0)
+        _, status = os.waitpid(pid, 0)
+        assert os.waitstatus_to_exitcode(status) == 1, args
+
+
+def test_choose_workers_runs_small_campaigns_in_process():
+    from mj_saferl.experiments.estimate import choose_workers
+
+    assert choose_workers(5.9, 2, startup=3.0) == 1  # 5.9 s alone vs >= 3 + 2.95 s on two processes
+    assert choose_workers(6.1, 2, startup=3.0) == 2
+    assert choose_workers(3.9, 4, startup=3.0) == 1 and choose_workers(4.1, 4, startup=3.0) == 4
+    assert choose_workers(1e6, 1) == 1
+
+
+def test_campaign_without_workers_says_when_it_runs_in_process(tmp_path, capsys, monkeypatch):
+    import mj_saferl.experiments.campaign as campaign
+    import mj_saferl.experiments.estimate as estimate
+
+    seen = []
+    real = campaign.run_campaign
+
+    def spy(*a, **kw):
+        seen.append(kw["workers"])
+        return real(*a, **kw)
+
+    monkeypatch.setattr(campaign, "run_campaign", spy)
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    argv = ["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--no-progress"]
+    for work, workers in [(0.5, 1), (60.0, 2)]:
+        monkeypatch.setattr(estimate, "estimate_seconds", lambda tasks, w=1, work=work: (work / w, 1))
+        assert cli.main([*argv, "--out", str(tmp_path / f"c{workers}")]) == 0
+        out = capsys.readouterr().out.splitlines()
+        assert seen[-1] == workers
+        if workers == 1:
+            assert out[0].startswith("campaign: running the episodes in this process: their estimated 0.5 s")
+            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated at most")
+        else:
+            assert out[0].startswith("campaign: 1 episodes on 2 workers, estimated at most 30 s")
+    assert cli.main([*argv, "--workers", "2", "--no-estimate", "--out", str(tmp_path / "c3")]) == 0
+    assert seen[-1] == 2
 
 
 # -- Ray backend ------------------------------------------------------------------------------

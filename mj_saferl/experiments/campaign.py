@@ -23,6 +23,7 @@ import math
 import os
 import re
 import signal
+import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
@@ -177,57 +178,116 @@ class SerialBackend:
 
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+# how LocalBackend starts its workers: forked from a server that has loaded the kernel (Linux, where the
+# die-with-the-parent chain is armed with prctl), else spawned (each worker imports and loads the kernel itself)
+START_METHOD = "forkserver" if sys.platform.startswith("linux") else "spawn"
+PRELOAD = "mj_saferl.experiments.warm"  # what the fork server imports once (see that module)
 
 
-def _worker_init(parent: int) -> None:
-    """In each worker process: die with the parent (a SIGKILLed campaign leaves no workers running queued
-    episodes): Linux prctl(PR_SET_PDEATHSIG, SIGKILL), elsewhere a thread that watches the parent's pid. Ctrl-C
-    is the parent's to handle (it ends the workers), so the workers ignore SIGINT."""
-    import sys
+def arm_parent_death() -> bool:
+    """prctl(PR_SET_PDEATHSIG, SIGKILL) for this process (Linux); False where unavailable."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _worker_init(parent: int, start_method: str = "spawn") -> None:
+    """In each worker process: die with the campaign process ``parent`` (a SIGKILLed campaign leaves no workers
+    running queued episodes). Ctrl-C is the parent's to handle (it ends the workers), so the workers ignore
+    SIGINT.
+
+    spawn: the worker's parent is the campaign; Linux prctl(PR_SET_PDEATHSIG, SIGKILL), elsewhere a thread that
+    watches the parent's pid. forkserver: the worker's parent is the fork server (:mod:`warm`), which armed
+    the same signal against the campaign when it started; the worker arms it against the server, so the
+    campaign's death kills the server and the server's the worker. Where the server could not arm it, the
+    thread watches the campaign's pid instead."""
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    armed = False
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            armed = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
-        except (OSError, AttributeError):
-            armed = False
-    if os.getppid() != parent:  # the parent died before the signal was armed
+    armed = arm_parent_death()
+    direct, watch_pid = parent, None  # the process whose death the signal follows; a pid the thread watches
+    if start_method == "forkserver":
+        server = sys.modules.get(PRELOAD)
+        if server is None or server.CAMPAIGN_PID != parent:  # not forked from a server of this campaign
+            os._exit(1)
+        direct = server.SERVER_PID
+        if not server.ARMED:
+            watch_pid = parent
+    if os.getppid() != direct:  # the parent died before the signal was armed
         os._exit(1)
     if not armed:
+        watch_pid = direct if watch_pid is None else watch_pid
+
+    if watch_pid is not None:
 
         def watch():
             while True:
-                if os.getppid() != parent:
+                if os.getppid() != direct or not _alive(watch_pid):
                     os._exit(1)
                 time.sleep(1.0)
 
         threading.Thread(target=watch, name="mj_saferl-parent-watch", daemon=True).start()
 
 
-class LocalBackend:
-    """Processes on this machine (``ProcessPoolExecutor``, spawn start method: no forked MuJoCo state).
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
-    workers: processes (default: all cores). ``map`` yields results in completion order and keeps at
-    most 2 x workers tasks in flight; on an exception or KeyboardInterrupt it cancels the rest.
+
+def _forkserver_context():
+    """multiprocessing's forkserver context with the server started now (from this thread) preloading
+    :data:`PRELOAD` (and the main module, as spawn would import it); None if it cannot be started."""
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["__main__", PRELOAD])
+    try:
+        forkserver.ensure_running()
+    except OSError:
+        return None
+    return ctx
+
+
+class LocalBackend:
+    """Processes on this machine (``ProcessPoolExecutor``; no forked MuJoCo state).
+
+    workers: processes (default: all cores). start_method: "forkserver" (default on Linux: workers forked from
+    one server process that imported the package and loaded the compiled kernel once, :mod:`warm`; a server
+    lives as long as this process and is reused by later campaigns) or "spawn" (each worker a fresh
+    interpreter: the default elsewhere). ``map`` yields results in completion order and keeps at most
+    2 x workers tasks in flight; on an exception or KeyboardInterrupt it cancels the rest.
     fn must be importable (a module-level function or a picklable object).
     """
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, start_method: str | None = None):
         self.workers = max(1, int(workers or os.cpu_count() or 1))
+        method = START_METHOD if start_method is None else start_method
+        if method not in ("forkserver", "spawn"):
+            raise ValueError(f"start_method: got {method!r}, expected 'forkserver' or 'spawn'")
+        self.start_method = method
 
     def map(self, fn: Callable, tasks: Iterable) -> Iterator:
         import multiprocessing
 
+        ctx = _forkserver_context() if self.start_method == "forkserver" else None
+        method = "spawn" if ctx is None else "forkserver"
         ex = ProcessPoolExecutor(
             self.workers,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=ctx or multiprocessing.get_context("spawn"),
             initializer=_worker_init,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), method),
         )
         it = iter(tasks)
         pending = set()

@@ -12,6 +12,10 @@ import dataclasses
 import time
 
 CALIBRATION_SECONDS = 0.5  # simulated seconds of each calibration episode
+# wall seconds before worker processes run their first episode: the fork server's start (a fresh interpreter that
+# imports the package, MuJoCo and numba and loads the compiled kernel once; docs/performance.md, measured 2-5 s
+# on the 2 shared cores of this project's machine). The process that ran the estimate has paid it already.
+WORKER_STARTUP_SECONDS = 3.0
 
 
 def _key(cfg) -> tuple:
@@ -44,6 +48,25 @@ def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
         per_s, start = rates[k]
         total += start + per_s * cfg.duration
     return total / max(1, int(workers)), len(rates)
+
+
+def choose_workers(serial_seconds: float, cores: int, startup: float = WORKER_STARTUP_SECONDS) -> int:
+    """The worker count of ``--workers`` left unset: 1 (the episodes run in this process, which the estimate has
+    warmed) when ``cores`` worker processes would not finish sooner, i.e. when the estimated one-core work
+    ``serial_seconds`` <= startup + serial_seconds / cores (<=> serial_seconds <= startup * cores / (cores - 1));
+    else ``cores``."""
+    cores = max(1, int(cores))
+    if cores == 1 or serial_seconds <= startup * cores / (cores - 1):
+        return 1
+    return cores
+
+
+def in_process_note(serial_seconds: float, cores: int, what: str, startup: float = WORKER_STARTUP_SECONDS) -> str:
+    """The line that says why the episodes run in this process (see :func:`choose_workers`)."""
+    return (
+        f"{what}: running the episodes in this process: their estimated {serial_seconds:.1f} s on one core would "
+        f"not finish sooner on {cores} worker processes, which take ~{startup:g} s to start (--workers N to use N)"
+    )
 
 
 def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str) -> str:
