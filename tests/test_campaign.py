@@ -426,3 +426,28 @@ def test_campaign_and_compare_exit_nonzero_and_count_errored_episodes(tmp_path, 
         ]
     )
     assert ok == 0
+
+
+def test_estimate_calibrates_guarded_and_unguarded_cells_apart(monkeypatch):
+    """The campaign modes paper / guard differ only in guard and vmax: each is its own calibration cell."""
+    import types
+
+    import mj_saferl.experiments.episode as episode
+    from mj_saferl.experiments.estimate import estimate_seconds
+
+    seen = []
+
+    def fake(cfg, progress=False):
+        seen.append((cfg.guard, cfg.vmax))
+        wall = 0.4 if cfg.guard else 0.1  # per 0.5 s simulated
+        return types.SimpleNamespace(summary={"wall_seconds": wall, "sim_seconds": 0.5, "startup_seconds": 0.0})
+
+    monkeypatch.setattr(episode, "run_episode", fake)
+    tasks = [
+        {"id": f"{m}/s{s}", "cell": m, "robots": 2, "duration": 1.0, "seed": s, **over}
+        for m, over in [("paper", {}), ("guard", {"vmax": 2.0, "guard": True})]
+        for s in range(2)
+    ]
+    seconds, cells = estimate_seconds(tasks)
+    assert cells == 2 and sorted(seen) == [(False, None), (True, 2.0)]
+    assert seconds == pytest.approx(2 * 0.2 + 2 * 0.8)

@@ -19,7 +19,18 @@ WORKER_STARTUP_SECONDS = 3.0
 
 
 def _key(cfg) -> tuple:
-    return cfg.method, cfg.dynamics, cfg.robots, cfg.scenario, cfg.control_period, cfg.timestep
+    # (the guard and the speed limits change the cost per simulated second: campaign modes differ in them)
+    return (
+        cfg.method,
+        cfg.dynamics,
+        cfg.robots,
+        cfg.scenario,
+        cfg.control_period,
+        cfg.timestep,
+        cfg.guard,
+        cfg.vmax,
+        cfg.turn_rate_max,
+    )
 
 
 def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
