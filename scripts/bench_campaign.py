@@ -170,7 +170,7 @@ def main(argv=None) -> None:
         if marker in block:
             head, rest = block.split(marker, 1)
             tail = rest.split("<!-- /table -->", 1)[1] if "<!-- /table -->" in rest else ""
-            new = f"{head.strip()}\n\n{marker}\n{table}\n<!-- /table -->\n{tail.strip()}"
+            new = f"{head.strip()}\n\n{marker}\n{table}\n<!-- /table -->\n\n{tail.strip()}"
         else:
             new = f"{block.strip()}\n\n{marker}\n{table}\n<!-- /table -->"
         write_block(DOC, "campaign", new)

@@ -128,17 +128,43 @@ What is compared: both sides step the same scene once per control period with th
 pair (centre and swept distance), contact sensor and log rows; the kernel's loop also runs Algorithm 1 for every
 robot (the env's random actions do not: that is the user's policy), the env also builds the observation (K
 nearest neighbours), the reward, the cost and the API's return values. Random actions also make contacts the
-critic avoids, which makes mj_step dearer on the env's side. So the ratio is the env's overhead around the same
-physics at N = 10, where the fixed cost per call dominates, and at N = 1000 the array form is cheaper than the
-loop because the critic's work is absent.
+critic avoids, which makes mj_step dearer on the env's side. Only ratios are comparable, and only roughly: the
+2 cores are shared with other jobs, and the kernel's own figure moves with the load as much as the env's. Runs
+of 2026-12-21 (load average 4.5-7), ratios dicts / arrays: 13:52 integrator N = 10 4.16 / 2.32, N = 1000
+4.01 / 1.16, unicycle N = 10 3.97 / 2.16, N = 1000 2.49 / 1.05 (kernel at N = 1000: 1258 µs per control step);
+14:07 the table above (kernel at N = 1000: 1551 µs). The round-2 table (2026-12-16, load ~8) read 4.62 / 2.58,
+1.85 / 0.73, 2.99 / 1.74, 1.81 / 0.85 with the kernel at N = 1000 at 6180 µs, i.e. its dict rows looked closer to
+the bar because the kernel's side was slowed by the load more than the env's Python.
 
 How an env step runs: one compiled call (`envs.core._env_step`: the commands, `kernel.run` for one control step in
 its external mode, arrivals, observation, reward, cost, ends) on a numba StructRef that holds every array and group
-the step touches, so a call unboxes one pointer instead of ~50 arrays and MuJoCo's ctypes `mj_step` (~15 µs
-per call at any N before); the guard and Python methods take the same pieces with Python between them (a test
-checks both paths give identical results). The dict API then costs ~1–4 µs per agent per step in Python (five
-dicts of N entries and N info dicts; at N = 1000 the info dicts alone take ~4 ms), which is why the dict rows stay
-above the targets.
+the step touches, so a call unboxes one pointer instead of ~50 arrays; the guard and Python methods take the same
+pieces with Python between them (a test checks both paths give identical results). `step_arrays` adds the
+argument checks and four fresh output arrays. The dict form (`env.step`) builds PettingZoo's five dicts from the
+core's buffers (`EnvCore.advance`, no intermediate copies): one fresh obs array whose rows are the agents'
+observations (never a view of a buffer the next step overwrites: PettingZoo's API does not promise that
+observations stay valid, but replay buffers keep them), rewards and costs as Python floats from one `.tolist()`
+each, `dict.fromkeys` for the terminations of a period in which nobody finished and for the truncations, and
+one `{{"cost", "shield_change"}}` dict per agent (fresh each step: wrappers such as SB3's monitors write into
+info dicts).
+
+Why the dict rows stay above the targets: that Python work is per agent, and it alone exceeds the bar. Staged
+timings inside the step loop (`time.perf_counter` between the stages, 100 steps at N = 1000 integrators, load
+~4.5): actions dict -> (N, 2) 0.64 ms, the compiled step 1.97 ms, obs dict 1.21 ms, rewards 0.40 ms,
+terminations + truncations 0.42 ms, infos 1.2-3.8 ms, i.e. 3-4 µs per agent against a kernel loop of
+~1.3 µs per robot and control step; at N = 10 the same stages take ~45 µs against a kernel step of 16-36 µs.
+A bar of 1.3x at N = 1000 leaves ~0.2 µs per agent for five dict entries, a row view and an info dict, which
+CPython does not reach on this machine. The batched form is the fast path (`step_arrays`: 1.05-1.42 at
+N = 1000, around the bar; 2.05-2.32 at N = 10, most of it the Python around one compiled call: in one run (min
+of 5 alternating repeats) the compiled call alone took 31 µs, `EnvCore.advance` 56 µs, `step_arrays` 72 µs,
+against 26 µs per control step for the kernel's loop).
+
+Left for the kernel (kernel.py, not changed here): in its external mode `kernel.run` allocates a fresh
+`workspace(N)` and rescans the candidate pairs (`pairs_within`) on every call, and the env's observation scans
+them again. Measured through numba entry points: `pairs_within` at N = 1000 ~111 µs (min of 5), ~8 % of the env's
+compiled step; workspace(N) a few µs. Keeping the workspace and the last audit's candidate pairs in a group the
+caller passes in (e.g. a field of `Counters` or a `Workspace` argument) would save one or two of those scans per
+env step.
 
 Before the one-call step (five compiled calls through numba's entry points plus the API's Python; measured
 2026-12-16 the same way, load average 7–9): integrator N = 10 6.77 (arrays) / 11.24 (dicts), N = 1000 0.93 / 3.11;

@@ -266,9 +266,12 @@ class LocalBackend:
     workers: processes (default: all cores). start_method: "forkserver" (default on Linux: workers forked from
     one server process that imported the package and loaded the compiled kernel once, :mod:`warm`; a server
     lives as long as this process and is reused by later campaigns) or "spawn" (each worker a fresh
-    interpreter: the default elsewhere). ``map`` yields results in completion order and keeps at most
-    2 x workers tasks in flight; on an exception or KeyboardInterrupt it cancels the rest.
-    fn must be importable (a module-level function or a picklable object).
+    interpreter: the default elsewhere). Either way a worker gets this process's sys.path and working directory
+    at submission and imports ``fn``'s module itself (a registration made at runtime here is unknown there);
+    a forked worker's environment variables are the server's, i.e. this process's when the server started.
+    ``map`` yields results in completion order and keeps at most 2 x workers tasks in flight; on an exception
+    or KeyboardInterrupt it cancels the rest. fn must be importable (a module-level function or a picklable
+    object).
     """
 
     def __init__(self, workers: int | None = None, start_method: str | None = None):
