@@ -13,13 +13,13 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import numba as nb
 import numpy as np
 from numba.core import types as nbtypes
 from numba.experimental import structref
 
 from ..config import Config, ConfigError, resolve
 from ..core import kernel
+from ..core.jit import entry_point, njit
 from ..experiments.compare import DEFAULTS as COMPARE_DEFAULTS
 from ..experiments.compare import UNICYCLE_TURN_RATE_MAX
 from ..safety.audit import NonFiniteError, check_finite
@@ -57,7 +57,7 @@ def env_config(config: Config | None = None, file=None, **fields) -> Config:
     return resolve(dynamics=fields.get("dynamics"), preset=fields.get("preset"), file=file, **{**over, **rest})
 
 
-@nb.njit(cache=True)
+@njit
 def _neighbours(p, v, active, pi, pj, pd, cnt, R, K, nb_d, nb_j, out, dmin):
     """The K nearest active neighbours inside R of every active robot as (dx, dy, dvx, dvy, 1) rows of out
     (N, K, 5) (relative to the robot, world frame; unused rows 0) and each robot's nearest active
@@ -97,20 +97,7 @@ def _neighbours(p, v, active, pi, pj, pd, cnt, R, K, nb_d, nb_j, out, dmin):
             out[i, s, 4] = 1.0
 
 
-def entry_point(dispatcher, *args):
-    """The compiled function of a numba dispatcher for these arguments' types, called without numba's
-    per-call type dispatch (a few microseconds per argument; the env calls the same kernel functions with
-    the same arrays every step). Falls back to the dispatcher itself."""
-    try:
-        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
-        if sig not in dispatcher.overloads:
-            dispatcher.compile(sig)
-        return dispatcher.overloads[sig].entry_point
-    except Exception:  # any numba internals that differ: the ordinary (slower) call is still right
-        return dispatcher
-
-
-@nb.njit(cache=True)
+@njit
 def _observe(P, p, th, v, active, goals, goal_th, z, ws, radius, K, nb_d, nb_j, nbr, dmin, obs):
     """z~ into z (N, n), the neighbour rows and nearest distances (_neighbours), and obs (N, obs_dim) float32
     = [z~, (cos th, sin th) for the unicycle, K x neighbour row]. Returns the (possibly grown) workspace."""
@@ -135,7 +122,7 @@ def _observe(P, p, th, v, active, goals, goal_th, z, ws, radius, K, nb_d, nb_j, 
     return ws
 
 
-@nb.njit(cache=True)
+@njit
 def _commands(P, u_in, given, all_given, rep, add_rep, done, active, u):
     """run.u from the given commands (+ the critic shield's repulsion), finished robots held at 0, the robots'
     limits; returns False if a given command or the result is not finite."""
@@ -153,7 +140,7 @@ def _commands(P, u_in, given, all_given, rep, add_rep, done, active, u):
     return ok
 
 
-@nb.njit(cache=True)
+@njit
 def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, active, done, reward, cost, newly):
     """reward -(||z~_i||^2 + ||u_i||^2) dt (the paper's running cost, Q = R = I, z~ at the period's start), the
     safety cost (1 when the nearest neighbour is within cost_r) and the robots that finished in this period
@@ -237,14 +224,14 @@ OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED = 0, 1, 2,
 ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
 
 
-@nb.njit(cache=True)
+@njit
 def _velocities(qvel, dadr, v):
     """World-frame planar velocities (N, 2) from qvel at the robots' x, y dof addresses dadr (N, 2)."""
     for i in range(v.shape[0]):
         v[i, 0], v[i, 1] = qvel[dadr[i, 0]], qvel[dadr[i, 1]]
 
 
-@nb.njit(cache=True)
+@njit
 def _observe_state(S):
     """The observation of the current state into S.obs (and S.z, S.dmin, the neighbour rows)."""
     st = S.rs
@@ -269,7 +256,7 @@ def _observe_state(S):
     )
 
 
-@nb.njit(cache=True)
+@njit
 def _pre(S, u_in, given, all_given, critic, add_rep):
     """Before the physics: z~ at the period's start, Algorithm 1 for every robot when ``critic`` (1: always;
     2: only if a robot not in ``given`` is live: the others' commands), the critic shield's repulsion, then
@@ -295,7 +282,7 @@ def _pre(S, u_in, given, all_given, critic, add_rep):
     return OK
 
 
-@nb.njit(cache=True)
+@njit
 def _shield_account(S, masked, all_given, given, du):
     """S.shield_change = ||du_i|| and the totals. masked (the critic shield's repulsion as du): only the given
     (all_given or given[i]), live, unfinished robots' commands carry it; else du is the change applied."""
@@ -313,7 +300,7 @@ def _shield_account(S, masked, all_given, given, du):
     S.shield_acc[ACC_MAX] = max(S.shield_acc[ACC_MAX], worst)
 
 
-@nb.njit(cache=True)
+@njit
 def _post(S):
     """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
     outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
@@ -346,7 +333,7 @@ def _post(S):
     return STOPPED if status == kernel.VIOLATION else OK
 
 
-@nb.njit(cache=True)
+@njit
 def _env_step(S, u_in, given, all_given, critic, add_rep):
     """One env step in one call: _pre then _post (no Python between them: no guard, no Python method).
     Returns (code, robots finished in this period, control steps done)."""
@@ -357,7 +344,7 @@ def _env_step(S, u_in, given, all_given, critic, add_rep):
     return code, S.n_new, S.C.ints[kernel.K]
 
 
-@nb.njit(cache=True)
+@njit
 def _post_python(S):
     """_post for the Python path, with _env_step's return values."""
     S.n_new = 0
