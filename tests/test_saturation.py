@@ -282,31 +282,68 @@ def test_unicycle_saturated_commands_within_limits_in_the_log():
     assert np.abs(u[..., 1]).max() > 0.5 and res.summary["collision_free"]
 
 
-def test_rotation_gate_removes_the_standoff_a_fixed_sense_rotation_makes():
+def test_roundabout_yields_but_never_cancels_the_goal_pull():
     """The jam measured on dense-random seed 0 (integrator, Q = 25 I): the goal lies left of the neighbours,
-    the fixed-sense roundabout pushes right and cancels the saturated goal pull (u = 0, a stable standoff);
-    gated, the robot goes round on its goal's side at full speed."""
+    the fixed-sense roundabout pushes right and cancels the saturated goal pull (u = 0, a stable standoff).
+    critic-sat's roundabout (rotation_gate's cos phi, bounded by ROT_YIELD) slows the robot but keeps at least
+    (1 - ROT_YIELD) of its saturated control along itself, so it goes round on its goal's side."""
     W = np.array([[16.18, 16.38, 32.96]])
     # z~ solving dphi^T W = a_goal = (-78.18, -194.23) for this W
     A = np.array([[2 * W[0, 0], W[0, 1]], [W[0, 1], 2 * W[0, 2]]])
     z = np.linalg.solve(A, [-78.18, -194.23])
     G = (66.6, -3.93)
     stuck = K._control2_sat(W, 0, *z, *G, 1.0, 0.5, False)
-    free = K._control2_sat(W, 0, *z, *G, 1.0, 0.5, True)
-    assert np.hypot(*stuck) < 1e-3 and np.hypot(*free) > 0.99
+    us = np.array(K._control2_sat(W, 0, *z, *G, 1.0, 0.0))  # the saturated (21), no roundabout
+    free = np.array(K._control2_sat(W, 0, *z, *G, 1.0, 0.5, True))
+    assert np.hypot(*stuck) < 1e-3 and np.hypot(*us) > 0.99
+    assert (1.0 - K.ROT_YIELD) * (us @ us) * (1 - 1e-12) <= free @ us < us @ us  # it yields, it does not stop
     d = -np.array(K._grad2(W, 0, *z))
     assert np.dot(free, d) > 0  # towards the goal's side
-    assert abs(np.dot(free, G) - np.dot(K._control2_sat(W, 0, *z, *G, 1.0, 0.0), G)) < 1e-9 * np.hypot(*G)
-    # a symmetric standoff (goal straight behind the neighbour) keeps the whole roundabout
+    assert abs(np.dot(free, G) - np.dot(us, G)) < 1e-9 * np.hypot(*G)
+    # the share of the goal direction that runs into the neighbours: whole head-on, none away from them, and
+    # (since round 3) not faded on the goal's side (round 2's fade: _rotation_share with low = 0)
     assert K.rotation_gate(1.0, 0.0, 5.0, 0.0) == 1.0 and K.rotation_gate(-1.0, 0.0, 5.0, 0.0) == 0.0
-    # G along +x: the roundabout runs along -y (right); a goal to the right keeps it, one to the left drops it
-    assert K.rotation_gate(1.0, -1.0, 5.0, 0.0) > 0.7 and K.rotation_gate(1.0, 1.0, 5.0, 0.0) == 0.0
+    np.testing.assert_allclose([K.rotation_gate(1.0, -1.0, 5.0, 0.0), K.rotation_gate(1.0, 1.0, 5.0, 0.0)], 0.5**0.5)
+
+
+def test_mirror_image_pair_does_not_slide_along_the_bisector():
+    """The crossing's slow cells of round 2: an eastbound robot A and a northbound robot B, mirror images in the
+    diagonal, meet; repulsion and goal pulls balance across the diagonal and both run along it at full speed.
+    Round 2's gate faded A's roundabout to 0 (its goal lies left of B) and B's runs forward, which a saturated
+    control cannot add: the commands stayed mirror images (a slide). Now A yields along the diagonal, B does
+    not, so the pair separates along it; dV/dt is unchanged for both."""
+    W = np.array([[5.0, 0.0, 5.0], [5.0, 0.0, 5.0]])  # sqrt(q) ||z~||^2, q = 25
+    p = np.array([[-0.30, -0.18], [-0.18, -0.30]])  # A above the diagonal, B its mirror image, 0.17 m apart
+    goals = np.array([[4.0, -0.18], [-0.18, 4.0]])
+    _, G = potential_and_gradient(p, 0.2, 0.1)  # critic-sat's range of (10) for integrators
+    z = p - goals
+    us = np.array([K._control2_sat(W, i, *z[i], *G[i], 1.0, 0.0) for i in range(2)])
+    u = np.array([K._control2_sat(W, i, *z[i], *G[i], 1.0, 1.0) for i in range(2)])
+    mirror = np.array([[0.0, 1.0], [1.0, 0.0]])
+    np.testing.assert_allclose(us[1], mirror @ us[0], atol=1e-12)  # the saturated (21): mirror images
+    d = [-np.array(K._grad2(W, i, *z[i])) for i in range(2)]
+    assert K._rotation_share(*d[0], *G[0], K.ROT_FADE, 0.0) == 0.0  # round 2's gate: A had no roundabout
+    diag = np.array([1.0, 1.0]) / 2**0.5
+    assert np.linalg.norm(u[1] - us[1]) < 1e-3  # B: the forward roundabout does not fit the disc
+    assert us[0] @ diag > 0.9  # both run along the diagonal near full speed ...
+    assert u[0] @ diag < us[0] @ diag - 0.3 and u[1] @ diag > us[1] @ diag - 1e-3  # ... and A yields
+    np.testing.assert_allclose(np.einsum("ij,ij->i", G, u), np.einsum("ij,ij->i", G, us), rtol=1e-12)
+    # in MuJoCo: the pair crosses at the origin and both go straight (8 m at 1 m/s)
+    import mj_saferl
+    from mj_saferl.experiments.metrics import path_length
+
+    cfg = mj_saferl.resolve(
+        robots=2, starts=[[-4.0, 0.0], [0.0, -4.0]], goals=[[4.0, 0.0], [0.0, 4.0]], method="critic-sat", **SWAP
+    )
+    res = mj_saferl.run_episode(cfg)
+    assert res.summary["all_reached"] and res.summary["collision_free"] and res.summary["sim_seconds"] < 9.0
+    assert np.all(path_length(res.log) < 8.1)
 
 
 def test_unicycle_roundabout_turns_to_the_goal_side_where_the_gate_would_stop():
     """The head-on standoff measured on dense-random seed 103 (tuning seeds): a unicycle facing its goal with
-    a neighbour ahead and slightly right. rotation_gate fades the right turn to 0 there (the goal lies left of
-    the neighbour) and a unicycle has no tangential goal pull to slide past (v = omega = 0 was logged);
+    a neighbour ahead and slightly right. Round 2's integrator gate faded the right turn to 0 there (the goal
+    lies left of the neighbour) and a unicycle has no tangential goal pull to slide past (v = omega = 0 logged);
     rotation_side turns it left, to its goal's side, and leaves v (hence dV/dt = v h . G) as it was."""
     p, th, goal, nbr = np.array([0.30, 0.26]), -0.07, np.array([1.93, 0.15]), np.array([0.82, -0.07])
     _, g = potential_and_gradient(np.array([p, nbr]), 1.0, 0.1)
@@ -318,7 +355,7 @@ def test_unicycle_roundabout_turns_to_the_goal_side_where_the_gate_would_stop():
     bearing = (goal - p) / np.linalg.norm(goal - p)
     z = (p[0] - goal[0], p[1] - goal[1], C - bearing[0], S - bearing[1], C, S)
     d = -np.array(K._grad4(W, 0, *z[:4])[:2])  # the critic's goal direction
-    assert K.rotation_gate(*d, *G) == 0.0  # the integrator's gate: no turn
+    assert K._rotation_share(*d, *G, K.ROT_FADE, 0.0) == 0.0  # round 2's integrator gate: no turn
     assert K.rotation_side(*d, *G) < -0.5  # signed: turn left
     v0, w0 = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 0.0)
     v, w = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0)

@@ -47,7 +47,8 @@ TIME, MIN_DIST, MIN_SWEPT, FIRST_T, FIRST_D, BAD_D = range(6)
 OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
-ROT_FADE = 0.3  # rotation_gate: the roundabout fades out once the goal lies this far (sine) left of the neighbours
+ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
+ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
 
 
 class Params(NamedTuple):
@@ -597,7 +598,8 @@ def terms_unicycle_sat(x, y, c, s, C, S, W, i, lam_v, lam_w, u0, u1, alpha, F, s
 @nb.njit(cache=True, inline="always")
 def _rotation_share(d0, d1, gvx, gvy, eps, low):
     """cos phi = d^ . G^ (0 if the goal direction (d0, d1) does not run into the neighbours' G = (gvx, gvy))
-    times clip(1 + tau / eps, low, 1), tau = d^ . (-J G^): rotation_gate (low = 0) and rotation_side (low = -1)."""
+    times clip(1 + tau / eps, low, 1), tau = d^ . (-J G^): rotation_gate (low = 1: cos phi alone) and
+    rotation_side (low = -1)."""
     nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
     if nd == 0.0 or ng == 0.0:
         return 1.0 if ng > 0.0 else 0.0
@@ -609,14 +611,13 @@ def _rotation_share(d0, d1, gvx, gvy, eps, low):
 
 
 @nb.njit(cache=True, inline="always")
-def rotation_gate(d0, d1, gvx, gvy, eps=ROT_FADE):
-    """How much of the roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1) (where the
-    critic's own field points, -dphi^T W) that runs into the neighbours (cos phi = d^ . G^, G = dV_ii/dp),
-    faded out linearly once the goal lies to the left of them by more than eps (d^ . t^ < -eps, t^ =
-    -J G^ the roundabout's direction). A fixed-sense rotation that opposes a goal on the left balances
-    the goal's tangential pull in a new, stable standoff; gated, the robot passes on the side of its
-    goal and the symmetric standoff (goal straight behind the neighbours) still turns right."""
-    return _rotation_share(d0, d1, gvx, gvy, eps, 0.0)
+def rotation_gate(d0, d1, gvx, gvy):
+    """How much of the integrator's roundabout to apply, in [0, 1]: the share of the goal direction (d0, d1)
+    (where the critic's own field points, -dphi^T W) that runs into the neighbours, cos phi = d^ . G^ with
+    G = dV_ii/dp (0 if the goal is away from them). Round 2 also faded it to 0 once the goal lay left of the
+    neighbours; that let mirror-image pairs slide side by side along the bisector of their paths (neither
+    yields), so the fade is replaced by _control2_sat's yield bound ROT_YIELD (docs/saturation.md)."""
+    return _rotation_share(d0, d1, gvx, gvy, ROT_FADE, 1.0)
 
 
 @nb.njit(cache=True, inline="always")
@@ -639,8 +640,9 @@ def rotation2(gvx, gvy, lam, k):
 def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     """The saturated (21) on the disc plus the gyroscopic term (times rotation_gate unless gate is False),
     shortened to stay in the disc:
-    u = u_s + t u_rot with the largest t in [0, 1] such that ||u|| <= lam. u_rot is perpendicular to
-    dV_ii/dp, so dV_ii/dp . u = dV_ii/dp . u_s whatever t is."""
+    u = u_s + t u_rot with the largest t in [0, 1] such that ||u|| <= lam and (gated) the roundabout yields
+    but never stops the robot: u_s . u >= (1 - ROT_YIELD) ||u_s||^2 (a fixed-sense term that cancels u_s is
+    a stable standoff). u_rot is perpendicular to dV_ii/dp, so dV_ii/dp . u = dV_ii/dp . u_s whatever t is."""
     a0, a1 = _grad2(W, i, x, y)
     s0, s1 = _sat_radial(a0 + gvx, a1 + gvy, lam)
     r0, r1 = rotation2(gvx, gvy, lam, k)
@@ -651,20 +653,22 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     if rr == 0.0:
         return s0, s1
     t = 1.0
-    if lam != np.inf:
-        sr, ss = s0 * r0 + s1 * r1, s0 * s0 + s1 * s1
-        if ss + 2.0 * sr + rr > lam * lam:  # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
-            t = (-sr + np.sqrt(max(sr * sr - rr * (ss - lam * lam), 0.0))) / rr
+    sr, ss = s0 * r0 + s1 * r1, s0 * s0 + s1 * s1
+    if lam != np.inf and ss + 2.0 * sr + rr > lam * lam:
+        # |u_s + t u_rot|^2 = lam^2 at the positive root (||u_s|| < lam)
+        t = (-sr + np.sqrt(max(sr * sr - rr * (ss - lam * lam), 0.0))) / rr
+    if gate and sr < 0.0:  # yield, never stop: u_s . u >= (1 - ROT_YIELD) ||u_s||^2
+        t = min(t, ROT_YIELD * ss / -sr)
     return s0 + t * r0, s1 + t * r1
 
 
 @nb.njit(cache=True, inline="always")
 def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
-    """The unicycle's signed rotation_gate, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
+    """The unicycle's signed roundabout share, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
     clip(1 + tau / eps, -1, 1): +1 (turn right, the common sense) unless the goal direction (d0, d1) lies to
     the left of the neighbours by more than eps (tau < -eps), then turning left, to the goal's side. A unicycle
     facing its goal with a neighbour ahead has no tangential goal pull to slide past it (the integrator has), so
-    fading the turn to 0 there (rotation_gate) leaves a standoff (measured: dense-random seed 103)."""
+    fading the turn to 0 there (round 2's integrator gate) leaves a standoff (measured: dense-random seed 103)."""
     return _rotation_share(d0, d1, gvx, gvy, eps, -1.0)
 
 

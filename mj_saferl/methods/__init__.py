@@ -50,7 +50,9 @@ import numpy as np
 # learning: the paper's on-trajectory law (23) at alpha = 0.1 from the unconstrained optimum sqrt(q) ||z~||^2: at the
 # default alpha = 10 (23) on the saturated residual drags W^ away from it (the quadratic basis cannot hold the
 # saturated value, which grows linearly far out; measured: unicycle heading weights 5 -> 0.01 in a standoff,
-# docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md).
+# docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md). Round 3 (integrator): the
+# range of (10) R_rep = 0.2 m (= 2 r at the default r; sensing, the guard and Assumption 2.4 keep R): with
+# R = 1 m the critic kept pairs >= 0.5 m apart and detoured (J above ORCA's in every cell, docs/saturation.md).
 CRITIC_SAT_DEFAULTS = {
     "integrator": {
         "state_weight": 25.0,
@@ -58,6 +60,7 @@ CRITIC_SAT_DEFAULTS = {
         "rotation_gain": 1.0,
         "learning": "paper",
         "alpha": 0.1,
+        "repulsion_radius": 0.2,
     },
     "unicycle": {
         "state_weight": 25.0,
