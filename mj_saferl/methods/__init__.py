@@ -46,13 +46,15 @@ import numpy as np
 
 # critic-sat's own settings per dynamics, unless given (measured in docs/comparison.md): integrator Q = 25 I
 # (full speed until ~0.2 m from the goal, as ORCA's preferred velocity), W^(0) its unconstrained optimum
-# 5 ||z~||^2, the gyroscopic gain k = 1; unicycle the paper's Q = I and W^(0), the roundabout at k = 2
+# 5 ||z~||^2, the gyroscopic gain k = 1; unicycle Q = 25 I and W^(0) likewise, the roundabout at k = 2
 # learning: the paper's on-trajectory law (23) at alpha = 0.1 from the unconstrained optimum sqrt(q) ||z~||^2: at the
 # default alpha = 10 (23) on the saturated residual drags W^ away from it (the quadratic basis cannot hold the
-# saturated value, which grows linearly far out; measured: unicycle heading weights 5 -> 0.01 in a standoff,
-# docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md). Round 3 (integrator): the
-# range of (10) R_rep = 0.2 m (= 2 r at the default r; sensing, the guard and Assumption 2.4 keep R): with
-# R = 1 m the critic kept pairs >= 0.5 m apart and detoured (J above ORCA's in every cell, docs/saturation.md).
+# saturated value, which grows like q r^3 / (3 lambda) far out; measured: unicycle heading weights 5 -> 0.01 in a
+# standoff, docs/saturation.md). Chosen on seeds 100-119, evaluated on 0-99 (docs/comparison.md). Round 3: the
+# range of (10) R_rep = 0.2 m for integrators (= 2 r at the default r; sensing, the guard and Assumption 2.4 keep
+# R): with R = 1 m the critic kept pairs >= 0.5 m apart and detoured (J above ORCA's in every cell,
+# docs/saturation.md); unicycles R_rep = 0.3 m (0.2 m: antipodal swaps 11.1 s against 8.7 s at 0.3 m on the
+# tuning seeds 100-103).
 CRITIC_SAT_DEFAULTS = {
     "integrator": {
         "state_weight": 25.0,
@@ -68,6 +70,7 @@ CRITIC_SAT_DEFAULTS = {
         "rotation_gain": 2.0,
         "learning": "paper",
         "alpha": 0.1,
+        "repulsion_radius": 0.3,
     },
 }
 
