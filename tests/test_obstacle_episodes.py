@@ -125,3 +125,20 @@ def test_every_obstacle_scenario_compiles_steps_and_keeps_its_assumptions(scenar
     assert s["obstacles"] == len(obs) and s["collision_free"] and s["mujoco_warnings"]["BADQACC"] == 0
     assert (tmp_path / "run" / "model.xml").read_text().count('name="obstacle') >= len(obs)
     assert res.summary["status"] == "completed"
+
+
+def test_a_unicycle_sliding_along_a_wall_turns_off_it_instead_of_stalling():
+    # critic-sat unicycle 0.15 m beside a wall (R_o = 0.3 m), its goal beyond the wall's end, heading tilted 0.05 rad
+    # into the wall: tilt x barrier gradient cancels the goal's pull unless the roundabout turns it off the wall
+    # (rotation_gain 0: no turn of any kind; a single robot has no neighbours for the robot-robot roundabout)
+    kw = dict(dynamics="unicycle", robots=1, method="critic-sat", vmax=1.0, turn_rate_max=4.0, duration=20)
+    kw.update(starts=[[1.5, -0.56]], headings=[np.pi - 0.05], goals=[[-3.5, -0.53]], control_period=0.01)
+    wall = [{"kind": "segment", "a": [-2.0, -0.41], "b": [2.0, -0.41]}]
+    got = {}
+    for k in (2.0, 0.0):
+        cfg = mj_saferl.resolve(obstacles=wall, obstacle_detection_radius=0.3, rotation_gain=k, **kw)
+        s = mj_saferl.run_episode(cfg).summary
+        assert s["violations"] == 0 and s["obstacle_contacts"] == 0 and s["collision_free"], k
+        got[k] = s
+    assert got[2.0]["reached"] == 1 and got[2.0]["sim_seconds"] < 8.0
+    assert got[0.0]["reached"] == 0 and got[0.0]["final_max_goal_distance"] > 2.5  # stalled beside the wall

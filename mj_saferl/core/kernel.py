@@ -1008,6 +1008,26 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)))
+    if len(O.kind) and P.model == UNICYCLE and P.saturate and P.rotation_gain != 0.0:  # the roundabout at obstacles
+        _ob.obstacle_turn(
+            p,
+            st.th,
+            active,
+            O.sense,
+            O.kind,
+            O.geo,
+            O.safe,
+            O.origin,
+            O.h,
+            O.gx,
+            O.gy,
+            O.start,
+            O.items,
+            P.rotation_gain,
+            P.wmax,
+            _ob.TURN_FADE,
+            st.u,
+        )
     return RUNNING
 
 

@@ -33,6 +33,7 @@ import numpy as np
 DISC, BOX, SEGMENT = 0, 1, 2
 KINDS = {"disc": DISC, "box": BOX, "segment": SEGMENT}
 DEFAULT_WALL_THICKNESS = 0.02  # m, a segment wall's full thickness unless given
+TURN_FADE = 0.1  # obstacle_turn: full turn once the heading runs into the barrier by more than this (cosine)
 
 
 class ObstacleError(ValueError):
@@ -428,14 +429,60 @@ def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, 
             if d <= ro:
                 bad[0], bad[1] = k, d
                 return i
-            d2, ro2 = d * d, ro * ro
-            S = min(0.0, (d2 - R2) / (d2 - ro2))  # (10) with d = d_o, r = r_o
-            V[i] += S * S
-            # dV/dp = 2 S dS/dd grad d,  dS/dd = 2 d (R^2 - r_o^2) / (d^2 - r_o^2)^2
-            coef = 4.0 * S * d * (R2 - ro2) / ((d2 - ro2) * (d2 - ro2))
+            v, coef = _term(d, ro, R2)
+            V[i] += v
             gV[i, 0] += coef * nx
             gV[i, 1] += coef * ny
     return -1
+
+
+@nb.njit(cache=True, inline="always")
+def _term(d, ro, R2):
+    """One obstacle's (10) at surface distance d (r_o < d <= R): (V_io, dV_io/dd); dV_io/dp = dV_io/dd n."""
+    d2, ro2 = d * d, ro * ro
+    S = min(0.0, (d2 - R2) / (d2 - ro2))  # (10) with d = d_o, r = r_o
+    # dV/dp = 2 S dS/dd grad d,  dS/dd = 2 d (R^2 - r_o^2) / (d^2 - r_o^2)^2
+    return S * S, 4.0 * S * d * (R2 - ro2) / ((d2 - ro2) * (d2 - ro2))
+
+
+@nb.njit(cache=True)
+def obstacle_turn(p, th, active, R, kind, geo, safe, origin, h, gx, gy, start, items, k, lam_w, eps, u):
+    """The unicycle's turn-rate roundabout extended to obstacles: turn the heading away from the obstacles'
+    barrier when it points into it. u (N, 2) = (forward speed, turn rate) of (21), updated in place.
+
+    With G_o = sum of the sensed obstacles' dV_io/dp (pointing into them), h = (cos th, sin th) and
+    t = J h (the left normal), a = h . G_o is what forward motion costs and b = t . G_o = da/dtheta. When
+    a > 0 the turn rate gains k fade(a) sat(-b): omega_o = -k fade lam_w tanh(b / lam_w) (-k b if lam_w = inf),
+    fade = min(1, a / (eps |G_o|)), added to omega and clipped to lam_w. It turns the heading toward the
+    obstacle's tangent on the side the heading already leans to (a wall-following turn): a unicycle sliding
+    along a wall with its goal ahead, tilted into the wall by a little, no longer stalls where the tilt times
+    the barrier's gradient cancels the goal's pull (measured: corridor seed 0, a robot 0.15 m from a wall
+    with |G_o| ~ 2400 and v -> 0 for 50 s). omega does not enter dV/dt = v h . dV_ii/dp: the barrier's
+    argument is untouched at the instant it acts, and the forward speed is left to (21) and the guard."""
+    R2 = R * R
+    for i in range(p.shape[0]):
+        if not active[i]:
+            continue
+        gox, goy = 0.0, 0.0
+        a_, b_ = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+        for t in range(a_, b_):
+            m = items[t]
+            d, nx, ny = _sd_at(kind, geo, m, p[i, 0], p[i, 1])
+            if d > R or d <= safe[m]:
+                continue
+            coef = _term(d, safe[m], R2)[1]
+            gox += coef * nx
+            goy += coef * ny
+        C, S = np.cos(th[i]), np.sin(th[i])
+        a = C * gox + S * goy
+        if a <= 0.0:
+            continue  # moving forward does not run into the obstacles' barrier
+        b = C * goy - S * gox
+        fade = min(1.0, a / (eps * np.sqrt(gox * gox + goy * goy)))
+        w = u[i, 1] + k * fade * (-b if lam_w == np.inf else -lam_w * np.tanh(b / lam_w))
+        if lam_w != np.inf:
+            w = min(lam_w, max(-lam_w, w))
+        u[i, 1] = w
 
 
 @nb.njit(cache=True)
