@@ -207,13 +207,14 @@ def test_parse_errors_name_the_field(bad, msg):
         ob.parse(bad)
 
 
-def _turn(p, th, u, k=2.0, lam_w=4.0, R=1.0, active=None):
+def _turn(p, th, goals, u, k=2.0, lam_w=4.0, R=1.0, active=None):
     P = ob.pack((ob.Obstacle("segment", a=(-2.0, 0.0), b=(2.0, 0.0)),), 0.1, R)
     u = np.array(u, dtype=float)
     act = np.ones(len(u), bool) if active is None else np.asarray(active)
     ob.obstacle_turn(
         np.array(p, dtype=float),
         np.array(th, dtype=float),
+        np.array(goals, dtype=float),
         act,
         R,
         P.kind,
@@ -233,17 +234,22 @@ def _turn(p, th, u, k=2.0, lam_w=4.0, R=1.0, active=None):
     return u
 
 
-def test_obstacle_turn_turns_a_heading_that_runs_into_the_barrier_toward_the_wall_tangent():
+def test_obstacle_turn_turns_a_heading_that_runs_into_the_barrier_toward_the_goal_side_tangent():
     # robots 0.3 m above a wall along y = 0 (its barrier's gradient points down, into the wall)
-    p = [[0.0, 0.3]] * 5
-    th = [-0.2, np.pi + 0.2, 0.2, np.pi - 0.2, -np.pi / 2 + 0.3]  # tilted down (east, west), up (east, west), steep
-    u = _turn(p, th, [[0.7, 0.5]] * 5)
+    p = [[0.0, 0.3]] * 6
+    east, west = [5.0, 0.3], [-5.0, 0.3]
+    th = [-0.2, np.pi + 0.2, 0.2, np.pi - 0.2, -np.pi / 2 + 0.3, -0.2]  # tilted down, up, steeply down, down
+    goals = [east, west, east, west, east, west]
+    u = _turn(p, th, goals, [[0.7, 0.5]] * 6)
     assert np.all(u[:, 0] == 0.7)  # the forward speed of (21) is never touched
     assert u[0, 1] > 0.5 and u[1, 1] < 0.5  # east, tilted down: turn left (up); west, tilted down: turn right
     assert u[2, 1] == 0.5 and u[3, 1] == 0.5  # heading away from the wall: nothing
     assert u[4, 1] == pytest.approx(4.0)  # steeply into it: the full turn, clipped to lam_w = 4 rad/s
-    far = _turn([[0.0, 1.5]], [-0.2], [[0.7, 0.5]])  # the wall beyond R: not sensed
-    off = _turn(p[:1], th[:1], [[0.7, 0.5]], active=[False])  # an inactive row
+    assert u[5, 1] < 0.5  # leaning east but the goal is west: turn right, through the wall's normal, to the west
+    ahead = _turn(p[:2], [-np.pi / 2 + 0.1, -np.pi / 2 - 0.1], [[0.0, -5.0]] * 2, [[0.7, 0.0]] * 2)
+    assert ahead[0, 1] > 0.0 and ahead[1, 1] < 0.0  # goal straight behind the wall: the side the heading leans to
+    far = _turn([[0.0, 1.5]], [-0.2], [east], [[0.7, 0.5]])  # the wall beyond R: not sensed
+    off = _turn(p[:1], th[:1], [east], [[0.7, 0.5]], active=[False])  # an inactive row
     assert far[0, 1] == 0.5 and off[0, 1] == 0.5
-    unb = _turn(p[:1], th[:1], [[0.7, 0.0]], k=1.0, lam_w=np.inf)  # no turn limit: -k fade b
+    unb = _turn(p[:1], th[:1], [east], [[0.7, 0.0]], k=1.0, lam_w=np.inf)  # no turn limit: k fade |G_o|
     assert unb[0, 1] > 4.0

@@ -1012,6 +1012,7 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt):
         _ob.obstacle_turn(
             p,
             st.th,
+            st.goals,
             active,
             O.sense,
             O.kind,

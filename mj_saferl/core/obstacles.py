@@ -446,19 +446,26 @@ def _term(d, ro, R2):
 
 
 @nb.njit(cache=True)
-def obstacle_turn(p, th, active, R, kind, geo, safe, origin, h, gx, gy, start, items, k, lam_w, eps, u):
-    """The unicycle's turn-rate roundabout extended to obstacles: turn the heading away from the obstacles'
-    barrier when it points into it. u (N, 2) = (forward speed, turn rate) of (21), updated in place.
+def obstacle_turn(p, th, goals, active, R, kind, geo, safe, origin, h, gx, gy, start, items, k, lam_w, eps, u):
+    """The unicycle's turn-rate roundabout extended to obstacles: turn a heading that runs into the obstacles'
+    barrier toward the barrier's tangent on the side of the robot's goal. u (N, 2) = (forward speed, turn rate)
+    of (21), updated in place; goals (N, 2): what the critic tracks (the roadmap's waypoints, if any).
 
-    With G_o = sum of the sensed obstacles' dV_io/dp (pointing into them), h = (cos th, sin th) and
-    t = J h (the left normal), a = h . G_o is what forward motion costs and b = t . G_o = da/dtheta. When
-    a > 0 the turn rate gains k fade(a) sat(-b): omega_o = -k fade lam_w tanh(b / lam_w) (-k b if lam_w = inf),
-    fade = min(1, a / (eps |G_o|)), added to omega and clipped to lam_w. It turns the heading toward the
-    obstacle's tangent on the side the heading already leans to (a wall-following turn): a unicycle sliding
-    along a wall with its goal ahead, tilted into the wall by a little, no longer stalls where the tilt times
-    the barrier's gradient cancels the goal's pull (measured: corridor seed 0, a robot 0.15 m from a wall
-    with |G_o| ~ 2400 and v -> 0 for 50 s). omega does not enter dV/dt = v h . dV_ii/dp: the barrier's
-    argument is untouched at the instant it acts, and the forward speed is left to (21) and the guard."""
+    With G_o the sum of the sensed obstacles' dV_io/dp (pointing into them), h = (cos th, sin th) and a = h . G_o
+    (what forward motion costs): when a > 0 the turn rate gains
+
+        omega_o = sigma k fade lam_w tanh(|G_o| / lam_w)   (sigma k |G_o| if lam_w = inf),
+        fade = min(1, a / (eps |G_o|)),
+
+    added to omega and clipped to lam_w. sigma = +1 (left) when the goal direction g - p lies left of G_o
+    ((g - p) . J G_o > 0), -1 when right; if it lies straight along G_o, the side the heading leans to
+    (-sign(J h . G_o)), else right (the roundabout's common sense). Measured reasons: a unicycle sliding along a
+    wall with its goal ahead, tilted into the wall by a little, stalled where the tilt times the barrier's
+    gradient cancelled the goal's pull (corridor seed 0: 0.15 m from a wall, |G_o| ~ 2400, v -> 0 for 50 s);
+    turning to the side it leans to instead of the goal's made a new standoff at a block's corner, the turn
+    balancing the critic's own turn toward its waypoint on the other side (blocks seed 0: u = 0 for 40 s).
+    omega does not enter dV/dt = v h . dV_ii/dp: the barrier's argument is untouched at the instant it acts,
+    and the forward speed is left to (21) and the guard."""
     R2 = R * R
     for i in range(p.shape[0]):
         if not active[i]:
@@ -477,9 +484,13 @@ def obstacle_turn(p, th, active, R, kind, geo, safe, origin, h, gx, gy, start, i
         a = C * gox + S * goy
         if a <= 0.0:
             continue  # moving forward does not run into the obstacles' barrier
-        b = C * goy - S * gox
-        fade = min(1.0, a / (eps * np.sqrt(gox * gox + goy * goy)))
-        w = u[i, 1] + k * fade * (-b if lam_w == np.inf else -lam_w * np.tanh(b / lam_w))
+        side = (goals[i, 1] - p[i, 1]) * gox - (goals[i, 0] - p[i, 0]) * goy  # (g - p) . J G_o
+        if side == 0.0:
+            side = S * gox - C * goy  # -(J h . G_o): the side the heading leans to
+        sigma = 1.0 if side > 0.0 else -1.0
+        ng = np.sqrt(gox * gox + goy * goy)
+        fade = min(1.0, a / (eps * ng))
+        w = u[i, 1] + sigma * k * fade * (ng if lam_w == np.inf else lam_w * np.tanh(ng / lam_w))
         if lam_w != np.inf:
             w = min(lam_w, max(-lam_w, w))
         u[i, 1] = w
