@@ -102,7 +102,7 @@ def _t_critic(reps, P, st, C, pi, pj, pd, cnt, cs):
     W0 = st.W.copy()
     for _ in range(reps):
         st.W[:] = W0
-        kernel._critic_pairs(P, st, C, pi, pj, pd, cnt, cs)
+        kernel._critic_pairs(P, st, C, pi, pj, pd, cnt, cs, np.empty(st.W.shape), np.empty((st.p.shape[0], 6)))
     return st.u[0, 0]
 
 

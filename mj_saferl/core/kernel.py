@@ -1001,15 +1001,15 @@ def critic_step(P, st, C, ws):
     if P.has_heading:
         for i in range(st.p.shape[0]):
             cs[i, 0], cs[i, 1] = np.cos(st.th[i]), np.sin(st.th[i])
-    return _critic_pairs(P, st, C, pi, pj, pd, cnt, cs)
+    return _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, np.empty(st.W.shape), np.empty((st.p.shape[0], 6)))
 
 
 @njit
-def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs):
+def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     """critic_step on given candidate pairs (a superset of the active pairs within R); cs (N, 2): cos, sin of
-    st.th."""
-    p, active, W = st.p, st.active, st.W
-    N = p.shape[0]
+    st.th; wd (N, eta), z6 (N, 6): scratch (the loop's are allocated once: a fresh 80 kB per control step
+    came from newly zeroed pages, ~1.5 % of the unicycle N = 1000 loop in the kernel's clear_page)."""
+    p, active = st.p, st.active
     k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10) with range R_rep <= R
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
@@ -1025,7 +1025,7 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs):
             return UNDEFINED
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
-    _robots(P, st, k0, np.empty(W.shape), np.empty((N, 6)), cs)
+    _robots(P, st, k0, wd, z6, cs)
     if len(O.kind) and P.model == UNICYCLE and P.saturate and P.rotation_gain != 0.0:  # the roundabout at obstacles
         _ob.obstacle_turn(
             p,
@@ -1307,6 +1307,7 @@ def run(k_end, mj_step, P, M, st, C, L):
     dense = N <= DENSE_MAX
     qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
     cs = np.zeros((N, 2))  # cos, sin of th: read with it every physics step
+    wd, z6 = np.empty(W.shape), np.empty((N, 6))  # _robots' scratch
     _read(qpos, qx, qy, qth, has_heading, p, th, cs)
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
@@ -1328,7 +1329,7 @@ def run(k_end, mj_step, P, M, st, C, L):
                 )
         last = k == P.n_ctrl or not any_active or ist[STOPPED] == 1 or (P.end_when_reached and all_reached)
         if not last and not P.external:
-            if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt, cs) == UNDEFINED:
+            if _critic_pairs(P, st, C, ws[1], ws[2], ws[3], cnt, cs, wd, z6) == UNDEFINED:
                 return UNDEFINED
             for i in range(N):
                 for c in range(2):
