@@ -70,8 +70,11 @@ def bench(dyn: str, n: int, repeats: int) -> dict:
         time_mj_step(sim, max(2, steps // 10))  # warm caches
         phys.append(time_mj_step(sim, steps))
     lm, pm = statistics.median(loop), statistics.median(phys)
+    # the ratio of each repeat's two timings, taken back to back, then their median: steadier on a shared
+    # machine than the ratio of the two medians (a burst of other work hits one repeat's pair together)
+    ratio = statistics.median(a / b for a, b in zip(loop, phys))
     return dict(
-        dyn=dyn, n=n, loop=lm, phys=pm, ratio=lm / pm, startup=summary["startup_seconds"], per_robot=lm / n, sim=sim
+        dyn=dyn, n=n, loop=lm, phys=pm, ratio=ratio, startup=summary["startup_seconds"], per_robot=lm / n, sim=sim
     )
 
 
@@ -402,7 +405,8 @@ def main() -> None:
         f"""# Performance
 
 Machine: {machine()}. Absolute times are noisy on this shared machine; every ratio compares two timings
-taken alternately in one process (median of {a.repeats} repeats; 2 at N = 10,000).
+taken alternately in one process; a ratio is the median over {a.repeats} repeats (2 at N = 10,000) of the ratio of
+each repeat's two back-to-back timings.
 
 Command: `{cmd}` (`make bench` runs it, then the rendering benchmark).
 
