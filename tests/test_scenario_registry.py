@@ -69,6 +69,13 @@ RECORDED = {
     "warehouse-unicycle-0": "68ad24604ce2e5c1",
     "warehouse-unicycle-1": "c256d0544e63c997",
     "warehouse-unicycle-2": "31f681022c567b19",
+    # the Robotarium's home swap, recorded when it was added
+    "robotarium-swap-integrator-0": "a43eb3dca82e74c0",
+    "robotarium-swap-integrator-1": "5877ffb69c9fbf78",
+    "robotarium-swap-integrator-2": "4e3aacf6077b5a6a",
+    "robotarium-swap-unicycle-0": "c8a3cb1849ae6a6b",
+    "robotarium-swap-unicycle-1": "b50644b1c0f1724d",
+    "robotarium-swap-unicycle-2": "70cf262a13cf1115",
 }
 
 

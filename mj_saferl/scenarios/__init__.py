@@ -15,6 +15,7 @@ from ..config import Config, ConfigError
 from ..core.obstacles import Obstacle, arena_walls, pack, parse, surface_distance
 from . import antipodal, crossing, dense_random, head_on, paper  # noqa: F401  (register the built-ins)
 from . import blocks, corridor, doorway, warehouse  # noqa: F401  (the scenarios among obstacles)
+from . import robotarium  # noqa: F401  (the Robotarium's home swap, with its physical numbers)
 from .common import START_JITTER, layout_radius, random_starts, start_box
 from .dense_random import DENSE_GOAL_SPACING, dense_box
 from .registry import SCENARIOS, Scenario, checked_layout, get_scenario, register_scenario
