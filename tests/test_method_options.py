@@ -27,7 +27,15 @@ def test_built_in_options_dataclasses_and_their_defaults():
     assert options_type("orca") is OrcaOptions and options_type("cbf") is CbfOptions
     assert options_type("critic") is None
     assert resolve(method="orca", vmax=1.0).method_options == {"si_projection": 0.05, "time_horizon": 2.0}
-    assert resolve(method="cbf", vmax=1.0).method_options == {"si_projection": 0.05, "gamma": 10.0}
+    assert resolve(method="cbf", vmax=1.0).method_options == {
+        "si_projection": 0.05,
+        "gamma": 10.0,
+        "class_k": "linear",
+        "joint": False,
+        "gain": 1.0,
+        "nominal_speed": None,
+        "barrier_distance": None,
+    }
     assert resolve().method_options is None  # the critic has none (its settings are Config fields)
 
 
@@ -135,7 +143,9 @@ def test_cli_set_method_key_and_config_output(tmp_path):
     cli = [sys.executable, "-m", "mj_saferl", "config", "--method", "cbf", "--set", "vmax=1.0"]
     out = subprocess.run(cli + ["--set", "method.gamma=3.5"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.rstrip().endswith('[method]\nname = "cbf"\nsi_projection = 0.05\ngamma = 3.5')
+    assert out.stdout.rstrip().endswith(
+        '[method]\nname = "cbf"\nsi_projection = 0.05\ngamma = 3.5\nclass_k = "linear"\njoint = false\ngain = 1.0'
+    )
     bad = subprocess.run(cli + ["--set", "method.gama=3.5"], capture_output=True, text=True)
     assert bad.returncode != 0 and "Traceback" not in bad.stderr
     assert "method.gama: unknown option of method 'cbf' (did you mean 'gamma'?)" in bad.stderr
@@ -157,7 +167,9 @@ def test_compare_gives_each_method_the_options_it_declares(tmp_path):
         {"si_projection": 0.1},
         {"gamma": 4.0, "si_projection": 0.1},
     ]
-    assert [resolve(**t.config).method_options for t in tasks][2] == {"si_projection": 0.1, "gamma": 4.0}
+    resolved = resolve(**tasks[2].config).method_options
+    assert {k: resolved[k] for k in ("si_projection", "gamma")} == {"si_projection": 0.1, "gamma": 4.0}
+    assert resolved == {**CbfOptions().__dict__, "si_projection": 0.1, "gamma": 4.0}  # the rest: defaults
     with pytest.raises(ConfigError, match=r"--set method.time_horizon: no compared method has this option"):
         validate(
             ["critic", "cbf"],

@@ -1,20 +1,36 @@
-"""CBF (:class:`CbfMethod`): decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017;
-the Robotarium's ``si_barrier_cert``). For each pair within R, h_ij = ||p_i - p_j||^2 - D_s^2 with
-D_s = 2 (r/2 + l + buffer); the pair condition h' >= -gamma h (linear class-K, gamma =
-the method option ``gamma`` in 1/s: h decays at most like e^{-gamma t}; the Robotarium's gamma h^3 has
-gamma in 1/(m^4 s) and hardly acts until the pair is close) is split in halves, robot i taking
+"""CBF (:class:`CbfMethod`): safety barrier certificates (Wang, Ames & Egerstedt 2017; the Robotarium's
+``si_barrier_cert``). For each sensed pair, h_ij = ||p_i - p_j||^2 - D_s^2 with D_s = 2 (r/2 + l + buffer)
+(or the option ``barrier_distance``, not less), and the pair condition
 
-    -2 (p_i - p_j)^T u_i <= gamma h_ij / 2        for every neighbour j within R,
+    -2 (p_i - p_j)^T (u_i - u_j) <= alpha(h_ij),    alpha(h) = gamma h (``class_k = "linear"``, gamma in 1/s:
+                                                    h decays at most like e^{-gamma t}) or gamma h^3
+                                                    (``"cubic"``, the Robotarium's, gamma in 1/(m^4 s))
 
-and solving  min ||u_i - u_nom_i||^2  s.t. those rows and ||u_i|| <= vmax  (a second-order cone:
-the exact speed disc, not a box, which would allow sqrt(2) vmax diagonally), with u_nom = -k (p_i -
-goal_i) saturated to vmax, k = 1 (the paper's optimal u* = -z~ of the integrator). The N QPs are
-stacked into one block-diagonal conic program per call, solved by Clarabel; robots without
-neighbours skip it (their solution is u_nom). Half-constraints with h >= 0 admit u = 0, so the QP
-is feasible unless a pair is already inside D_s; a robot whose block is then infeasible is stopped
-(u = 0) and counted in ``summary()["infeasible_stops"]``. Obstacles within R: one row each with
-h_io = d_o(p_i) - D_o (the signed surface distance, D_o = r_o + l + buffer) and its gradient n (the
-outward normal): -n^T u_i <= gamma h_io, the robot's whole condition (the obstacle does not move).
+on the goal controller u_nom = -k (p_i - goal_i) (k = the option ``gain``, 1/s: the paper's u* = -z~ of the
+integrator at k = 1) saturated to the option ``nominal_speed`` (default vmax):
+
+* ``joint = false`` (the default; decentralised): robot i takes half of each of its pair conditions,
+  -2 (p_i - p_j)^T u_i <= alpha(h_ij) / 2 for every sensed neighbour j, and solves its own
+  min ||u_i - u_nom_i||^2 s.t. those rows and ||u_i|| <= vmax. The N QPs are stacked into one block-diagonal
+  conic program per call. Symmetric swaps deadlock under this split (robots meet at the centre and stop:
+  0/5 of the Robotarium's home swap, docs/comparison.md).
+* ``joint = true`` (centralised, the Robotarium's form): one QP over every robot that senses anything,
+  min sum_i ||u_i - u_nom_i||^2 s.t. every pair row on u_i - u_j, the obstacle rows and ||u_i|| <= vmax.
+  The joint solution can let one robot of a pair yield more than the other, which resolves those swaps.
+
+The speed limit is the exact disc (a second-order cone; a box would allow sqrt(2) vmax diagonally). Solved by
+Clarabel; robots without neighbours skip it (their solution is u_nom). Rows with h >= 0 admit u = 0, so the QP
+is feasible unless a pair is already inside D_s; then the joint QP falls back to the decentralised one, where a
+robot whose block is infeasible is stopped (u = 0) and counted in ``summary()["infeasible_stops"]``. Obstacles:
+one row each, -n^T u_i <= alpha_o(h_io) with h_io = d_o(p_i) - D_o (the signed surface distance, D_o = r_o + l
++ buffer) and its gradient n (the outward normal): alpha_o(h) = gamma h (linear) or 0.4 gamma h^3 (cubic: the
+Robotarium's boundary rows), the robot's whole condition (the obstacle does not move).
+
+Sensing: a planned point p_l is within l of its hull centre (unicycles; l = 0 for integrators), so pairs are
+taken among planned points within R - 2 l, obstacles within R - l: every pair and obstacle used is within R
+of the robot's centre, what a sensor of range R sees. Rows left out (beyond that range) must be inactive for
+any commands within vmax, 4 rho vmax <= alpha(rho^2 - D_s^2) at rho = R - 2 l (and vmax <= alpha_o at R - l -
+D_o): else the configuration is refused with a line saying so.
 
 Options (``[method]`` table, ``--set method.KEY=VALUE``): :class:`CbfOptions`.
 """
@@ -30,21 +46,36 @@ from .planner import PlannerOptions, PointPlanner, goal_velocity
 from ..core.potential import neighbour_pairs
 
 CBF_GAIN = 1.0  # 1/s: u_nom = -k (p - goal), the paper's u* = -z~ for the integrator
+CLASS_K = ("linear", "cubic")
+WALL_SHARE = 0.4  # cubic: the obstacle rows' gain is 0.4 gamma (the Robotarium's boundary rows)
 
 
 @dataclass(frozen=True)
 class CbfOptions(PlannerOptions):
-    """The CBF filter's options: :class:`~mj_saferl.methods.planner.PlannerOptions` and the class-K gain."""
+    """The CBF filter's options: :class:`~mj_saferl.methods.planner.PlannerOptions`, the class-K function of the
+    barrier condition, centralised or not, and the goal controller it filters."""
 
-    gamma: float = 10.0  # class-K gain of the barrier condition h' >= -gamma h, 1/s
+    gamma: float = 10.0  # gain of the class-K function alpha: 1/s (linear) or 1/(m^4 s) (cubic)
+    class_k: str = "linear"  # alpha(h) = gamma h ("linear") or gamma h^3 ("cubic", the Robotarium's)
+    joint: bool = False  # one QP over all robots on u_i - u_j (centralised, the Robotarium's) or one per robot
+    gain: float = CBF_GAIN  # goal controller u_nom = -gain (p - goal), 1/s
+    nominal_speed: float | None = None  # u_nom saturated to this, m/s (None: vmax; at most vmax)
+    barrier_distance: float | None = None  # D_s, m (None: 2 (r/2 + l + buffer), also its least value)
 
     def __post_init__(self):
         super().__post_init__()
-        check_range(self, "gamma", 0.0, None, "1/s")
+        check_range(self, "gamma", 0.0, None, "1/s")  # (1/(m^4 s) when cubic)
+        if self.class_k not in CLASS_K:
+            raise ValueError(f"class_k: got {self.class_k!r}, expected one of {', '.join(CLASS_K)}")
+        check_range(self, "gain", 0.0, None, "1/s")
+        if self.nominal_speed is not None:
+            check_range(self, "nominal_speed", 0.0, None, "m/s")
+        if self.barrier_distance is not None:
+            check_range(self, "barrier_distance", 0.0, None, "m")
 
 
 class CbfMethod(PointPlanner):
-    """Decentralised CBF safety filter of the goal controller; see the module docstring."""
+    """Safety-barrier-certificate filter of the goal controller; see the module docstring."""
 
     Options = CbfOptions
 
@@ -53,9 +84,46 @@ class CbfMethod(PointPlanner):
         import clarabel
         import scipy.sparse
 
-        self._clarabel, self._csc = clarabel, scipy.sparse.csc_matrix
-        self.gamma = float(self.options.gamma)
-        self.Ds = 2 * self.radius
+        from ..config import ConfigError
+
+        o = self.options
+        self._clarabel, self._sparse, self._csc = clarabel, scipy.sparse, scipy.sparse.csc_matrix
+        self.gamma, self.cubic, self.joint = float(o.gamma), o.class_k == "cubic", bool(o.joint)
+        self.gain = float(o.gain)
+        self.nominal_speed = self.vmax if o.nominal_speed is None else float(o.nominal_speed)
+        if self.nominal_speed > self.vmax:
+            raise ConfigError(
+                f"method.nominal_speed: got {self.nominal_speed!r}, expected at most vmax = {self.vmax:g} m/s"
+            )
+        least = 2 * self.radius
+        self.Ds = least if o.barrier_distance is None else float(o.barrier_distance)
+        if self.Ds < least:
+            raise ConfigError(
+                f"method.barrier_distance: got {self.Ds!r}, expected at least 2 (r/2 + l + buffer) = {least:.4g} m "
+                "(the hulls of the planned discs)"
+            )
+        # what a sensor of range R around the hull centre sees of the planned points (within l of it)
+        self.pair_range, self.obstacle_range = self.R - 2 * self.l, self.R - self.l
+        rho = self.pair_range
+        if not rho > self.Ds:
+            raise ConfigError(
+                f"detection_radius: got R = {self.R:g} m, expected R - 2 l = {rho:.4g} m > cbf's barrier distance "
+                f"D_s = {self.Ds:.4g} m (it must sense every pair it keeps apart)"
+            )
+        if not 4 * rho * self.vmax <= self._alpha(rho**2 - self.Ds**2):
+            raise ConfigError(
+                f"detection_radius: got R = {self.R:g} m, but cbf leaves out pairs beyond R - 2 l = {rho:.4g} m "
+                f"whose barrier rows are active at vmax = {self.vmax:g} m/s (needs 4 rho vmax <= alpha(rho^2 - "
+                f"D_s^2), D_s = {self.Ds:.4g} m); expected a larger R or gamma, or a lower vmax"
+            )
+        if self.obstacles:
+            D_o = float(np.max(self.packed.safe)) + self.l + self.buffer
+            if not self.vmax <= self._alpha_o(self.obstacle_range - D_o):
+                raise ConfigError(
+                    f"detection_radius: got R = {self.R:g} m, but cbf leaves out obstacles beyond R - l = "
+                    f"{self.obstacle_range:.4g} m whose rows are active at vmax = {self.vmax:g} m/s; expected a "
+                    "larger R or gamma, or a lower vmax"
+                )
         st = clarabel.DefaultSettings()
         st.verbose = False
         st.iterative_refinement_enable = False  # ~30 % faster on these tiny, well-scaled blocks
@@ -64,27 +132,43 @@ class CbfMethod(PointPlanner):
         st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-7
         self.settings = st
         self._cache = None
-        self.qp_calls = self.infeasible_calls = self.infeasible_stops = 0
+        self.qp_calls = self.infeasible_calls = self.infeasible_stops = self.joint_fallbacks = 0
+
+    def _alpha(self, h):
+        """The class-K function of the pair rows: gamma h or gamma h^3."""
+        return self.gamma * h**3 if self.cubic else self.gamma * h
+
+    def _alpha_o(self, h):
+        """The class-K function of the obstacle rows: gamma h or 0.4 gamma h^3."""
+        return WALL_SHARE * self.gamma * h**3 if self.cubic else self.gamma * h
 
     def _plan(self, points, velocities, active):
         u = np.zeros_like(points)
-        u[active] = goal_velocity(points[active], self.goals[active], CBF_GAIN, self.vmax)
-        a, b, d = neighbour_pairs(points, self.R, active)
-        # one row per (robot, neighbour): -2 (p_i - p_j)^T u_i <= gamma h_ij / 2, rows grouped by robot
-        own = np.concatenate([a, b])
-        G = -2.0 * (points[own] - points[np.concatenate([b, a])])
-        rhs = 0.5 * self.gamma * (np.concatenate([d, d]) ** 2 - self.Ds**2)
-        if self.obstacles:  # and per sensed obstacle: -n^T u_i <= gamma (d_o - D_o)
+        u[active] = goal_velocity(points[active], self.goals[active], self.gain, self.nominal_speed)
+        a, b, d = neighbour_pairs(points, self.pair_range, active)
+        h = d**2 - self.Ds**2
+        rob = obs_rhs = n = None
+        if self.obstacles:  # per sensed obstacle: -n^T u_i <= alpha_o(d_o - D_o)
             from ..core.obstacles import sensed
 
             P = self.packed
             rob, obs, do, n = sensed(
-                points, active, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start, P.items
+                points, active, self.obstacle_range, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start, P.items
             )
-            own, G = np.concatenate([own, rob]), np.vstack([G, -n])
-            rhs = np.concatenate([rhs, self.gamma * (do - (P.safe[obs] + self.l + self.buffer))])
-        if len(own) == 0:
+            obs_rhs = self._alpha_o(do - (P.safe[obs] + self.l + self.buffer))
+        if len(a) == 0 and (rob is None or len(rob) == 0):
             return u
+        if self.joint:
+            x = self._solve_joint(points, a, b, self._alpha(h), rob, n, obs_rhs, u)
+            if x is not None:
+                return x
+            self.joint_fallbacks += 1
+        # one row per (robot, neighbour): -2 (p_i - p_j)^T u_i <= alpha(h_ij) / 2, rows grouped by robot
+        own = np.concatenate([a, b])
+        G = -2.0 * (points[own] - points[np.concatenate([b, a])])
+        rhs = 0.5 * np.concatenate([self._alpha(h)] * 2)
+        if rob is not None:
+            own, G, rhs = np.concatenate([own, rob]), np.vstack([G, -n]), np.concatenate([rhs, obs_rhs])
         order = np.argsort(own, kind="stable")
         own, G, rhs = own[order], G[order], rhs[order]
         robots, block = np.unique(own, return_inverse=True)  # robots with neighbours, row -> block
@@ -100,6 +184,43 @@ class CbfMethod(PointPlanner):
                 else:
                     x[k] = xk[0]
         u[robots] = x
+        return u
+
+    def _solve_joint(self, points, a, b, pair_rhs, rob, n, obs_rhs, unom):
+        """The centralised QP: min sum_k ||x_k - unom_k||^2 over the robots with rows, s.t. -2 d_ab^T (x_a - x_b)
+        <= alpha(h_ab) per pair, -n^T x_i <= alpha_o per obstacle row, ||x_k|| <= vmax. Returns u (N, 2) (the
+        others: unom) or None if not solved."""
+        cl = self._clarabel
+        self.qp_calls += 1
+        rob = np.zeros(0, np.int64) if rob is None else rob
+        robots = np.unique(np.concatenate([a, b, rob]))
+        col = np.full(len(points), -1)
+        col[robots] = np.arange(len(robots))
+        m, K = len(robots), len(a) + len(rob)
+        dab = points[a] - points[b]
+        # rows: pairs (4 entries each), obstacles (2 each), then 3 cone rows per robot (s = (vmax, x, y))
+        pr, orow = np.arange(len(a)), len(a) + np.arange(len(rob))
+        ri = np.concatenate([np.repeat(pr, 4), np.repeat(orow, 2), K + 3 * np.arange(m) + 1, K + 3 * np.arange(m) + 2])
+        ci = np.concatenate(
+            [
+                np.column_stack([2 * col[a], 2 * col[a] + 1, 2 * col[b], 2 * col[b] + 1]).ravel(),
+                np.column_stack([2 * col[rob], 2 * col[rob] + 1]).ravel(),
+                2 * np.arange(m),
+                2 * np.arange(m) + 1,
+            ]
+        )
+        val = np.concatenate(
+            [np.column_stack([-2 * dab, 2 * dab]).ravel(), (-n).ravel() if len(rob) else np.zeros(0), -np.ones(2 * m)]
+        )
+        A = self._csc((val, (ri, ci)), shape=(K + 3 * m, 2 * m))
+        rhs = np.concatenate([pair_rhs, obs_rhs if len(rob) else np.zeros(0), np.tile([self.vmax, 0.0, 0.0], m)])
+        P = self._sparse.identity(2 * m, format="csc")
+        cones = ([cl.NonnegativeConeT(K)] if K else []) + [cl.SecondOrderConeT(3)] * m
+        sol = cl.DefaultSolver(P, -unom[robots].ravel(), A, rhs, cones, self.settings).solve()
+        if sol.status not in (cl.SolverStatus.Solved, cl.SolverStatus.AlmostSolved):
+            return None
+        u = unom.copy()
+        u[robots] = np.asarray(sol.x).reshape(m, 2)
         return u
 
     def _solve(self, G, rhs, block, unom):
@@ -146,7 +267,12 @@ class CbfMethod(PointPlanner):
             **super().summary(),
             "gamma": self.gamma,
             "barrier_distance": self.Ds,
-            "class_k": "linear",
+            "class_k": "cubic" if self.cubic else "linear",
+            "joint": self.joint,
+            "nominal_gain": self.gain,
+            "nominal_speed": self.nominal_speed,
+            "pair_range": self.pair_range,
+            "joint_fallbacks": self.joint_fallbacks,
             "qp_calls": self.qp_calls,
             "infeasible_calls": self.infeasible_calls,
             "infeasible_stops": self.infeasible_stops,
