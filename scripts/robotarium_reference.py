@@ -23,6 +23,8 @@ not copied from it. Stepped in NumPy with the Robotarium's own kinematics and ti
   0.2 and the [-1.6, 1.6] x [-1, 1] boundary; back by v = e^T u, w = e_perp^T u / d.
   ``unicycle-si`` is the other example on the same robots: the single-integrator certificate on the centres,
   then si_to_uni_dyn (no look-ahead point: not a certificate for the unicycle).
+  ``--split`` replaces the centralised QP by the decentralised split of our default cbf (robot i takes
+  -2 (p_i - p_j)^T u_i <= gamma h^3 / 2 for each pair, j the other half): not the Robotarium's, a diagnosis.
 
 Starts, goals and headings are those of our episodes (``make_episode`` of the ``robotarium-swap`` config of
 the same seed). A robot counts as arrived the first time it is within 5 cm of its goal (our goal_radius /
@@ -83,11 +85,11 @@ def position_control(p: np.ndarray, goals: np.ndarray) -> np.ndarray:
 class SiCertificate:
     """min sum ||u_i - dx_i||^2 s.t. the pair rows (gamma h^3), the wall rows and the octagon: one QP for all."""
 
-    def __init__(self, safety: float, gamma: float, limit: float, boundary):
+    def __init__(self, safety: float, gamma: float, limit: float, boundary, split: bool = False):
         import clarabel
         import scipy.sparse
 
-        self.D, self.gamma, self.limit, self.bp = safety, gamma, limit, boundary
+        self.D, self.gamma, self.limit, self.bp, self.split = safety, gamma, limit, boundary, split
         self.cl, self.sp = clarabel, scipy.sparse
         st = clarabel.DefaultSettings()
         st.verbose = False
@@ -104,6 +106,13 @@ class SiCertificate:
             for j in range(i + 1, n):
                 d = p[i] - p[j]
                 h = d @ d - self.D**2
+                if self.split:  # not the Robotarium's: each robot half of the row, on its own velocity
+                    for k, sign in ((i, 1.0), (j, -1.0)):
+                        a = np.zeros(2 * n)
+                        a[2 * k : 2 * k + 2] = -2 * sign * d
+                        rows.append(a)
+                        rhs.append(self.gamma * h**3 / 2)
+                    continue
                 a = np.zeros(2 * n)
                 a[2 * i : 2 * i + 2], a[2 * j : 2 * j + 2] = -2 * d, 2 * d
                 rows.append(a)
@@ -158,11 +167,12 @@ def wheel_limit(vw: np.ndarray) -> np.ndarray:
     return np.column_stack([r / 2 * (left + right), r / b * (right - left)])
 
 
-def reference_run(kind: str, starts, goals, headings, duration: float, tol: float) -> dict:
-    """One swap: kind 'integrator' | 'unicycle' (uni_barriers.py) | 'unicycle-si' (si_barriers.py)."""
+def reference_run(kind: str, starts, goals, headings, duration: float, tol: float, split: bool = False) -> dict:
+    """One swap: kind 'integrator' | 'unicycle' (uni_barriers.py) | 'unicycle-si' (si_barriers.py).
+    split: the decentralised form instead (each robot half of each pair row), everything else the same."""
     p, goals = np.array(starts, float), np.asarray(goals, float)
     th = np.array(headings, float) if kind != "integrator" else None
-    cert = SiCertificate(**(UNI if kind == "unicycle" else SI))
+    cert = SiCertificate(**(UNI if kind == "unicycle" else SI), split=split)
     n = len(p)
     arrival = np.full(n, np.nan)
     dmin, too_close, steps = np.inf, 0, int(round(duration / TIME_STEP))
@@ -264,6 +274,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0-4")
     ap.add_argument("--dynamics", default="integrator,unicycle")
     ap.add_argument("--reference", default="", help="extra reference kinds, e.g. unicycle-si")
+    ap.add_argument("--split", action="store_true", help="the reference with each robot half of each pair row")
     ap.add_argument("--ours", default="", help=f"also run our cbf (MuJoCo) with these option sets: {', '.join(OURS)}")
     ap.add_argument("--json", default=None, help="write every row to this file")
     a = ap.parse_args(argv)
@@ -275,8 +286,8 @@ def main(argv=None) -> int:
             ep = make_episode(cfg, 1)
             tol = cfg.goal_radius if dyn == "unicycle" else cfg.reach_tolerance
             for kind in kinds:
-                row = {"who": "robotarium", "kind": kind, "seed": seed}
-                row.update(reference_run(kind, ep.starts, ep.goals, ep.headings, cfg.duration, tol))
+                row = {"who": "robotarium-split" if a.split else "robotarium", "kind": kind, "seed": seed}
+                row.update(reference_run(kind, ep.starts, ep.goals, ep.headings, cfg.duration, tol, a.split))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
             for name in filter(None, a.ours.split(",")):
@@ -290,7 +301,9 @@ def main(argv=None) -> int:
         done = [r for r in sel if r["all_reached"]]
         mt = f"{np.mean([r['time'] for r in done]):9.2f}" if done else "        -"
         contacts = (
-            sum(r.get("robot_contacts", 0) + r.get("obstacle_contacts", 0) for r in sel) if who != "robotarium" else "-"
+            sum(r.get("robot_contacts", 0) + r.get("obstacle_contacts", 0) for r in sel)
+            if "robotarium" not in who
+            else "-"
         )
         dmin = min(r["min_swept_distance"] for r in sel)
         print(f"{who:15s} {kind:12s} {len(done):4d}/{len(sel):<4d} {mt}  {dmin:18.4f}  {contacts}")
