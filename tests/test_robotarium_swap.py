@@ -82,6 +82,12 @@ def test_layout_is_the_examples_ellipse_swap():
     np.testing.assert_allclose(ep.goals[:5], points(10)[5:], atol=1e-12)  # even N: pairs swap places
     assert np.all(np.abs(ep.starts - points(10)) <= SWAP_JITTER)
     assert cfg.safety_distance == 0.11 and cfg.vmax == 0.2 and cfg.arena == [1.6, 1.0]
+    for n in (2, 10, 32):  # Assumption 2.1 holds (N = 33 is refused) (2.4 does not: next test)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", AssumptionWarning)
+            e = make_episode(ref.swap_config("integrator", 1, robots=n), 1)
+        d = np.linalg.norm(e.starts[:, None] - e.starts[None], axis=-1)
+        assert d[~np.eye(n, dtype=bool)].min() > cfg.safety_distance
 
 
 def test_goals_within_R_warn_or_refuse():

@@ -100,7 +100,11 @@ def test_malformed_toml_names_line(tmp_path):
         resolve(file=tmp_path / "missing.toml")
 
 
-@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+# published layouts whose goals lie within R (they run with the AssumptionWarning; tested in their own files)
+GOALS_WITHIN_R = {"robotarium-swap"}  # tests/test_robotarium_swap.py
+
+
+@pytest.mark.parametrize("scenario", sorted(set(SCENARIOS) - GOALS_WITHIN_R))
 @pytest.mark.parametrize("n", [2, 10, 51])
 def test_scenario_layouts_satisfy_assumptions(scenario, n):
     c = resolve(scenario=scenario, robots=n, seed=1)

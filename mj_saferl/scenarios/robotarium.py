@@ -54,7 +54,7 @@ def points(n: int) -> np.ndarray:
 
 
 def check(cfg) -> None:
-    """Refuse N whose jittered starts could come within r of each other (about N > 40 at r = 0.11 m)."""
+    """Refuse N whose jittered starts could come within r of each other (N > 32 at r = 0.11 m)."""
     p = points(max(cfg.robots, 2))
     gap = float(np.min(np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1)))
     need = cfg.safety_distance + 2 * math.sqrt(2) * SWAP_JITTER
