@@ -27,12 +27,14 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import numba as nb
 import numpy as np
+
+from .jit import njit
 
 DISC, BOX, SEGMENT = 0, 1, 2
 KINDS = {"disc": DISC, "box": BOX, "segment": SEGMENT}
 DEFAULT_WALL_THICKNESS = 0.02  # m, a segment wall's full thickness unless given
+TURN_FADE = 0.1  # obstacle_turn: full turn once the heading runs into the barrier by more than this (cosine)
 
 
 class ObstacleError(ValueError):
@@ -220,7 +222,7 @@ def _bounds(kind: int, g: np.ndarray):
     return np.minimum(a, b) - g[4], np.maximum(a, b) + g[4]
 
 
-@nb.njit(cache=True)
+@njit
 def _in_cell(kind, g, lo, h, cx, cy, reach):
     """Whether the obstacle's surface may come within reach of cell (cx, cy): distance to the cell centre
     <= reach + half the cell diagonal."""
@@ -229,7 +231,7 @@ def _in_cell(kind, g, lo, h, cx, cy, reach):
     return d <= reach + h * np.sqrt(0.5)
 
 
-@nb.njit(cache=True)
+@njit
 def _grid(kind, geo, lo, h, gx, gy, reach):
     """CSR lists of the static grid: (start (gx*gy + 1,), items)."""
     start = np.zeros(gx * gy + 1, np.int64)
@@ -255,7 +257,7 @@ def _grid(kind, geo, lo, h, gx, gy, reach):
 # -- geometry (compiled; one obstacle, one point or one segment) ------------------------------
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _point_segment(px, py, ax, ay, bx, by):
     """Closest point of segment ab to p: (qx, qy)."""
     dx, dy = bx - ax, by - ay
@@ -266,7 +268,7 @@ def _point_segment(px, py, ax, ay, bx, by):
     return ax + t * dx, ay + t * dy
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
     """surface_distance on the obstacle's six geometry numbers (scalars: no array views in the hot loops)."""
     if kind == DISC:
@@ -302,26 +304,26 @@ def _sd(kind, g0, g1, g2, g3, g4, g5, px, py):
     return d, c * gxl - s * gyl, s * gxl + c * gyl
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sd_at(kind, geo, k, px, py):
     return _sd(kind[k], geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5], px, py)
 
 
-@nb.njit(cache=True)
+@njit
 def surface_distance(kind, g, px, py):
     """Signed distance d_o(p) from p to the obstacle's surface (negative inside) and its gradient
     (the outward unit normal at the closest surface point): (d, nx, ny). g: the obstacle's row of geo."""
     return _sd(kind, g[0], g[1], g[2], g[3], g[4], g[5], px, py)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _pseg2(px, py, ax, ay, bx, by):
     """Squared distance from p to segment ab."""
     qx, qy = _point_segment(px, py, ax, ay, bx, by)
     return (px - qx) * (px - qx) + (py - qy) * (py - qy)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
     """Distance between segments p0p1 and ab (0 if they cross)."""
     d1x, d1y, d2x, d2y = p1x - p0x, p1y - p0y, bx - ax, by - ay
@@ -340,7 +342,7 @@ def _seg_seg(p0x, p0y, p1x, p1y, ax, ay, bx, by):
     return np.sqrt(best)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
     """swept_distance on the six geometry numbers."""
     if kind == DISC:
@@ -390,14 +392,14 @@ def _sw(kind, g0, g1, g2, g3, g4, g5, p0x, p0y, p1x, p1y):
     return min(d0, d1, np.sqrt(best))
 
 
-@nb.njit(cache=True)
+@njit
 def swept_distance(kind, g, p0x, p0y, p1x, p1y):
     """The smallest signed surface distance along the straight step p0 -> p1 (exact when the step stays
     outside; <= 0 when it enters the obstacle). g: the obstacle's row of geo."""
     return _sw(kind, g[0], g[1], g[2], g[3], g[4], g[5], p0x, p0y, p1x, p1y)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(inline="always")
 def cell_range(px, py, origin, h, gx, gy, start):
     """(first, last) offsets into items of the cell holding p; an empty range outside the grid."""
     cx, cy = int(np.floor((px - origin[0]) / h)), int(np.floor((py - origin[1]) / h))
@@ -407,7 +409,7 @@ def cell_range(px, py, origin, h, gx, gy, start):
     return start[c], start[c + 1]
 
 
-@nb.njit(cache=True)
+@njit
 def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items, V, gV, bad):
     """Add every sensed obstacle's term of (10) (generalised: d the signed surface distance, r_o its own
     safety distance) to V_ii and dV_ii/dp_i of each active robot; obstacles with d_o > R are not sensed.
@@ -428,17 +430,74 @@ def obstacle_potential(p, active, R, kind, geo, safe, origin, h, gx, gy, start, 
             if d <= ro:
                 bad[0], bad[1] = k, d
                 return i
-            d2, ro2 = d * d, ro * ro
-            S = min(0.0, (d2 - R2) / (d2 - ro2))  # (10) with d = d_o, r = r_o
-            V[i] += S * S
-            # dV/dp = 2 S dS/dd grad d,  dS/dd = 2 d (R^2 - r_o^2) / (d^2 - r_o^2)^2
-            coef = 4.0 * S * d * (R2 - ro2) / ((d2 - ro2) * (d2 - ro2))
+            v, coef = _term(d, ro, R2)
+            V[i] += v
             gV[i, 0] += coef * nx
             gV[i, 1] += coef * ny
     return -1
 
 
-@nb.njit(cache=True)
+@njit(inline="always")
+def _term(d, ro, R2):
+    """One obstacle's (10) at surface distance d (r_o < d <= R): (V_io, dV_io/dd); dV_io/dp = dV_io/dd n."""
+    d2, ro2 = d * d, ro * ro
+    S = min(0.0, (d2 - R2) / (d2 - ro2))  # (10) with d = d_o, r = r_o
+    # dV/dp = 2 S dS/dd grad d,  dS/dd = 2 d (R^2 - r_o^2) / (d^2 - r_o^2)^2
+    return S * S, 4.0 * S * d * (R2 - ro2) / ((d2 - ro2) * (d2 - ro2))
+
+
+@njit
+def obstacle_turn(p, th, goals, active, R, kind, geo, safe, origin, h, gx, gy, start, items, k, lam_w, eps, u):
+    """The unicycle's turn-rate roundabout extended to obstacles: turn a heading that runs into the obstacles'
+    barrier toward the barrier's tangent on the side of the robot's goal. u (N, 2) = (forward speed, turn rate)
+    of (21), updated in place; goals (N, 2): what the critic tracks (the roadmap's waypoints, if any).
+
+    With G_o the sum of the sensed obstacles' dV_io/dp (pointing into them), h = (cos th, sin th) and a = h . G_o
+    (what forward motion costs): when a > 0 the turn rate gains
+
+        omega_o = sigma k fade lam_w tanh(|G_o| / lam_w)   (sigma k |G_o| if lam_w = inf),
+        fade = min(1, a / (eps |G_o|)),
+
+    added to omega and clipped to lam_w. sigma = +1 (left) when the goal direction g - p lies left of G_o
+    ((g - p) . J G_o > 0), -1 when right; if it lies straight along G_o, the side the heading leans to
+    (-sign(J h . G_o)), else right (the roundabout's common sense). Measured reasons: a unicycle sliding along a
+    wall with its goal ahead, tilted into the wall by a little, stalled where the tilt times the barrier's
+    gradient cancelled the goal's pull (corridor seed 0: 0.15 m from a wall, |G_o| ~ 2400, v -> 0 for 50 s);
+    turning to the side it leans to instead of the goal's made a new standoff at a block's corner, the turn
+    balancing the critic's own turn toward its waypoint on the other side (blocks seed 0: u = 0 for 40 s).
+    omega does not enter dV/dt = v h . dV_ii/dp: the barrier's argument is untouched at the instant it acts,
+    and the forward speed is left to (21) and the guard."""
+    R2 = R * R
+    for i in range(p.shape[0]):
+        if not active[i]:
+            continue
+        gox, goy = 0.0, 0.0
+        a_, b_ = cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+        for t in range(a_, b_):
+            m = items[t]
+            d, nx, ny = _sd_at(kind, geo, m, p[i, 0], p[i, 1])
+            if d > R or d <= safe[m]:
+                continue
+            coef = _term(d, safe[m], R2)[1]
+            gox += coef * nx
+            goy += coef * ny
+        C, S = np.cos(th[i]), np.sin(th[i])
+        a = C * gox + S * goy
+        if a <= 0.0:
+            continue  # moving forward does not run into the obstacles' barrier
+        side = (goals[i, 1] - p[i, 1]) * gox - (goals[i, 0] - p[i, 0]) * goy  # (g - p) . J G_o
+        if side == 0.0:
+            side = S * gox - C * goy  # -(J h . G_o): the side the heading leans to
+        sigma = 1.0 if side > 0.0 else -1.0
+        ng = np.sqrt(gox * gox + goy * goy)
+        fade = min(1.0, a / (eps * ng))
+        w = u[i, 1] + sigma * k * fade * (ng if lam_w == np.inf else lam_w * np.tanh(ng / lam_w))
+        if lam_w != np.inf:
+            w = min(lam_w, max(-lam_w, w))
+        u[i, 1] = w
+
+
+@njit
 def audit_obstacles(p0, p1, active, kind, geo, safe, origin, h, gx, gy, start, items, reach, ost, ofs, t):
     """Audit the step p0 -> p1 of every active robot against the obstacles: centre-to-surface distance at
     p1 and the swept distance of the straight step, against each obstacle's r_o.
@@ -514,7 +573,7 @@ def distance(o: Obstacle, points: np.ndarray, default_safety: float = 0.0) -> np
     return np.array([surface_distance(P.kind[0], P.geo[0], x, y)[0] for x, y in pts])
 
 
-@nb.njit(cache=True)
+@njit
 def sensed(p, active, R, kind, geo, safe, origin, h, gx, gy, start, items):
     """Every (robot, obstacle) pair with the obstacle's surface within R of the active robot, as arrays:
     (robot (P,), obstacle (P,), signed distance d (P,), outward normal (P, 2)) — what the guard and the
