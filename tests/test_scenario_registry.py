@@ -69,6 +69,13 @@ RECORDED = {
     "warehouse-unicycle-0": "e5ec8acf6398f8ee",
     "warehouse-unicycle-1": "a9ed677183216f49",
     "warehouse-unicycle-2": "1734e1a941da14f6",
+    # the Robotarium's home swap, recorded when it was added
+    "robotarium-swap-integrator-0": "0fd913ec082c0d39",
+    "robotarium-swap-integrator-1": "c70d67b2d779a871",
+    "robotarium-swap-integrator-2": "02c361ea54175a40",
+    "robotarium-swap-unicycle-0": "f9a58ed91b6d0a57",
+    "robotarium-swap-unicycle-1": "51210a087eb9e229",
+    "robotarium-swap-unicycle-2": "ba3e48e13f63ab63",
 }
 
 
