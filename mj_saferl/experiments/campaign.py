@@ -33,6 +33,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 from ..artefacts import write_text
 from ..config import ConfigError
+from .outdir import pid_alive
 
 RESULTS = "results.csv"
 LOCK = ".mj_saferl.lock"  # held (flock, exclusive) by the one process writing a campaign / comparison directory
@@ -228,21 +229,11 @@ def _worker_init(parent: int, start_method: str = "spawn") -> None:
 
         def watch():
             while True:
-                if os.getppid() != direct or not _alive(watch_pid):
+                if os.getppid() != direct or not pid_alive(watch_pid):
                     os._exit(1)
                 time.sleep(1.0)
 
         threading.Thread(target=watch, name="mj_saferl-parent-watch", daemon=True).start()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _forkserver_context():

@@ -78,7 +78,8 @@ def replaceable_reason(d: Path) -> str | None:
     return None
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process pid exists (a process of another user counts)."""
     if pid <= 0:
         return False
     try:
@@ -103,7 +104,7 @@ def clean_stale(parent: Path, name: str) -> list[Path]:
         if (
             m is None
             or m["name"] != name
-            or _pid_alive(int(m["pid"]))
+            or pid_alive(int(m["pid"]))
             or e.is_symlink()
             or not e.is_dir()
             or not has_marker(e)
