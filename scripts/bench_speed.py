@@ -454,7 +454,7 @@ Each part of one physics step timed in its own compiled loop on the state at the
   scalar one ~15 ns.
 - The candidate pairs at radius R + reach serve the audit of a physics step and the next control step's
   neighbour sets; all pairs up to 64 robots. Above, they come from a Verlet list (`kernel.listed_pairs`):
-  the pairs within 1.1 x that radius, found by a cell grid (counting sort, each robot against its own
+  the pairs within {1 + kernel.VERLET_SKIN:g} x that radius, found by a cell grid (counting sort, each robot against its own
   cell and the four cells ahead) and kept until a robot has moved far enough since to bring a pair from
   outside the list within the radius (at 1 m/s, every ~20 physics steps); every other step only filters
   the list by distance.
