@@ -1007,8 +1007,7 @@ def critic_step(P, st, C, ws):
 @njit
 def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     """critic_step on given candidate pairs (a superset of the active pairs within R); cs (N, 2): cos, sin of
-    st.th; wd (N, eta), z6 (N, 6): scratch (the loop's are allocated once: a fresh 80 kB per control step
-    came from newly zeroed pages, ~1.5 % of the unicycle N = 1000 loop in the kernel's clear_page)."""
+    st.th; wd (N, eta), z6 (N, 6): scratch (the loop allocates them once per episode)."""
     p, active = st.p, st.active
     k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10) with range R_rep <= R
     if k >= 0:
