@@ -3,6 +3,7 @@ give one compiled signature whatever Python types the Config holds."""
 
 import ast
 import inspect
+import pickle
 import typing
 
 import numpy as np
@@ -14,11 +15,21 @@ GROUPS = [kernel.Params, kernel.MjViews, kernel.RobotState, kernel.Counters, ker
 
 
 def _attributes_read_in_jitted_functions() -> set[str]:
+    """Attributes read in the @njit functions and in the closures that the per-variant factories (``*_variant``,
+    ``*_for``: numba compiles what they return) define."""
     tree = ast.parse(inspect.getsource(kernel))
     read = set()
     for node in tree.body:
-        if isinstance(node, ast.FunctionDef) and any("njit" in ast.unparse(d) for d in node.decorator_list):
-            for sub in ast.walk(node):
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        if any("njit" in ast.unparse(d) for d in node.decorator_list):
+            compiled = [node]
+        elif node.name.endswith(("_variant", "_for")):
+            compiled = [sub for sub in ast.walk(node) if isinstance(sub, ast.FunctionDef) and sub is not node]
+        else:
+            continue
+        for fn in compiled:
+            for sub in ast.walk(fn):
                 if isinstance(sub, ast.Attribute) and isinstance(sub.value, ast.Name):
                     read.add(sub.attr)
     return read
@@ -30,8 +41,21 @@ def test_every_field_is_read_by_the_kernel(group):
     if group is kernel.Counters:  # unpacked as a whole: ist, fst = C.ints, C.floats
         assert {"ints", "floats"} <= read
         return
+    if group is kernel.Params:  # these choose the compiled variant (Params' class): consumed at compile time
+        read |= set(inspect.signature(kernel._variant).parameters)
     missing = [f for f in group._fields if f not in read]
     assert not missing, f"{group.__name__} fields no compiled function reads: {missing}"
+
+
+def test_params_class_is_the_compiled_variant():
+    P = kernel.params(model=kernel.UNICYCLE, saturate=True, rotation_gain=2.0)
+    assert isinstance(P, kernel.Params) and type(P).variant == (kernel.UNICYCLE, True, True, False)
+    assert type(P._replace(rotation_gain=0.0)).variant == (kernel.UNICYCLE, True, False, False)  # re-picked
+    assert type(P._replace(n_ctrl=5)) is type(P)
+    assert type(kernel.params(model=kernel.GENERIC, saturate=True)).variant == (kernel.GENERIC, False, False, False)
+    assert kernel.params(model=kernel.GENERIC).external  # a generic type's u always comes from Python
+    assert type(pickle.loads(pickle.dumps(P))) is type(P)  # module attributes: numba's cache pickles them by name
+    assert len(set(kernel.PARAMS_VARIANTS.values())) == len(kernel.PARAMS_VARIANTS)
 
 
 def test_params_builder_is_keyword_only_and_types_every_field():

@@ -1,4 +1,4 @@
-"""The one way the compiled kernel is compiled: ``@njit`` and ``@njit(inline="always")``.
+"""The one way the compiled kernel is compiled: ``@njit``, ``@njit(inline="always")`` and ``@by_variant``.
 
 ``cache=True``: numba's cache next to the sources (or in NUMBA_CACHE_DIR) so that only the first import
 after a change compiles. ``error_model="numpy"``: a float division by zero gives inf/nan, which the loop's
@@ -6,18 +6,49 @@ finite checks report as NONFINITE, instead of raising ZeroDivisionError. Besides
 removes were what kept numba's reference-count pruning from removing about eight NRT_incref/NRT_decref
 calls per robot per control step in the per-robot loops (measured with perf on the unicycle N = 1000
 loop: 3.7 % of the loop's samples before, under 1 % after; docs/performance.md).
+
+``by_variant``: compile-time specialisation. A NamedTuple class with a ``variant`` class attribute (the kernel's
+``Params`` subclasses, one per robot model, critic form and obstacle use) is a type of its own to numba, so every
+compiled function taking it gets one specialisation per class; a ``by_variant`` function lets that choice reach
+the code: numba compiles, for each class of its first argument, the implementation ``choose(variant)`` returns.
+An implementation that calls an ``inline="always"`` body with the variant's values as constants has the other
+variants' branches pruned before typing (numba's dead-branch pruning on constants), so they cost no compile time.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import Any, Callable
 
 import numba as nb
+from numba.core.errors import NumbaTypeError
+from numba.extending import overload
 
 # typed Any: the type checker sees the decorated functions as plain callables (numba's Dispatcher stubs do not
 # describe calling or indexing them)
 njit: Any = functools.partial(nb.njit, cache=True, error_model="numpy")
+
+
+def by_variant(choose: Callable[[tuple], Callable]) -> Callable[[Callable], Callable]:
+    """Decorator of a function for compiled code whose first argument is a variant NamedTuple (see the module
+    docstring): in compiled code, numba calls ``choose(type(first).variant)``'s implementation (compiled with
+    ``njit``'s error model; it becomes part of its caller, which numba's cache stores). Python calls run the
+    decorated function's own body."""
+
+    def decorate(fn: Callable) -> Callable:
+        def typing(first, *rest):
+            variant = getattr(getattr(first, "instance_class", None), "variant", None)
+            if variant is None:
+                raise NumbaTypeError(
+                    f"{fn.__name__}: got a first argument of type {first}, expected a NamedTuple class with a "
+                    "'variant' attribute (kernel.params() builds one)"
+                )
+            return choose(variant)
+
+        overload(fn, jit_options={"error_model": "numpy"}, strict=False)(typing)
+        return fn
+
+    return decorate
 
 
 def entry_point(dispatcher, *args):

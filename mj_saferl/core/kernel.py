@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import obstacles as _ob
-from .jit import njit
+from .jit import by_variant, njit
 
 DENSE_MAX = 64
 
@@ -76,7 +76,7 @@ class Params(NamedTuple):
     substeps: int  # physics steps per control step
     log_every: int  # control steps per log row
     n_ctrl: int  # control steps of the episode
-    external: bool  # u comes from Python: run() does one control step per call
+    external: bool  # u comes from Python: run() does one control step per call (always for GENERIC)
     drive_unicycle: bool  # (v, omega) -> the x/y servos along the heading and the yaw servo
     end_when_reached: bool  # end when every active robot is within reach_tol of its goal
     extrapolation: np.ndarray  # (P, 6) the learning law "extrapolated"'s states (extrapolation_set); (0, 6): "paper"
@@ -87,6 +87,46 @@ class Params(NamedTuple):
     state_weight: float  # the saturation-aware critic's state cost q ||z~||^2
     R_rep: float  # range of the repulsion (10) (R: the paper's; sensing stays within R)
     obstacles: _ob.Packed  # static obstacles and their grid (obstacles.pack; empty: none)
+
+
+# -- compile-time variants of Params -----------------------------------------------------------
+#
+# What the kernel compiles is decided by Params' class, one subclass per variant (model, saturate, rotation,
+# obstacles): numba types each class separately, so run() and critic_step() get one specialisation per variant,
+# and the by_variant functions below (_critic_pairs, _audit_obstacles) compile only that variant's arithmetic
+# (the other model's, the other critic form's and the obstacle code are pruned before typing). The first episode
+# of the default configuration compiles one variant instead of everything (docs/performance.md, "Kernel compile
+# time"). kernel.params() picks the class; _replace() re-picks it, so a variant field cannot go stale.
+
+
+def _variant(model: int, saturate: bool, rotation_gain: float, obstacles: _ob.Packed) -> tuple:
+    """(model, saturate, rotation, obstacles) of a Params; GENERIC has no compiled critic, only obstacles count."""
+    has_obstacles = len(obstacles.kind) > 0
+    if model == GENERIC:
+        return (GENERIC, False, False, has_obstacles)
+    return (int(model), bool(saturate), rotation_gain != 0.0, has_obstacles)
+
+
+def _replace_variant(self, **changes):
+    """NamedTuple._replace that re-picks the variant class (a changed model, saturate, rotation gain or obstacles)."""
+    P = Params._replace(self, **changes)
+    return PARAMS_VARIANTS[_variant(P.model, P.saturate, P.rotation_gain, P.obstacles)](*P)
+
+
+PARAMS_VARIANTS: dict = {}  # variant -> its Params subclass, a module attribute (numba's cache pickles it by name)
+for _key in [(GENERIC, False, False, o) for o in (False, True)] + [
+    (m, s, r, o) for m in (INTEGRATOR, UNICYCLE) for s in (False, True) for r in (False, True) for o in (False, True)
+]:
+    _name = "Params_" + "_".join(
+        [("integrator", "unicycle", "generic")[_key[0]]]
+        + [w for w, on in zip(("saturate", "rotation", "obstacles"), _key[1:]) if on]
+    )
+    PARAMS_VARIANTS[_key] = globals()[_name] = type(
+        _name,
+        (Params,),
+        {"__slots__": (), "__module__": __name__, "__qualname__": _name, "variant": _key, "_replace": _replace_variant},
+    )
+del _key, _name
 
 
 def params(
@@ -139,7 +179,8 @@ def params(
     q = len(ext) if extrapolation_per_step is None else int(extrapolation_per_step)
     if len(ext) and not 1 <= q <= len(ext):
         raise ValueError(f"extrapolation_per_step: got {extrapolation_per_step!r}, expected 1 .. {len(ext)}")
-    return Params(
+    obstacles = _ob.pack((), r, R) if obstacles is None else obstacles
+    return PARAMS_VARIANTS[_variant(model, saturate, float(rotation_gain), obstacles)](
         model=int(model),
         has_heading=bool(model == UNICYCLE if has_heading is None else has_heading),
         R=float(R),
@@ -162,7 +203,7 @@ def params(
         substeps=int(substeps),
         log_every=int(log_every),
         n_ctrl=int(n_ctrl),
-        external=bool(external),
+        external=bool(external or model == GENERIC),  # GENERIC: u always comes from Python
         drive_unicycle=bool(drive_unicycle),
         end_when_reached=bool(end_when_reached),
         extrapolation=ext,
@@ -172,7 +213,7 @@ def params(
         rotation_gain=float(rotation_gain),
         state_weight=float(state_weight),
         R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
-        obstacles=_ob.pack((), r, R) if obstacles is None else obstacles,
+        obstacles=obstacles,
     )
 
 
@@ -442,33 +483,44 @@ def extrapolation_set(n: int, points: int, radius: float) -> np.ndarray:
     return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.cos(th), np.sin(th), -np.cos(a), -np.sin(a)])
 
 
-@njit(inline="always")
-def extrapolate(model, i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
-    """wdot += (1/q) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
-    and the Section IV stabiliser) over the q states k = k0 .. k0 + q - 1 (mod P) of X (P, 6), Upsilon_k judged on
-    the goal controller (20) at z_k; alpha: the extrapolation's rate (Params.alpha_ext).
+def extrapolation_for(model):
+    """``extrapolate(i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot)`` of
+    one model (INTEGRATOR or UNICYCLE), a compile-time constant: the other model's branch is not compiled."""
 
-    Reads only robot i's weights W[i] and its own model (the per-state terms functions); (cdf, sdf) is the
-    fixed goal heading's cos, sin (heading_fixed). sig_k, w_k: (eta,) scratch. Returns the mean e_k^2."""
-    P = X.shape[0]
-    inv = 1.0 / q
-    e2 = 0.0
-    for j in range(q):
-        k = (k0 + j) % P
-        x, y = X[k, 0], X[k, 1]
-        if model == INTEGRATOR:
-            u0, u1 = _control2(W, i, x, y, 0.0, 0.0)  # (20) at z_k
-            e, _, _ = state_terms_integrator(x, y, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
-        else:
-            C, S = X[k, 2], X[k, 3]
-            cd, sd = (cdf, sdf) if heading_fixed else (X[k, 4], X[k, 5])
-            c, s = C - cd, S - sd  # z~_k = z_k - z^d
-            u0, u1 = _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
-            e, _, _ = state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
-        e2 += e * e
-        for j2 in range(len(w_k)):
-            wdot[j2] += inv * w_k[j2]
-    return e2 * inv
+    @njit(inline="always")
+    def extrapolate(i, W, X, k0, q, cdf, sdf, heading_fixed, alpha, stabiliser, margin, sig_k, w_k, wdot):
+        """wdot += (1/q) sum_k [ -alpha sigma_k e_k / m_k^2 + alpha/2 Upsilon_k dphi_k g_k g_k^T dK_k ]  ((22), (23)
+        and the Section IV stabiliser) over the q states k = k0 .. k0 + q - 1 (mod P) of X (P, 6), Upsilon_k judged on
+        the goal controller (20) at z_k; alpha: the extrapolation's rate (Params.alpha_ext).
+
+        Reads only robot i's weights W[i] and its own model (the per-state terms functions); (cdf, sdf) is the
+        fixed goal heading's cos, sin (heading_fixed). sig_k, w_k: (eta,) scratch. Returns the mean e_k^2."""
+        P = X.shape[0]
+        inv = 1.0 / q
+        e2 = 0.0
+        for j in range(q):
+            k = (k0 + j) % P
+            x, y = X[k, 0], X[k, 1]
+            if model == INTEGRATOR:
+                u0, u1 = _control2(W, i, x, y, 0.0, 0.0)  # (20) at z_k
+                e, _, _ = state_terms_integrator(x, y, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k)
+            else:
+                C, S = X[k, 2], X[k, 3]
+                cd, sd = (cdf, sdf) if heading_fixed else (X[k, 4], X[k, 5])
+                c, s = C - cd, S - sd  # z~_k = z_k - z^d
+                u0, u1 = _control4(W, i, x, y, c, s, C, S, 0.0, 0.0)
+                e, _, _ = state_terms_unicycle(
+                    x, y, c, s, C, S, W, i, u0, u1, alpha, 0.0, stabiliser, margin, sig_k, w_k
+                )
+            e2 += e * e
+            for j2 in range(len(w_k)):
+                wdot[j2] += inv * w_k[j2]
+        return e2 * inv
+
+    return extrapolate
+
+
+extrapolate_integrator, extrapolate_unicycle = extrapolation_for(INTEGRATOR), extrapolation_for(UNICYCLE)
 
 
 # -- the saturation-aware critic (Abu-Khalaf & Lewis 2005) and the gyroscopic term --------------
@@ -692,91 +744,108 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     return v, w
 
 
-@njit(inline="always")
-def _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
-    """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
-    else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
-    if model == INTEGRATOR:
+def _control_for(model, plain):
+    """``control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)`` of one model and form (compile-time
+    constants: the other forms are not compiled)."""
+
+    @njit(inline="always")
+    def control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
+        """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
+        else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
+        if model == INTEGRATOR:
+            if plain:
+                return _control2(W, i, x, y, gvx, gvy)
+            return _control2_sat(W, i, x, y, gvx, gvy, lam_v, krot)
         if plain:
-            return _control2(W, i, x, y, gvx, gvy)
-        return _control2_sat(W, i, x, y, gvx, gvy, lam_v, krot)
-    if plain:
-        return _control4(W, i, x, y, c, s, C, S, gvx, gvy)
-    return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
+            return _control4(W, i, x, y, c, s, C, S, gvx, gvy)
+        return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
+
+    return control
 
 
-@njit
+def _robots_variant(variant):
+    """_robots' implementation for a Params variant: model, sat = P.model, P.saturate and plain = (21) in the
+    paper's form (neither sat nor a rotation gain) are compile-time constants, the other branches not compiled."""
+    model, sat, rot, _ = variant
+    plain = not sat and not rot
+    control = _control_for(model, plain)
+    extrapolate = extrapolation_for(model)
+
+    def robots(P, st, k0, wd, z6, cs):
+        has_h, hfix = P.has_heading, P.heading_fixed
+        applied, learn, dt = P.switch_applied, P.learn, P.dt
+        alpha, F, stab, margin = P.alpha, P.F, P.stabiliser, P.margin
+        krot, q = P.rotation_gain, P.state_weight
+        lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
+        krot_hat = krot if applied else 0.0  # the judged control: (21) itself, or the goal controller (20)
+        W, gV, p, goals, goal_th, active, u = st.W, st.gV, st.p, st.goals, st.goal_th, st.active, st.u
+        N, eta = W.shape
+        sigma = np.empty(eta)
+        for i in range(N):  # (22)-(23) at the robot's own state
+            if not active[i]:
+                continue
+            gx, gy = goals[i, 0], goals[i, 1]
+            x, y, c, s, C, S = _error_cs(has_h, hfix, p[i, 0], p[i, 1], cs[i, 0], cs[i, 1], gx, gy, goal_th[i])
+            z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S  # z~ = z - z^d
+            gvx, gvy = (gV[i, 0], gV[i, 1]) if applied else (0.0, 0.0)
+            u0, u1 = control(W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)  # u^: (21) or (20)
+            wdi = wd[i]
+            if model == INTEGRATOR:
+                if sat:
+                    terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
+                else:
+                    state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
+            elif sat:
+                terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
+            else:
+                state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
+        X = P.extrapolation
+        if X.shape[0] > 0:  # (22)-(23) at the extrapolation states
+            hf = hfix and model != INTEGRATOR
+            sig_k, w_k = np.empty(eta), np.empty(eta)
+            for i in range(N):
+                if active[i]:
+                    cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
+                    extrapolate(i, W, X, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, stab, margin, sig_k, w_k, wd[i])
+        for i in range(N):
+            if not active[i]:
+                u[i, 0] = u[i, 1] = 0.0
+                continue
+            if learn:
+                for k in range(eta):
+                    W[i, k] += dt * wd[i, k]  # line 3: Euler step of (23)
+            u[i, 0], u[i, 1] = control(
+                W,
+                i,
+                z6[i, 0],
+                z6[i, 1],
+                z6[i, 2],
+                z6[i, 3],
+                z6[i, 4],
+                z6[i, 5],
+                gV[i, 0],
+                gV[i, 1],
+                lv,
+                lw,
+                krot,
+            )  # line 4: (21) with the updated W^
+
+    return robots
+
+
+@by_variant(_robots_variant)
 def _robots(P, st, k0, wd, z6, cs):
     """Algorithm 1, lines 3-4, for every active robot of RobotState st (st.gV = dV_ii/dp_i already computed):
     the error z~, (22)-(23) on W^_i (Euler step dt when learn), then (21). With P.extrapolation, (23) also
     averages over P.extrap_q of its states from k0 on (``extrapolate``). Inactive rows get u = 0 and keep W.
     P.saturate: the saturation-aware critic (lambda = P.vmax, P.wmax; state cost P.state_weight);
     P.rotation_gain: the gyroscopic term / turn-rate roundabout (0: none). cs (N, 2): cos, sin of st.th (has_heading).
-    wd (N, eta), z6 (N, 6): scratch.
+    wd (N, eta), z6 (N, 6): scratch. Compiled code only: numba compiles P's variant of it (_robots_variant).
 
     Three passes over the robots with every constant read from P and st once, before them: the per-robot
     arithmetic sees scalars and plain arrays only (no tuple of arrays inside the loop; measured ~5x faster at
     N = 1000 than one pass taking P and st per robot, docs/performance.md)."""
-    model, has_h, hfix = P.model, P.has_heading, P.heading_fixed
-    applied, learn, dt = P.switch_applied, P.learn, P.dt
-    alpha, F, stab, margin = P.alpha, P.F, P.stabiliser, P.margin
-    sat, krot, q = P.saturate, P.rotation_gain, P.state_weight
-    lv, lw = (P.vmax, P.wmax) if sat else (np.inf, np.inf)
-    plain = not sat and krot == 0.0
-    krot_hat = krot if applied else 0.0  # the judged control: (21) itself, or the goal controller (20)
-    W, gV, p, goals, goal_th, active, u = st.W, st.gV, st.p, st.goals, st.goal_th, st.active, st.u
-    N, eta = W.shape
-    sigma = np.empty(eta)
-    for i in range(N):  # (22)-(23) at the robot's own state
-        if not active[i]:
-            continue
-        gx, gy = goals[i, 0], goals[i, 1]
-        x, y, c, s, C, S = _error_cs(has_h, hfix, p[i, 0], p[i, 1], cs[i, 0], cs[i, 1], gx, gy, goal_th[i])
-        z6[i, 0], z6[i, 1], z6[i, 2], z6[i, 3], z6[i, 4], z6[i, 5] = x, y, c, s, C, S  # z~ = z - z^d
-        gvx, gvy = (gV[i, 0], gV[i, 1]) if applied else (0.0, 0.0)
-        u0, u1 = _control(model, plain, W, i, x, y, c, s, C, S, gvx, gvy, lv, lw, krot_hat)  # u^: (21) or (20)
-        wdi = wd[i]
-        if model == INTEGRATOR:
-            if sat:
-                terms_integrator_sat(x, y, W, i, lv, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
-            else:
-                state_terms_integrator(x, y, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
-        elif sat:
-            terms_unicycle_sat(x, y, c, s, C, S, W, i, lv, lw, u0, u1, alpha, F, stab, margin, sigma, wdi, q)
-        else:
-            state_terms_unicycle(x, y, c, s, C, S, W, i, u0, u1, alpha, F, stab, margin, sigma, wdi)
-    X = P.extrapolation
-    if X.shape[0] > 0:  # (22)-(23) at the extrapolation states
-        hf = hfix and model != INTEGRATOR
-        sig_k, w_k = np.empty(eta), np.empty(eta)
-        for i in range(N):
-            if active[i]:
-                cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
-                extrapolate(model, i, W, X, k0, P.extrap_q, cdf, sdf, hf, P.alpha_ext, stab, margin, sig_k, w_k, wd[i])
-    for i in range(N):
-        if not active[i]:
-            u[i, 0] = u[i, 1] = 0.0
-            continue
-        if learn:
-            for k in range(eta):
-                W[i, k] += dt * wd[i, k]  # line 3: Euler step of (23)
-        u[i, 0], u[i, 1] = _control(
-            model,
-            plain,
-            W,
-            i,
-            z6[i, 0],
-            z6[i, 1],
-            z6[i, 2],
-            z6[i, 3],
-            z6[i, 4],
-            z6[i, 5],
-            gV[i, 0],
-            gV[i, 1],
-            lv,
-            lw,
-            krot,
-        )  # line 4: (21) with the updated W^
+    raise TypeError("kernel._robots runs in compiled code only; from Python call kernel.critic_step")
 
 
 @njit
@@ -803,23 +872,11 @@ def critic_terms_all(P, z, zt, W, u_switch, use_switch, goal_th):
         if n_ext > 0:
             hf = P.heading_fixed and P.model != INTEGRATOR
             cdf, sdf = (np.cos(goal_th[i]), np.sin(goal_th[i])) if hf else (1.0, 0.0)
-            extrapolate(
-                P.model,
-                i,
-                W,
-                P.extrapolation,
-                0,
-                n_ext,
-                cdf,
-                sdf,
-                hf,
-                P.alpha_ext,
-                P.stabiliser,
-                P.margin,
-                sig_k,
-                w_k,
-                wdot[i],
-            )
+            X, a_ext, stab, margin = P.extrapolation, P.alpha_ext, P.stabiliser, P.margin
+            if P.model == INTEGRATOR:
+                extrapolate_integrator(i, W, X, 0, n_ext, cdf, sdf, hf, a_ext, stab, margin, sig_k, w_k, wdot[i])
+            else:
+                extrapolate_unicycle(i, W, X, 0, n_ext, cdf, sdf, hf, a_ext, stab, margin, sig_k, w_k, wdot[i])
     return e, m, ups, sigma, wdot
 
 
@@ -1004,17 +1061,42 @@ def critic_step(P, st, C, ws):
     return _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, np.empty(st.W.shape), np.empty((st.p.shape[0], 6)))
 
 
-@njit
+def _critic_pairs_variant(variant):
+    """_critic_pairs' implementation for a Params variant: _critic_of with its values as compile-time constants."""
+    model, sat, rot, obstacles = variant
+    if model == GENERIC:  # a generic robot type's critic runs in Python (core.generic): nothing compiled here
+
+        def generic(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
+            st.u[:] = np.nan  # should a caller run it anyway: the loop's finite check reports NONFINITE
+            return RUNNING
+
+        return generic
+
+    def impl(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
+        return _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6)
+
+    return impl
+
+
+@by_variant(_critic_pairs_variant)
 def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     """critic_step on given candidate pairs (a superset of the active pairs within R); cs (N, 2): cos, sin of
-    st.th; wd (N, eta), z6 (N, 6): scratch (the loop allocates them once per episode)."""
+    st.th; wd (N, eta), z6 (N, 6): scratch (the loop allocates them once per episode). Compiled code only (numba
+    compiles P's variant of it, _critic_of); from Python, critic_step."""
+    raise TypeError("kernel._critic_pairs runs in compiled code only; from Python call kernel.critic_step")
+
+
+@njit(inline="always")
+def _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6):
+    """_critic_pairs with P's variant as constants: model, saturate, rotation (P.rotation_gain != 0) and obstacles
+    (any in P.obstacles)."""
     p, active = st.p, st.active
     k = potential_gradient(p, active, pi, pj, pd, cnt, P.R_rep, P.r, st.V, st.gV)  # (10) with range R_rep <= R
     if k >= 0:
         C.ints[FIRST_I], C.ints[FIRST_J], C.floats[BAD_D] = pi[k], pj[k], pd[k]
         return UNDEFINED
     O = P.obstacles
-    if len(O.kind):  # static obstacles within R_o: (10) on the surface distance, the robot's term alone
+    if obstacles:  # static obstacles within R_o: (10) on the surface distance, the robot's term alone
         bad = np.empty(2)
         i = _ob.obstacle_potential(
             p, active, O.sense, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items, st.V, st.gV, bad
@@ -1025,7 +1107,7 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
-    if len(O.kind) and P.model == UNICYCLE and P.saturate and P.rotation_gain != 0.0:  # the roundabout at obstacles
+    if obstacles and model == UNICYCLE and sat and rot:  # the roundabout at obstacles
         _ob.obstacle_turn(
             p,
             st.th,
@@ -1288,6 +1370,42 @@ def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     ist[NLOG] = s + 1
 
 
+def _audit_obstacles_variant(variant):
+    """_audit_obstacles' implementation for a Params variant: nothing compiled without obstacles."""
+    if not variant[3]:
+        return lambda P, p0, p1, active, ist, fst: 0
+
+    def impl(P, p0, p1, active, ist, fst):
+        O = P.obstacles
+        return _ob.audit_obstacles(
+            p0,
+            p1,
+            active,
+            O.kind,
+            O.geo,
+            O.safe,
+            O.origin,
+            O.h,
+            O.gx,
+            O.gy,
+            O.start,
+            O.items,
+            O.reach,
+            ist[OBS_NVIOL:OBS_CONTACTS],
+            fst[OBS_MIN_DIST:],
+            fst[TIME],
+        )
+
+    return impl
+
+
+@by_variant(_audit_obstacles_variant)
+def _audit_obstacles(P, p0, p1, active, ist, fst):
+    """The step p0 -> p1 of every active robot against P.obstacles (obstacles.audit_obstacles, counters in C.ints /
+    C.floats = ist, fst); the violation count. Compiled code only (run's, in P's variant)."""
+    raise TypeError("kernel._audit_obstacles runs in compiled code only (inside kernel.run)")
+
+
 @njit
 def run(k_end, mj_step, P, M, st, C, L):
     """Control steps C.ints[K] .. k_end - 1 of the episode (all of them with k_end > P.n_ctrl).
@@ -1311,8 +1429,6 @@ def run(k_end, mj_step, P, M, st, C, L):
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
     nl = neighbour_list(N)
-    O = P.obstacles
-    has_obstacles = len(O.kind) > 0
     while ist[K] < k_end:
         k = ist[K]
         if not _read_and_arrive(P, M, st, C, cs):
@@ -1364,25 +1480,7 @@ def run(k_end, mj_step, P, M, st, C, L):
                 ist[BAD_WHAT] = BAD_STATE
                 return NONFINITE
             nbad, (ws, cnt), nl = audit_step(p_prev, p, active, fst[TIME], P.r, P.R, C, ws, dense, nl)
-            if has_obstacles:  # every robot's step against the static obstacles
-                nbad += _ob.audit_obstacles(
-                    p_prev,
-                    p,
-                    active,
-                    O.kind,
-                    O.geo,
-                    O.safe,
-                    O.origin,
-                    O.h,
-                    O.gx,
-                    O.gy,
-                    O.start,
-                    O.items,
-                    O.reach,
-                    ist[OBS_NVIOL:OBS_CONTACTS],
-                    fst[OBS_MIN_DIST:],
-                    fst[TIME],
-                )
+            nbad += _audit_obstacles(P, p_prev, p, active, ist, fst)  # every robot's step against the obstacles
             if nbad and P.stop_on_violation:
                 ist[STOPPED] = 1
                 break

@@ -107,7 +107,7 @@ def _mj_step():
     return _MJ_STEP[0]
 
 
-_ENSURED: set = set()  # (model, has_heading, external) whose kernel functions this process compiled or loaded
+_ENSURED: set = set()  # (Params variant class, has_heading, external) whose kernel functions this process has
 
 
 class _Run:
@@ -189,7 +189,7 @@ class _Run:
         """Compile (or load from numba's cache) the kernel functions this episode calls, now."""
         from ..core.compiled import ensure_compiled
 
-        key = (self.P.model, self.P.has_heading, self.P.external)
+        key = (type(self.P), self.P.has_heading, self.P.external)
         if key in _ENSURED:  # the argument types depend on these only: typing them again costs ~50 ms
             return 0.0
         _ENSURED.add(key)
