@@ -280,6 +280,14 @@ def resolve(
         values.update(METHODS[values["method"]].implies)
         for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():  # "critic-sat": its gains unless given
             values.setdefault(k, v)
+    scen = values.get("scenario", Config.scenario)
+    if isinstance(scen, str):  # the scenario's own defaults (e.g. the roadmap among obstacles) unless given
+        from .scenarios import get_scenario
+
+        for k, v in get_scenario(scen).defaults.items():
+            if k not in FIELD_NAMES:
+                raise ConfigError(f"scenario {scen!r}: its default {k!r} is not a Config field, expected one of them")
+            values.setdefault(k, v)
     for k in list(values):
         values[k] = _coerce(k, values[k])
     values["method_options"] = resolve_options(values.get("method", Config.method), given_options, flat)

@@ -142,3 +142,34 @@ def test_a_unicycle_sliding_along_a_wall_turns_off_it_instead_of_stalling():
         got[k] = s
     assert got[2.0]["reached"] == 1 and got[2.0]["sim_seconds"] < 8.0
     assert got[0.0]["reached"] == 0 and got[0.0]["final_max_goal_distance"] > 2.5  # stalled beside the wall
+
+
+def test_integrator_roundabout_takes_each_robots_goal_side_at_a_gap():
+    # critic-sat integrator through a doorway's gap, once past its lower end and once (the mirror image) past its
+    # upper end: with one common sense of the gyroscopic term the two differ (it pushes one of them back round
+    # the end: doorway seeds 100-109 left one robot there in every episode); with the sense of the goal's side at
+    # obstacles (kernel.obstacle_sense2) the trajectories are mirror images
+    walls = [
+        {"kind": "segment", "a": [0.0, 0.41], "b": [0.0, 6.0]},
+        {"kind": "segment", "a": [0.0, -6.0], "b": [0.0, -0.41]},
+    ]
+    kw = dict(robots=1, method="critic-sat", vmax=1.0, duration=12, control_period=0.01, end_when_reached=True)
+    paths = {}
+    for sy in (1.0, -1.0):
+        cfg = mj_saferl.resolve(obstacles=walls, starts=[[-2.0, -sy]], goals=[[3.6, -1.575 * sy]], **kw)
+        assert (cfg.waypoints, cfg.obstacle_detection_radius) == ("none", None)  # explicit obstacles: no defaults
+        cfg = mj_saferl.resolve(
+            obstacles=walls,
+            starts=[[-2.0, -sy]],
+            goals=[[3.6, -1.575 * sy]],
+            **kw,
+            waypoints="roadmap",
+            obstacle_detection_radius=0.3,
+        )
+        r = mj_saferl.run_episode(cfg)
+        s = r.summary
+        assert s["reached"] == 1 and s["collision_free"] and s["obstacle_violations"] == 0 and s["sim_seconds"] < 7.0
+        paths[sy] = r.log["positions"][:, 0]
+    n = min(len(paths[1.0]), len(paths[-1.0]))
+    mirror = np.max(np.abs(paths[1.0][:n] * (1.0, -1.0) - paths[-1.0][:n]))
+    assert mirror < 1e-4, mirror  # common sense: mm apart (k = 1 moves this path by 3 mm against k = 0)

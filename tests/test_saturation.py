@@ -385,3 +385,70 @@ def test_repulsion_radius_sets_the_range_of_10_and_nothing_else():
     for bad in (0.05, 1.5):
         with pytest.raises(ConfigError, match="repulsion_radius: got"):
             mj_saferl.resolve(repulsion_radius=bad)
+
+
+def test_the_roundabout_at_obstacles_takes_the_goals_side_and_keeps_dV_dt():
+    # kernel.obstacle_sense2 on robots beside a wall's end (0, -0.41), R_o = 0.3 m: where the obstacle dominates G
+    # and the common sense -k J G points away from the goal's side it reverses the sense, else it leaves u alone;
+    # G . u and ||u|| <= lam hold either way
+    from mj_saferl.core.obstacles import Obstacle, pack
+
+    O = pack((Obstacle("segment", a=(0.0, -6.0), b=(0.0, -0.41)),), 0.1, 1.0, sense=0.3)
+    p = np.array([[-0.16, -0.18], [-0.16, -0.18], [-0.16, -0.18], [3.0, 3.0]])
+    goals = np.array([[3.6, -1.575], [-3.0, -1.0], [3.6, -1.575], [4.0, 3.0]])  # right, left of the end; a free robot
+    W = np.tile([5.0, 0.0, 5.0], (4, 1))
+    V, gV = np.zeros(4), np.zeros((4, 2))
+    from mj_saferl.core.obstacles import obstacle_potential
+
+    obstacle_potential(
+        p,
+        np.ones(4, bool),
+        O.sense,
+        O.kind,
+        O.geo,
+        O.safe,
+        O.origin,
+        O.h,
+        O.gx,
+        O.gy,
+        O.start,
+        O.items,
+        V,
+        gV,
+        np.empty(2),
+    )
+    gV[2] += (-30.0, 0.0)  # robot 2: a neighbour's term outweighs the obstacle's (|G_o| = 5.9 here)
+    z = p - goals
+    common = np.array([K._control2_sat(W, i, z[i, 0], z[i, 1], gV[i, 0], gV[i, 1], 1.0, 1.0) for i in range(4)])
+    u = common.copy()
+    z6 = np.zeros((4, 6))
+    z6[:, :2] = z
+    K.obstacle_sense2(
+        W,
+        p,
+        np.ones(4, bool),
+        gV,
+        z6,
+        O.sense,
+        O.kind,
+        O.geo,
+        O.safe,
+        O.origin,
+        O.h,
+        O.gx,
+        O.gy,
+        O.start,
+        O.items,
+        1.0,
+        1.0,
+        u,
+    )
+    rev = K._control2_sat(W, 0, z[0, 0], z[0, 1], gV[0, 0], gV[0, 1], 1.0, -1.0)
+    assert np.allclose(u[0], rev) and not np.allclose(u[0], common[0], atol=1e-3)  # reversed: the goal's side
+    d0 = -np.array(K._grad2(W, 0, z[0, 0], z[0, 1]))
+    assert d0 @ (rev - common[0]) > 0.0  # toward where the critic's goal direction points
+    assert np.array_equal(u[1:], common[1:])  # goal on the common sense's side / neighbours dominate / no obstacle
+    for i in range(4):
+        assert (
+            np.isclose(gV[i] @ u[i], gV[i] @ common[i], rtol=1e-12, atol=1e-12) and np.linalg.norm(u[i]) <= 1.0 + 1e-12
+        )

@@ -168,3 +168,31 @@ def test_unknown_scenarios_say_what_was_expected():
         mj_saferl.resolve(scenario="crosing")
     with pytest.raises(ConfigError, match=r"scenario: got 'nopkg_x:ring', could not import module 'nopkg_x'"):
         mj_saferl.resolve(scenario="nopkg_x:ring")
+
+
+def test_obstacle_scenarios_declare_the_roadmap_unless_given(tmp_path):
+    from mj_saferl.scenarios.obstacle_common import OBSTACLE_DEFAULTS
+
+    for scen in ("blocks", "corridor", "doorway", "warehouse"):
+        for method in ("critic-sat", "orca"):
+            cfg = mj_saferl.resolve(scenario=scen, method=method, vmax=1.0)
+            assert (
+                (cfg.waypoints, cfg.obstacle_detection_radius) == ("roadmap", 0.3) == tuple(OBSTACLE_DEFAULTS.values())
+            )
+    cfg = mj_saferl.resolve(scenario="doorway", waypoints="none", obstacle_detection_radius=0.5)
+    assert (cfg.waypoints, cfg.obstacle_detection_radius) == ("none", 0.5)  # an explicit value wins
+    f = tmp_path / "c.toml"
+    f.write_text('scenario = "corridor"\nwaypoints = "none"\n')
+    assert mj_saferl.resolve(file=f).waypoints == "none"  # so does a file's
+    for scen in ("paper", "antipodal", "crossing", "dense-random"):  # the free scenarios declare nothing
+        cfg = mj_saferl.resolve(scenario=scen)
+        assert (cfg.waypoints, cfg.obstacle_detection_radius) == ("none", None)
+
+
+def test_a_scenario_default_that_is_not_a_config_field_is_refused(tmp_path, monkeypatch):
+    (tmp_path / "badscen.py").write_text(
+        "def layout(cfg, rng):\n    raise AssertionError\n\nlayout.defaults = {'waypointz': 'roadmap'}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ConfigError, match=r"scenario 'badscen:layout': its default 'waypointz' is not a Config field"):
+        mj_saferl.resolve(scenario="badscen:layout")

@@ -662,6 +662,44 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     return s0 + t * r0, s1 + t * r1
 
 
+@njit
+def obstacle_sense2(W, p, active, gV, z6, R, kind, geo, safe, origin, h, gx, gy, start, items, lam, k, u):
+    """The integrator's roundabout at obstacles: where the sensed obstacles' part G_o of G = dV_ii/dp dominates
+    (|G_o| >= |G - G_o|) and the common sense of the gyroscopic term, -k J G, points away from the side of the
+    critic's goal direction d = -dphi^T W (d . (-J G) < 0), u[i] becomes _control2_sat with the sense reversed
+    (+k J G): around a wall's end or a block's corner each robot slides toward its own goal's side. Measured
+    reason (doorway and corridor seeds 100-109, R_rep = 0.2 m): with one sense for all, the robots that pass a
+    gap's lower end (or the corridor's upper-left and lower-right wall ends) were pushed back around it, 9 of
+    10 home in all 20 episodes. Either sense is perpendicular to G, so dV/dt = G . u is that of the saturated
+    (21) as before (the robot's obstacle terms are its own, and its pair terms are outweighed here); robot-robot
+    meetings away from obstacles keep the common sense. z6 (N, 6): z~ of each robot (_robots' scratch); it acts
+    after (22)-(23), so the judged control stays (21) with the common sense."""
+    R2 = R * R
+    for i in range(p.shape[0]):
+        if not active[i]:
+            continue
+        gox, goy = 0.0, 0.0
+        a_, b_ = _ob.cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+        for t in range(a_, b_):
+            m = items[t]
+            d, nx, ny = _ob._sd_at(kind, geo, m, p[i, 0], p[i, 1])
+            if d > R or d <= safe[m]:
+                continue
+            coef = _ob._term(d, safe[m], R2)[1]
+            gox += coef * nx
+            goy += coef * ny
+        if gox == 0.0 and goy == 0.0:
+            continue
+        gvx, gvy = gV[i, 0], gV[i, 1]
+        if gox * gox + goy * goy < (gvx - gox) ** 2 + (gvy - goy) ** 2:
+            continue  # the neighbours dominate: the common sense (the roundabout between robots)
+        x, y = z6[i, 0], z6[i, 1]
+        a0, a1 = _grad2(W, i, x, y)
+        if -a0 * gvy + a1 * gvx >= 0.0:  # d . (G_y, -G_x) with d = -(a0, a1): the common sense is the goal's side
+            continue
+        u[i, 0], u[i, 1] = _control2_sat(W, i, x, y, gvx, gvy, lam, -k)
+
+
 @njit(inline="always")
 def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     """The unicycle's signed roundabout share, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
@@ -1025,6 +1063,27 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
+    if len(O.kind) and P.model == INTEGRATOR and P.saturate and P.rotation_gain != 0.0:  # the roundabout's sense
+        obstacle_sense2(
+            st.W,
+            p,
+            active,
+            st.gV,
+            z6,
+            O.sense,
+            O.kind,
+            O.geo,
+            O.safe,
+            O.origin,
+            O.h,
+            O.gx,
+            O.gy,
+            O.start,
+            O.items,
+            P.vmax,
+            P.rotation_gain,
+            st.u,
+        )
     if len(O.kind) and P.model == UNICYCLE and P.saturate and P.rotation_gain != 0.0:  # the roundabout at obstacles
         _ob.obstacle_turn(
             p,

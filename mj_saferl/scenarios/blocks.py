@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core.obstacles import Obstacle
 from .common import jitter
-from .obstacle_common import GOAL_SPACING
+from .obstacle_common import GOAL_SPACING, OBSTACLE_DEFAULTS
 from .registry import register_scenario
 
 
@@ -43,6 +43,7 @@ def corners(cfg) -> np.ndarray:
     "blocks",
     "RVO2's Blocks: four groups cross to the opposite corners between four square obstacles",
     obstacles=obstacles,
+    defaults=OBSTACLE_DEFAULTS,
 )
 def layout(cfg, rng):
     c = corners(cfg)

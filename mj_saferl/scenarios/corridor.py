@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core.obstacles import Obstacle
 from .common import jitter
-from .obstacle_common import GOAL_SPACING, grid
+from .obstacle_common import GOAL_SPACING, OBSTACLE_DEFAULTS, grid
 from .registry import register_scenario
 
 WIDTH, LENGTH = 0.8, 4.0  # m
@@ -24,7 +24,9 @@ def _team(m: int, sp: float) -> np.ndarray:
     return g - (0.0, (g[:, 1].max() if m else 0.0) / 2)
 
 
-@register_scenario("corridor", "two teams swap ends through a corridor 0.8 m wide", obstacles=obstacles)
+@register_scenario(
+    "corridor", "two teams swap ends through a corridor 0.8 m wide", obstacles=obstacles, defaults=OBSTACLE_DEFAULTS
+)
 def layout(cfg, rng):
     sp = GOAL_SPACING * cfg.detection_radius
     n = cfg.robots

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core.obstacles import Obstacle
 from .common import jitter
-from .obstacle_common import GOAL_SPACING, grid
+from .obstacle_common import GOAL_SPACING, OBSTACLE_DEFAULTS, grid
 from .registry import register_scenario
 
 GAP, HEIGHT = 0.8, 12.0  # m: the gap, and the wall's least length
@@ -26,7 +26,9 @@ def obstacles(cfg):
     return (Obstacle("segment", a=(0.0, d), b=(0.0, h)), Obstacle("segment", a=(0.0, -h), b=(0.0, -d)))
 
 
-@register_scenario("doorway", "a team passes through a 0.8 m gap in a wall", obstacles=obstacles)
+@register_scenario(
+    "doorway", "a team passes through a 0.8 m gap in a wall", obstacles=obstacles, defaults=OBSTACLE_DEFAULTS
+)
 def layout(cfg, rng):
     g = _team(cfg)
     return jitter(g * (-1, 1) - (1.5, 0), rng), g + (1.5, 0), None

@@ -9,6 +9,10 @@ from ..config import ConfigError
 
 GOAL_SPACING = 1.05  # x R: grid spacing of the teams (Assumption 2.4 with 5 % slack)
 CLEARANCE = 0.3  # m beyond r_o: sampled starts and goals keep this far from every obstacle surface
+# the Config values every obstacle scenario declares (Scenario.defaults; a preset, file or --set overrides them):
+# every method steers along the roadmap (a reactive controller stops where a wall between it and its goal pushes
+# as hard as the goal pulls), and the critic's obstacle term (10) acts within 0.3 m of a surface (docs/obstacles.md)
+OBSTACLE_DEFAULTS = {"waypoints": "roadmap", "obstacle_detection_radius": 0.3}
 
 
 def grid(n: int, cols: int, spacing: float) -> np.ndarray:

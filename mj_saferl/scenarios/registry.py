@@ -11,8 +11,8 @@ silently running a different episode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -27,24 +27,38 @@ class Scenario:
     version: int = 1
     check: Callable | None = None  # (cfg) -> None, raises ConfigError: checks before any layout is drawn
     obstacles: Callable | None = None  # (cfg) -> the scenario's static obstacles (core.obstacles.Obstacle)
+    defaults: Mapping[str, Any] = field(default_factory=dict)  # Config values of this scenario unless given
 
 
 SCENARIOS: dict[str, Scenario] = {}
 
 
 def register_scenario(
-    name: str, description: str = "", version: int = 1, check: Callable | None = None, obstacles: Callable | None = None
+    name: str,
+    description: str = "",
+    version: int = 1,
+    check: Callable | None = None,
+    obstacles: Callable | None = None,
+    defaults: Mapping[str, Any] | None = None,
 ):
     """Decorator: ``@register_scenario("ring") def layout(cfg, rng): ...`` makes ``scenario = "ring"`` work
     in this process. For spawn / Ray workers name it by import path instead: ``scenario = "pkg.mod:layout"``
-    (the function may carry ``version`` / ``description`` / ``check`` / ``obstacles`` attributes).
-    obstacles: (cfg) -> the scenario's static obstacles; its layout must keep starts and goals clear of them."""
+    (the function may carry ``version`` / ``description`` / ``check`` / ``obstacles`` / ``defaults`` attributes).
+    obstacles: (cfg) -> the scenario's static obstacles; its layout must keep starts and goals clear of them.
+    defaults: Config values the scenario declares (e.g. ``{"waypoints": "roadmap"}``), applied by
+    ``config.resolve`` after the method's defaults and unless a preset, a file or an override gives them."""
 
     def deco(fn: Layout) -> Layout:
         if name in SCENARIOS and SCENARIOS[name].layout is not fn:
             raise ValueError(f"scenario: {name!r} is already registered")
         SCENARIOS[name] = Scenario(
-            name, fn, description or (fn.__doc__ or name).strip().splitlines()[0], int(version), check, obstacles
+            name,
+            fn,
+            description or (fn.__doc__ or name).strip().splitlines()[0],
+            int(version),
+            check,
+            obstacles,
+            dict(defaults or {}),
         )
         return fn
 
@@ -69,6 +83,7 @@ def get_scenario(name: str) -> Scenario:
             int(getattr(fn, "version", 1)),
             getattr(fn, "check", None),
             getattr(fn, "obstacles", None),
+            dict(getattr(fn, "defaults", None) or {}),
         )
     raise ConfigError(
         f"scenario: got {name!r}{_suggest(name, SCENARIOS)}, expected one of {sorted(SCENARIOS)} "

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ..core.obstacles import Obstacle
-from .obstacle_common import CLEARANCE, GOAL_SPACING, sample_free
+from .obstacle_common import CLEARANCE, GOAL_SPACING, OBSTACLE_DEFAULTS, sample_free
 from .registry import register_scenario
 
 
@@ -25,7 +25,12 @@ def obstacles(cfg):
     return shelves(cfg)[0]
 
 
-@register_scenario("warehouse", "random starts and goals in the aisles of a grid of shelves", obstacles=obstacles)
+@register_scenario(
+    "warehouse",
+    "random starts and goals in the aisles of a grid of shelves",
+    obstacles=obstacles,
+    defaults=OBSTACLE_DEFAULTS,
+)
 def layout(cfg, rng):
     from . import episode_obstacles, obstacle_safety_distance
 
