@@ -174,3 +174,63 @@ def test_check_step_size():
     assert "vmax" in check_step_size(0.1, 1.0, 0.05, 0.005, None)
     assert "margin" in check_step_size(0.1, 1.0, 0.002, 0.005, 2.0, margin=0.001, timestep=0.002)
     assert "turn_rate_max" in check_step_size(0.1, 1.0, 0.05, 0.005, 1.0, turn_rate_max=20.0)
+
+
+def test_infeasible_fallback_maximises_the_smallest_slack():
+    """Where the rows and the disc do not intersect, the answer is the LP's optimum max_u min_k (a_k.u - c_k) over
+    the disc's inscribed polygon (an independent solver: scipy's HiGHS)."""
+    from scipy.optimize import linprog
+
+    from mj_saferl.core import guard_step
+
+    rng = np.random.default_rng(3)
+    S = guard_step.SIDES
+    ang = 2 * np.pi * (np.arange(S) + 0.5) / S
+    E = np.column_stack([np.cos(ang), np.sin(ang)])
+    infeasible = 0
+    for _ in range(200):
+        m = int(rng.integers(2, 7))
+        a = rng.uniform(0, 2 * np.pi, m)
+        A = np.column_stack([np.cos(a), np.sin(a)])
+        c = rng.uniform(0.0, VMAX, m)
+        u, ok = solve_disc_qp(rng.uniform(-4, 4, 2), A, c, VMAX)
+        if ok:
+            continue
+        infeasible += 1
+        A_ub = np.vstack([np.column_stack([-A, np.ones(m)]), np.column_stack([E, np.zeros(S)])])
+        b_ub = np.concatenate([-np.minimum(c, VMAX), np.full(S, VMAX * np.cos(np.pi / S))])
+        ref = linprog([0.0, 0.0, -1.0], A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * 3, method="highs")
+        assert ref.status == 0
+        assert np.min(A @ u - np.minimum(c, VMAX)) == pytest.approx(-ref.fun, abs=1e-9)
+        assert np.all(E @ u <= VMAX * np.cos(np.pi / S) + 1e-9)
+    assert infeasible > 50
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(method="critic-sat", dynamics="integrator", scenario="antipodal", control_period=0.01),
+        dict(method="critic+guard", dynamics="unicycle", turn_rate_max=4.0, duration=2.0),
+        dict(method="critic-sat", dynamics="integrator", scenario="doorway", control_period=0.01, duration=4.0),
+    ],
+)
+def test_guard_in_the_loop_is_the_python_guard(kw, monkeypatch):
+    """kernel.run's guard (critic + guard without a Python method) gives the episode that SafetyGuard.filter from
+    the Python loop gives, control step by control step (the last row aside: there the Python loop runs one more
+    critic step before the kernel sees that every robot has arrived)."""
+    import mj_saferl
+    from mj_saferl.experiments import episode
+
+    cfg = mj_saferl.resolve(**{"vmax": 1.0, "duration": 10.0, "end_when_reached": True, **kw})
+    inside = mj_saferl.run_episode(cfg)
+    build = episode.build_episode
+    monkeypatch.setattr(episode, "build_episode", lambda cfg, reuse=False: build(cfg, external=True, reuse=reuse))
+    outside = mj_saferl.run_episode(cfg)
+    assert not episode.build_episode(cfg).run.P.guard.on  # the patched build: the Python loop filters
+    a, b = inside.log, outside.log
+    assert a["positions"].shape == b["positions"].shape
+    np.testing.assert_array_equal(a["positions"], b["positions"])
+    np.testing.assert_array_equal(a["controls"][:-1], b["controls"][:-1])
+    si, so = inside.summary["guard"], outside.summary["guard"]
+    assert si["modified"] == so["modified"] and si["constrained"] == so["constrained"]
+    assert so["calls"] - si["calls"] in (0, 1) and si["calls"] > 0

@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import guard_step as _gs
 from . import obstacles as _ob
 from .jit import njit
 
@@ -87,6 +88,7 @@ class Params(NamedTuple):
     state_weight: float  # the saturation-aware critic's state cost q ||z~||^2
     R_rep: float  # range of the repulsion (10) (R: the paper's; sensing stays within R)
     obstacles: _ob.Packed  # static obstacles and their grid (obstacles.pack; empty: none)
+    guard: _gs.GuardParams  # the sampled-data guard applied in the loop after (21) (guard_step.off(): none)
 
 
 def params(
@@ -124,6 +126,7 @@ def params(
     state_weight: float = 1.0,
     obstacles: _ob.Packed | None = None,
     repulsion_radius: float | None = None,
+    guard: _gs.GuardParams | None = None,
 ) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model.
@@ -132,7 +135,8 @@ def params(
     ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
     learning rate alpha * extrapolation_gain; extrapolation_per_step (1 .. P, None = P) of them per control step,
     in turn (control step k evaluates states k q .. k q + q - 1 mod P): the average over P / q steps is the
-    average over all P at a fraction of the cost. repulsion_radius: the R of (10) (None: R, the paper's)."""
+    average over all P at a fraction of the cost. repulsion_radius: the R of (10) (None: R, the paper's); guard:
+    SafetyGuard.params, run by the loop after (21) unless external (None: no guard)."""
     ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.ascontiguousarray(extrapolation, dtype=float)
     if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
         raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
@@ -173,6 +177,7 @@ def params(
         state_weight=float(state_weight),
         R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
         obstacles=_ob.pack((), r, R) if obstacles is None else obstacles,
+        guard=_gs.off() if guard is None else guard,
     )
 
 
@@ -183,6 +188,7 @@ class MjViews(NamedTuple):
     m_addr: int
     d_addr: int
     qpos: np.ndarray
+    qvel: np.ndarray
     ctrl: np.ndarray
     sensordata: np.ndarray
     contact_adr: int  # the contact sensor's entry in sensordata
@@ -192,6 +198,8 @@ class MjViews(NamedTuple):
     qx: np.ndarray  # qpos address of each robot's x, y, yaw
     qy: np.ndarray
     qth: np.ndarray
+    dx: np.ndarray  # qvel address of each robot's x, y velocity (the guard's measured velocities)
+    dy: np.ndarray
     act: np.ndarray  # (N, n_act) actuator ids
     hull_geom: np.ndarray  # each robot's colliding geom
     geom_contype: np.ndarray
@@ -1294,11 +1302,12 @@ def run(k_end, mj_step, P, M, st, C, L):
 
     mj_step: MuJoCo's C function (mj_step_function(); a ctypes function is an argument of its own, as numba
     cannot cache it inside a tuple); P: Params; M: MjViews; st: RobotState; C: Counters; L: Logs.
-    Per control step: arrivals (unicycles leave the scene), Algorithm 1 (unless P.external: then u is
-    given and exactly one control step runs), a log row every log_every steps and at the end, the commands,
-    substeps physics steps each audited. Returns the status: RUNNING (k_end reached), FINISHED, VIOLATION
-    (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of MuJoCo's instability
-    warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair within r).
+    Per control step: arrivals (unicycles leave the scene), Algorithm 1 and the guard if P.guard.on (unless
+    P.external: then u is given and exactly one control step runs), a log row every log_every steps and at the
+    end, the commands, substeps physics steps each audited. Returns the status: RUNNING (k_end reached),
+    FINISHED, VIOLATION (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of
+    MuJoCo's instability warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair
+    within r).
     """
     ist, fst = C.ints, C.floats
     p, th, p_prev, u, W, active, goals = st.p, st.th, st.p_prev, st.u, st.W, st.active, st.goals
@@ -1307,6 +1316,7 @@ def run(k_end, mj_step, P, M, st, C, L):
     qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
     cs = np.zeros((N, 2))  # cos, sin of th: read with it every physics step
     wd, z6 = np.empty(W.shape), np.empty((N, 6))  # _robots' scratch
+    vel = np.zeros((N, 2))  # the guard's measured planar velocities
     _read(qpos, qx, qy, qth, has_heading, p, th, cs)
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
@@ -1339,6 +1349,10 @@ def run(k_end, mj_step, P, M, st, C, L):
                     if not np.isfinite(W[i, c]):
                         ist[BAD_WHAT], ist[BAD_ROBOT] = BAD_WEIGHTS, i
                         return NONFINITE
+            if P.guard.on:  # beyond the paper: keep pairs apart between samples (guard_step, safety.guard)
+                for i in range(N):
+                    vel[i, 0], vel[i, 1] = M.qvel[M.dx[i]], M.qvel[M.dy[i]]
+                _gs.filter_step(P.guard, p, vel, cs, active, u, ws[1], ws[2], ws[3], cnt, O)
         if not last:
             limit(P, u)  # the log holds the commands the actuators get
         if k % P.log_every == 0 or last:

@@ -115,13 +115,24 @@ class _Run:
     Params from the Config, MjViews from the Sim, the RobotState, Counters and Logs."""
 
     def __init__(
-        self, cfg: Config, sim, ep, robot, substeps: int, n_ctrl: int, log_every: int, external: bool, obstacles=None
+        self,
+        cfg: Config,
+        sim,
+        ep,
+        robot,
+        substeps: int,
+        n_ctrl: int,
+        log_every: int,
+        external: bool,
+        obstacles=None,
+        guard: SafetyGuard | None = None,
     ):
         N, n, eta = cfg.robots, robot.dynamics.n, robot.basis_size
         self.robot, self.basis = robot, QuadraticBasis(n)
         model = {"integrator": kernel.INTEGRATOR, "unicycle": kernel.UNICYCLE}.get(robot.kernel_model, kernel.GENERIC)
         learn = cfg.method != "potential-optimal"
         critic = CriticParams.from_config(cfg).kernel_params(n, learn and model != kernel.GENERIC)
+        external = external or model == kernel.GENERIC
         self.P = kernel.params(
             model=model,
             has_heading=robot.heading,
@@ -140,7 +151,7 @@ class _Run:
             substeps=substeps,
             log_every=log_every,
             n_ctrl=n_ctrl,
-            external=external or model == kernel.GENERIC,
+            external=external,
             drive_unicycle=sim.robot.drive == "unicycle",
             end_when_reached=cfg.end_when_reached,
             obstacles=obstacles,
@@ -148,6 +159,7 @@ class _Run:
             rotation_gain=cfg.rotation_gain,
             state_weight=cfg.state_weight,
             repulsion_radius=cfg.repulsion_radius,
+            guard=guard.params if guard is not None and not external else None,  # external: Python filters
             **critic,
         )
         if cfg.method == "potential-optimal":
@@ -269,8 +281,9 @@ class Built:
 def build_episode(cfg: Config, external: bool | None = None, guard: bool | None = None, reuse: bool = False) -> Built:
     """Scenario, scene, guard, method and kernel arrays of one episode of ``cfg``.
 
-    external: Python gives the commands once per control step (default: when there is a guard or a
-    Python method); guard: build the safety guard (default ``cfg.guard``); reuse: the Sim's (see run_episode)."""
+    external: Python gives the commands once per control step (default: with a Python method or the roadmap; the
+    guard alone runs inside kernel.run); guard: build the safety guard (default ``cfg.guard``); reuse: the Sim's
+    (see run_episode)."""
     from ..sim import Sim  # MuJoCo is imported only when an episode runs
     from ..viz.render import robot_colors
 
@@ -339,8 +352,8 @@ def build_episode(cfg: Config, external: bool | None = None, guard: bool | None 
     log_every = max(1, int(round(cfg.log_interval / dt)))
     roadmap = episode_roadmap(cfg, ep, obstacles, method)
     if external is None:  # Python controls once per control step (the roadmap steers at the control rate)
-        external = sg is not None or method is not None or roadmap is not None
-    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles)
+        external = method is not None or roadmap is not None
+    run = _Run(cfg, sim, ep, robot, substeps, n_ctrl, log_every, external=external, obstacles=obstacles, guard=sg)
     return Built(cfg, robot, dyn, ep, sim, sg, method, run, n_ctrl, substeps, dt, roadmap)
 
 

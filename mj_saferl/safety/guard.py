@@ -1,4 +1,4 @@
-"""A distributed sampled-data safety layer (a discrete-time barrier filter); pure numpy.
+"""A distributed sampled-data safety layer (a discrete-time barrier filter); its step is compiled (core.guard_step).
 
 The paper's guarantee (Theorem 3.1) is for continuous time. Here controls are held for a control
 period T (zero-order hold) and reach the robot through a first-order velocity servo (MuJoCo's
@@ -63,6 +63,8 @@ import math
 
 import numpy as np
 
+from ..core import guard_step as _gs
+from ..core import obstacles as _ob
 from ..core.potential import neighbour_pairs
 
 GUARD_DYNAMICS = ("integrator", "unicycle")
@@ -143,22 +145,7 @@ def check_step_size(
     return None
 
 
-# -- per-robot solvers --------------------------------------------------------------------------
-
-
-def _max_min_slack(A: np.ndarray, c: np.ndarray, vmax: float, sides: int = 64) -> np.ndarray:
-    """u in the disc ||u|| <= vmax (inscribed polygon) maximising min_k (A_k.u - c_k): a small LP."""
-    from scipy.optimize import linprog
-
-    ang = 2 * np.pi * (np.arange(sides) + 0.5) / sides
-    E = np.column_stack([np.cos(ang), np.sin(ang)])
-    m = len(c)
-    A_ub = np.vstack([np.column_stack([-A, np.ones(m)]), np.column_stack([E, np.zeros(sides)])])
-    b_ub = np.concatenate([-c, np.full(sides, vmax * math.cos(math.pi / sides))])
-    res = linprog([0.0, 0.0, -1.0], A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * 3, method="highs")
-    if res.status != 0:  # cannot happen for a bounded polygon; keep a safe answer anyway
-        return vmax * A[int(np.argmax(c))]
-    return res.x[:2]
+# -- per-robot solvers (compiled: mj_saferl.core.guard_step) ------------------------------------------
 
 
 def solve_disc_qp(u0: np.ndarray, A: np.ndarray, c: np.ndarray, vmax: float):
@@ -166,64 +153,19 @@ def solve_disc_qp(u0: np.ndarray, A: np.ndarray, c: np.ndarray, vmax: float):
 
     KKT candidates of a strictly convex 2-D QP: u0, its radial projection on the circle, its foot on
     each line, every line-line and line-circle intersection; the nearest feasible one is the optimum.
-    Plain floats (a robot has few neighbours; numpy's per-call overhead would dominate).
     Returns (u, feasible). Infeasible: the disc point maximising the smallest slack.
     """
-    ux, uy = float(u0[0]), float(u0[1])
-    tol = 1e-9 * max(1.0, vmax)
-    rows = [
-        (float(a0), float(a1), min(float(ck), vmax))  # a unit normal can ask at most vmax in the disc
-        for (a0, a1), ck in zip(np.asarray(A, dtype=float), np.asarray(c, dtype=float))
-    ]
-    cands = [(ux, uy)]
-    nu = math.hypot(ux, uy)
-    if nu > 0:
-        cands.append((ux * vmax / nu, uy * vmax / nu))
-    for a0, a1, ck in rows:
-        e = ck - (a0 * ux + a1 * uy)
-        cands.append((ux + e * a0, uy + e * a1))  # foot on the line
-        rad = math.sqrt(max(vmax * vmax - ck * ck, 0.0))  # line-circle vertices
-        cands.append((ck * a0 - rad * a1, ck * a1 + rad * a0))
-        cands.append((ck * a0 + rad * a1, ck * a1 - rad * a0))
-    m = len(rows)
-    for k in range(m):
-        a0, a1, ck = rows[k]
-        for l in range(k + 1, m):
-            b0, b1, cl = rows[l]
-            det = a0 * b1 - a1 * b0
-            if abs(det) > 1e-12:  # line-line vertex
-                cands.append(((ck * b1 - cl * a1) / det, (a0 * cl - b0 * ck) / det))
-    cands.sort(key=lambda q: (q[0] - ux) ** 2 + (q[1] - uy) ** 2)
-    r2 = (vmax + tol) ** 2
-    for x, y in cands:
-        if x * x + y * y <= r2 and all(a0 * x + a1 * y - ck >= -tol for a0, a1, ck in rows):
-            return np.array([x, y]), True
-    return _max_min_slack(np.asarray(A, dtype=float), np.minimum(np.asarray(c, dtype=float), vmax), vmax), False
+    A = np.ascontiguousarray(A, dtype=float).reshape(-1, 2)
+    x, y, ok = _gs.solve_disc(float(u0[0]), float(u0[1]), A, np.ascontiguousarray(c, dtype=float), float(vmax))
+    return np.array([x, y]), bool(ok)
 
 
 def solve_speed_interval(v0: float, alpha: np.ndarray, c: np.ndarray, vmax: float):
     """min (v - v0)^2 s.t. alpha_k v >= c_k, |v| <= vmax (the unicycle's forward speed). Returns (v, feasible)."""
-    tol = 1e-9 * max(1.0, vmax)
-    c = np.minimum(c, vmax)
-    lo, hi = -vmax, vmax
-    pos, neg, zero = alpha > 1e-12, alpha < -1e-12, np.abs(alpha) <= 1e-12
-    if pos.any():
-        lo = max(lo, float(np.max(c[pos] / alpha[pos])))
-    if neg.any():
-        hi = min(hi, float(np.min(c[neg] / alpha[neg])))
-    if lo <= hi + tol and not np.any(c[zero] > tol):
-        return (float(np.clip(v0, lo, hi)) if lo <= hi else lo), True
-    cand = [-vmax, vmax]
-    m = len(c)
-    for k in range(m):
-        for l in range(k + 1, m):
-            if abs(alpha[k] - alpha[l]) > 1e-12:
-                v = (c[k] - c[l]) / (alpha[k] - alpha[l])
-                if -vmax <= v <= vmax:
-                    cand.append(v)
-    cands = np.asarray(cand)
-    slack = np.min(alpha[None, :] * cands[:, None] - c[None, :], axis=1)
-    return float(cands[int(np.argmax(slack))]), False
+    v, ok = _gs.solve_interval(
+        float(v0), np.ascontiguousarray(alpha, dtype=float), np.ascontiguousarray(c, dtype=float), float(vmax)
+    )
+    return float(v), bool(ok)
 
 
 # -- the guard ----------------------------------------------------------------------------------
@@ -282,54 +224,27 @@ class SafetyGuard:
         self.a = math.exp(-self.T / self.tau) if self.tau > 0 else 0.0
         self.b = self.tau * (1.0 - self.a)
         self._v: np.ndarray | None = None
-        self.obstacles = obstacles if obstacles is not None and len(obstacles.kind) else None  # obstacles.Packed
-        self.stats = {
-            "calls": 0,
-            "modified_steps": 0,
-            "modified": 0,
-            "constrained": 0,
-            "infeasible": 0,
-            "max_change": 0.0,
-        }
+        self.obstacles = obstacles if obstacles is not None else _ob.pack((), r, R)  # obstacles.Packed
+        # the compiled step's constants and running totals (kernel.run updates the same arrays in the loop)
+        self.params = _gs.GuardParams(
+            on=True,
+            unicycle=dynamics == "unicycle",
+            R=self.R,
+            D=self.D,
+            margin=self.margin,
+            T=self.T,
+            tau=self.tau,
+            b=self.b,
+            gamma=self.gamma,
+            vmax=self.vmax,
+            wmax=np.inf if self.turn_rate_max is None else self.turn_rate_max,
+            stats=np.zeros(5, np.int64),
+            max_change=np.zeros(1),
+        )
 
     def reset(self, velocities=None) -> None:
         """Forget the predicted velocities (or set them, (N, 2) m/s)."""
         self._v = None if velocities is None else np.array(velocities, dtype=float)
-
-    def pair_bounds(self, positions: np.ndarray, velocities: np.ndarray, active=None):
-        """Pairs (i, j) within R, their unit normals n_ij (P, 2) and lower bounds L_ij on n.(u_i - u_j)."""
-        i, j, x = neighbour_pairs(positions, self.R, active)
-        if len(i) == 0:
-            return i, j, np.zeros((0, 2)), np.zeros(0)
-        dp = positions[i] - positions[j]
-        xs = np.maximum(x, 1e-12)
-        n = dp / xs[:, None]
-        w = np.einsum("ij,ij->i", n, velocities[i] - velocities[j])
-        D, T, b, tau = self.D, self.T, self.b, self.tau
-        cA = D - x - b * np.minimum(0.0, w)  # (A)
-        LA = np.where(cA <= 0, cA / (T - b), np.inf)
-        LB = self.gamma * (D - x - tau * w) / T  # (B)
-        L = np.minimum(np.maximum(LA, LB), 2.0 * self.vmax)
-        return i, j, n, L
-
-    def obstacle_bounds(self, positions: np.ndarray, velocities: np.ndarray, active):
-        """Sensed (robot, obstacle) pairs: robot rows, outward normals (P, 2) and lower bounds L_io on n.u_i
-        (the robot's whole constraint: the obstacle does not move)."""
-        if self.obstacles is None:
-            return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0)
-        from ..core.obstacles import sensed
-
-        P = self.obstacles
-        act = np.ones(len(positions), bool) if active is None else np.asarray(active, bool)
-        rob, obs, x, n = sensed(
-            positions, act, self.R, P.kind, P.geo, P.safe, P.origin, P.h, P.gx, P.gy, P.start, P.items
-        )
-        w = np.einsum("ij,ij->i", n, velocities[rob])
-        D, T, b, tau = P.safe[obs] + self.margin, self.T, self.b, self.tau
-        cA = D - x - b * np.minimum(0.0, w)  # (A)
-        LA = np.where(cA <= 0, cA / (T - b), np.inf)
-        LB = self.gamma * (D - x - tau * w) / T  # (B)
-        return rob, n, np.minimum(np.maximum(LA, LB), self.vmax)
 
     def filter(self, positions, u_nominal, active=None, velocities=None, headings=None):
         """Safe controls and a report.
@@ -339,92 +254,57 @@ class SafetyGuard:
         velocities (else predicted); headings: (N,) rad, required for the unicycle.
         Returns ``(u_safe (N, 2), info)``; info: modified (robots changed), constrained (changed by a
         pair constraint), clipped (changed only by the speed/turn bound), infeasible, pairs (within R),
-        max_change (max ||u_safe - u_nom||).
+        obstacles (sensed robot-obstacle pairs), max_change (max ||u_safe - u_nom||).
         """
-        p = np.asarray(positions, dtype=float)
-        u0 = np.asarray(u_nominal, dtype=float)
+        p = np.ascontiguousarray(positions, dtype=float)
+        u = np.array(u_nominal, dtype=float)
         N = len(p)
-        if p.shape != (N, 2) or u0.shape != (N, 2):
-            raise ValueError(f"positions, u_nominal: got {p.shape}, {u0.shape}, expected ({N}, 2) each")
-        act = np.ones(N, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if p.shape != (N, 2) or u.shape != (N, 2):
+            raise ValueError(f"positions, u_nominal: got {p.shape}, {u.shape}, expected ({N}, 2) each")
+        act = np.ones(N, dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
         uni = self.dynamics == "unicycle"
+        cs = np.zeros((N, 2))
         if uni:
             if headings is None:
                 raise ValueError("headings: required (N,) radians for the unicycle guard")
             th = np.asarray(headings, dtype=float)
-            h = np.column_stack([np.cos(th), np.sin(th)])
+            cs[:, 0], cs[:, 1] = np.cos(th), np.sin(th)
         if velocities is not None:
-            v = np.asarray(velocities, dtype=float)
+            v = np.ascontiguousarray(velocities, dtype=float)
             if v.shape != (N, 2):
                 raise ValueError(f"velocities: got shape {v.shape}, expected ({N}, 2)")
         else:
             if self._v is None or self._v.shape != (N, 2):
                 self._v = np.zeros((N, 2))
             v = self._v
-        i, j, n, L = self.pair_bounds(p, v, act)
-
-        u = u0.copy()
-        vm = self.vmax
-        # bounds first: speed (and turn rate), the nominal's projection on the disc
-        if uni:
-            u[:, 0] = np.clip(u[:, 0], -vm, vm)
-            if self.turn_rate_max is not None:
-                u[:, 1] = np.clip(u[:, 1], -self.turn_rate_max, self.turn_rate_max)
-            planar = u[:, :1] * h
-        else:
-            sp = np.hypot(u[:, 0], u[:, 1])
-            over = sp > vm
-            u[over] *= (vm / sp[over])[:, None]
-            planar = u
-        u[~act] = u0[~act]
-        # half of every pair constraint: robot i: n.u_i >= L/2, robot j: (-n).u_j >= L/2; obstacles whole
-        orows, onormals, oL = self.obstacle_bounds(p, v, act)
-        rows = np.concatenate([i, j, orows])
-        normals = np.concatenate([n, -n, onormals])
-        need = np.concatenate([0.5 * L, 0.5 * L, oL])
-        slack = np.einsum("ij,ij->i", normals, planar[rows]) - need
-        tol = 1e-12 * max(1.0, vm)
-        violated = np.unique(rows[slack < -tol])
-        infeasible = 0
-        if len(violated):
-            order = np.argsort(rows, kind="stable")
-            rows_s, normals_s, need_s = rows[order], normals[order], need[order]
-            starts = np.searchsorted(rows_s, violated, side="left")
-            ends = np.searchsorted(rows_s, violated, side="right")
-            for k, s0, s1 in zip(violated, starts, ends):
-                A, c = normals_s[s0:s1], need_s[s0:s1]
-                if uni:
-                    vf, ok = solve_speed_interval(float(u[k, 0]), A @ h[k], c, vm)
-                    u[k, 0] = vf
-                else:
-                    u[k], ok = solve_disc_qp(u0[k], A, c, vm)
-                infeasible += not ok
-        change = np.hypot(*(u - u0).T)
-        changed = change > 0
-        constrained = np.zeros(N, dtype=bool)
-        constrained[violated] = True
+        i, j, d = neighbour_pairs(p, self.R, act)
+        modified, constrained, clipped, infeasible, pairs, obstacles, max_change = _gs.filter_step(
+            self.params, p, v, cs, act, u, i, j, d, len(i), self.obstacles
+        )
         info = {
-            "modified": int(np.count_nonzero(changed)),
-            "constrained": int(np.count_nonzero(constrained & changed)),
-            "clipped": int(np.count_nonzero(changed & ~constrained)),
+            "modified": int(modified),
+            "constrained": int(constrained),
+            "clipped": int(clipped),
             "infeasible": int(infeasible),
-            "pairs": int(len(i)),
-            "obstacles": int(len(orows)),
-            "max_change": float(np.max(change)) if N else 0.0,
+            "pairs": int(pairs),
+            "obstacles": int(obstacles),
+            "max_change": float(max_change),
         }
         # predicted velocities for the next call (exact servo model, heading frozen over the period)
-        pl = u[:, :1] * h if uni else u
+        pl = u[:, :1] * cs if uni else u
         self._v = self.a * v + (1.0 - self.a) * np.where(act[:, None], pl, 0.0)
-        st = self.stats
-        st["calls"] += 1
-        st["modified_steps"] += info["modified"] > 0
-        st["modified"] += info["modified"]
-        st["constrained"] += info["constrained"]  # changed by a pair constraint (not only the speed bound)
-        st["infeasible"] += infeasible
-        st["max_change"] = max(st["max_change"], info["max_change"])
         return u, info
 
     def summary(self) -> dict:
-        """Totals over the calls so far: calls, modified_steps, modified (robot-steps), constrained (robot-steps
-        a pair constraint changed), infeasible, max_change."""
-        return dict(self.stats, margin=self.margin)
+        """Totals over the calls so far (here and in kernel.run): calls, modified_steps, modified (robot-steps),
+        constrained (robot-steps a pair constraint changed), infeasible, max_change."""
+        st = self.params.stats
+        return {
+            "calls": int(st[_gs.CALLS]),
+            "modified_steps": int(st[_gs.MODIFIED_STEPS]),
+            "modified": int(st[_gs.MODIFIED]),
+            "constrained": int(st[_gs.CONSTRAINED]),
+            "infeasible": int(st[_gs.INFEASIBLE]),
+            "max_change": float(self.params.max_change[0]),
+            "margin": self.margin,
+        }
