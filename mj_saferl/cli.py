@@ -703,7 +703,8 @@ def _main(argv: list[str]) -> int:
     p.add_argument(
         "--modes",
         default="paper",
-        help="comma-separated, of paper (controller alone), vmax (speed limit), guard (speed limit + safety layer)",
+        help="comma-separated, of paper (controller alone), vmax (speed limit), guard (speed limit + safety layer), "
+        "sat (critic-sat at the same limit, with the guard)",
     )
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
     p.add_argument(

@@ -2,7 +2,7 @@
 
 Cells: dynamics in {integrator, unicycle} x N in {10, 50} x mode in {paper (the controller alone),
 vmax (speed limit 2 m/s, unicycle turn rate 4 rad/s, as actuator ctrlrange), guard (vmax + the
-sampled-data safety layer)}. Each cell runs randomised "paper" episodes (random starts, goals on the circle, seeded W^(0) and headings) -- 1000 in the N = 10 guard cells, 200
+sampled-data safety layer), sat (critic-sat, the saturation-aware critic, at the same limits with the guard)}. Each cell runs randomised "paper" episodes (random starts, goals on the circle, seeded W^(0) and headings) -- 1000 in the N = 10 guard cells, 200
 elsewhere, the closest start pair placed 1.05 r to 2 r apart -- plus 50 episodes of each adversarial layout (head-on pairs, antipodal swap, crossing
 streams). Episode length is capped (goal reaching is reported, but safety is the point): 20 s for
 N = 10 integrators, 40 s for N = 10 unicycles (they also end when all arrived), 6 s for N = 50 (most N = 50 robots are still on their way).
@@ -29,7 +29,7 @@ def tasks(scale: float = 1.0) -> list[Task]:
     out = []
     for dyn in ("integrator", "unicycle"):
         for n in (10, 50):
-            for mode in ("paper", "vmax", "guard"):
+            for mode in ("paper", "vmax", "guard", "sat"):
                 cell = f"{dyn}-N{n}-{mode}"
                 base = {"dynamics": dyn, "robots": n, "duration": DURATION[dyn, n], **mode_overrides(mode, dyn)}
                 k = 1000 if (n == 10 and mode == "guard") else 200
@@ -65,7 +65,7 @@ def table(rows: list[dict]) -> str:
         "(share of robot-steps, incl. the speed clip) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    order = {"paper": 0, "vmax": 1, "guard": 2}
+    order = {"paper": 0, "vmax": 1, "guard": 2, "sat": 3}
 
     def key(cell: str):  # "<dynamics>-N<n>[-<scenario>]-<mode>"
         parts = cell.split("-")

@@ -772,11 +772,13 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     return CampaignResult([r for r in all_rows if r["id"] in want], ran, skipped, summaries, out_dir)
 
 
-# what "mode" means in campaigns and comparisons: the paper's controller alone, with a speed limit, and guarded
+# what "mode" means in campaigns and comparisons: the paper's controller alone, with a speed limit, guarded, and
+# the saturation-aware critic (beyond the paper; it implies the guard) at the same limits
 MODES: dict[str, dict] = {
     "paper": {},
     "vmax": {"vmax": 2.0},
     "guard": {"vmax": 2.0, "guard": True},
+    "sat": {"vmax": 2.0, "method": "critic-sat"},
 }
 UNICYCLE_TURN_RATE_MAX = 4.0  # rad/s, with vmax for unicycles
 
