@@ -45,6 +45,8 @@ def config(with_obstacles: bool, steps: int):
     base = dict(robots=N, duration=steps * 0.002, stop_on_violation=False, vmax=1.0)
     if not with_obstacles:
         return mj_saferl.resolve(**base)
+    # the compiled loop as measured before the scenario declared its roadmap (which steers from Python) and R_o
+    base.update(waypoints="none", obstacle_detection_radius=mj_saferl.resolve(**base).detection_radius)
     cfg = mj_saferl.resolve(scenario="warehouse", **base)
     shelves = len(warehouse_shelves(cfg)[0])
     return mj_saferl.resolve(scenario="warehouse", obstacles=ring_boxes(cfg, 100 - shelves), **base)
