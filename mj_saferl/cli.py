@@ -364,25 +364,30 @@ def cmd_campaign(args) -> int:
 
 
 def _print_estimate(tasks, args, what: str) -> int | None:
-    """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate).
+    """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate), of the
+    episodes still to run in --out (a resumed directory's finished ones are not counted).
     Returns the worker count to run with: --workers, or (local backend, --workers not given) the automatic
-    choice of :func:`~mj_saferl.experiments.estimate.choose_workers`, said in one line when it is this process;
-    None: the backend's default (every core)."""
+    choice of :func:`~mj_saferl.experiments.estimate.plan_workers` (the cores the machine's load leaves free),
+    said in one line when it is not every core; None: the backend's default (every core)."""
     if getattr(args, "no_estimate", False) or not tasks:
         return args.workers
     import os
 
-    from .experiments.estimate import choose_workers, describe, estimate_seconds, in_process_note
+    from .experiments.campaign import pending_tasks
+    from .experiments.estimate import describe, estimate_seconds, plan_workers
 
-    serial, cells = estimate_seconds(tasks, 1)
-    cores = os.cpu_count() or 1
+    todo = pending_tasks(tasks, args.out, getattr(args, "retry_errors", False))
+    if not todo:
+        print(f"{what}: all {len(tasks)} episodes are already done in {args.out}", flush=True)
+        return args.workers
+    serial, cells = estimate_seconds(todo, 1)
     workers = args.workers
     if workers is None and args.backend == "local":
-        workers = choose_workers(serial, cores)
-        if workers == 1 and cores > 1:
-            print(in_process_note(serial, cores, what), flush=True)
-    shown = workers or cores
-    print(describe(len(tasks), serial / shown, cells, shown, what), flush=True)
+        workers, note = plan_workers(serial, what)
+        if note:
+            print(note, flush=True)
+    shown = workers or os.cpu_count() or 1
+    print(describe(len(todo), serial / shown, cells, shown, what, done=len(tasks) - len(todo)), flush=True)
     return workers
 
 

@@ -81,13 +81,15 @@ def one(mode: str, seeds: int, workers: int) -> dict:
         if mode == "in-process":
             kw: dict = {"workers": 1}
         elif mode == "cli":
-            import os
-
-            from mj_saferl.experiments.estimate import choose_workers, estimate_seconds
+            from mj_saferl.experiments.estimate import estimate_seconds, free_cores, plan_workers
 
             serial, _ = estimate_seconds(tasks, 1)
-            workers = choose_workers(serial, os.cpu_count() or 1)
-            note = f"estimate {serial:.1f} s on one core -> {workers} worker{'s' if workers > 1 else ''}"
+            workers, _ = plan_workers(serial, "campaign")
+            cores, free, load = free_cores()
+            note = (
+                f"estimate {serial:.1f} s on one core, load {load:.1f} on {cores} cores -> {workers} "
+                f"worker{'s' if workers > 1 else ''}"
+            )
             kw = {"workers": workers}
         else:
             kw = {"backend": LocalBackend(workers, mode)}

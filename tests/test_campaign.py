@@ -301,6 +301,60 @@ def test_choose_workers_runs_small_campaigns_in_process():
     assert choose_workers(1e6, 1) == 1
 
 
+def test_free_cores_and_the_worker_plan_follow_the_load():
+    from mj_saferl.experiments.estimate import free_cores, plan_workers
+
+    assert free_cores(2, 0.1) == (2, 2, 0.1) and free_cores(2, 0.6) == (2, 1, 0.6)
+    assert free_cores(2, 7.0)[1] == 1 and free_cores(8, 2.4)[1] == 6 and free_cores(1, 0.0)[1] == 1
+    assert plan_workers(60.0, "campaign", cores=2, load=0.2) == (2, None)
+    workers, note = plan_workers(60.0, "campaign", cores=8, load=5.0)
+    assert workers == 3 and note == (
+        "campaign: running the episodes on 3 worker processes: the load average 5.0 leaves 3 of this machine's 8 "
+        "cores free (--workers N to use N)"
+    )
+    workers, note = plan_workers(2.0, "compare", cores=2, load=3.0)  # too little work for two processes anyway
+    assert workers == 1 and note.startswith("compare: running the episodes in this process: their estimated 2.0 s")
+
+
+def test_resumed_campaign_estimates_only_the_episodes_left(tmp_path, capsys, monkeypatch):
+    import mj_saferl.experiments.estimate as estimate
+    from mj_saferl.experiments.campaign import pending_tasks
+
+    calibrated = []
+
+    def fake(tasks, w=1):
+        calibrated.append([t.id for t in tasks])
+        return 0.5 * len(tasks), 1
+
+    monkeypatch.setattr(estimate, "estimate_seconds", fake)
+    out = tmp_path / "c"
+    argv = ["campaign", "--robots", "2", "--duration", "0.2", "--no-progress", "--workers", "1", "--out", str(out)]
+    assert cli.main([*argv, "--seeds", "2"]) == 0
+    assert capsys.readouterr().out.startswith("campaign: 2 episodes on 1 worker, estimated at most 1 s")
+    assert cli.main([*argv, "--seeds", "3"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("campaign: 1 episodes (2 more already done) on 1 worker, estimated at most 0 s"), line
+    assert calibrated[-1] == ["integrator-N2-paper/s2"]
+    assert cli.main([*argv, "--seeds", "3"]) == 0
+    assert capsys.readouterr().out.startswith("campaign: all 3 episodes are already done in ")
+    assert len(calibrated) == 2  # nothing left: no calibration episode
+    tasks = grid({"integrator-N2-paper": {"robots": 2}}, range(4))
+    assert [t.id for t in pending_tasks(tasks, out)] == ["integrator-N2-paper/s3"]
+    assert len(pending_tasks(tasks, tmp_path / "new")) == 4 and len(pending_tasks(tasks, None)) == 4
+
+
+def test_paper_unicycle_seed_45_is_an_error_row_and_exit_code_7(tmp_path, capsys):
+    """The README's default campaign: the unbounded paper mode (no vmax) flings unicycle 1 of seed 45 away
+    when a pair nears r (|u| ~ 1e6 m/s at 0.126 m, t = 0.538 s) and MuJoCo diverges: recorded, not hidden."""
+    argv = ["campaign", "--dynamics", "unicycle", "--robots", "10", "--modes", "paper", "--first-seed", "45"]
+    code = cli.main([*argv, "--seeds", "1", "--workers", "1", "--no-progress", "--out", str(tmp_path / "c")])
+    assert code == cli.EXIT_EPISODE_ERRORS == 7
+    (row,) = read_results(tmp_path / "c")
+    assert row["id"] == "unicycle-N10-paper/s45" and row["collision_free"] is None
+    assert row["error"].startswith("NonFiniteError: MuJoCo reported an unstable simulation (BADCTRL) by t = 0.556 s")
+    assert "1 of 1 episodes ended in an error" in capsys.readouterr().err
+
+
 def test_campaign_without_workers_says_when_it_runs_in_process(tmp_path, capsys, monkeypatch):
     import mj_saferl.experiments.campaign as campaign
     import mj_saferl.experiments.estimate as estimate
@@ -314,15 +368,23 @@ def test_campaign_without_workers_says_when_it_runs_in_process(tmp_path, capsys,
 
     monkeypatch.setattr(campaign, "run_campaign", spy)
     monkeypatch.setattr("os.cpu_count", lambda: 2)
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1}, raising=False)
     argv = ["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--no-progress"]
-    for work, workers in [(0.5, 1), (60.0, 2)]:
+    for work, load, workers in [(0.5, 0.1, 1), (60.0, 0.1, 2), (60.0, 4.5, 1)]:
+        monkeypatch.setattr("os.getloadavg", lambda load=load: (load, load, load))
         monkeypatch.setattr(estimate, "estimate_seconds", lambda tasks, w=1, work=work: (work / w, 1))
-        assert cli.main([*argv, "--out", str(tmp_path / f"c{workers}")]) == 0
+        assert cli.main([*argv, "--out", str(tmp_path / f"c{work}-{load}")]) == 0
         out = capsys.readouterr().out.splitlines()
         assert seen[-1] == workers
-        if workers == 1:
+        if work < 1:
             assert out[0].startswith("campaign: running the episodes in this process: their estimated 0.5 s")
             assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated at most")
+        elif workers == 1:  # enough work for two processes, but the machine's other jobs hold its cores
+            assert out[0] == (
+                "campaign: running the episodes in this process: the load average 4.5 leaves 1 of this "
+                "machine's 2 cores free (--workers N to use N)"
+            )
+            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated at most 60 s")
         else:
             assert out[0].startswith("campaign: 1 episodes on 2 workers, estimated at most 30 s")
     assert cli.main([*argv, "--workers", "2", "--no-estimate", "--out", str(tmp_path / "c3")]) == 0

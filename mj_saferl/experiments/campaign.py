@@ -552,6 +552,35 @@ def _read_results(path: Path, columns: dict) -> list[dict]:
     return list(rows.values())
 
 
+def _todo(tasks: list[Task], errors: dict[str, str], retry_errors: bool) -> list[Task]:
+    """The tasks without a recorded row (``errors``: id -> its row's error text), and with ``retry_errors``
+    those whose row has an error."""
+    return [t for t in tasks if t.id not in errors or (retry_errors and errors[t.id])]
+
+
+def pending_tasks(tasks, out_dir: str | Path | None, retry_errors: bool = False) -> list[Task]:
+    """The tasks that :func:`run_campaign` into ``out_dir`` would run now: all of them for a new directory, else
+    those without a row in its results.csv (with ``retry_errors`` also those whose row has an error). Reads the
+    ``id`` and ``error`` columns only, so it serves campaigns and comparisons alike; a table it cannot read
+    counts as empty (the campaign itself then says what is wrong with it)."""
+    tasks = [Task.from_any(t) for t in tasks]
+    path = Path(out_dir) / RESULTS if out_dir is not None else None
+    errors: dict[str, str] = {}
+    if path is not None and path.is_file():
+        try:
+            with path.open(newline="", encoding="utf-8") as fh:
+                reader = csv.reader(fh)
+                header = next(reader, [])
+                if "id" in header and "error" in header:
+                    i, e = header.index("id"), header.index("error")
+                    for rec in reader:
+                        if len(rec) == len(header):  # torn rows are skipped, as read_results does
+                            errors[rec[i]] = rec[e]
+        except (OSError, UnicodeDecodeError, csv.Error):
+            errors = {}
+    return _todo(tasks, errors, retry_errors)
+
+
 def read_results(out_dir: str | Path, columns: dict = COLUMNS) -> list[dict]:
     """Rows of ``out_dir/results.csv`` (typed; a task id repeated keeps its last row; torn rows skipped).
     A file that is not such a table raises ConfigError naming it."""
@@ -735,7 +764,7 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     done = {r["id"]: r for r in read_results(out_dir, columns)}
-    todo = [t for t in tasks if t.id not in done or (retry_errors and done[t.id]["error"])]
+    todo = _todo(tasks, {i: r["error"] for i, r in done.items()}, retry_errors)
     todo_ids = {t.id for t in todo}
     skipped = [t.id for t in tasks if t.id not in todo_ids]
     ran: list[str] = []

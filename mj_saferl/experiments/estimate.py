@@ -9,6 +9,8 @@ second times the task's duration, plus the cell's startup. It is an upper bound 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import time
 
 CALIBRATION_SECONDS = 0.5  # simulated seconds of each calibration episode
@@ -61,6 +63,44 @@ def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
     return total / max(1, int(workers)), len(rates)
 
 
+def free_cores(cores: int | None = None, load: float | None = None) -> tuple[int, int, float]:
+    """(cores this process may run on, how many of them the machine's load leaves free, the 1-minute load
+    average). Free = cores - load rounded, at least 1: on a machine whose cores other jobs keep busy a second
+    worker process only slows every episode down (docs/performance.md: 2 workers at load ~5 on 2 cores took
+    20 s where one process took 15 s). The caller's own share of the load is small (an estimate of a few
+    seconds adds ~0.05 to a 1-minute average) and is not subtracted."""
+    if cores is None:
+        cores = os.cpu_count() or 1
+        try:
+            cores = min(cores, len(os.sched_getaffinity(0)))
+        except (AttributeError, OSError):
+            pass
+    if load is None:
+        try:
+            load = os.getloadavg()[0]
+        except (AttributeError, OSError):  # not every platform has it: assume an idle machine
+            load = 0.0
+    cores = max(1, int(cores))
+    free = max(1, min(cores, int(math.floor(cores - load + 0.5))))
+    return cores, free, float(load)
+
+
+def plan_workers(serial_seconds: float, what: str, cores: int | None = None, load: float | None = None):
+    """The worker count of ``--workers`` left unset and the line that says why, when it is not every core (None
+    otherwise): :func:`choose_workers` on the cores the load leaves free (:func:`free_cores`)."""
+    total, free, load = free_cores(cores, load)
+    workers = choose_workers(serial_seconds, free)
+    if workers == total:
+        return workers, None
+    if workers == 1 and choose_workers(serial_seconds, total) == 1:  # the load does not matter: too little work
+        return 1, in_process_note(serial_seconds, total, what)
+    where = "in this process" if workers == 1 else f"on {workers} worker processes"
+    return workers, (
+        f"{what}: running the episodes {where}: the load average {load:.1f} leaves {free} of this machine's "
+        f"{total} cores free (--workers N to use N)"
+    )
+
+
 def choose_workers(serial_seconds: float, cores: int, startup: float = WORKER_STARTUP_SECONDS) -> int:
     """The worker count of ``--workers`` left unset: 1 (the episodes run in this process, which the estimate has
     warmed) when ``cores`` worker processes would not finish sooner, i.e. when the estimated one-core work
@@ -80,7 +120,8 @@ def in_process_note(serial_seconds: float, cores: int, what: str, startup: float
     )
 
 
-def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str) -> str:
+def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str, done: int = 0) -> str:
+    """The estimate's line. n_tasks: the episodes still to run (``done``: those the directory holds already)."""
     if seconds < 90:
         d = f"{seconds:.0f} s"
     elif seconds < 5400:
@@ -88,7 +129,8 @@ def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str) 
     else:
         d = f"{seconds / 3600:.1f} h"
     return (
-        f"{what}: {n_tasks} episodes on {workers} worker{'s' if workers != 1 else ''}, estimated at most {d} "
+        f"{what}: {n_tasks} episodes{f' ({done} more already done)' if done else ''} on {workers} "
+        f"worker{'s' if workers != 1 else ''}, estimated at most {d} "
         f"(calibrated on {CALIBRATION_SECONDS:g} s of each of {cells} cell{'s' if cells != 1 else ''}; "
-        "episodes that end when every robot arrives take less; finished ones are skipped)"
+        "episodes that end when every robot arrives take less)"
     )
