@@ -209,3 +209,37 @@ def test_gymnasium_registration_only_from_the_envs_package():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "SingleRobotEnv"
+
+
+def test_actions_of_any_dtype_or_layout_step_alike():
+    """float32, Fortran-ordered and list actions give the float64 C-ordered step's results (the float32 /
+    strided ones go through the core's one float64 buffer); a wrong shape is refused, never broadcast."""
+    cfg = env_config(dynamics="integrator", **DENSE)
+    rng = np.random.default_rng(7)
+    lo = np.array([-cfg.vmax, -cfg.vmax])
+    U = rng.uniform(lo, -lo, size=(50, cfg.robots, 2)).astype(np.float32)
+    kinds = {
+        "float64": lambda u: u.astype(np.float64),
+        "float32": lambda u: u.copy(),
+        "fortran": lambda u: np.asfortranarray(u.astype(np.float64)),
+        "list": lambda u: u.tolist(),
+    }
+    out = {}
+    for name, make in kinds.items():
+        core = EnvCore(cfg)
+        core.reset(seed=2)
+        rows = []
+        for k in range(len(U)):
+            u = make(U[k])
+            o = core.step(u)
+            if isinstance(u, np.ndarray):
+                u[...] = 99.0  # the caller's array is not kept: the next step does not see this
+            rows.append(np.concatenate([o[0].ravel(), o[1], o[2], o[3]]))
+        out[name] = np.array(rows)
+    for name in kinds:
+        assert np.array_equal(out[name], out["float64"]), name
+    core = EnvCore(cfg)
+    core.reset(seed=2)
+    for bad in (np.zeros(2, np.float32), np.zeros((cfg.robots, 3)), np.zeros((1, 2), np.float32)):
+        with pytest.raises(ValueError, match=rf"actions: got shape \({bad.shape[0]},.*expected \({cfg.robots}, 2\)"):
+            core.step(bad)

@@ -25,6 +25,7 @@ from ..experiments.compare import UNICYCLE_TURN_RATE_MAX
 from ..safety.audit import NonFiniteError, check_finite
 
 SHIELDS = (None, "guard", "critic")
+_F64 = np.dtype(np.float64)
 NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocity (2), valid (1)
 # what an env episode uses unless given: the comparison's speed limit (and unicycle turn-rate limit), so the
 # action box is finite; violations are recorded (cost), not an exception
@@ -476,6 +477,8 @@ class EnvCore:
         if not kernel.read_and_arrive(P, run.M, st, run.C):
             raise NonFiniteError("the start state is not finite")
         self._ushape = (N, 2)
+        self._ubuf = np.zeros((N, 2))  # the actions as float64, when they come in another dtype (advance)
+        self._n_ctrl = b.n_ctrl
         self._add_rep = self.shield == "critic"
         self._critic_mode = 1 if self._add_rep else 2  # _pre's critic: always, or when robots not given are live
         # the one-call step: no guard, and every robot given or the others run by the critic in the kernel
@@ -518,9 +521,17 @@ class EnvCore:
                 "step: call reset() first" if self.b is None else "step: the episode has ended; call reset()"
             )
         N = self.N
-        u = np.ascontiguousarray(u, dtype=np.float64)  # the compiled calls take C-ordered float64 / bool
-        if u.shape != self._ushape:
-            raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
+        # the compiled calls take C-ordered float64 / bool. An (N, 2) array of another dtype or layout (a policy's
+        # float32) is copied into one buffer kept for it: np.ascontiguousarray's conversion allocates and costs
+        # ~2.5 us a step at N = 10, the copy ~1 us (docs/performance.md, environment step)
+        if type(u) is np.ndarray and u.shape == self._ushape:
+            if u.dtype is not _F64 or not u.flags.c_contiguous:
+                self._ubuf[...] = u
+                u = self._ubuf
+        else:
+            u = np.ascontiguousarray(u, dtype=np.float64)
+            if u.shape != self._ushape:
+                raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
         if given is None:
             g, all_given = self._all, True
         else:
@@ -548,7 +559,7 @@ class EnvCore:
         self.n_new = n_new
         if n_new:
             self.n_done += n_new
-        if k >= self.b.n_ctrl:
+        if k >= self._n_ctrl:
             self.truncated = True
         if code or self.truncated or self.n_done == N:
             self._live = False

@@ -180,7 +180,9 @@ class _Run:
         self.active, self.arrival, self.u, self.p, self.th, self.W = st.active, st.arrival, st.u, st.p, st.th, st.W
         self.M = kernel.MjViews(**sim.kernel_arrays())
         self.mj_step = _mj_step()
-        self.ws = kernel.workspace(N)
+        # critic_step's scratch, for the external mode only: the kernel's own loop makes its own, and a first call
+        # of workspace from Python loads one more compiled function from numba's cache (~25 ms a process)
+        self.ws = kernel.workspace(N) if self.P.external else None
 
     def run(self, k_end: int) -> int:
         return kernel.run(k_end, self.mj_step, self.P, self.M, self.st, self.C, self.L)
