@@ -4,6 +4,7 @@ own loop times.
     .venv/bin/python scripts/bench_campaign.py --seeds 10                 # every mode, 1 worker
     .venv/bin/python scripts/bench_campaign.py --seeds 10 --modes forkserver --workers 2
     .venv/bin/python scripts/bench_campaign.py --seeds 10 --doc           # + the table into docs/performance.md
+    .venv/bin/python scripts/bench_campaign.py --stages                   # a fresh process's first-episode costs
 
 The cell is ``mj-saferl campaign``'s default (10 single integrators, the paper scenario, 20 s, the critic). Every
 episode's summary ``wall_seconds`` (the stepping loop alone) is recorded next to the task's own time; the figure
@@ -119,6 +120,31 @@ def one(mode: str, seeds: int, workers: int) -> dict:
     }
 
 
+def stages() -> None:
+    """What a fresh process pays before its first episode, stage by stage (run in a process of its own): the
+    package's MuJoCo import, numba's CPU-target set-up (what numba's first load of any compiled function runs),
+    then four episodes of the default cell (the first loads kernel.run from numba's cache)."""
+    import os
+
+    from mj_saferl.core import kernel  # noqa: F401 - imports numba, as `import mj_saferl.experiments.campaign` does
+
+    t = time.perf_counter()
+    import mj_saferl.sim  # noqa: F401 - MuJoCo (and, through it, glfw and cffi)
+
+    print(f"import mj_saferl.sim (MuJoCo): {time.perf_counter() - t:.3f} s")
+    from numba.core.registry import cpu_target
+
+    t = time.perf_counter()
+    cpu_target.target_context.refresh()  # numba.np.arraymath imports scipy.linalg here (BLAS check)
+    print(f"numba's CPU target set-up: {time.perf_counter() - t:.3f} s")
+    cells = {"integrator-N10-paper": {"dynamics": "integrator", "robots": 10, "scenario": "paper"}}
+    for task in grid(cells, range(4)):
+        t = time.perf_counter()
+        row = runner(task)
+        print(f"{task.id}: task {time.perf_counter() - t:.3f} s, of which loop {row['loop_seconds']:.3f} s")
+    print(f"load average {os.getloadavg()[0]:.1f}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=10)
@@ -126,7 +152,11 @@ def main(argv=None) -> None:
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
     ap.add_argument("--one", choices=MODES, help=argparse.SUPPRESS)  # internal: run one mode here, print JSON
     ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
+    ap.add_argument("--stages", action="store_true", help="only: what a fresh process pays before its first episode")
     a = ap.parse_args(argv)
+    if a.stages:
+        stages()
+        return
     if a.one:
         print(json.dumps(one(a.one, a.seeds, a.workers)))
         return

@@ -15,6 +15,7 @@ alternately and the medians printed; the ratio env / kernel is the figure (targe
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -31,7 +32,32 @@ STEPS = {10: 2000, 100: 500, 1000: 100}
 TARGETS = {10: 2.0, 1000: 1.3}
 
 
-def kernel_step(dyn: str, n: int, steps: int) -> float:
+def kernel_step(dyn: str, n: int, steps: int, cpu: list | None = None) -> float:
+    """The kernel loop's wall seconds per control step (summary ``wall_seconds``); with ``cpu`` a list, its CPU
+    seconds per control step appended to it (time.process_time summed over the loop's kernel.run calls)."""
+    import mj_saferl.experiments.episode as episode
+
+    spent = [0.0]
+    orig = episode._Run.run
+
+    def timed(self, k_end):
+        c = time.process_time()
+        try:
+            return orig(self, k_end)
+        finally:
+            spent[0] += time.process_time() - c
+
+    episode._Run.run = timed
+    try:
+        s = _kernel_summary(dyn, n, steps)
+    finally:
+        episode._Run.run = orig
+    if cpu is not None:
+        cpu.append(spent[0] / s["control_steps"])
+    return s["wall_seconds"] / s["control_steps"]
+
+
+def _kernel_summary(dyn: str, n: int, steps: int) -> dict:
     cfg = mj_saferl.resolve(
         dynamics=dyn,
         robots=n,
@@ -40,26 +66,43 @@ def kernel_step(dyn: str, n: int, steps: int) -> float:
         stop_on_violation=False,
         **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}),
     )
-    s = run_episode(cfg, progress=False).summary
-    return s["wall_seconds"] / s["control_steps"]
+    return run_episode(cfg, progress=False).summary
 
 
-def env_step(env, steps: int, batched: bool, seed: int) -> float:
+def env_step(env, steps: int, batched: bool, seed: int, cpu: list | None = None) -> float:
+    """The env's wall seconds per step (random actions); with ``cpu`` a list, its CPU seconds appended."""
     rng = np.random.default_rng(seed)
     lo = env.core.action_low
     U = rng.uniform(lo, -lo, size=(steps, env.core.N, 2)).astype(np.float32)
     env.reset(seed=0)
     if batched:
-        t = time.perf_counter()
+        c, t = time.process_time(), time.perf_counter()
         for k in range(steps):
             env.step_arrays(U[k])
-        return (time.perf_counter() - t) / steps
-    names = env.possible_agents
-    acts = [{a: U[k, i] for i, a in enumerate(names)} for k in range(steps)]
-    t = time.perf_counter()
+    else:
+        names = env.possible_agents
+        acts = [{a: U[k, i] for i, a in enumerate(names)} for k in range(steps)]
+        c, t = time.process_time(), time.perf_counter()
+        for k in range(steps):
+            env.step(acts[k])
+    wall = (time.perf_counter() - t) / steps
+    if cpu is not None:
+        cpu.append((time.process_time() - c) / steps)
+    return wall
+
+
+def env_compiled(env, steps: int, seed: int, cpu: list) -> None:
+    """CPU seconds per step of the env's one compiled call alone (``EnvCore._f_step`` on float64 actions, no
+    Python around it but the loop), appended to ``cpu``."""
+    core = env.core
+    lo = core.action_low
+    U = np.random.default_rng(seed).uniform(lo, -lo, size=(steps, core.N, 2))
+    env.reset(seed=0)
+    f, S, g, mode, rep = core._f_step, core._S, core._all, core._critic_mode, core._add_rep
+    c = time.process_time()
     for k in range(steps):
-        env.step(acts[k])
-    return (time.perf_counter() - t) / steps
+        f(S, U[k], g, True, mode, rep)
+    cpu.append((time.process_time() - c) / steps)
 
 
 def main(argv=None) -> None:
@@ -69,6 +112,7 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
     args = ap.parse_args(argv)
+    start, load0 = time.strftime("%Y-%m-%d %H:%M", time.gmtime()), os.getloadavg()[0]
     rows = []
     for dyn in args.dynamics:
         for n in args.robots:
@@ -78,24 +122,32 @@ def main(argv=None) -> None:
             env_step(env, 10, True, 0)
             env_step(env, 10, False, 0)
             k, d, b = [], [], []
+            kc: list = []
+            dc: list = []
+            bc: list = []
+            rc: list = []
             for r in range(args.repeats):
-                k.append(kernel_step(dyn, n, steps))
-                d.append(env_step(env, steps, False, r))
-                b.append(env_step(env, steps, True, r))
+                k.append(kernel_step(dyn, n, steps, kc))
+                d.append(env_step(env, steps, False, r, dc))
+                b.append(env_step(env, steps, True, r, bc))
+                env_compiled(env, steps, r, rc)
             k, d, b = statistics.median(k), statistics.median(d), statistics.median(b)
+            kcm = statistics.median(kc)
+            cpu = (statistics.median(dc) / kcm, statistics.median(bc) / kcm, statistics.median(rc) / kcm)
             tgt = TARGETS.get(n)
-            rows.append((dyn, n, k, d, b, tgt))
+            rows.append((dyn, n, k, d, b, tgt, cpu))
             print(
                 f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
-                f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x)",
+                f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x); CPU time: kernel "
+                f"{kcm * 1e6:.1f} us, ratios dicts {cpu[0]:.2f} / arrays {cpu[1]:.2f} / the compiled call alone {cpu[2]:.2f}",
                 flush=True,
             )
     lines = [
         "| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
-        "| steps/s | ratio | target |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| steps/s | ratio | target | CPU-time ratios: dicts / arrays / compiled call alone |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for dyn, n, k, d, b, tgt in rows:
+    for dyn, n, k, d, b, tgt, cpu in rows:
         t = (
             ""
             if tgt is None
@@ -104,12 +156,13 @@ def main(argv=None) -> None:
         )
         lines.append(
             f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
-            f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} |"
+            f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} | {cpu[0]:.2f} / {cpu[1]:.2f} / {cpu[2]:.2f} |"
         )
     table = "\n".join(lines)
     print("\n" + table)
     if args.doc:
-        write_block(DOC, "bench_env", ENV_SECTION.format(table=table, repeats=args.repeats))
+        when = f"{start} - {time.strftime('%H:%M', time.gmtime())} UTC, load average {load0:.1f} - {os.getloadavg()[0]:.1f}"
+        write_block(DOC, "bench_env", ENV_SECTION.format(table=table, repeats=args.repeats, when=when))
         print(f"wrote {DOC}")
 
 
@@ -120,9 +173,14 @@ Command: `python scripts/bench_env.py --repeats {repeats} --doc`. Per control pe
 the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax = 1 m/s: `wall_seconds /
 control_steps`) against `parallel_env(...)` on the same Config stepped with uniformly random actions, through
 PettingZoo's dict API and through `env.step_arrays(u)` (u (N, 2) in, arrays out); medians of {repeats} alternating
-repeats.
+repeats. The last column is the same comparison in CPU time (`time.process_time` around the env's step loop and
+summed over the kernel loop's `kernel.run` calls): less moved by the other jobs' scheduling than wall time, though
+not free of them (the two cores' caches and hyperthreads are shared); "compiled call alone" is the env's one
+compiled step (`EnvCore._f_step`) called in a bare loop, i.e. the env step without any of its Python.
 
 {table}
+
+This table: {when}.
 
 What is compared: both sides step the same scene once per control period with the same physics, audit of every
 pair (centre and swept distance), contact sensor and log rows; the kernel's loop also runs Algorithm 1 for every
@@ -132,7 +190,7 @@ critic avoids, which makes mj_step dearer on the env's side. Only ratios are com
 2 cores are shared with other jobs, and the kernel's own figure moves with the load as much as the env's. Runs
 of 2026-12-21 (load average 4.5-7), ratios dicts / arrays: 13:52 integrator N = 10 4.16 / 2.32, N = 1000
 4.01 / 1.16, unicycle N = 10 3.97 / 2.16, N = 1000 2.49 / 1.05 (kernel at N = 1000: 1258 µs per control step);
-14:07 the table above (kernel at N = 1000: 1551 µs). The round-2 table (2026-12-16, load ~8) read 4.62 / 2.58,
+14:07 4.27 / 2.07, 3.79 / 1.42, 3.53 / 2.05, 3.12 / 1.23 (kernel at N = 1000: 1551 µs; the table of round 3). The round-2 table (2026-12-16, load ~8) read 4.62 / 2.58,
 1.85 / 0.73, 2.99 / 1.74, 1.81 / 0.85 with the kernel at N = 1000 at 6180 µs, i.e. its dict rows looked closer to
 the bar because the kernel's side was slowed by the load more than the env's Python.
 
@@ -159,12 +217,27 @@ N = 1000, around the bar; 2.05-2.32 at N = 10, most of it the Python around one 
 of 5 alternating repeats) the compiled call alone took 31 µs, `EnvCore.advance` 56 µs, `step_arrays` 72 µs,
 against 26 µs per control step for the kernel's loop).
 
+Where the N = 10 step goes (CPU-time column): the compiled call by itself takes most of the 2x budget (1.6-1.9x
+the loop's step in the runs of this round: 2026-12-21 16:40 UTC, load average 5.2-5.9, medians of 9 alternating
+repeats of the same loops as this script's), and the Python around it (argument checks, the call's unboxing and
+return, four fresh output arrays) adds 0.5-0.7x. Python trimmed this round: a float32 (or strided) action array
+is copied into one float64 buffer kept by the core instead of a fresh `np.ascontiguousarray` each step (the old
+and the new `EnvCore.advance` alternately in one process, CPU time, median of 15 paired differences: 1.1 µs a
+step). What is left in Python is a handful of attribute reads and the four copies (~0.3-0.5 µs each here); the
+dict form adds its per-agent work on top (below).
+
 Left for the kernel (kernel.py, not changed here): in its external mode `kernel.run` allocates a fresh
 `workspace(N)` and rescans the candidate pairs (`pairs_within`) on every call, and the env's observation scans
 them again. Measured through numba entry points: `pairs_within` at N = 1000 ~111 µs (min of 5), ~8 % of the env's
 compiled step; workspace(N) a few µs. Keeping the workspace and the last audit's candidate pairs in a group the
 caller passes in (e.g. a field of `Counters` or a `Workspace` argument) would save one or two of those scans per
-env step.
+env step. At N = 10 the same per-call set-up (13 scratch arrays: `cs`, `wd`, `z6`, `workspace(N)`,
+`neighbour_list(N)`; reading the state; all 45 pairs scanned) is what makes one external `run` step dearer than a
+step of the loop: `kernel.run` with zero steps to run (set-up only) took 7.6 µs CPU through its entry point
+against 5.0 µs for `read_and_arrive` (unboxing four of the same groups, trivial work), i.e. ~2.5 µs of set-up a
+call (CPU time, medians of 7 x 20,000 calls, load ~5.8), about a quarter of what the env's compiled call costs
+beyond the loop's step. Scratch arrays and the Verlet list kept in a group the caller passes (as the env keeps its own
+`ows`) would remove it; the kernel's owner decides.
 
 Before the one-call step (five compiled calls through numba's entry points plus the API's Python; measured
 2026-12-16 the same way, load average 7–9): integrator N = 10 6.77 (arrays) / 11.24 (dicts), N = 1000 0.93 / 3.11;
