@@ -49,10 +49,10 @@ def test_every_field_is_read_by_the_kernel(group):
 
 def test_params_class_is_the_compiled_variant():
     P = kernel.params(model=kernel.UNICYCLE, saturate=True, rotation_gain=2.0)
-    assert isinstance(P, kernel.Params) and type(P).variant == (kernel.UNICYCLE, True, True, False)
-    assert type(P._replace(rotation_gain=0.0)).variant == (kernel.UNICYCLE, True, False, False)  # re-picked
+    assert isinstance(P, kernel.Params) and type(P).variant == (kernel.UNICYCLE, True, True, False, False)
+    assert type(P._replace(rotation_gain=0.0)).variant == (kernel.UNICYCLE, True, False, False, False)  # re-picked
     assert type(P._replace(n_ctrl=5)) is type(P)
-    assert type(kernel.params(model=kernel.GENERIC, saturate=True)).variant == (kernel.GENERIC, False, False, False)
+    assert type(kernel.params(model=kernel.GENERIC, saturate=True)).variant == (kernel.GENERIC,) + (False,) * 4
     assert kernel.params(model=kernel.GENERIC).external  # a generic type's u always comes from Python
     assert type(pickle.loads(pickle.dumps(P))) is type(P)  # module attributes: numba's cache pickles them by name
     assert len(set(kernel.PARAMS_VARIANTS.values())) == len(kernel.PARAMS_VARIANTS)

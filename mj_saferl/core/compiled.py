@@ -10,7 +10,9 @@ from __future__ import annotations
 import sys
 import time
 
-COMPILE_ESTIMATE_S = 30  # measured first compile of kernel.run on this project's 2-core machines (docs/performance.md)
+# the first compile of kernel.run for one configuration variant (the default one: 35.9 s of CPU, which is the wall
+# time on an idle core; docs/performance.md "Kernel compile time"): the figure the notice prints
+COMPILE_ESTIMATE_S = 40
 
 
 def _cached(dispatcher, sig) -> bool | None:
@@ -43,7 +45,9 @@ def ensure_compiled(calls, stream=None) -> float:
     cold = [fn for fn, sig in todo if _cached(fn, sig) is False]
     if cold:
         print(
-            f"mj-saferl: compiling the kernel (once per install, ~{COMPILE_ESTIMATE_S} s) ...", file=stream, flush=True
+            f"mj-saferl: compiling the kernel for this configuration (once per install, ~{COMPILE_ESTIMATE_S} s) ...",
+            file=stream,
+            flush=True,
         )
     for fn, sig in todo:
         fn.compile(sig)

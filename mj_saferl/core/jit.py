@@ -8,11 +8,13 @@ calls per robot per control step in the per-robot loops (measured with perf on t
 loop: 3.7 % of the loop's samples before, under 1 % after; docs/performance.md).
 
 ``by_variant``: compile-time specialisation. A NamedTuple class with a ``variant`` class attribute (the kernel's
-``Params`` subclasses, one per robot model, critic form and obstacle use) is a type of its own to numba, so every
+``Params`` subclasses, one per robot model, critic form, obstacle and guard use) is a type of its own to numba, so every
 compiled function taking it gets one specialisation per class; a ``by_variant`` function lets that choice reach
 the code: numba compiles, for each class of its first argument, the implementation ``choose(variant)`` returns.
-An implementation that calls an ``inline="always"`` body with the variant's values as constants has the other
-variants' branches pruned before typing (numba's dead-branch pruning on constants), so they cost no compile time.
+An implementation that is a closure over the variant's values (free variables are constants to numba) has the other
+variants' branches pruned before typing, so they cost no compile time; a large body should be the closure itself,
+not an ``inline="always"`` function given the values as arguments: numba's inliner copies a callee's IR before
+the caller's constants can prune it, and the copy is what costs (docs/performance.md, "Kernel compile time").
 """
 
 from __future__ import annotations
