@@ -278,8 +278,12 @@ def resolve(
     flat = {k: values.pop(k) for k in sorted(flat_aliases()) if k in values}
     if values.get("method") in METHODS:  # e.g. "critic+guard" implies guard = true
         values.update(METHODS[values["method"]].implies)
-        for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():  # "critic-sat": its gains unless given
-            values.setdefault(k, v)
+        # "critic-sat": its gains unless given (by a preset, the file or an override; they beat the robot type's
+        # defaults, e.g. the unicycle's W^(0) noise weight_init_std = 0.1, which critic-sat sets to 0)
+        given = {k for where, layer in layers[layers.index(("dynamics defaults", robot.defaults)) + 1 :] for k in layer}
+        for k, v in METHODS[values["method"]].defaults.get(dyn, {}).items():
+            if k not in given:
+                values[k] = v
     for k in list(values):
         values[k] = _coerce(k, values[k])
     values["method_options"] = resolve_options(values.get("method", Config.method), given_options, flat)

@@ -385,3 +385,60 @@ def test_repulsion_radius_sets_the_range_of_10_and_nothing_else():
     for bad in (0.05, 1.5):
         with pytest.raises(ConfigError, match="repulsion_radius: got"):
             mj_saferl.resolve(repulsion_radius=bad)
+
+
+def test_unicycle_roundabout_drives_round_a_neighbour_its_goal_lies_behind():
+    """The standoff measured on blocks seed 108 (tuning seeds, round 4): a unicycle whose goal lies straight
+    behind a neighbour turns (the roundabout) until its heading is across G = dV_ii/dp; there the goal's pull and
+    (10) balance along the line and the saturated (21) gives v = 0 (two robots 0.21 m apart for 45 s). The
+    roundabout's drive moves it forward along the right tangent -J G^ (ROT_DRIVE x vmax), which runs across G
+    (dV/dt = v h . G = 0 here); it does not act with the heading into G beyond ROT_DRIVE_SLACK, along the left
+    tangent, or when the goal lies away from the neighbours."""
+    W = np.zeros((1, 10))
+    a, b = np.triu_indices(4)
+    W[0] = 5.0 * (a == b)  # sqrt(q) ||z~||^2, q = 25
+    p, goal, nbr = np.zeros(2), np.array([4.0, 0.0]), np.array([0.22, 0.0])
+    G = potential_and_gradient(np.array([p, nbr]), 0.3, 0.1)[1][0]  # critic-sat's range of (10) for unicycles
+    assert G[0] > 10.0 and G[1] == 0.0  # the neighbour dead ahead of the goal direction
+
+    def command(th, k, goal=goal):
+        C, S = np.cos(th), np.sin(th)
+        bearing = (goal - p) / np.linalg.norm(goal - p)
+        z = (p[0] - goal[0], p[1] - goal[1], C - bearing[0], S - bearing[1], C, S)
+        return np.array(K._control4_sat(W, 0, *z, *G, 1.0, 4.0, k)), np.array([C, S])
+
+    (v0, w0), h = command(-np.pi / 2, 0.0)  # heading across G, the right tangent: (21) alone stands still
+    assert abs(v0) < 1e-12
+    (v, w), _ = command(-np.pi / 2, 2.0)
+    assert v == pytest.approx(K.ROT_DRIVE * 1.0) and abs(v * (h @ G)) < 1e-9 * np.hypot(*G)
+    assert w == pytest.approx(w0)  # the turn: the roundabout's term is 0 with h . G = 0, the goal turn as (21)
+    edge = np.arccos(K.ROT_DRIVE_SLACK)  # the angle from G at which h . G^ = ROT_DRIVE_SLACK
+    assert command(-(edge + 0.02), 2.0)[0][0] > command(-(edge + 0.02), 0.0)[0][0] + 0.4  # a little into G: driven
+    for th, goal_ in ((-(edge - 0.02), goal), (-np.pi / 3, goal), (np.pi / 2, goal), (-np.pi / 2, -goal)):
+        # heading into G beyond the slack / 30 deg into G / along the left tangent / goal away from it: no drive
+        assert command(th, 2.0, goal_)[0][0] == command(th, 0.0, goal_)[0][0]
+
+
+def test_critic_sat_unicycle_starts_from_the_noise_free_optimum():
+    """critic-sat's W^(0) for unicycles is sqrt(q) x the weights of ||z~||^2 without the paper's N(0, 0.1^2)
+    (round 4): the noise's heading-position cross weights times a position error of tens of metres outweigh the
+    heading weights (a1 = 2 W_cc sin(th - th_d) + O(W_xs x~)), so a robot far from its goal held a heading tens of
+    degrees off its bearing (N = 50 crossing seed 100: one robot 62 deg off for 18 s, the makespan 56 s against
+    ORCA's 40 s). The setting beats the robot type's default but not the user's."""
+    import mj_saferl
+
+    kw = dict(dynamics="unicycle", method="critic-sat", vmax=1.0, turn_rate_max=4.0, control_period=0.01)
+    assert mj_saferl.resolve(**kw).weight_init_std == 0.0
+    assert mj_saferl.resolve(**kw, weight_init_std=0.1).weight_init_std == 0.1
+    assert mj_saferl.resolve(dynamics="unicycle", method="critic").weight_init_std == 0.1  # the paper's critic
+    # a lone robot 40 m from its goal, after 4 s: on its bearing (0.29 deg off); with the paper's noise (seeds
+    # 0-3, measured) 1.5 / 23.7 / 48.4 / 10.3 deg off, with omega ~ 0
+    lone = dict(robots=1, starts=[[-40.0, 0.0]], goals=[[0.0, 0.0]], headings=[1.2], duration=4.0, seed=2, **kw)
+    off = {}
+    for std in (None, 0.1):
+        cfg = mj_saferl.resolve(**lone, **({} if std is None else {"weight_init_std": std}))
+        res = mj_saferl.run_episode(cfg)
+        p, th = res.log["positions"][-1, 0], res.log["headings"][-1, 0]
+        bearing = np.arctan2(-p[1], -p[0])
+        off[std] = abs(np.degrees(np.angle(np.exp(1j * (th - bearing)))))
+    assert off[None] < 1.0 and off[0.1] > 20.0, off

@@ -49,6 +49,8 @@ BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
+ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
+ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
 
 
 class Params(NamedTuple):
@@ -686,9 +688,19 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     if k != 0.0:
         gd0, gd1 = g0 - gvx, g1 - gvy  # the critic's own position gradient
         q = rotation_side(-gd0, -gd1, gvx, gvy) if gate else 1.0
-        w += q * k * _sat1(2.0 * (C * gvx + S * gvy), lam_w)
+        hG = C * gvx + S * gvy
+        w += q * k * _sat1(2.0 * hG, lam_w)
         if lam_w != np.inf:
             w = min(lam_w, max(-lam_w, w))
+        ng = np.sqrt(gvx * gvx + gvy * gvy)
+        if gate and q > 0.0 and ng > 0.0 and lam_v != np.inf and hG <= ROT_DRIVE_SLACK * ng:
+            # the roundabout's drive: (21) alone leaves a robot whose goal lies behind its neighbours with v = 0
+            # once the turn has put its heading across G (the goal's pull and (10) balance along the line);
+            # forward along the right tangent -J G^ = (G_y, -G_x) / |G| it goes round them (dV/dt = v h . G
+            # <= ROT_DRIVE_SLACK |G| v: at most ~6 deg into the neighbours; the guard filters v)
+            tang = (C * gvy - S * gvx) / ng
+            if tang > 0.0:
+                v = min(lam_v, v + q * ROT_DRIVE * lam_v * tang)
     return v, w
 
 

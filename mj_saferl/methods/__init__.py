@@ -54,7 +54,10 @@ import numpy as np
 # range of (10) R_rep = 0.2 m for integrators (= 2 r at the default r; sensing, the guard and Assumption 2.4 keep
 # R): with R = 1 m the critic kept pairs >= 0.5 m apart and detoured (J above ORCA's in every cell,
 # docs/saturation.md); unicycles R_rep = 0.3 m (0.2 m: antipodal swaps 11.1 s against 8.7 s at 0.3 m on the
-# tuning seeds 100-103).
+# tuning seeds 100-103). Round 4: the unicycle's W^(0) without the paper's N(0, 0.1^2) noise (as the integrator's):
+# the noise's heading-position cross weights times a position error of 20-80 m outweigh the heading weights, so a
+# robot far from its goal held a heading up to 60 deg off its bearing for 20 s (N = 50 crossing seed 100: makespan
+# 56.2 s -> 40.0 s, ORCA 39.6 s; docs/saturation.md).
 CRITIC_SAT_DEFAULTS = {
     "integrator": {
         "state_weight": 25.0,
@@ -71,6 +74,7 @@ CRITIC_SAT_DEFAULTS = {
         "learning": "paper",
         "alpha": 0.1,
         "repulsion_radius": 0.3,
+        "weight_init_std": 0.0,
     },
 }
 
