@@ -23,7 +23,7 @@ not copied from it. Stepped in NumPy with the Robotarium's own kinematics and ti
   0.2 and the [-1.6, 1.6] x [-1, 1] boundary; back by v = e^T u, w = e_perp^T u / d.
   ``unicycle-si`` is the other example on the same robots: the single-integrator certificate on the centres,
   then si_to_uni_dyn (no look-ahead point: not a certificate for the unicycle).
-  ``--split`` replaces the centralised QP by the decentralised split of our default cbf (robot i takes
+  ``--split`` replaces the centralised QP by the decentralised split of our cbf's ``joint = false`` (robot i takes
   -2 (p_i - p_j)^T u_i <= gamma h^3 / 2 for each pair, j the other half): not the Robotarium's, a diagnosis.
 
 Starts, goals and headings are those of our episodes (``make_episode`` of the ``robotarium-swap`` config of
@@ -33,10 +33,11 @@ excepted); the swap completes when all have arrived within the 60 s cap. Reporte
 smallest centre distance over the run (swept between samples; our r = 0.11 m is the hull contact) and the
 Robotarium's own check (robots whose centres 0.025 m ahead are <= 0.135 m apart, in steps).
 
-``--ours default,joint,robotarium`` also runs our ``cbf`` in MuJoCo on the same configs (one process, one
+``--ours default,split,robotarium`` also runs our ``cbf`` in MuJoCo on the same configs (one process, one
 episode at a time), with the option sets of ``OURS``: every set uses the Robotarium's projection distance for
-unicycles; ``default`` is otherwise the shipped one (decentralised, linear alpha, gamma = 10), ``joint`` the
-centralised QP, ``robotarium`` the centralised QP with the reference's alpha, gamma, D, gain and nominal speed.
+unicycles; ``default`` is otherwise the shipped one (the centralised QP, linear alpha, gamma = 10), ``split`` the
+decentralised form (``joint = false``), ``robotarium`` the centralised QP with the reference's alpha, gamma, D,
+gain and nominal speed.
 """
 
 from __future__ import annotations
@@ -219,7 +220,7 @@ def reference_run(kind: str, starts, goals, headings, duration: float, tol: floa
 
 OURS = {  # our cbf's option sets (method_options), per dynamics
     "default": {"integrator": {}, "unicycle": {"si_projection": PROJECTION}},
-    "joint": {"integrator": {"joint": True}, "unicycle": {"joint": True, "si_projection": PROJECTION}},
+    "split": {"integrator": {"joint": False}, "unicycle": {"joint": False, "si_projection": PROJECTION}},
     "robotarium": {
         k: {
             "joint": True,

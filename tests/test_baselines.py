@@ -1,6 +1,7 @@
 """Baselines ORCA (RVO2) and CBF (Clarabel): control() on a tiny Euler loop, the CBF's constraints, the
 si -> unicycle map, and full MuJoCo episodes through Config(method=...)."""
 
+import dataclasses
 import json
 from types import SimpleNamespace
 
@@ -13,6 +14,7 @@ pytest.importorskip("clarabel")
 from mj_saferl.safety.audit import swept_min_distance
 from mj_saferl.methods.baselines import CbfMethod, OrcaMethod, goal_velocity, si_to_unicycle
 from mj_saferl.methods import MethodSetup, make_method
+from mj_saferl.methods.cbf import CbfOptions
 
 R, r, DT, VMAX = 1.0, 0.1, 0.002, 1.0
 
@@ -63,7 +65,8 @@ def test_head_on_unicycles_pass(cls):
     assert t is not None and dmin > r
 
 
-def test_cbf_output_satisfies_its_constraints(rng):
+@pytest.mark.parametrize("joint", [True, False])
+def test_cbf_output_satisfies_its_constraints(rng, joint):
     for trial in range(20):
         n = 12
         p = rng.uniform(-1.2, 1.2, (n, 2))
@@ -73,7 +76,7 @@ def test_cbf_output_satisfies_its_constraints(rng):
                 keep.append(i)
         p = p[keep]
         goals = rng.uniform(-3, 3, (len(p), 2))
-        m = CbfMethod(make_setup(goals))
+        m = _cbf(goals, joint=joint)
         u = m.control(0.0, p, None, np.zeros_like(p), np.ones(len(p), bool))
         assert np.all(np.linalg.norm(u, axis=1) <= VMAX * (1 + 1e-6))
         nominal = goal_velocity(p, goals, 1.0, VMAX)
@@ -81,26 +84,49 @@ def test_cbf_output_satisfies_its_constraints(rng):
             d = p[i] - p
             dist2 = np.einsum("ij,ij->i", d, d)
             nb = (dist2 <= R**2) & (np.arange(len(p)) != i)
-            lhs = -2 * d[nb] @ u[i]
-            rhs = 0.5 * m.gamma * (dist2[nb] - m.Ds**2)
+            if joint:  # the pair rows on u_i - u_j, whole: -2 d^T (u_i - u_j) <= gamma h
+                lhs, rhs = -2 * np.einsum("ij,ij->i", d[nb], u[i] - u[nb]), m.gamma * (dist2[nb] - m.Ds**2)
+            else:  # the split: robot i takes half of each row on its own velocity
+                lhs, rhs = -2 * d[nb] @ u[i], 0.5 * m.gamma * (dist2[nb] - m.Ds**2)
             assert np.all(lhs <= rhs + 1e-6), (trial, i, lhs - rhs)
             if not nb.any():
                 np.testing.assert_allclose(u[i], nominal[i])  # no neighbour: the nominal is optimal
-        assert m.summary()["infeasible_stops"] == 0
+        assert m.summary()["infeasible_stops"] == 0 and m.summary()["joint_fallbacks"] == 0
+
+
+def _cbf(goals, **options):
+    return CbfMethod(dataclasses.replace(make_setup(goals), options=CbfOptions(**options)))
 
 
 def test_cbf_ignores_inactive_and_stops_when_infeasible():
     goals = np.array([[5.0, 0.0], [5.0, 1.0], [-5.0, 0.0], [0.0, 0.5]])
     p = np.array([[0.0, 0.0], [0.11, 0.0], [-0.11, 0.0], [0.0, 0.3]])  # 0 squeezed inside D_s by 1 and 2
-    m = CbfMethod(make_setup(goals))
     active = np.array([True, True, True, False])
+    m = _cbf(goals, joint=False)  # the split: robot 0's own half-rows point both ways
     u = m.control(0.0, p, None, np.zeros_like(p), active)
     np.testing.assert_array_equal(u[0], 0.0)  # must go both ways: stopped
     assert m.summary()["infeasible_stops"] == 1 and m.summary()["infeasible_calls"] == 1
     assert u[1, 0] > 0 and u[2, 0] < 0  # the others are pushed out
     # the inactive robot 3 (0.3 m away) is not a neighbour: same result without it
-    u3 = CbfMethod(make_setup(goals[:3])).control(0.0, p[:3], None, np.zeros((3, 2)), active[:3])
+    u3 = _cbf(goals[:3], joint=False).control(0.0, p[:3], None, np.zeros((3, 2)), active[:3])
     np.testing.assert_allclose(u[:3], u3)
+    # the joint QP (default) solves the same squeeze: 1 and 2 move out fast enough for both of 0's rows
+    m = _cbf(goals)
+    u = m.control(0.0, p, None, np.zeros_like(p), active)
+    d, h = p[0] - p[1:3], 0.11**2 - m.Ds**2
+    assert np.all(-2 * np.einsum("ij,ij->i", d, u[0] - u[1:3]) <= m.gamma * h + 1e-6)
+    assert m.summary()["joint_fallbacks"] == 0 and m.summary()["infeasible_stops"] == 0
+    assert u[1, 0] > 0 and u[2, 0] < 0
+    np.testing.assert_allclose(u[:3], _cbf(goals[:3]).control(0.0, p[:3], None, np.zeros((3, 2)), active[:3]))
+
+
+def test_joint_cbf_falls_back_to_the_split_when_infeasible():
+    # 2 cm apart: separating needs 2 * 0.02 * |u_0 - u_1| >= gamma (D_s^2 - 0.02^2), more than 2 vmax
+    m = _cbf(np.array([[-5.0, 0.0], [5.0, 0.0]]))
+    u = m.control(0.0, np.array([[0.0, 0.0], [0.02, 0.0]]), None, np.zeros((2, 2)), np.ones(2, bool))
+    np.testing.assert_array_equal(u, 0.0)  # the split is infeasible for both: both stopped
+    s = m.summary()
+    assert s["joint_fallbacks"] == 1 and s["infeasible_calls"] == 1 and s["infeasible_stops"] == 2
 
 
 def test_orca_inactive_robots_are_parked():

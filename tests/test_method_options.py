@@ -31,7 +31,7 @@ def test_built_in_options_dataclasses_and_their_defaults():
         "si_projection": 0.05,
         "gamma": 10.0,
         "class_k": "linear",
-        "joint": False,
+        "joint": True,
         "gain": 1.0,
         "nominal_speed": None,
         "barrier_distance": None,
@@ -144,7 +144,7 @@ def test_cli_set_method_key_and_config_output(tmp_path):
     out = subprocess.run(cli + ["--set", "method.gamma=3.5"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.rstrip().endswith(
-        '[method]\nname = "cbf"\nsi_projection = 0.05\ngamma = 3.5\nclass_k = "linear"\njoint = false\ngain = 1.0'
+        '[method]\nname = "cbf"\nsi_projection = 0.05\ngamma = 3.5\nclass_k = "linear"\njoint = true\ngain = 1.0'
     )
     bad = subprocess.run(cli + ["--set", "method.gama=3.5"], capture_output=True, text=True)
     assert bad.returncode != 0 and "Traceback" not in bad.stderr

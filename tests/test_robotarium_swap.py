@@ -1,6 +1,7 @@
 """Our cbf against an independent reference of the Robotarium's barrier certificates on its home swap
-(scripts/robotarium_reference.py): the scenario, the joint (centralised) QP, the sensing rule, and the swap
-completed with the Robotarium's numbers in a plain Euler loop and (slow) in MuJoCo."""
+(scripts/robotarium_reference.py): the scenario, the joint (centralised, default) QP against the decentralised
+split, the sensing rule, and the swap completed with the Robotarium's numbers in a plain Euler loop and with our
+defaults (slow) in MuJoCo."""
 
 import importlib.util
 import warnings
@@ -117,7 +118,7 @@ def test_joint_qp_meets_the_pair_rows_and_is_no_worse_than_the_split(rng):
                 keep.append(k)
         p = p[keep]
         goals = rng.uniform(-3, 3, (len(p), 2))
-        joint, split = CbfMethod(_setup(goals, joint=True)), CbfMethod(_setup(goals))
+        joint, split = CbfMethod(_setup(goals)), CbfMethod(_setup(goals, joint=False))  # the default: joint
         uj = joint.control(0.0, p, None, np.zeros_like(p), np.ones(len(p), bool))
         us = split.control(0.0, p, None, np.zeros_like(p), np.ones(len(p), bool))
         assert np.all(np.linalg.norm(uj, axis=1) <= 1.0 + 1e-6)
@@ -163,19 +164,19 @@ def test_reference_and_our_cbf_with_its_numbers_agree_on_the_swap():
 
 
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
-def test_joint_cbf_completes_the_swap_where_the_split_deadlocks(dynamics):
-    opts = ref.OURS["joint"][dynamics]
-    t, dmin = euler_swap(dynamics, 1, opts, 0.01)
+def test_default_cbf_completes_the_swap_where_the_split_deadlocks(dynamics):
+    assert CbfOptions().joint  # the shipped default is the centralised QP (the Robotarium's form)
+    t, dmin = euler_swap(dynamics, 1, ref.OURS["default"][dynamics], 0.01)
     assert t is not None and t < 30.0 and dmin > 0.11, (t, dmin)
-    t, _ = euler_swap(dynamics, 1, ref.OURS["default"][dynamics], 0.01)
+    t, _ = euler_swap(dynamics, 1, ref.OURS["split"][dynamics], 0.01)
     assert t is None  # the decentralised split: robots meet at the centre and stop (documented, not a target)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
-def test_episode_joint_cbf_completes_the_robotarium_swap(dynamics):
+def test_episode_default_cbf_completes_the_robotarium_swap(dynamics):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AssumptionWarning)
-        out = ref.ours(dynamics, 0, "cbf", ref.OURS["joint"][dynamics])
+        out = ref.ours(dynamics, 0, "cbf", ref.OURS["default"][dynamics] or None)
     assert out["all_reached"] and out["time"] < 30.0, out
     assert out["violations"] == 0 and out["robot_contacts"] == 0 and out["obstacle_contacts"] == 0, out

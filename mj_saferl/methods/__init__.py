@@ -149,7 +149,8 @@ METHODS: dict[str, MethodInfo] = {
         aliases={"orca_time_horizon": "time_horizon", "si_projection": "si_projection"},
     ),
     "cbf": MethodInfo(
-        "decentralised safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of the goal controller",
+        "safety barrier certificates (Wang, Ames & Egerstedt 2017): a QP filter of the goal controller, centralised "
+        "by default (one QP over all robots, as the Robotarium ships it); method.joint=false: one QP per robot",
         "mj_saferl.methods.cbf:CbfMethod",
         needs_vmax=True,
         extra="baselines",

@@ -9,14 +9,16 @@
 on the goal controller u_nom = -k (p_i - goal_i) (k = the option ``gain``, 1/s: the paper's u* = -z~ of the
 integrator at k = 1) saturated to the option ``nominal_speed`` (default vmax):
 
-* ``joint = false`` (the default; decentralised): robot i takes half of each of its pair conditions,
-  -2 (p_i - p_j)^T u_i <= alpha(h_ij) / 2 for every sensed neighbour j, and solves its own
+* ``joint = true`` (the default; centralised, the form the Robotarium ships in ``si_barrier_cert``): one QP
+  over every robot that senses anything, min sum_i ||u_i - u_nom_i||^2 s.t. every sensed pair's row on
+  u_i - u_j, the obstacle rows and ||u_i|| <= vmax. The joint solution can let one robot of a pair yield more
+  than the other, which resolves symmetric swaps (5/5 of the Robotarium's home swap, both dynamics,
+  docs/comparison.md). A centralised filter: it needs every robot's state and nominal in one place.
+* ``joint = false`` (decentralised, Wang, Ames & Egerstedt 2017's split): robot i takes half of each of its
+  pair conditions, -2 (p_i - p_j)^T u_i <= alpha(h_ij) / 2 for every sensed neighbour j, and solves its own
   min ||u_i - u_nom_i||^2 s.t. those rows and ||u_i|| <= vmax. The N QPs are stacked into one block-diagonal
   conic program per call. Symmetric swaps deadlock under this split (robots meet at the centre and stop:
-  0/5 of the Robotarium's home swap, docs/comparison.md).
-* ``joint = true`` (centralised, the Robotarium's form): one QP over every robot that senses anything,
-  min sum_i ||u_i - u_nom_i||^2 s.t. every pair row on u_i - u_j, the obstacle rows and ||u_i|| <= vmax.
-  The joint solution can let one robot of a pair yield more than the other, which resolves those swaps.
+  0/5 of the Robotarium's home swap, 0/100 of the N = 10 antipodal swaps, docs/comparison.md).
 
 The speed limit is the exact disc (a second-order cone; a box would allow sqrt(2) vmax diagonally). Solved by
 Clarabel; robots without neighbours skip it (their solution is u_nom). Rows with h >= 0 admit u = 0, so the QP
@@ -57,7 +59,7 @@ class CbfOptions(PlannerOptions):
 
     gamma: float = 10.0  # gain of the class-K function alpha: 1/s (linear) or 1/(m^4 s) (cubic)
     class_k: str = "linear"  # alpha(h) = gamma h ("linear") or gamma h^3 ("cubic", the Robotarium's)
-    joint: bool = False  # one QP over all robots on u_i - u_j (centralised, the Robotarium's) or one per robot
+    joint: bool = True  # one QP over all robots on u_i - u_j (centralised, the Robotarium's) or one per robot
     gain: float = CBF_GAIN  # goal controller u_nom = -gain (p - goal), 1/s
     nominal_speed: float | None = None  # u_nom saturated to this, m/s (None: vmax; at most vmax)
     barrier_distance: float | None = None  # D_s, m (None: 2 (r/2 + l + buffer), also its least value)
