@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import guard_step as _gs
 from . import obstacles as _ob
 from .jit import njit
 
@@ -87,6 +88,7 @@ class Params(NamedTuple):
     state_weight: float  # the saturation-aware critic's state cost q ||z~||^2
     R_rep: float  # range of the repulsion (10) (R: the paper's; sensing stays within R)
     obstacles: _ob.Packed  # static obstacles and their grid (obstacles.pack; empty: none)
+    guard: _gs.GuardParams  # the sampled-data guard applied in the loop after (21) (guard_step.off(): none)
 
 
 def params(
@@ -124,6 +126,7 @@ def params(
     state_weight: float = 1.0,
     obstacles: _ob.Packed | None = None,
     repulsion_radius: float | None = None,
+    guard: _gs.GuardParams | None = None,
 ) -> Params:
     """Params, keyword-only, every field cast to its type (one compiled signature). vmax, wmax None: no limit;
     has_heading None: from the model.
@@ -132,7 +135,8 @@ def params(
     ``extrapolation_set`` at which the law "extrapolated" also evaluates (22), (23) and the stabiliser, with the
     learning rate alpha * extrapolation_gain; extrapolation_per_step (1 .. P, None = P) of them per control step,
     in turn (control step k evaluates states k q .. k q + q - 1 mod P): the average over P / q steps is the
-    average over all P at a fraction of the cost. repulsion_radius: the R of (10) (None: R, the paper's)."""
+    average over all P at a fraction of the cost. repulsion_radius: the R of (10) (None: R, the paper's); guard:
+    SafetyGuard.params, run by the loop after (21) unless external (None: no guard)."""
     ext = np.zeros((0, EXTRAP_W)) if extrapolation is None else np.ascontiguousarray(extrapolation, dtype=float)
     if ext.ndim != 2 or ext.shape[1] != EXTRAP_W:
         raise ValueError(f"extrapolation: got shape {ext.shape}, expected (P, {EXTRAP_W}) from extrapolation_set")
@@ -173,6 +177,7 @@ def params(
         state_weight=float(state_weight),
         R_rep=float(R) if repulsion_radius is None else float(repulsion_radius),
         obstacles=_ob.pack((), r, R) if obstacles is None else obstacles,
+        guard=_gs.off() if guard is None else guard,
     )
 
 
@@ -183,6 +188,7 @@ class MjViews(NamedTuple):
     m_addr: int
     d_addr: int
     qpos: np.ndarray
+    qvel: np.ndarray
     ctrl: np.ndarray
     sensordata: np.ndarray
     contact_adr: int  # the contact sensor's entry in sensordata
@@ -192,6 +198,8 @@ class MjViews(NamedTuple):
     qx: np.ndarray  # qpos address of each robot's x, y, yaw
     qy: np.ndarray
     qth: np.ndarray
+    dx: np.ndarray  # qvel address of each robot's x, y velocity (the guard's measured velocities)
+    dy: np.ndarray
     act: np.ndarray  # (N, n_act) actuator ids
     hull_geom: np.ndarray  # each robot's colliding geom
     geom_contype: np.ndarray
@@ -662,6 +670,45 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
     return s0 + t * r0, s1 + t * r1
 
 
+@njit
+def obstacle_sense2(W, p, active, gV, z6, R, kind, geo, safe, origin, h, gx, gy, start, items, lam, k, u):
+    """The integrator's roundabout at obstacles: where the sensed obstacles' part G_o of G = dV_ii/dp dominates
+    (|G_o| >= |G - G_o|) and the common sense of the gyroscopic term, -k J G, points away from the side of the
+    critic's goal direction d = -dphi^T W (d . (-J G) < 0), u[i] becomes _control2_sat with the sense reversed
+    (+k J G): around a wall's end or a block's corner each robot slides toward its own goal's side. Measured
+    reason (doorway and corridor seeds 100-109, R_rep = 0.2 m): with one sense for all, the robots that pass a
+    gap's lower end (or the corridor's upper-left and lower-right wall ends) were pushed back around it, 8 or 9
+    of 10 home in each of the 20 episodes (doorway 100, corridor 100 and 101 looked at). Either sense is
+    perpendicular to G, so dV/dt = G . u is that of the saturated (21) as before (the robot's obstacle terms
+    are its own, and its pair terms are outweighed here); robot-robot meetings away from obstacles keep the
+    common sense. z6 (N, 6): z~ of each robot (_robots' scratch); it acts
+    after (22)-(23), so the judged control stays (21) with the common sense."""
+    R2 = R * R
+    for i in range(p.shape[0]):
+        if not active[i]:
+            continue
+        gox, goy = 0.0, 0.0
+        a_, b_ = _ob.cell_range(p[i, 0], p[i, 1], origin, h, gx, gy, start)
+        for t in range(a_, b_):
+            m = items[t]
+            d, nx, ny = _ob._sd_at(kind, geo, m, p[i, 0], p[i, 1])
+            if d > R or d <= safe[m]:
+                continue
+            coef = _ob._term(d, safe[m], R2)[1]
+            gox += coef * nx
+            goy += coef * ny
+        if gox == 0.0 and goy == 0.0:
+            continue
+        gvx, gvy = gV[i, 0], gV[i, 1]
+        if gox * gox + goy * goy < (gvx - gox) ** 2 + (gvy - goy) ** 2:
+            continue  # the neighbours dominate: the common sense (the roundabout between robots)
+        x, y = z6[i, 0], z6[i, 1]
+        a0, a1 = _grad2(W, i, x, y)
+        if -a0 * gvy + a1 * gvx >= 0.0:  # d . (G_y, -G_x) with d = -(a0, a1): the common sense is the goal's side
+            continue
+        u[i, 0], u[i, 1] = _control2_sat(W, i, x, y, gvx, gvy, lam, -k)
+
+
 @njit(inline="always")
 def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
     """The unicycle's signed roundabout share, in [-1, 1]: cos phi (as rotation_gate) times the turn's sense,
@@ -1025,6 +1072,27 @@ def _critic_pairs(P, st, C, pi, pj, pd, cnt, cs, wd, z6):
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
+    if len(O.kind) and P.model == INTEGRATOR and P.saturate and P.rotation_gain != 0.0:  # the roundabout's sense
+        obstacle_sense2(
+            st.W,
+            p,
+            active,
+            st.gV,
+            z6,
+            O.sense,
+            O.kind,
+            O.geo,
+            O.safe,
+            O.origin,
+            O.h,
+            O.gx,
+            O.gy,
+            O.start,
+            O.items,
+            P.vmax,
+            P.rotation_gain,
+            st.u,
+        )
     if len(O.kind) and P.model == UNICYCLE and P.saturate and P.rotation_gain != 0.0:  # the roundabout at obstacles
         _ob.obstacle_turn(
             p,
@@ -1294,11 +1362,12 @@ def run(k_end, mj_step, P, M, st, C, L):
 
     mj_step: MuJoCo's C function (mj_step_function(); a ctypes function is an argument of its own, as numba
     cannot cache it inside a tuple); P: Params; M: MjViews; st: RobotState; C: Counters; L: Logs.
-    Per control step: arrivals (unicycles leave the scene), Algorithm 1 (unless P.external: then u is
-    given and exactly one control step runs), a log row every log_every steps and at the end, the commands,
-    substeps physics steps each audited. Returns the status: RUNNING (k_end reached), FINISHED, VIOLATION
-    (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of MuJoCo's instability
-    warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair within r).
+    Per control step: arrivals (unicycles leave the scene), Algorithm 1 and the guard if P.guard.on (unless
+    P.external: then u is given and exactly one control step runs), a log row every log_every steps and at the
+    end, the commands, substeps physics steps each audited. Returns the status: RUNNING (k_end reached),
+    FINISHED, VIOLATION (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of
+    MuJoCo's instability warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair
+    within r).
     """
     ist, fst = C.ints, C.floats
     p, th, p_prev, u, W, active, goals = st.p, st.th, st.p_prev, st.u, st.W, st.active, st.goals
@@ -1307,6 +1376,7 @@ def run(k_end, mj_step, P, M, st, C, L):
     qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
     cs = np.zeros((N, 2))  # cos, sin of th: read with it every physics step
     wd, z6 = np.empty(W.shape), np.empty((N, 6))  # _robots' scratch
+    vel = np.zeros((N, 2))  # the guard's measured planar velocities
     _read(qpos, qx, qy, qth, has_heading, p, th, cs)
     # candidate pairs at the current positions: here, then from each physics step's audit
     ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
@@ -1339,6 +1409,10 @@ def run(k_end, mj_step, P, M, st, C, L):
                     if not np.isfinite(W[i, c]):
                         ist[BAD_WHAT], ist[BAD_ROBOT] = BAD_WEIGHTS, i
                         return NONFINITE
+            if P.guard.on:  # beyond the paper: keep pairs apart between samples (guard_step, safety.guard)
+                for i in range(N):
+                    vel[i, 0], vel[i, 1] = M.qvel[M.dx[i]], M.qvel[M.dy[i]]
+                _gs.filter_step(P.guard, p, vel, cs, active, u, ws[1], ws[2], ws[3], cnt, O)
         if not last:
             limit(P, u)  # the log holds the commands the actuators get
         if k % P.log_every == 0 or last:
