@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/bench_env.py                 # N in {10, 1000}, integrator and unicycle
     .venv/bin/python scripts/bench_env.py --robots 10 --dynamics integrator --repeats 5
+    .venv/bin/python scripts/bench_env.py --robots 10 --ladder            # CPU time of the step's layers
 
 For every (dynamics, N): the episode of ``mj-saferl run`` (the critic in the compiled kernel, vmax = 1 m/s,
 control period = physics step = 2 ms) gives the kernel loop's ``wall_seconds / control_steps``; then
@@ -105,13 +106,60 @@ def env_compiled(env, steps: int, seed: int, cpu: list) -> None:
     cpu.append((time.process_time() - c) / steps)
 
 
+def ladder(dyn: str, n: int, steps: int, repeats: int) -> None:
+    """CPU time per step of the env's layers, each a loop of its own over the same float64 actions, alternated
+    ``repeats`` times: the compiled call alone, + the four output copies, EnvCore.advance, EnvCore.step,
+    step_arrays (medians and minima)."""
+    env = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002)
+    core = env.core
+    lo = core.action_low
+    U = np.random.default_rng(0).uniform(lo, -lo, size=(steps, n, 2))
+
+    def loop(body):
+        env.reset(seed=0)
+        c = time.process_time()
+        for k in range(steps):
+            body(U[k])
+        return (time.process_time() - c) / steps
+
+    def compiled(u):
+        core._f_step(core._S, u, core._all, True, core._critic_mode, core._add_rep)
+
+    def compiled_copies(u):
+        compiled(u)
+        return core._obs.copy(), core._reward.copy(), core._cost.copy(), core._newly.copy()
+
+    layers = {
+        "compiled call": compiled,
+        "+ output copies": compiled_copies,
+        "EnvCore.advance": core.advance,
+        "EnvCore.step": core.step,
+        "step_arrays": env.step_arrays,
+    }
+    times: dict = {k: [] for k in layers}
+    for body in layers.values():
+        loop(body)
+    for _ in range(repeats):
+        for k, body in layers.items():
+            times[k].append(loop(body))
+    for k, v in times.items():
+        print(f"{dyn} N={n} {k}: CPU {statistics.median(v) * 1e6:.2f} us a step (min {min(v) * 1e6:.2f})")
+    print(f"load average {os.getloadavg()[0]:.1f}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robots", type=int, nargs="+", default=[10, 1000])
     ap.add_argument("--dynamics", nargs="+", default=["integrator", "unicycle"])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
+    ap.add_argument("--ladder", action="store_true", help="only: CPU time of the env step's layers (Python's share)")
     args = ap.parse_args(argv)
+    if args.ladder:
+        for dyn in args.dynamics:
+            for n in args.robots:
+                ladder(dyn, n, STEPS.get(n, 200), max(args.repeats, 9))
+        return
     start, load0 = time.strftime("%Y-%m-%d %H:%M", time.gmtime()), os.getloadavg()[0]
     rows = []
     for dyn in args.dynamics:
@@ -217,14 +265,16 @@ N = 1000, around the bar; 2.05-2.32 at N = 10, most of it the Python around one 
 of 5 alternating repeats) the compiled call alone took 31 µs, `EnvCore.advance` 56 µs, `step_arrays` 72 µs,
 against 26 µs per control step for the kernel's loop).
 
-Where the N = 10 step goes (CPU-time column): the compiled call by itself takes most of the 2x budget (1.6-1.9x
-the loop's step in the runs of this round: 2026-12-21 16:40 UTC, load average 5.2-5.9, medians of 9 alternating
-repeats of the same loops as this script's), and the Python around it (argument checks, the call's unboxing and
-return, four fresh output arrays) adds 0.5-0.7x. Python trimmed this round: a float32 (or strided) action array
-is copied into one float64 buffer kept by the core instead of a fresh `np.ascontiguousarray` each step (the old
-and the new `EnvCore.advance` alternately in one process, CPU time, median of 15 paired differences: 1.1 µs a
-step). What is left in Python is a handful of attribute reads and the four copies (~0.3-0.5 µs each here); the
-dict form adds its per-agent work on top (below).
+Where the N = 10 step goes (CPU-time column, and `python scripts/bench_env.py --robots 10 --ladder`: each layer of
+the step in a loop of its own, 9 alternating repeats; 2026-12-21 16:57 UTC, load average 6.0-6.1, minima): the
+compiled call alone 15.2 µs (integrator) / 17.8 µs (unicycle), with the four output copies 17.3 / 20.0,
+`EnvCore.step` 19.5 / 22.8, `step_arrays` 20.2 / 22.6. So the compiled call by itself takes most of the 2x budget
+(1.6-1.9x the loop's step in the table's CPU column) and the Python around it, ~5 µs (the copies ~2 µs, the
+argument checks and bookkeeping of `advance` the rest; the call's own unboxing of the one StructRef and return is
+~0.4 µs), adds 0.5-1.0x. Python trimmed this round: a float32 (or strided) action array is copied into one float64
+buffer kept by the core instead of a fresh `np.ascontiguousarray` each step (the old and the new `EnvCore.advance`
+alternately in one process, CPU time, median of 15 paired differences: 1.1 µs a step). The dict form adds its
+per-agent work on top (below).
 
 Left for the kernel (kernel.py, not changed here): in its external mode `kernel.run` allocates a fresh
 `workspace(N)` and rescans the candidate pairs (`pairs_within`) on every call, and the env's observation scans
