@@ -228,7 +228,9 @@ compiled step (`EnvCore._f_step`) called in a bare loop, i.e. the env step witho
 
 {table}
 
-This table: {when}.
+This table: {when}. The two runs before it in this round (same command; step_arrays ratio, integrator N = 10 /
+1000, unicycle N = 10 / 1000): 16:43-16:45 2.31 / 1.40 / 2.30 / 1.23, 16:50-16:52 2.77 / 1.36 / 2.15 / 1.43 (load
+5.4-6.1): at this load one run's figure moves by tens of percent, and no run met the N = 10 bar.
 
 What is compared: both sides step the same scene once per control period with the same physics, audit of every
 pair (centre and swept distance), contact sensor and log rows; the kernel's loop also runs Algorithm 1 for every
@@ -266,10 +268,10 @@ of 5 alternating repeats) the compiled call alone took 31 µs, `EnvCore.advance`
 against 26 µs per control step for the kernel's loop).
 
 Where the N = 10 step goes (CPU-time column, and `python scripts/bench_env.py --robots 10 --ladder`: each layer of
-the step in a loop of its own, 9 alternating repeats; 2026-12-21 16:57 UTC, load average 6.0-6.1, minima): the
+the step in a loop of its own, 9 alternating repeats; 2026-12-21 16:54 UTC, load average 6.0-6.1, minima): the
 compiled call alone 15.2 µs (integrator) / 17.8 µs (unicycle), with the four output copies 17.3 / 20.0,
 `EnvCore.step` 19.5 / 22.8, `step_arrays` 20.2 / 22.6. So the compiled call by itself takes most of the 2x budget
-(1.6-1.9x the loop's step in the table's CPU column) and the Python around it, ~5 µs (the copies ~2 µs, the
+(1.6-1.9x the loop's step in the CPU column of this round's runs, one outlier at 2.65) and the Python around it, ~5 µs (the copies ~2 µs, the
 argument checks and bookkeeping of `advance` the rest; the call's own unboxing of the one StructRef and return is
 ~0.4 µs), adds 0.5-1.0x. Python trimmed this round: a float32 (or strided) action array is copied into one float64
 buffer kept by the core instead of a fresh `np.ascontiguousarray` each step (the old and the new `EnvCore.advance`
