@@ -1240,6 +1240,15 @@ def neighbour_list(N):
     )
 
 
+@njit(inline="always")
+def _copy_rows(dst, src):
+    """dst[:] = src for (N, 2) arrays of the same shape, as an element loop: an array-to-array slice assignment
+    makes numba compile its shape-mismatch message (string formatting, ~20 extra compiled functions and a few s
+    of the first compile, docs/performance.md "Kernel compile time")."""
+    for i in range(src.shape[0]):
+        dst[i, 0], dst[i, 1] = src[i, 0], src[i, 1]
+
+
 @njit
 def listed_pairs(p, active, radius, nl, ws):
     """pairs_within(p, active, radius, False, ws) - the same pairs and distances, in the list's order - from
@@ -1264,10 +1273,12 @@ def listed_pairs(p, active, radius, nl, ws):
         ws, cnt = pairs_within(p, active, rb, False, ws)
         if len(li) < cnt:
             li, lj = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64)
-        li[:cnt] = ws[1][:cnt]
-        lj[:cnt] = ws[2][:cnt]
-        pref[:] = p
-        aref[:] = active
+        wi, wj = ws[1], ws[2]
+        for k in range(cnt):  # element loops, not slice copies: see _copy_rows
+            li[k], lj[k] = wi[k], wj[k]
+        _copy_rows(pref, p)
+        for i in range(N):
+            aref[i] = active[i]
         ni[0], ni[1], nf[0] = cnt, 1, rb
         nl = (li, lj, pref, aref, ni, nf)
     idx, pi, pj, pd = ws
@@ -1575,7 +1586,7 @@ def run(k_end, mj_step, P, M, st, C, L):
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(P.substeps):
             write_ctrl(M.ctrl, M.act, u, cs, P.drive_unicycle)  # the held command, at the current heading
-            p_prev[:] = p
+            _copy_rows(p_prev, p)
             mj_step(M.m_addr, M.d_addr)
             fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
