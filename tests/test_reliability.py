@@ -767,7 +767,11 @@ def test_ctrl_c_is_one_line_exit_130(tmp_path):
     finally:
         p.kill()
     assert p.returncode == 130, e
-    assert "Traceback" not in e and len(e.strip().splitlines()) == 1 and "interrupted" in e
+    # a cold numba cache adds the compile notice (and, if it finished, its "compiled" line): under load the
+    # signal can land before, during or after the compile; every other line is a defect
+    lines = [ln for ln in e.strip().splitlines() if not ln.startswith("mj-saferl: compiling the kernel")]
+    lines = [ln for ln in lines if not ln.startswith("mj-saferl: kernel compiled in")]
+    assert "Traceback" not in e and len(lines) == 1 and "interrupted" in lines[0], e
     assert list(tmp_path.iterdir()) == []
 
 
