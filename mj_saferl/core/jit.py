@@ -1,11 +1,12 @@
 """The one way the compiled kernel is compiled: ``@njit``, ``@njit(inline="always")`` and ``@by_variant``.
 
-``cache=True``: numba's cache next to the sources (or in NUMBA_CACHE_DIR) so that only the first import
-after a change compiles. ``error_model="numpy"``: a float division by zero gives inf/nan, which the loop's
-finite checks report as NONFINITE, instead of raising ZeroDivisionError. Besides that, the raise paths it
-removes were what kept numba's reference-count pruning from removing about eight NRT_incref/NRT_decref
-calls per robot per control step in the per-robot loops (measured with perf on the unicycle N = 1000
-loop: 3.7 % of the loop's samples before, under 1 % after; docs/performance.md).
+``cache=True``: numba's cache next to the sources (or in NUMBA_CACHE_DIR) so that only the first import after a
+change compiles; "a change" is any change of the function's file or of a module of core/ (``_PackageCache``: numba's
+own check looks at the function's file only). ``error_model="numpy"``: a float division by zero gives inf/nan, which
+the loop's finite checks report as NONFINITE, instead of raising ZeroDivisionError. Besides that, the raise paths it
+removes were what kept numba's reference-count pruning from removing about eight NRT_incref/NRT_decref calls per
+robot per control step in the per-robot loops (measured with perf on the unicycle N = 1000 loop: 3.7 % of the loop's
+samples before, under 1 % after; docs/performance.md).
 
 ``by_variant``: compile-time specialisation. A NamedTuple class with a ``variant`` class attribute (the kernel's
 ``Params`` subclasses, one per robot model, critic form, obstacle and guard use) is a type of its own to numba, so every
@@ -20,15 +21,56 @@ the caller's constants can prune it, and the copy is what costs (docs/performanc
 from __future__ import annotations
 
 import functools
+import hashlib
+import inspect
+from pathlib import Path
 from typing import Any, Callable
 
 import numba as nb
+from numba.core.caching import FunctionCache, IndexDataCacheFile
 from numba.core.errors import NumbaTypeError
 from numba.extending import overload
 
+_CORE = Path(__file__).resolve().parent  # every compiled function may inline code of any module here
+
+
+@functools.lru_cache(maxsize=None)
+def _source_stamp(own_file: str) -> bytes:
+    """The freshness stamp of a cached function: a hash of its own file and of every module of core/, whose
+    compiled functions it may inline. numba's own stamp hashes the function's file alone, so editing, e.g.,
+    obstacles.py left the cached kernel.run (which inlines it) stale in a source tree."""
+    h = hashlib.sha256()
+    for path in sorted({Path(own_file).resolve(), *_CORE.glob("*.py")}):
+        h.update(str(path.name).encode())
+        h.update(path.read_bytes())
+    return h.digest()
+
+
+class _PackageCache(FunctionCache):
+    """numba's on-disk function cache, invalidated by any change of the sources it may depend on."""
+
+    def __init__(self, py_func):
+        super().__init__(py_func)
+        self._cache_file = IndexDataCacheFile(
+            cache_path=self._cache_path,
+            filename_base=self._impl.filename_base,
+            source_stamp=(self._cache_file._source_stamp, _source_stamp(inspect.getfile(py_func))),
+        )
+
+
+def _njit(fn=None, **options):
+    def decorate(f):
+        dispatcher = nb.njit(**{"cache": True, "error_model": "numpy", **options})(f)
+        if dispatcher._cache is not None and options.get("cache", True):
+            dispatcher._cache = _PackageCache(dispatcher.py_func)
+        return dispatcher
+
+    return decorate if fn is None else decorate(fn)
+
+
 # typed Any: the type checker sees the decorated functions as plain callables (numba's Dispatcher stubs do not
 # describe calling or indexing them)
-njit: Any = functools.partial(nb.njit, cache=True, error_model="numpy")
+njit: Any = _njit
 
 
 def by_variant(choose: Callable[[tuple], Callable]) -> Callable[[Callable], Callable]:

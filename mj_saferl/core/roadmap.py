@@ -32,9 +32,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from .jit import njit
 from .obstacles import Obstacle, _sd, _sw, pack, polygon
 
 WAYPOINT_MODES = ("none", "roadmap")  # Config.waypoints: track the goal, or the roadmap's waypoint
@@ -45,7 +45,7 @@ BAND_SLACK = 0.02  # m: a robot inside the clearance band sees along segments th
 DISC_SIDES = 8  # a disc's nodes: the vertices of its circumscribed octagon
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
     """Whether segment p -> q stays farther than its threshold from every obstacle: thr[k], or when rel
     (p is a robot) min(thr[k], d_k(p) - BAND_SLACK). lo / hi: each obstacle's bounding box grown by thr."""
@@ -63,7 +63,7 @@ def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
     return True
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _edges(kind, geo, lo, hi, thr, pts):
     """(V, V) edge lengths between the points that see each other (0 elsewhere: no edge)."""
     V = len(pts)
@@ -75,7 +75,7 @@ def _edges(kind, geo, lo, hi, thr, pts):
     return W
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, out):
     """out[i]: the waypoint of each active robot (see the module docstring); inactive rows untouched."""
     N, V = len(p), len(nodes)

@@ -12,8 +12,9 @@ neighbours. The integrator's optimum is closed-form: V*(z~) = ||z~||^2 (``integr
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
+
+from ..core.jit import njit
 
 
 def integrator_optimal_cost(start, goal) -> float:
@@ -22,7 +23,7 @@ def integrator_optimal_cost(start, goal) -> float:
     return float(d @ d)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(error_model="python", inline="always")
 def _running(x, y, th, d):
     """||z~||^2 at (x, y, th) relative to the goal, d = ||(x, y)||, with the bearing heading."""
     cd, sd = -x / d, -y / d
@@ -30,7 +31,7 @@ def _running(x, y, th, d):
     return x * x + y * y + c * c + s * s
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _rollout(u, k0, x, y, th, goal_radius, hold, dt, X):
     """Cost from piece k0 on (state (x, y, th) at its start) of the controls u (2 K,) = (v_0, w_0, v_1, ...), each
     held for ``hold`` Euler steps of dt; integration stops inside goal_radius (the step that enters counts in
@@ -67,13 +68,13 @@ def _rollout(u, k0, x, y, th, goal_radius, hold, dt, X):
     return J
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _unicycle_cost(u, x0, y0, th0, goal_radius, hold, dt):
     """Cost of the control sequence u from (x0, y0, th0) relative to the goal (see _rollout)."""
     return _rollout(u, 0, x0, y0, th0, goal_radius, hold, dt, np.zeros((0, 4)))
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _unicycle_grad(u, x0, y0, th0, goal_radius, hold, dt, h):
     """(cost, central-difference gradient) of _unicycle_cost. A perturbation of piece k changes nothing before
     it, so each difference re-simulates from the stored state at piece k only; pieces after the arrival have
