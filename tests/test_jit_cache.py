@@ -25,7 +25,9 @@ print(sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values()))
 def _probe(root: Path) -> tuple[int, int]:
     env = {**os.environ, "PYTHONPATH": str(root), "NUMBA_CACHE_DIR": str(root / "cache")}
     # cwd: python -c puts it first on sys.path; the copy must be what is imported
-    out = subprocess.run([sys.executable, "-c", PROBE % str(root)], env=env, cwd=root, capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE % str(root)], env=env, cwd=root, capture_output=True, text=True, check=True
+    )
     assert out.stderr.strip() == "", out.stderr
     hits, misses = map(int, out.stdout.split())
     return hits, misses
