@@ -6,7 +6,9 @@ own check looks at the function's file only). ``error_model="numpy"``: a float d
 the loop's finite checks report as NONFINITE, instead of raising ZeroDivisionError. Besides that, the raise paths it
 removes were what kept numba's reference-count pruning from removing about eight NRT_incref/NRT_decref calls per
 robot per control step in the per-robot loops (measured with perf on the unicycle N = 1000 loop: 3.7 % of the loop's
-samples before, under 1 % after; docs/performance.md).
+samples before, under 1 % after; docs/performance.md). ``no_cfunc_wrapper=True``: numba would also build a C-callable
+wrapper of every compiled function (for ``cfunc``-style calls and first-class function values, which nothing here
+uses); skipping it is one function less per dispatcher and overload to lower, optimise and emit in the first compile.
 
 ``by_variant``: compile-time specialisation. A NamedTuple class with a ``variant`` class attribute (the kernel's
 ``Params`` subclasses, one per robot model, critic form, obstacle and guard use) is a type of its own to numba, so every
@@ -60,7 +62,7 @@ class _PackageCache(FunctionCache):
 
 def _njit(fn=None, **options):
     def decorate(f):
-        dispatcher = nb.njit(**{"cache": True, "error_model": "numpy", **options})(f)
+        dispatcher = nb.njit(**{"cache": True, "error_model": "numpy", "no_cfunc_wrapper": True, **options})(f)
         if dispatcher._cache is not None and options.get("cache", True):
             dispatcher._cache = _PackageCache(dispatcher.py_func)
         return dispatcher
@@ -71,6 +73,9 @@ def _njit(fn=None, **options):
 # typed Any: the type checker sees the decorated functions as plain callables (numba's Dispatcher stubs do not
 # describe calling or indexing them)
 njit: Any = _njit
+
+
+_OVERLOAD_OPTIONS: Any = {"error_model": "numpy", "no_cfunc_wrapper": True}  # (numba's stub types omit the latter)
 
 
 def by_variant(choose: Callable[[tuple], Callable]) -> Callable[[Callable], Callable]:
@@ -89,7 +94,7 @@ def by_variant(choose: Callable[[tuple], Callable]) -> Callable[[Callable], Call
                 )
             return choose(variant)
 
-        overload(fn, jit_options={"error_model": "numpy"}, strict=False)(typing)
+        overload(fn, jit_options=_OVERLOAD_OPTIONS, strict=False)(typing)
         return fn
 
     return decorate
