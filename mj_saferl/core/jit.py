@@ -1,4 +1,4 @@
-"""The one way the compiled kernel is compiled: ``@njit``, ``@njit(inline="always")`` and ``@by_variant``.
+"""How the compiled kernel is compiled: ``@njit``, ``@njit(inline="always")``, ``@by_variant``, ``@compiled_only``.
 
 ``cache=True``: numba's cache next to the sources (or in NUMBA_CACHE_DIR) so that only the first import after a
 change compiles; "a change" is any change of the function's file or of a module of core/ (``_PackageCache``: numba's
@@ -98,6 +98,20 @@ def by_variant(choose: Callable[[tuple], Callable]) -> Callable[[Callable], Call
         return fn
 
     return decorate
+
+
+def compiled_only(fn: Callable) -> Callable:
+    """Decorator of a function that only compiled code calls: numba compiles ``fn`` there (``njit``'s error model,
+    once per argument types; it becomes part of its caller, which numba's cache stores) without the CPython wrapper
+    a dispatcher builds, whose unboxing of every NamedTuple argument (Params alone holds ~20 arrays) is lowered,
+    optimised and emitted in the first compile for nothing. A Python call raises TypeError."""
+
+    @functools.wraps(fn)
+    def stub(*args, **kwargs):
+        raise TypeError(f"{fn.__module__}.{fn.__name__} runs in compiled code only")
+
+    overload(stub, jit_options=_OVERLOAD_OPTIONS, strict=False)(lambda *args: fn)
+    return stub
 
 
 def entry_point(dispatcher, *args):

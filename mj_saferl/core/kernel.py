@@ -29,7 +29,7 @@ import numpy as np
 
 from . import guard_step as _gs
 from . import obstacles as _ob
-from .jit import by_variant, njit
+from .jit import by_variant, compiled_only, njit
 
 DENSE_MAX = 64
 
@@ -1043,7 +1043,7 @@ def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
     return cnt
 
 
-@njit
+@compiled_only
 def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
     """Every pair once: each robot against the rest of its cell and the 4 cells ahead of it
     ((x, y+1), (x+1, y-1..y+1)); returns the count."""
@@ -1385,7 +1385,7 @@ def read_and_arrive(P, M, st, C):
     return _read_and_arrive(P, M, st, C, np.empty((len(M.qx), 2)))
 
 
-@njit
+@compiled_only
 def _read_and_arrive(P, M, st, C, cs):
     """read_and_arrive, also writing cs (N, 2) = cos, sin of st.th (the loop's, for the whole physics step)."""
     if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th, cs):
@@ -1435,7 +1435,7 @@ def write_ctrl(ctrl, act, u, cs, drive_unicycle):
             ctrl[act[i, 1]] = u[i, 1]
 
 
-@njit
+@compiled_only
 def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
     the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
