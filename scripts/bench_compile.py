@@ -3,12 +3,17 @@
     NUMBA_CACHE_DIR=$(mktemp -d) .venv/bin/python scripts/bench_compile.py     # cold: an empty cache
     NUMBA_CACHE_DIR=<the same dir> .venv/bin/python scripts/bench_compile.py   # warm: loads numba's cache
     ... scripts/bench_compile.py --dynamics unicycle --method critic-sat       # another kernel specialisation
+    ... scripts/bench_compile.py --stages                                      # + CPU per numba stage and library
 
 Runs ``mj_saferl.run_episode`` of 10 robots for 1 s and prints the process's wall and CPU time, the outermost
 compiles (a function compiled inside another's compile counts in the outer one) with their wall and CPU time,
 the functions with the most CPU of their own (a compile minus the compiles it triggered; ``inline="always"``
 helpers count in their caller), the number of specialisations per function, and numba's own timers of
-``kernel.run`` (``llvm_lock``: the LLVM part). Numbers in docs/performance.md ("Kernel compile time").
+``kernel.run`` (``llvm_lock``: the LLVM part). ``--stages`` also times numba's stages (its typing, lowering, LLVM
+function and module passes, machine code emission, ...: the CPU each took minus the stages nested in it) and the LLVM
+work per compiled library (a library holds a function and a copy of everything it calls that is not inlined at the
+IR level, so a callee's code is optimised and emitted again in every caller). Numbers in docs/performance.md
+("Kernel compile time").
 """
 
 from __future__ import annotations
@@ -50,11 +55,71 @@ class _Listener(event.Listener):
             )
 
 
+STAGE_CPU: dict = defaultdict(float)  # stage -> CPU s of its own (nested stages excluded)
+STAGE_CALLS: Counter = Counter()
+LIBRARY_CPU: dict = defaultdict(lambda: defaultdict(float))  # library name -> LLVM stage -> CPU s
+_NESTED: list = []  # CPU taken by the stages nested in each open one
+
+
+def _time_stage(owner, name: str, stage: str, per_library: bool = False) -> None:
+    """Wrap owner.name so that its CPU time (minus that of the wrapped stages it calls) counts as stage."""
+    orig = getattr(owner, name)
+
+    def timed(*args, **kwargs):
+        c0 = time.process_time()
+        _NESTED.append(0.0)
+        try:
+            return orig(*args, **kwargs)
+        finally:
+            nested = _NESTED.pop()
+            cpu = time.process_time() - c0
+            STAGE_CPU[stage] += cpu - nested
+            STAGE_CALLS[stage] += 1
+            if _NESTED:
+                _NESTED[-1] += cpu
+            if per_library:
+                LIBRARY_CPU[args[0].name][stage] += cpu - nested
+
+    setattr(owner, name, timed)
+
+
+def _time_stages() -> None:
+    from numba.core import base, caching, codegen, compiler, typed_passes, untyped_passes
+
+    _time_stage(compiler, "compile_extra", "compiler pipeline (untyped passes, rest)")
+    _time_stage(untyped_passes.InlineInlinables, "run_pass", "inline='always' (numba IR)")
+    _time_stage(typed_passes.NopythonTypeInference, "run_pass", "typing")
+    _time_stage(typed_passes.NativeLowering, "run_pass", "lowering (numba IR -> LLVM IR)")
+    _time_stage(codegen.CPUCodeLibrary, "add_ir_module", "LLVM IR parse, verify, link")
+    _time_stage(codegen.CPUCodeLibrary, "_optimize_functions", "LLVM function passes", True)
+    _time_stage(codegen.CPUCodeLibrary, "_optimize_final_module", "LLVM module passes", True)
+    _time_stage(codegen.JITCodeLibrary, "_finalize_specific", "LLVM machine code", True)
+    _time_stage(codegen.CPUCodeLibrary, "finalize", "LLVM finalize (rest)", True)
+    _time_stage(caching.Cache, "save_overload", "cache save")
+    _time_stage(caching.Cache, "load_overload", "cache load")
+    _time_stage(base.BaseContext, "refresh", "target refresh")
+
+
+def _print_stages() -> None:
+    print("stages (own CPU s, calls):")
+    for stage, cpu in sorted(STAGE_CPU.items(), key=lambda kv: -kv[1]):
+        print(f"  {stage:42s} {cpu:6.1f}  {STAGE_CALLS[stage]:5d}")
+    print(f"  {'sum':42s} {sum(STAGE_CPU.values()):6.1f}")
+    llvm = sorted(LIBRARY_CPU.items(), key=lambda kv: -sum(kv[1].values()))
+    print(f"LLVM CPU s per library ({len(llvm)} libraries; module passes, machine code, function passes):")
+    for lib, d in llvm[:12]:
+        mod, mc, fn = d["LLVM module passes"], d["LLVM machine code"], d["LLVM function passes"]
+        print(f"  {sum(d.values()):5.1f}  {mod:4.1f} {mc:4.1f} {fn:4.1f}  {lib[:90]}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dynamics", default="integrator")
     ap.add_argument("--method", default="critic")
+    ap.add_argument("--stages", action="store_true", help="also time numba's stages and the LLVM work per library")
     a = ap.parse_args()
+    if a.stages:
+        _time_stages()
     event.register("numba:compile", _Listener())
     import mj_saferl
     from mj_saferl.core import kernel
@@ -79,6 +144,8 @@ def main() -> None:
     for sig in kernel.run.signatures:
         timers = (kernel.run.get_metadata(sig) or {}).get("timers", {})  # None when loaded from the cache
         print("kernel.run timers (s):", {k: round(v, 1) for k, v in timers.items()})
+    if a.stages:
+        _print_stages()
 
 
 if __name__ == "__main__":

@@ -10,9 +10,10 @@ from __future__ import annotations
 import sys
 import time
 
-# the first compile of kernel.run for one configuration variant (the default one: 35.9 s of CPU, which is the wall
-# time on an idle core; docs/performance.md "Kernel compile time"): the figure the notice prints
-COMPILE_ESTIMATE_S = 40
+# the first compile of kernel.run for one configuration variant on an idle core (the default one: ~0.6-0.8x the
+# 41.6 s of round 4, measured against it alternately under load; docs/performance.md "Kernel compile time"): the
+# figure the notice prints
+COMPILE_ESTIMATE_S = 30
 
 
 def _cached(dispatcher, sig) -> bool | None:
