@@ -15,14 +15,14 @@ GROUPS = [kernel.Params, kernel.MjViews, kernel.RobotState, kernel.Counters, ker
 
 
 def _attributes_read_in_jitted_functions() -> set[str]:
-    """Attributes read in the @njit functions and in the closures that the per-variant factories (``*_variant``,
+    """Attributes read in the @njit / @compiled_only functions and in the closures that the per-variant factories (``*_variant``,
     ``*_for``: numba compiles what they return) define."""
     tree = ast.parse(inspect.getsource(kernel))
     read = set()
     for node in tree.body:
         if not isinstance(node, ast.FunctionDef):
             continue
-        if any("njit" in ast.unparse(d) for d in node.decorator_list):
+        if any(("njit" in ast.unparse(d) or "compiled_only" in ast.unparse(d)) for d in node.decorator_list):
             compiled = [node]
         elif node.name.endswith(("_variant", "_for")):
             compiled = [sub for sub in ast.walk(node) if isinstance(sub, ast.FunctionDef) and sub is not node]
