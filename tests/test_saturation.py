@@ -509,3 +509,60 @@ def test_the_roundabout_at_obstacles_takes_the_goals_side_and_keeps_dV_dt():
         assert (
             np.isclose(gV[i] @ u[i], gV[i] @ common[i], rtol=1e-12, atol=1e-12) and np.linalg.norm(u[i]) <= 1.0 + 1e-12
         )
+
+
+def all_pairs(p):
+    """Every pair of the team as critic_step's candidate list (pi, pj, pd, cnt)."""
+    i, j = np.triu_indices(len(p), 1)
+    return i, j, np.linalg.norm(p[i] - p[j], axis=1), len(i)
+
+
+def test_anticipation_turns_a_predicted_conflict_right_at_unchanged_speed():
+    """steer2 (critic-sat's anticipation, integrator): a head-on pair 0.8 m apart closing at 2 m/s, predicted to
+    meet in 0.4 s with miss 0 < D = 0.2 m, both turn right (clockwise) by D / (2 ||u|| t) = 0.25 rad at their speed;
+    a receding pair, a pair that misses by more than D, a robot on which (10) acts (gV != 0) and a pair beyond R are
+    left alone, and the turn is capped at STEER_MAX."""
+    p = np.array([[-0.4, 0.0], [0.4, 0.0]])
+    u = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    out = u.copy()
+    K.steer2(p, np.ones(2, bool), *all_pairs(p), 1.0, 0.2, np.zeros((2, 2)), out)
+    b = 0.2 / (2 * 1.0 * 0.4)
+    np.testing.assert_allclose(out, [[np.cos(b), -np.sin(b)], [-np.cos(b), np.sin(b)]], rtol=1e-12)
+    for q, v, gV, R in (
+        (p, -u, np.zeros((2, 2)), 1.0),  # receding
+        (p + [[0.0, 0.25], [0.0, 0.0]], u, np.zeros((2, 2)), 1.0),  # misses by 0.25 m > D
+        (p, u, np.array([[0.0, 0.0], [3.0, 0.0]]), 1.0),  # (10) acts on robot 1: only robot 0 turns
+        (p * 2, u, np.zeros((2, 2)), 1.0),  # 1.6 m apart: not sensed within R
+    ):
+        out = v.copy()
+        K.steer2(q, np.ones(2, bool), *all_pairs(q), R, 0.2, gV, out)
+        if gV.any():
+            np.testing.assert_allclose(out[0], [np.cos(b), -np.sin(b)], rtol=1e-12)
+            np.testing.assert_array_equal(out[1], v[1])
+        else:
+            np.testing.assert_array_equal(out, v)
+    q = np.array([[-0.04, 0.0], [0.04, 0.0]]) * 3  # 0.24 m apart, meeting in 0.12 s: 0.83 rad, capped
+    out = u.copy()
+    K.steer2(q, np.ones(2, bool), *all_pairs(q), 1.0, 0.2, np.zeros((2, 2)), out)
+    np.testing.assert_allclose(out[0], [np.cos(K.STEER_MAX), -np.sin(K.STEER_MAX)], rtol=1e-12)
+
+
+def test_anticipation_keeps_speeds_and_the_total_potential_derivative(rng):
+    """On random teams: steer2 changes directions only (every ||u_i|| as before) and only of robots with
+    dV_ii/dp_i = 0, so sum_i dV_ii/dp_i . u_i (the derivative of the total potential (10), R_rep = 0.2 m) is
+    unchanged exactly."""
+    turned = 0
+    for trial in range(20):
+        N = int(rng.integers(3, 12))
+        p = random_team(rng, N)
+        _, G = potential_and_gradient(p, 0.2, 0.1)
+        u = rng.normal(size=(N, 2))
+        u /= np.maximum(1.0, np.linalg.norm(u, axis=1))[:, None]
+        out = u.copy()
+        K.steer2(p, np.ones(N, bool), *all_pairs(p), 1.0, 0.2, G, out)
+        moved = np.any(out != u, axis=1)
+        turned += moved.sum()
+        assert not np.any(moved & np.any(G != 0, axis=1))
+        np.testing.assert_allclose(np.linalg.norm(out, axis=1), np.linalg.norm(u, axis=1), rtol=1e-12)
+        assert np.einsum("ij,ij->", G, out) == np.einsum("ij,ij->", G, u)
+    assert turned > 10

@@ -49,6 +49,8 @@ OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
+STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
+STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
 ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
@@ -733,6 +735,46 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
 
 
 @njit
+def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
+    """critic-sat's anticipation (integrator, no obstacles): each robot on which no repulsion acts (gV_i = 0: no
+    neighbour within R_rep) and whose closest approach to a sensed neighbour j (within R), predicted from the two
+    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i clockwise (the
+    roundabout's sense: both robots of a pair turn right) at unchanged speed, by
+    beta_i = sum_j (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
+    over the time t_ij to the closest approach), at most STEER_MAX. Only robots with gV_i = 0 change, so
+    sum_i dV_ii/dp_i . u_i, the derivative of the total potential (10), is exactly that of the saturated (21)
+    with the roundabout. pi, pj, pd, cnt: the sensed candidate pairs (critic_step's); u is changed in place."""
+    N = u.shape[0]
+    beta = np.zeros(N)
+    for k in range(cnt):
+        i, j = pi[k], pj[k]
+        if pd[k] > R or not (active[i] and active[j]):
+            continue
+        dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        vx, vy = u[j, 0] - u[i, 0], u[j, 1] - u[i, 1]
+        vv = vx * vx + vy * vy
+        if vv == 0.0:
+            continue
+        tc = -(dx * vx + dy * vy) / vv
+        if tc <= 0.0 or tc > STEER_HORIZON:
+            continue
+        mx, my = dx + tc * vx, dy + tc * vy
+        miss = np.sqrt(mx * mx + my * my)
+        if miss >= D:
+            continue
+        for a in (i, j):
+            sp = np.sqrt(u[a, 0] * u[a, 0] + u[a, 1] * u[a, 1])
+            if sp > 0.0:
+                beta[a] += (D - miss) / (2.0 * sp * tc)
+    for i in range(N):
+        if beta[i] == 0.0 or gV[i, 0] != 0.0 or gV[i, 1] != 0.0:
+            continue
+        b = min(beta[i], STEER_MAX)
+        c, sn = np.cos(b), np.sin(b)
+        u[i, 0], u[i, 1] = c * u[i, 0] + sn * u[i, 1], -sn * u[i, 0] + c * u[i, 1]
+
+
+@njit
 def obstacle_sense2(W, p, active, gV, z6, R, kind, geo, safe, origin, h, gx, gy, start, items, lam, k, u):
     """The integrator's roundabout at obstacles: where the sensed obstacles' part G_o of G = dV_ii/dp dominates
     (|G_o| >= |G - G_o|) and the common sense of the gyroscopic term, -k J G, points away from the side of the
@@ -1174,6 +1216,8 @@ def _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
+    if not obstacles and model == INTEGRATOR and sat and rot:  # anticipation (docs/saturation.md, round 5)
+        steer2(p, active, pi, pj, pd, cnt, P.R, P.R_rep, st.gV, st.u)
     if obstacles and model == INTEGRATOR and sat and rot:  # the roundabout's sense
         obstacle_sense2(
             st.W,
