@@ -162,3 +162,26 @@ def test_an_env_refuses_waypoints_in_one_line():
 
     with pytest.raises(ConfigError, match="waypoints: got 'roadmap', expected 'none' in an env"):
         envs.parallel_env(scenario="doorway", waypoints="roadmap", vmax=1.0)
+
+
+def test_robots_going_opposite_ways_round_a_box_take_opposite_sides_keep_right():
+    # a square between two robots swapping ends along its axis: both ways round are equally long; with the
+    # passing side each takes the one on its right (robot 0 heading +x: y < 0; robot 1 heading -x: y > 0)
+    box = (ob.Obstacle("box", centre=(0.0, 0.0), half_sizes=(1.0, 1.0)),)
+    starts, goals = np.array([[-3.0, 0.0], [3.0, 0.0]]), np.array([[3.0, 0.0], [-3.0, 0.0]])
+    rm = Roadmap(box, np.array([0.1]), goals, 0.1)
+    for i, side in ((0, -1.0), (1, 1.0)):
+        path = rm.path(starts[i], i)
+        assert np.all(path[1:-1, 1] * side > 1.0)  # every node of it on the robot's right of the axis
+    # a start 0.15 m left of the axis (the left way shorter by ~0.15 m): still the right way
+    path = rm.path(np.array([-3.0, 0.15]), 0)
+    assert np.all(path[1:-1, 1] < -1.0)
+    # without the area term the costs are the path lengths: the two ways round tie (robot 0's cost-to-go from the
+    # corners before the box, above and below its axis); with it, above costs more than the length, below less
+    flat = Roadmap(box, np.array([0.1]), goals, 0.1, keep_right=0.0)
+    up = int(np.argmin(np.linalg.norm(rm.nodes - (-1.25, 1.25), axis=1)))
+    down = int(np.argmin(np.linalg.norm(rm.nodes - (-1.25, -1.25), axis=1)))
+    assert flat.D[0, up] == pytest.approx(flat.D[0, down]) == pytest.approx(2.5 + np.hypot(1.75, 1.25))
+    assert rm.D[0, up] > flat.D[0, up] + 0.02 and rm.D[0, down] < flat.D[0, down] - 0.02
+    with pytest.raises(ValueError, match="keep_right: got -1"):
+        Roadmap(box, np.array([0.1]), goals, 0.1, keep_right=-1.0)

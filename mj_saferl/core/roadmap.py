@@ -13,11 +13,18 @@ obstacle counterpart). RVO2's own examples give their agents a roadmap for exact
   barrier (measured: unicycles stalled 0.5 m short of nodes 0.25 m from a face with R_o = R = 1 m).
 - **Edges**: two points *see* each other when the straight segment between them stays farther than
   r_o + clearance from every obstacle surface (the exact swept distance of the audit); an edge's cost is
-  its length. Dijkstra from every robot's goal gives D[i, j], the shortest collision-free path length from
-  node j to goal i (built once, O(V^2 M) visibility tests).
+  its length. Dijkstra from every robot's goal gives D[i, j], the cheapest collision-free path from node j to
+  goal i (built once, O(V^2 M) visibility tests).
+- **Passing side** (``KEEP_RIGHT``): a path's cost is its length plus KEEP_RIGHT x the signed area it encloses
+  with the straight line from the goal back to where it starts, positive when it runs left of that line (the
+  leg a -> b adds -KEEP_RIGHT cross(a - g, b - g) / 2, so the costs stay additive and Dijkstra applies, per
+  robot on directed edges). Among near-equal ways round an obstacle a robot takes the one on its right, and
+  two robots going opposite ways take opposite ones: in ``blocks`` the four groups' shortest paths through
+  the centre are two exact ties (mirror images about each group's diagonal), which left head-on pairs
+  stalled at an inner corner of a block; with the area term the groups circle the centre counter-clockwise.
 - **Waypoint** (every control step, every active robot at p): its final goal if it sees it, else the node j
-  it sees minimising |p - n_j| + D[i, j] -- the first vertex of the shortest roadmap path from p (a robot
-  sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond r_o, so that it turns to the next
+  it sees minimising the cost of the leg p -> n_j plus D[i, j] -- the first vertex of the cheapest roadmap path
+  from p (a robot sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond r_o, so that it turns to the next
   node before it reaches a corner's; it skips a node it stands on). The
   controller then tracks this waypoint as its z_g (the paper's z~ is the error to the current waypoint);
   arrival, removal and the episode's success still count the final goal only. A robot pushed into the
@@ -43,6 +50,11 @@ NODE_FACTOR = 1.5  # nodes sit at least NODE_FACTOR x clearance beyond r_o (the 
 ROBOT_FACTOR = 0.5  # a robot's segments keep ROBOT_FACTOR x clearance beyond r_o
 BAND_SLACK = 0.02  # m: a robot inside the clearance band sees along segments this much closer
 DISC_SIDES = 8  # a disc's nodes: the vertices of its circumscribed octagon
+# the passing side: a path's cost is its length plus KEEP_RIGHT (1/m) x the signed area (m^2) it encloses with the
+# straight line back from the goal, positive when it runs left of that line (each leg a -> b adds KEEP_RIGHT x
+# cross(a - g, b - g) / 2 with the sign turned, at least EDGE_FLOOR x its length)
+KEEP_RIGHT = 0.02
+EDGE_FLOOR = 0.25
 
 
 @nb.njit(cache=True)
@@ -76,8 +88,16 @@ def _edges(kind, geo, lo, hi, thr, pts):
 
 
 @nb.njit(cache=True)
-def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, out):
-    """out[i]: the waypoint of each active robot (see the module docstring); inactive rows untouched."""
+def _leg(px, py, qx, qy, gx, gy, length, keep):
+    """The cost of the leg p -> q of a path to the goal g: its length plus the passing side's area term."""
+    left = -((px - gx) * (qy - gy) - (py - gy) * (qx - gx)) / 2  # > 0: p -> q runs left of the line g -> p
+    return max(length + keep * left, EDGE_FLOOR * length)
+
+
+@nb.njit(cache=True)
+def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, keep, out):
+    """out[i]: the waypoint of each active robot (see the module docstring); inactive rows untouched.
+    keep: KEEP_RIGHT (0: the shortest path)."""
     N, V = len(p), len(nodes)
     for i in range(N):
         if not active[i]:
@@ -89,13 +109,26 @@ def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, out):
         cost = np.empty(V)
         for j in range(V):
             dj = math.hypot(nodes[j, 0] - px, nodes[j, 1] - py)
-            cost[j] = dj + D[i, j] if dj >= 1e-6 else np.inf  # skip a node the robot stands on
+            cj = dj if keep == 0.0 else _leg(px, py, nodes[j, 0], nodes[j, 1], goals[i, 0], goals[i, 1], dj, keep)
+            cost[j] = cj + D[i, j] if dj >= 1e-6 else np.inf  # skip a node the robot stands on
         for j in np.argsort(cost):  # the cheapest node it sees: test in order of cost, stop at the first
             if not np.isfinite(cost[j]):
                 break
             if _sees(kind, geo, lo, hi, thr, True, px, py, nodes[j, 0], nodes[j, 1]):
                 out[i, 0], out[i, 1] = nodes[j, 0], nodes[j, 1]
                 break
+
+
+@nb.njit(cache=True)
+def _directed(W, pts, g, keep):
+    """(K, K) directed leg costs (_leg) of the edges of W (lengths, 0: none) among pts (K, 2), for goal g."""
+    K = len(pts)
+    out = np.zeros((K, K))
+    for a in range(K):
+        for b in range(K):
+            if W[a, b] > 0.0:
+                out[a, b] = _leg(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], g[0], g[1], W[a, b], keep)
+    return out
 
 
 class Roadmap:
@@ -112,6 +145,7 @@ class Roadmap:
         goals: np.ndarray,
         clearance: float = DEFAULT_CLEARANCE,
         node_distance: float = 0.0,
+        keep_right: float = KEEP_RIGHT,
     ):
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
@@ -125,6 +159,9 @@ class Roadmap:
         self.thr = self.safe + clearance
         self.thr_robot = self.safe + ROBOT_FACTOR * clearance
         self.clearance, self.node_distance = float(clearance), float(node_distance)
+        if not (math.isfinite(keep_right) and keep_right >= 0):
+            raise ValueError(f"keep_right: got {keep_right!r}, expected a finite number >= 0 (1/m)")
+        self.keep_right = float(keep_right)
         self.goals = np.array(goals, dtype=float, order="C")  # a copy: the final goals, never steered
         M, N = len(self.kind), len(self.goals)
         self.lo, self.hi = np.zeros((M, 2)), np.zeros((M, 2))
@@ -150,8 +187,15 @@ class Roadmap:
         pts = np.ascontiguousarray(np.vstack([self.nodes, self.goals]))
         W = _edges(self.kind, self.geo, self.lo, self.hi, self.thr, pts)
         W[V:, V:] = 0.0  # goals are ends, not corners: no goal-to-goal shortcuts
-        dist = dijkstra(csr_matrix(W), directed=False, indices=np.arange(V, V + N))  # (N, V + N)
-        self.D = np.ascontiguousarray(dist[:, :V])
+        if self.keep_right == 0.0:
+            dist = dijkstra(csr_matrix(W), directed=False, indices=np.arange(V, V + N))  # (N, V + N)
+            self.D = np.ascontiguousarray(dist[:, :V])
+        else:  # each robot's own directed costs (the area term depends on its goal), Dijkstra from its goal
+            self.D = np.empty((N, V))
+            for i in range(N):
+                idx = np.r_[np.arange(V), V + i]
+                Wi = _directed(W[np.ix_(idx, idx)], pts[idx], self.goals[i], self.keep_right)
+                self.D[i] = dijkstra(csr_matrix(Wi.T), directed=True, indices=V)[:V]  # (transposed: to the goal)
         self.edges = int(np.count_nonzero(W[:V, :V])) // 2
 
     def waypoints(self, p: np.ndarray, active: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -167,6 +211,7 @@ class Roadmap:
             self.goals,
             np.ascontiguousarray(p, dtype=float),
             np.asarray(active, dtype=bool),
+            self.keep_right,
             out,
         )
         return out
