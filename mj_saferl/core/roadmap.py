@@ -21,7 +21,7 @@ obstacle counterpart). RVO2's own examples give their agents a roadmap for exact
   robot on directed edges). Among near-equal ways round an obstacle a robot takes the one on its right, and
   two robots going opposite ways take opposite ones: in ``blocks`` the four groups' shortest paths through
   the centre are two exact ties (mirror images about each group's diagonal), which left head-on pairs
-  stalled at an inner corner of a block; with the area term the groups circle the centre counter-clockwise.
+  stalled at an inner corner of a block; with the area term each group takes the way on its right.
 - **Waypoint** (every control step, every active robot at p): its final goal if it sees it, else the node j
   it sees minimising the cost of the leg p -> n_j plus D[i, j] -- the first vertex of the cheapest roadmap path
   from p (a robot sees along segments that keep ``ROBOT_FACTOR`` x clearance beyond r_o, so that it turns to the next
