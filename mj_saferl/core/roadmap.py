@@ -39,9 +39,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from .jit import njit
 from .obstacles import Obstacle, _sd, _sw, pack, polygon
 
 WAYPOINT_MODES = ("none", "roadmap")  # Config.waypoints: track the goal, or the roadmap's waypoint
@@ -57,7 +57,7 @@ KEEP_RIGHT = 0.02
 EDGE_FLOOR = 0.25
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
     """Whether segment p -> q stays farther than its threshold from every obstacle: thr[k], or when rel
     (p is a robot) min(thr[k], d_k(p) - BAND_SLACK). lo / hi: each obstacle's bounding box grown by thr."""
@@ -75,7 +75,7 @@ def _sees(kind, geo, lo, hi, thr, rel, px, py, qx, qy):
     return True
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _edges(kind, geo, lo, hi, thr, pts):
     """(V, V) edge lengths between the points that see each other (0 elsewhere: no edge)."""
     V = len(pts)
@@ -87,14 +87,14 @@ def _edges(kind, geo, lo, hi, thr, pts):
     return W
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _leg(px, py, qx, qy, gx, gy, length, keep):
     """The cost of the leg p -> q of a path to the goal g: its length plus the passing side's area term."""
     left = -((px - gx) * (qy - gy) - (py - gy) * (qx - gx)) / 2  # > 0: p -> q runs left of the line g -> p
     return max(length + keep * left, EDGE_FLOOR * length)
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, keep, out):
     """out[i]: the waypoint of each active robot (see the module docstring); inactive rows untouched.
     keep: KEEP_RIGHT (0: the shortest path)."""
@@ -119,7 +119,7 @@ def _waypoints(kind, geo, lo, hi, thr, nodes, D, goals, p, active, keep, out):
                 break
 
 
-@nb.njit(cache=True)
+@njit(error_model="python")
 def _directed(W, pts, g, keep):
     """(K, K) directed leg costs (_leg) of the edges of W (lengths, 0: none) among pts (K, 2), for goal g."""
     K = len(pts)
