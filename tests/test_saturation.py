@@ -7,6 +7,7 @@ from scipy.integrate import quad
 
 from mj_saferl.core import kernel as K
 from mj_saferl.core.potential import potential_and_gradient
+from mj_saferl.methods import CRITIC_SAT_DEFAULTS
 
 ALPHA, F, MARGIN = 2.0, 0.1, 0.25
 PAPER = K.params(alpha=ALPHA, F=F, stabiliser=True, margin=MARGIN)  # the unsaturated terms' constants
@@ -398,7 +399,8 @@ def test_unicycle_roundabout_drives_round_a_neighbour_its_goal_lies_behind():
     a, b = np.triu_indices(4)
     W[0] = 5.0 * (a == b)  # sqrt(q) ||z~||^2, q = 25
     p, goal, nbr = np.zeros(2), np.array([4.0, 0.0]), np.array([0.22, 0.0])
-    G = potential_and_gradient(np.array([p, nbr]), 0.3, 0.1)[1][0]  # critic-sat's range of (10) for unicycles
+    R_rep = CRITIC_SAT_DEFAULTS["unicycle"]["repulsion_radius"]  # critic-sat's range of (10) for unicycles
+    G = potential_and_gradient(np.array([p, nbr]), R_rep, 0.1)[1][0]
     assert G[0] > 10.0 and G[1] == 0.0  # the neighbour dead ahead of the goal direction
 
     def command(th, k, goal=goal):
@@ -417,6 +419,49 @@ def test_unicycle_roundabout_drives_round_a_neighbour_its_goal_lies_behind():
     for th, goal_ in ((-(edge - 0.02), goal), (-np.pi / 3, goal), (np.pi / 2, goal), (-np.pi / 2, -goal)):
         # heading into G beyond the slack / 30 deg into G / along the left tangent / goal away from it: no drive
         assert command(th, 2.0, goal_)[0][0] == command(th, 0.0, goal_)[0][0]
+
+
+def test_unicycle_mirror_pair_abeam_the_reversed_one_yields():
+    """The slide measured on N = 50 crossing seed 100 (tuning seeds, R_rep = 0.5 m, round 5): an eastbound and a
+    northbound unicycle, mirror images in the diagonal, side by side 0.24 m apart heading along it. Each one's
+    turn holds the other abeam (the eastbound one, whose goal lies beyond the neighbour on its right, turns with the
+    reversed sense, rotation_side < 0), so both slid on at 1 m/s for 8 s. The yield: the reversed one slows by
+    ROT_YIELD_V x |side| while the neighbour is within ROT_ABEAM of its beam; the other's command, both turn rates
+    and the sign of every v h . G are unchanged, and nothing yields with the neighbour ahead."""
+    W = np.zeros((1, 10))
+    a, b = np.triu_indices(4)
+    W[0] = 5.0 * (a == b)  # sqrt(q) ||z~||^2, q = 25
+    R_rep = CRITIC_SAT_DEFAULTS["unicycle"]["repulsion_radius"]
+    th, n = np.pi / 4, np.array([-1.0, 1.0]) / np.sqrt(2.0)  # heading along the diagonal; its left normal
+    pA, pB = 0.12 * n, -0.12 * n  # A (eastbound) on the left of the line, B (northbound) on its right
+    gA, gB = np.array([20.0, pA[1]]), np.array([pB[0], 20.0])  # B and its goal: A's mirror images
+    G = potential_and_gradient(np.array([pA, pB]), R_rep, 0.1)[1]
+    C, S = np.cos(th), np.sin(th)
+
+    def command(p, goal, G_, k, heading=(C, S)):
+        C_, S_ = heading
+        bearing = (goal - p) / np.linalg.norm(goal - p)
+        z = (p[0] - goal[0], p[1] - goal[1], C_ - bearing[0], S_ - bearing[1], C_, S_)
+        d = -np.array(K._grad4(W, 0, *z[:4])[:2])  # the critic's goal direction
+        return np.array(K._control4_sat(W, 0, *z, *G_, 1.0, 4.0, k)), K.rotation_side(*d, *G_)
+
+    (vA0, wA0), _ = command(pA, gA, G[0], 0.0)
+    (vB0, wB0), _ = command(pB, gB, G[1], 0.0)
+    assert vA0 == pytest.approx(vB0, rel=1e-12) and wA0 == pytest.approx(-wB0, rel=1e-12)  # mirror images
+    (vA, wA), qA = command(pA, gA, G[0], 2.0)
+    (vB, wB), qB = command(pB, gB, G[1], 2.0)
+    h = np.array([C, S])
+    assert qA < 0.0 < qB and abs(h @ G[0]) <= K.ROT_ABEAM * np.hypot(*G[0])  # A: reversed, its neighbour abeam
+    tang = h @ np.array([G[1][1], -G[1][0]]) / np.hypot(*G[1])  # B heads along its right tangent: the drive
+    assert tang == pytest.approx(1.0) and vB == pytest.approx(min(1.0, vB0 + qB * K.ROT_DRIVE * tang), rel=1e-12)
+    assert vA == pytest.approx(vA0 * (1.0 + K.ROT_YIELD_V * qA), rel=1e-12) and vA < 0.9 * vB  # A yields, B goes on
+    assert wA == pytest.approx(-wB, rel=1e-12)  # the turns stay mirror images
+    assert np.sign(vA * (h @ G[0])) == np.sign(vA0 * (h @ G[0]))  # dV/dt's sign kept, its size smaller
+    # the neighbour dead ahead (heading straight at B): no yield, the reversed turn alone (as round 4)
+    hd = (pB - pA) / np.linalg.norm(pB - pA)
+    (v1, _), q1 = command(pA, gA, G[0], 2.0, heading=hd)
+    (v0, _), _ = command(pA, gA, G[0], 0.0, heading=hd)
+    assert q1 < 0.0 and v1 == v0
 
 
 def test_critic_sat_unicycle_starts_from_the_noise_free_optimum():

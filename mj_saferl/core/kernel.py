@@ -52,6 +52,8 @@ ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
 ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
+ROT_YIELD_V = 0.5  # _control4_sat: a unicycle turning against the roundabout's sense slows by up to this share of v
+ROT_ABEAM = 0.3  # _control4_sat: ... while its neighbours are abeam, |h . G^| <= this (within ~17 deg of the beam)
 
 
 class Params(NamedTuple):
@@ -808,6 +810,12 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
             tang = (C * gvy - S * gvx) / ng
             if tang > 0.0:
                 v = min(lam_v, v + q * ROT_DRIVE * lam_v * tang)
+        if gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
+            # the yield: two robots side by side, each with its goal beyond the other (mirror images), are held
+            # abeam by their turns (the one of q > 0 keeps the other on its left, the reversed one, q < 0, on its
+            # right) and slide along together; the reversed one slows, the other gets ahead and turns off in front
+            # (dV/dt = v h . G: a smaller v moves it toward 0, whatever the sign of h . G)
+            v *= 1.0 + ROT_YIELD_V * q
     return v, w
 
 

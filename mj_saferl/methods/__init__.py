@@ -73,7 +73,7 @@ CRITIC_SAT_DEFAULTS = {
         "rotation_gain": 2.0,
         "learning": "paper",
         "alpha": 0.1,
-        "repulsion_radius": 0.3,
+        "repulsion_radius": 0.35,
         "weight_init_std": 0.0,
     },
 }
