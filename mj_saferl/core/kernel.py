@@ -784,11 +784,13 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
 
 
 @njit(inline="always")
-def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, yields=True):
     """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k side sat(h . dV_ii/dp)
     (h = (C, S); turn right when the repulsion's gradient points ahead, left when the goal lies left of the
     neighbours: side = rotation_side), added to omega and clipped to lam_w. omega does not enter
-    dV/dt = v h . dV_ii/dp, so it costs the barrier nothing at the instant it acts."""
+    dV/dt = v h . dV_ii/dp, so it costs the barrier nothing at the instant it acts. Gated, v also gets the drive
+    (side > 0, ROT_DRIVE) and, if yields (False in scenes with obstacles: _control_for), the yield (side < 0 with
+    the neighbours abeam, ROT_YIELD_V); both are bounded in docs/saturation.md."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     g0 += gvx
     g1 += gvy
@@ -810,7 +812,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
             tang = (C * gvy - S * gvx) / ng
             if tang > 0.0:
                 v = min(lam_v, v + q * ROT_DRIVE * lam_v * tang)
-        if gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
+        if yields and gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
             # the yield: two robots side by side, each with its goal beyond the other (mirror images), are held
             # abeam by their turns (the one of q > 0 keeps the other on its left, the reversed one, q < 0, on its
             # right) and slide along together; the reversed one slows, the other gets ahead and turns off in front
@@ -819,7 +821,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True):
     return v, w
 
 
-def _control_for(model, plain):
+def _control_for(model, plain, obstacles=False):
     """``control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)`` of one model and form (compile-time
     constants: the other forms are not compiled)."""
 
@@ -833,7 +835,7 @@ def _control_for(model, plain):
             return _control2_sat(W, i, x, y, gvx, gvy, lam_v, krot)
         if plain:
             return _control4(W, i, x, y, c, s, C, S, gvx, gvy)
-        return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)
+        return _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot, True, not obstacles)
 
     return control
 
@@ -841,9 +843,9 @@ def _control_for(model, plain):
 def _robots_variant(variant):
     """_robots' implementation for a Params variant: model, sat = P.model, P.saturate and plain = (21) in the
     paper's form (neither sat nor a rotation gain) are compile-time constants, the other branches not compiled."""
-    model, sat, rot, *_ = variant
+    model, sat, rot, obstacles, _ = variant
     plain = not sat and not rot
-    control = _control_for(model, plain)
+    control = _control_for(model, plain, obstacles)
     extrapolate = extrapolation_for(model)
 
     def robots(P, st, k0, wd, z6, cs):
