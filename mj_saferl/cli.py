@@ -73,7 +73,7 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
         p.add_argument(
             "--method",
             help="controller: a registered name (see 'compare --help') or an import path "
-            f"'package.module:Factory' (default {Config.method}: the paper's critic)",
+            f"'package.module:Factory' ({_method_help()})",
         )
     p.add_argument("--duration", type=float, help=_duration_help())
     p.add_argument(
@@ -83,6 +83,21 @@ def _add_config_args(p: argparse.ArgumentParser, many: bool = False) -> None:
         metavar="KEY=VALUE",
         help="any Config field, e.g. --set alpha=0.5, or an option of the method, e.g. "
         f"--set method.time_horizon=3 (fields: {', '.join(FIELD_NAMES)})",
+    )
+
+
+def _method_help() -> str:
+    """The default method and limits per robot type, from the robot types' defaults."""
+    per = []
+    for name, rt in ROBOTS.items():
+        d = rt.defaults
+        limits = [f"vmax {d['vmax']:g} m/s"] if d.get("vmax") is not None else []
+        limits += [f"turn_rate_max {d['turn_rate_max']:g} rad/s"] if d.get("turn_rate_max") is not None else []
+        per.append(f"{name} {d.get('method', Config.method)}" + (f" at {', '.join(limits)}" if limits else ""))
+    presets = " / ".join(sorted(k for k in PRESETS if k.startswith("paper-")))
+    return (
+        f"default: {'; '.join(per)}; other robot types {Config.method}. The paper's unbounded critic: "
+        f"--preset {presets}; no limit: --set vmax=none"
     )
 
 
@@ -308,12 +323,22 @@ def cmd_campaign(args) -> int:
         if k in _parse_set(args.set):
             flag = {"scenario": "--scenarios", "seed": "--first-seed/--seeds"}.get(k, f"--{k}")
             raise ConfigError(f"--set {k}: the campaign sets {k} per cell, expected {flag} instead")
+    from .config import explicit_nones, load_toml
+    from .experiments.campaign import MODE_BASE
+
     common = {k: v for k, v in _overrides(args).items() if k not in _CAMPAIGN_AXES}  # (the axes: from the flags)
+    given = set(common)  # the fields the campaign's settings give: the modes' MODE_BASE does not replace them
     base = None
     if args.config is not None or args.preset is not None:
-        base = resolve(preset=args.preset, file=args.config)
+        from_file = load_toml(args.config) if args.config is not None else {}
+        preset = args.preset or from_file.get("preset")
+        given |= set(from_file) | set(PRESETS.get(preset, {}) if isinstance(preset, str) else ())
+        base = resolve(
+            preset=args.preset, file=args.config, **{k: v for k, v in MODE_BASE.items() if k not in given}
+        )  # (a mode starts from the paper's critic, unbounded, where the preset or file says nothing)
         common = {
             **{k: v for k, v in base.__dict__.items() if v is not None and k not in _CAMPAIGN_AXES},
+            **{k: v for k, v in explicit_nones(base).items() if k not in _CAMPAIGN_AXES},
             **common,
             **(
                 {"method_options": {**(base.method_options or {}), **common["method_options"]}}
@@ -347,7 +372,7 @@ def cmd_campaign(args) -> int:
             for sc in _csv(str, scenarios, "--scenarios"):
                 for mode in _csv(str, args.modes, "--modes"):
                     try:
-                        over = mode_overrides(mode, dyn)
+                        over = mode_overrides(mode, dyn, given)
                     except ValueError as exc:
                         raise ConfigError(f"--modes: {exc}") from None
                     cells[cell_name(dyn, n, sc, mode)] = {"dynamics": dyn, "robots": n, "scenario": sc, **over}
@@ -708,8 +733,9 @@ def _main(argv: list[str]) -> int:
     p.add_argument(
         "--modes",
         default="paper",
-        help="comma-separated, of paper (controller alone), vmax (speed limit), guard (speed limit + safety layer), "
-        "sat (critic-sat at the same limit, with the guard)",
+        help="comma-separated, of paper (the paper's critic alone, no limits), vmax (speed limit), guard (speed limit "
+        "+ safety layer), sat (critic-sat at the same limit, with the guard); each starts from the critic without "
+        "limits where --set / --preset / --config give nothing (not from the bounded run defaults)",
     )
     p.add_argument("--seeds", type=int, default=20, help="episodes per cell")
     p.add_argument(

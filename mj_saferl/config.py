@@ -68,9 +68,11 @@ class Config:
     heading_mode: str = "bearing"  # unicycle q^d: "bearing" to the goal, or "fixed" goal_headings
     log_interval: float = 0.01  # seconds between logged samples
     stop_on_violation: bool = True  # end the episode at the first safety violation (else record it)
-    vmax: float | None = None  # speed limit m/s (actuator ctrlrange; the guard's ||u|| bound)
-    turn_rate_max: float | None = None  # unicycle turn-rate limit rad/s (actuator ctrlrange)
-    guard: bool = False  # sampled-data safety layer between (21) and the actuators (needs vmax)
+    vmax: float | None = None  # speed limit m/s (actuator ctrlrange; the guard's ||u|| bound); None (TOML, --set:
+    # "none"): no limit. The built-in robot types default to 1 m/s (robots.DEFAULT_SPEED_LIMIT)
+    turn_rate_max: float | None = None  # unicycle turn-rate limit rad/s (actuator ctrlrange); None ("none"): no
+    # limit. The unicycle defaults to 4 rad/s (robots.DEFAULT_TURN_RATE_LIMIT)
+    guard: bool = False  # sampled-data safety layer between (21) and the actuators (needs vmax; critic-sat sets it)
     guard_margin: float | None = None  # extra distance the guard keeps beyond r (default: see guard.py)
     guard_gamma: float = 0.5  # barrier decay of the guard, 0 < gamma <= 1
     starts: list | None = None  # explicit (N, 2) starts instead of the generator
@@ -87,7 +89,8 @@ class Config:
     # path among the obstacles (core/roadmap.py) instead of its goal
     waypoint_clearance: float = DEFAULT_CLEARANCE  # m beyond r_o that the roadmap's segments keep
     preset: str | None = None  # name of the preset this config started from (informational)
-    method: str = "critic"  # controller: see mj_saferl.methods.METHODS
+    method: str = "critic"  # controller: see mj_saferl.methods.METHODS. The built-in robot types default to
+    # "critic-sat" (robots.DEFAULT_METHOD: with the guard); the paper's critic, unbounded: preset paper-*
     method_options: dict | None = None  # the method's own options: the [method] table, --set method.KEY=VALUE;
     # checked by its Options dataclass (mj_saferl.methods.build_options)
     saturation_aware: bool = False  # critic with the bounded-input cost U(u) (Abu-Khalaf & Lewis; needs vmax)
@@ -102,14 +105,21 @@ class Config:
 STABILISER_SWITCHES = ("applied", "goal")
 MAX_EXTRAPOLATION_POINTS = 256  # rows of prm; the loop evaluates extrapolation_per_step of them per step
 FIELD_NAMES = tuple(f.name for f in fields(Config))
+NO_LIMIT = "none"  # the value of an optional number field that means None where a layer would set one (TOML and
+# --set cannot write None): vmax = "none" is no speed limit (resolve(vmax=None) means "not given")
 
 # defaults that differ by robot type live with the type: mj_saferl.robots.<type>.ROBOT.defaults
 # (robot types the kernel does not write out run the generic path, which has only the paper's law: their
 # default is learning = "paper", see resolve)
 
+# the paper's unbounded controller, stated in full: the built-in robot types default to the bounded critic-sat
+_PAPER_CONTROLLER = {"method": "critic", "vmax": None, "turn_rate_max": None, "guard": False}
+
 PRESETS: dict[str, dict[str, Any]] = {
-    # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1
+    # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1; its critic (21)/(23)
+    # without speed or turn-rate limits and without the guard
     "paper-integrator": {
+        **_PAPER_CONTROLLER,
         "dynamics": "integrator",
         "detection_radius": 1.0,
         "safety_distance": 0.1,
@@ -120,6 +130,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning": "paper",
     },
     "paper-unicycle": {
+        **_PAPER_CONTROLLER,
         "dynamics": "unicycle",
         "detection_radius": 1.0,
         "safety_distance": 0.1,
@@ -158,6 +169,8 @@ def _coerce(name: str, value: Any) -> Any:
             return None
         raise ConfigError(f"{name}: got None, expected a value")
     t = t.replace(" | None", "")  # a given value of an optional field is checked as the field's type
+    if isinstance(value, str) and value == NO_LIMIT and "None" in str(f.type) and t in ("float", "int"):
+        return None  # "none": None, explicitly (e.g. vmax: no limit where the robot type's default is one)
     if name == "obstacles":  # a list of tables, each checked by its kind
         from .core.obstacles import ObstacleError, parse
 
@@ -175,7 +188,8 @@ def _coerce(name: str, value: Any) -> Any:
         return int(value)
     if t == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-            raise ConfigError(f"{name}: got {value!r}, expected a number")
+            none = f' or "{NO_LIMIT}"' if "None" in str(f.type) else ""
+            raise ConfigError(f"{name}: got {value!r}, expected a number{none}")
         v = float(value)
         if not math.isfinite(v):
             raise ConfigError(f"{name}: got {value!r}, expected a finite number")
@@ -366,12 +380,32 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
+def explicit_nones(cfg: Config) -> dict[str, str]:
+    """{field: NO_LIMIT} for the fields that are None in ``cfg`` but that a layer resolve applies would set (the
+    robot type's defaults, e.g. vmax; the preset; the method's implied settings and defaults; the scenario's):
+    what a file or a task must state so that resolving it gives None again."""
+    from .methods import METHODS
+    from .robots import get_robot
+    from .scenarios import get_scenario
+
+    layers = [get_robot(cfg.dynamics).defaults, PRESETS.get(cfg.preset or "", {}), get_scenario(cfg.scenario).defaults]
+    if cfg.method in METHODS:
+        layers += [METHODS[cfg.method].implies, METHODS[cfg.method].defaults.get(cfg.dynamics, {})]
+    set_by_layers = {k for layer in layers for k, v in layer.items() if v is not None}
+    return {k: NO_LIMIT for k in FIELD_NAMES if k in set_by_layers and getattr(cfg, k) is None}
+
+
 def to_toml(cfg: Config) -> str:
     """The fully resolved config; ``resolve(file=...)`` of this text gives back ``cfg``."""
     lines = ["# mj_saferl resolved configuration: mj-saferl run --config THIS_FILE repeats the run"]
+    nones = explicit_nones(cfg)  # e.g. vmax = "none": unbounded where the robot type's default is a limit
     for k, v in dataclasses.asdict(cfg).items():
-        if v is not None and k not in ("method", "method_options"):
+        if k in ("method", "method_options"):
+            continue
+        if v is not None:
             lines.append(f"{k} = {_toml_value(v)}")
+        elif k in nones:
+            lines.append(f"{k} = {_toml_value(nones[k])}")
     # the method and its own options: a table, after every top-level key
     lines += ["", "[method]", f"name = {_toml_value(cfg.method)}"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in (cfg.method_options or {}).items() if v is not None]

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
 from ..artefacts import write_text
-from ..config import ConfigError
+from ..config import NO_LIMIT, ConfigError
 from .outdir import pid_alive
 
 RESULTS = "results.csv"
@@ -802,7 +802,10 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
 
 
 # what "mode" means in campaigns and comparisons: the paper's controller alone, with a speed limit, guarded, and
-# the saturation-aware critic (beyond the paper; it implies the guard) at the same limits
+# the saturation-aware critic (beyond the paper; it implies the guard) at the same limits. Every mode starts from
+# MODE_BASE where the campaign's settings (--set, --preset, --config) give nothing: the paper's critic without limits
+# or guard (the built-in robot types' defaults are the bounded critic-sat); what MODES states beats those settings
+MODE_BASE: dict[str, Any] = {"method": "critic", "vmax": NO_LIMIT, "turn_rate_max": NO_LIMIT, "guard": False}
 MODES: dict[str, dict] = {
     "paper": {},
     "vmax": {"vmax": 2.0},
@@ -812,14 +815,17 @@ MODES: dict[str, dict] = {
 UNICYCLE_TURN_RATE_MAX = 4.0  # rad/s, with vmax for unicycles
 
 
-def mode_overrides(mode: str, dynamics: str) -> dict:
-    """Config overrides of a named mode for one dynamics."""
+def mode_overrides(mode: str, dynamics: str, given: Iterable[str] = ()) -> dict:
+    """Config overrides of a named mode for one dynamics: MODE_BASE but the fields in ``given`` (those the
+    campaign's own settings give), then the mode's own values."""
     if mode not in MODES:
         raise ValueError(f"mode: got {mode!r}, expected one of {sorted(MODES)}")
-    over = dict(MODES[mode])
+    given = set(given)
+    over = {k: v for k, v in MODE_BASE.items() if k not in given}
+    over.update(MODES[mode])
     from ..robots import get_robot
 
-    if "vmax" in over and get_robot(dynamics).heading:
+    if "vmax" in MODES[mode] and get_robot(dynamics).heading:
         over["turn_rate_max"] = UNICYCLE_TURN_RATE_MAX
     return over
 

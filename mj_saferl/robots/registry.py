@@ -23,6 +23,11 @@ MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the shipped MJCF 
 KERNEL_MODELS = ("integrator", "unicycle", "generic")
 MAX_SERVO_LAG = 0.01  # s: velocity servos must follow u within this time constant (m / kv of a robot file;
 # also the longest physics step, config.MAX_TIMESTEP)
+# the built-in robot types' real limits by default (their defaults; None in a Config: no limit, the paper's setting
+# kept in the paper-* presets): Robotarium-like bounded actuation, and the limits of docs/comparison.md
+DEFAULT_SPEED_LIMIT = 1.0  # m/s: Config.vmax of "integrator" and "unicycle"
+DEFAULT_TURN_RATE_LIMIT = 4.0  # rad/s: Config.turn_rate_max of "unicycle"
+DEFAULT_METHOD = "critic-sat"  # their controller: the saturation-aware critic, with the guard (methods.METHODS)
 ROBOT_PREFIX = "robot{}_"  # element names of robot i in a scene: robot_name(3, "hull") = "robot3_hull"
 
 
