@@ -112,14 +112,16 @@ NO_LIMIT = "none"  # the value of an optional number field that means None where
 # (robot types the kernel does not write out run the generic path, which has only the paper's law: their
 # default is learning = "paper", see resolve)
 
-# the paper's unbounded controller, stated in full: the built-in robot types default to the bounded critic-sat
-_PAPER_CONTROLLER = {"method": "critic", "vmax": None, "turn_rate_max": None, "guard": False}
+# the paper's controller (21)/(23) without limits or guard, stated in full (the built-in robot types default to the
+# bounded critic-sat): in the paper-* presets, the campaign modes' base (campaign.MODE_BASE) and the reproduction
+# scripts
+PAPER_CONTROLLER: dict[str, Any] = {"method": "critic", "vmax": NO_LIMIT, "turn_rate_max": NO_LIMIT, "guard": False}
 
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's stated values (Section IV): R = 1, r = 0.1, alpha = 0.001, F = 0 / 0.1; its critic (21)/(23)
     # without speed or turn-rate limits and without the guard
     "paper-integrator": {
-        **_PAPER_CONTROLLER,
+        **PAPER_CONTROLLER,
         "dynamics": "integrator",
         "detection_radius": 1.0,
         "safety_distance": 0.1,
@@ -130,7 +132,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning": "paper",
     },
     "paper-unicycle": {
-        **_PAPER_CONTROLLER,
+        **PAPER_CONTROLLER,
         "dynamics": "unicycle",
         "detection_radius": 1.0,
         "safety_distance": 0.1,
@@ -579,6 +581,9 @@ def validate(cfg: Config) -> None:
             f"turn_rate_max: given for dynamics {cfg.dynamics!r}, expected only with a robot type "
             "with a heading (e.g. 'unicycle')"
         )
+    R, r = cfg.detection_radius, cfg.safety_distance
+    if not R > r:  # (before the guard's checks, which assume it)
+        raise ConfigError(f"detection_radius: got R = {R!r} with safety_distance r = {r!r}, expected R > r > 0")
     if not 0 < cfg.guard_gamma <= 1:  # checked with the guard off too: a value that would be wrong when on
         raise ConfigError(f"guard_gamma: got {cfg.guard_gamma!r}, expected 0 < gamma <= 1")
     if cfg.guard_margin is not None and cfg.guard_margin < 0:
@@ -605,9 +610,6 @@ def validate(cfg: Config) -> None:
             raise ConfigError(f"guard: this configuration cannot be made safe: {reason}")
     if cfg.weight_init_std < 0:
         raise ConfigError(f"weight_init_std: got {cfg.weight_init_std!r}, expected >= 0")
-    R, r = cfg.detection_radius, cfg.safety_distance
-    if not R > r:
-        raise ConfigError(f"detection_radius: got R = {R!r} with safety_distance r = {r!r}, expected R > r > 0")
     if cfg.repulsion_radius is not None and not r < cfg.repulsion_radius <= R:
         raise ConfigError(
             f"repulsion_radius: got {cfg.repulsion_radius!r}, expected safety_distance r = {r!r} < it "

@@ -64,6 +64,7 @@ def _kernel_summary(dyn: str, n: int, steps: int) -> dict:
         robots=n,
         duration=steps * 0.002,
         vmax=1.0,
+        method="critic",  # the critic in the compiled kernel (the default is critic-sat with the guard)
         stop_on_violation=False,
         **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}),
     )

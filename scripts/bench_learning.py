@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mj_saferl.config import resolve
+from mj_saferl.config import PAPER_CONTROLLER, resolve
 from mj_saferl.core.basis import QuadraticBasis
 from mj_saferl.experiments import metrics
 from mj_saferl.experiments.episode import run_episode
@@ -61,6 +61,7 @@ STARTS = [
     (8, 3),
 ]
 TOL = 0.01
+CRITIC = PAPER_CONTROLLER  # the critic's learning laws, unbounded (the default is the bounded critic-sat)
 
 
 def q(x, p):
@@ -80,7 +81,9 @@ def one_robot(law: str, alpha: float | None = None, duration: float = 20.0):
     rows, curves = [], []
     for s in STARTS:
         kw = {"alpha": alpha} if alpha is not None else {}
-        cfg = resolve(robots=1, starts=[list(map(float, s))], goals=[[0.0, 0.0]], learning=law, duration=duration, **kw)
+        cfg = resolve(
+            robots=1, starts=[list(map(float, s))], goals=[[0.0, 0.0]], learning=law, duration=duration, **CRITIC, **kw
+        )
         r = run_episode(cfg)
         err = metrics.weight_error(r.log, W_STAR)[:, 0]
         W = r.log["weights"][-1, 0].astype(float)
@@ -103,7 +106,7 @@ def ten_integrators(law: str, seeds, alpha: float | None = None):
     curve = None
     for seed in seeds:
         kw = {"alpha": alpha} if alpha is not None else {}
-        cfg = resolve(seed=seed, learning=law, **kw)
+        cfg = resolve(seed=seed, learning=law, **CRITIC, **kw)
         r = run_episode(cfg)
         e = metrics.weight_error(r.log, W_STAR)
         out["err"].extend(e[-1].tolist())
@@ -123,7 +126,7 @@ def _key(p, th, g):
 def ten_unicycles(variant: dict, seeds, cache: dict, cache_path: Path | None):
     ratios, cf, reached, missed, diverged = [], [], [], 0, []
     for seed in seeds:
-        cfg = resolve(dynamics="unicycle", seed=seed, stop_on_violation=False, **variant)
+        cfg = resolve(dynamics="unicycle", seed=seed, stop_on_violation=False, **{**CRITIC, **variant})
         try:
             r = run_episode(cfg)
         except (
@@ -172,7 +175,7 @@ def one_unicycle(variant: dict, cache: dict, cache_path: Path | None):
             headings=[h],
             goals=[[0.0, 0.0]],
             weight_init_std=0.0,
-            **variant,
+            **{**CRITIC, **variant},
         )
         r = run_episode(cfg)
         k = _key(s, h, (0.0, 0.0))

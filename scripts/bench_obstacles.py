@@ -42,7 +42,9 @@ def ring_boxes(cfg, count: int) -> list[dict]:
 
 
 def config(with_obstacles: bool, steps: int):
-    base = dict(robots=N, duration=steps * 0.002, stop_on_violation=False, vmax=1.0)
+    base = dict(
+        robots=N, duration=steps * 0.002, stop_on_violation=False, vmax=1.0, method="critic"
+    )  # (not critic-sat)
     if not with_obstacles:
         return mj_saferl.resolve(**base)
     # the compiled loop as measured before the scenario declared its roadmap (which steers from Python) and R_o

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import mj_saferl
+from mj_saferl.config import PAPER_CONTROLLER
 from mj_saferl.viz.render import ReplayRenderer, gl_backend, render_video
 
 
@@ -46,7 +47,9 @@ def main() -> None:
         run = args.run
         if run is None:
             run = tmp / "run"
-            mj_saferl.run_episode(mj_saferl.resolve(dynamics="integrator", robots=10, duration=5), out=run)
+            mj_saferl.run_episode(
+                mj_saferl.resolve(dynamics="integrator", robots=10, duration=5, **PAPER_CONTROLLER), out=run
+            )
         print(f"backend: {gl_backend()}; {args.frames} frames x {args.repeats} repeats, run {run}")
         configs = [dict(antialias=False)] + ([dict(antialias=True)] if args.antialias else [])
         for kw in configs:

@@ -35,6 +35,7 @@ import numpy as np
 
 import mj_saferl
 import mj_saferl.scenarios
+from mj_saferl.config import PAPER_CONTROLLER
 from mj_saferl.core import kernel
 from mj_saferl.core.jit import entry_point
 from mj_saferl.experiments.episode import _simulate
@@ -49,7 +50,9 @@ TARGETS = {("integrator", 10): 2.0, ("unicycle", 10): 2.5, ("integrator", 1000):
 def episode(dyn: str, n: int, steps: int, **kw):
     # vmax: the actuators' speed limit keeps the large layouts (goal circle grown with N) physical;
     # without it the unbounded (21) drives robots tens of m/s and pairs tunnel within r at N >= 100
-    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False, vmax=VMAX, **kw)
+    cfg = mj_saferl.resolve(
+        dynamics=dyn, robots=n, duration=steps * 0.002, stop_on_violation=False, vmax=VMAX, **{"method": "critic", **kw}
+    )  # the critic (21)/(23) at the speed limit (the default is critic-sat with the guard)
     res, sim, _ = _simulate(cfg, False, time.perf_counter())
     return res.summary, sim
 
@@ -121,7 +124,7 @@ def _t_io(reps, P, M, p, th, u, cs):
 def breakdown(dyn: str, n: int) -> list[tuple[str, float]]:
     """µs per physics step of each part of the kernel (mj_step aside), on the state at the end of a short episode."""
     _, sim = episode(dyn, n, STEPS[n])
-    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX)
+    cfg = mj_saferl.resolve(dynamics=dyn, robots=n, vmax=VMAX, method="critic")  # the critic's alpha, F, ...
     M = kernel.MjViews(**sim.kernel_arrays())
     nn = 4 if dyn == "unicycle" else 2
     P = kernel.params(
@@ -199,7 +202,7 @@ def bench_orca(n: int, repeats: int):
         return None
     from mj_saferl.scenarios import make_episode
 
-    cfg = mj_saferl.resolve(robots=n, scenario="antipodal")
+    cfg = mj_saferl.resolve(robots=n, scenario="antipodal", **PAPER_CONTROLLER)  # the critic's alpha, F, ...
     ep = make_episode(cfg, 3)
     p = np.ascontiguousarray(ep.starts, dtype=float)
     active = np.ones(n, dtype=bool)
@@ -286,7 +289,7 @@ RSS10K = (
 import json, mj_saferl
 # stop_on_violation=False: the controller alone's known discrete-time violations (docs/safety.md) are counted
 # and the episode runs its 20 s, so that the memory figure is the whole episode's
-cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, start_separation=5.0,
+cfg = mj_saferl.resolve(dynamics=sys.argv[1], robots=10000, duration=20.0, vmax=1.0, start_separation=5.0, method="critic",
                         turn_rate_max=4.0 if sys.argv[1] == "unicycle" else None, stop_on_violation=False)
 s = mj_saferl.run_episode(cfg, progress=False).summary
 keys = ("startup_seconds", "wall_seconds", "steps", "collision_free", "min_distance", "violations")

@@ -15,6 +15,7 @@ import shutil
 from pathlib import Path
 
 import mj_saferl
+from mj_saferl.config import PAPER_CONTROLLER
 from mj_saferl.viz.figures import FIGURE_FILES, write_figures
 from mj_saferl.viz.render import RenderError, render_video
 
@@ -29,8 +30,11 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     for k, dyn in enumerate(("integrator", "unicycle")):
         preset = f"paper-{dyn}" if a.preset == "paper" else None
-        # the paper's learning law (23) (the library default is "extrapolated", docs/learning.md)
-        cfg = mj_saferl.resolve(dynamics=dyn, seed=a.seed, preset=preset, stop_on_violation=False, learning="paper")
+        # the paper's controller (21) and learning law (23), without limits or guard (the built-in robot types'
+        # default is the bounded critic-sat; the critic's default law is "extrapolated", docs/learning.md)
+        cfg = mj_saferl.resolve(
+            dynamics=dyn, seed=a.seed, preset=preset, stop_on_violation=False, **PAPER_CONTROLLER, learning="paper"
+        )
         run = a.out / dyn
         res = mj_saferl.run_episode(cfg, out=run, overwrite=True)
         s = res.summary

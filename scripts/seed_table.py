@@ -2,6 +2,7 @@
 
 python scripts/seed_table.py                      # defaults: critic-sat with the guard, 1 m/s (and 4 rad/s)
 python scripts/seed_table.py --preset paper       # the paper's critic, unbounded (paper-integrator / paper-unicycle)
+python scripts/seed_table.py --preset critic      # the paper's critic and law (23), unbounded, with our alpha = 10
 """
 
 from __future__ import annotations
@@ -11,12 +12,23 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 import mj_saferl
+from mj_saferl.config import PAPER_CONTROLLER
+
+
+# "critic": (21) with the paper's law (23) and no limits, our other defaults (alpha = 10, ...): the default episode
+# before the built-in robot types defaulted to critic-sat (docs/reproduction.md's figures)
+PAPER_CRITIC = {**PAPER_CONTROLLER, "learning": "paper"}
 
 
 def config(dyn: str, seed: int, preset: str):
-    """The episode: the defaults of ``dyn`` (or its paper-* preset), violations recorded rather than raised."""
+    """The episode: the defaults of ``dyn`` (or its paper-* preset, or PAPER_CRITIC), violations recorded rather
+    than raised."""
     return mj_saferl.resolve(
-        dynamics=dyn, seed=seed, preset=f"paper-{dyn}" if preset == "paper" else None, stop_on_violation=False
+        dynamics=dyn,
+        seed=seed,
+        preset=f"paper-{dyn}" if preset == "paper" else None,
+        stop_on_violation=False,
+        **(PAPER_CRITIC if preset == "critic" else {}),
     )
 
 
@@ -32,7 +44,7 @@ def _limit(v, unit: str) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", choices=["default", "paper"], default="default")
+    ap.add_argument("--preset", choices=["default", "paper", "critic"], default="default")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--workers", type=int, default=1, help="processes (1: in this process)")
     a = ap.parse_args()

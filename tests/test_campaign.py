@@ -505,9 +505,11 @@ def test_estimate_calibrates_guarded_and_unguarded_cells_apart(monkeypatch):
         return types.SimpleNamespace(summary={"wall_seconds": wall, "sim_seconds": 0.5, "startup_seconds": 0.0})
 
     monkeypatch.setattr(episode, "run_episode", fake)
+    from mj_saferl.experiments.campaign import mode_overrides
+
     tasks = [
-        {"id": f"{m}/s{s}", "cell": m, "robots": 2, "duration": 1.0, "seed": s, **over}
-        for m, over in [("paper", {}), ("guard", {"vmax": 2.0, "guard": True})]
+        {"id": f"{m}/s{s}", "cell": m, "robots": 2, "duration": 1.0, "seed": s, **mode_overrides(m, "integrator")}
+        for m in ("paper", "guard")
         for s in range(2)
     ]
     seconds, cells = estimate_seconds(tasks)

@@ -5,7 +5,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from mj_saferl.config import resolve
+from mj_saferl.config import PAPER_CONTROLLER, resolve
 from mj_saferl.experiments.episode import run_episode
 
 # sha256 of the log of a 2 s default episode with the paper's learning law, recorded on the commit before the
@@ -14,6 +14,9 @@ PAPER_LOG_DIGEST = {
     "integrator": "38eb2292dc5b652df435175a3728e1659103ea2eaae2abbb7048d03256eba18b",
     "unicycle": "23f56a7ebb17f6aca66f3957a0149cf697fb63ff52f66e96be56dd6bce520203",
 }
+
+
+CRITIC = PAPER_CONTROLLER  # these test the critic's laws without limits (the default is the bounded critic-sat)
 
 
 def log_digest(log: dict) -> str:
@@ -28,7 +31,7 @@ def log_digest(log: dict) -> str:
 
 @pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
 def test_paper_law_log_unchanged_bit_for_bit(dynamics):
-    r = run_episode(resolve(dynamics=dynamics, duration=2.0, learning="paper"))
+    r = run_episode(resolve(dynamics=dynamics, duration=2.0, learning="paper", **CRITIC))
     assert log_digest(r.log) == PAPER_LOG_DIGEST[dynamics]
 
 
@@ -37,11 +40,13 @@ def test_extrapolated_law_learns_W_star_in_one_integrator_episode():
     from mj_saferl.experiments import metrics
 
     for law, start in (("extrapolated", [6.0, 0.0]), ("extrapolated", [-1.0, 0.5])):
-        r = run_episode(resolve(robots=1, starts=[start], goals=[[0.0, 0.0]], learning=law, duration=20.0))
+        r = run_episode(resolve(robots=1, starts=[start], goals=[[0.0, 0.0]], learning=law, duration=20.0, **CRITIC))
         err = metrics.weight_error(r.log, [1.0, 0.0, 1.0])[:, 0]
         assert err[-1] < 0.01, (start, err[-1])
         assert metrics.frozen_policy_ratio(r.log["weights"][-1, 0])[0] <= 1.001
-    paper = run_episode(resolve(robots=1, starts=[[6.0, 0.0]], goals=[[0.0, 0.0]], learning="paper", duration=20.0))
+    paper = run_episode(
+        resolve(robots=1, starts=[[6.0, 0.0]], goals=[[0.0, 0.0]], learning="paper", duration=20.0, **CRITIC)
+    )
     assert metrics.weight_error(paper.log, [1.0, 0.0, 1.0])[-1, 0] > 0.5  # the diagnosis of issue 12
 
 
@@ -54,7 +59,7 @@ def test_a_robots_update_reads_nothing_outside_R(dynamics, law):
 
     rng = np.random.default_rng(3)
     n, eta = (2, 3) if dynamics == "integrator" else (4, 10)
-    cfg = resolve(dynamics=dynamics, learning=law, robots=4)
+    cfg = resolve(dynamics=dynamics, learning=law, robots=4, **CRITIC)
     from mj_saferl.core.critic import CriticParams
 
     P = kernel.params(

@@ -92,7 +92,7 @@ def test_flat_keys_of_release_0_1_map_with_one_warning_each(tmp_path):
         cfg = resolve(method="cbf", vmax=1.0, cbf_gamma=5.0)
     assert cfg.method_options["gamma"] == 5.0
     with pytest.warns(ConfigDeprecationWarning, match=r"ignored: method 'critic' has no such option"):
-        assert resolve(orca_time_horizon=3.0).method_options is None
+        assert resolve(method="critic", orca_time_horizon=3.0).method_options is None
     with warnings.catch_warnings(record=True) as seen:  # an old config.toml (all three flat keys) still runs
         warnings.simplefilter("always")
         f = tmp_path / "old.toml"

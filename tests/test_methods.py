@@ -4,27 +4,27 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.config import ConfigError
+from mj_saferl.config import NO_LIMIT, ConfigError
 
 
 def test_critic_guard_implies_the_guard_and_needs_vmax():
     assert mj_saferl.resolve(method="critic+guard", vmax=1.0).guard is True
     assert mj_saferl.resolve(method="critic", vmax=1.0).guard is False
     with pytest.raises(ConfigError, match=r"vmax: got None with method 'critic\+guard'"):
-        mj_saferl.resolve(method="critic+guard")
+        mj_saferl.resolve(method="critic+guard", vmax=NO_LIMIT)  # (the robot types' default is a limit)
     with pytest.raises(ConfigError, match=r"method: got 'orka' \(did you mean 'orca'\?\)"):
         mj_saferl.resolve(method="orka")
 
 
 def test_potential_optimal_is_the_unlearned_optimum():
-    # one robot, nobody within R: (21) with W* (V* = ||z~||^2) is u* = -z~, and the weights never move
+    # one robot, nobody within R, no speed limit: (21) with W* (V* = ||z~||^2) is u* = -z~, and the weights never move
     cfg = mj_saferl.resolve(
-        method="potential-optimal", robots=1, starts=[[1.0, -2.0]], goals=[[0.0, 0.0]], duration=0.1
+        method="potential-optimal", robots=1, starts=[[1.0, -2.0]], goals=[[0.0, 0.0]], duration=0.1, vmax=NO_LIMIT
     )
     res = mj_saferl.run_episode(cfg)
     np.testing.assert_allclose(res.log["controls"][0, 0], [-1.0, 2.0], rtol=1e-6)
     assert np.all(res.log["weights"] == np.array([1.0, 0.0, 1.0], np.float32))
-    learned = mj_saferl.run_episode(mj_saferl.resolve(**{**cfg.__dict__, "method": "critic"}))
+    learned = mj_saferl.run_episode(mj_saferl.resolve(**{**cfg.__dict__, "method": "critic", "vmax": NO_LIMIT}))
     assert not np.all(learned.log["weights"][-1] == learned.log["weights"][0])  # the critic learns
 
 

@@ -6,6 +6,7 @@ import pytest
 
 import mj_saferl
 from mj_saferl import sim as simmod
+from mj_saferl.config import PAPER_CONTROLLER
 from mj_saferl.experiments.episode import build_episode, run_episode
 
 # the free camera's initial view (MuJoCo: "used to center the view of the free camera"; no effect on simulation),
@@ -37,7 +38,8 @@ def _strip(s: dict) -> dict:
 )
 def test_reused_scene_is_the_fresh_one(dynamics, scenario):
     simmod._MODELS.clear()
-    base = dict(dynamics=dynamics, robots=8, scenario=scenario, duration=3.0)
+    # the critic without limits: within 3 s some unicycles arrive and leave the scene (at the default 1 m/s none does)
+    base = dict(dynamics=dynamics, robots=8, scenario=scenario, duration=3.0, **PAPER_CONTROLLER)
     first = run_episode(mj_saferl.resolve(seed=1, **base), reuse=True)  # unicycles leave the scene: model written
     assert dynamics != "unicycle" or first.summary["reached"] > 0
     cfg = mj_saferl.resolve(seed=2, **base)

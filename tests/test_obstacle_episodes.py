@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mj_saferl
-from mj_saferl.config import ConfigError
+from mj_saferl.config import PAPER_CONTROLLER, ConfigError
 from mj_saferl.scenarios import episode_obstacles, make_episode
 from mj_saferl.core.obstacles import distance
 
@@ -81,6 +81,7 @@ def test_the_audit_sees_a_tunnel_through_a_thin_wall_that_the_samples_miss():
         duration=10,
         stop_on_violation=False,
         learning="paper",
+        **PAPER_CONTROLLER,  # the critic, no limit, no guard (the default is the bounded, guarded critic-sat)
     )
     res = mj_saferl.run_episode(cfg)
     s = res.summary

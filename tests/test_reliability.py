@@ -664,8 +664,13 @@ def test_unusable_out_paths_are_one_line_before_simulating(tmp_path, case):
 
 def test_bad_mujoco_gl(tmp_path):
     env = {**ENV, "MUJOCO_GL": "bogus"}
-    r = subprocess.run([sys.executable, "-m", "mj_saferl", "config"], env=env, capture_output=True, text=True)
+    r = subprocess.run(  # the critic alone: resolving needs no MuJoCo
+        [sys.executable, "-m", "mj_saferl", "config", "--method", "critic"], env=env, capture_output=True, text=True
+    )
     assert r.returncode == 0 and "dynamics" in r.stdout, r.stderr
+    # the default (critic-sat, guard): the guard's step-size check reads the robot file's servo lag with MuJoCo
+    r = subprocess.run([sys.executable, "-m", "mj_saferl", "config"], env=env, capture_output=True, text=True)
+    assert r.returncode == 6 and "MUJOCO_GL" in one_line(r)
     r = subprocess.run(
         [sys.executable, "-m", "mj_saferl", "run", "--duration", "0.1"], env=env, capture_output=True, text=True
     )
@@ -729,6 +734,7 @@ def test_potential_undefined_with_continue_on_violation_stops_with_a_status(tmp_
     cfg.write_text(
         "robots = 2\nstarts = [[-1.0, 0.0], [1.0, 0.0]]\ngoals = [[1.0, 0.0], [-1.0, 0.0]]\n"
         "detection_radius = 0.12\ncontrol_period = 0.05\nduration = 3.0\nlearning = \"paper\"\n"
+        'method = "critic"\nvmax = "none"\n'  # the critic alone, no limit (the default critic-sat refuses R = 0.12)
     )
     r = main("run", "--config", str(cfg), "--continue-on-violation", "--no-figures", "--out", str(out))
     assert r.returncode == 3, (r.stdout, r.stderr)

@@ -161,7 +161,9 @@ def test_unicycle_file_refused(tmp_path, edit, msg):
 def test_episode_with_skewed_axis_refused_before_simulating(tmp_path):
     """The issue's false collision_free: refused up front, no run directory."""
     f = _integrator(tmp_path, y_axis="1 1 0")
-    cfg = mj_saferl.resolve(robots=2, duration=0.5, robot_file=str(f))
+    with pytest.raises(ModelError, match="joint 'y' moves along world axis"):  # (the guard's check: at resolve)
+        mj_saferl.run_episode(mj_saferl.resolve(robots=2, duration=0.5, robot_file=str(f)), out=tmp_path / "run")
+    cfg = mj_saferl.resolve(robots=2, duration=0.5, robot_file=str(f), method="critic")  # no guard: at the episode
     with pytest.raises(ModelError, match="joint 'y' moves along world axis"):
         mj_saferl.run_episode(cfg, out=tmp_path / "run")
     assert not (tmp_path / "run").exists() and not list(tmp_path.glob(".run.incomplete-*"))

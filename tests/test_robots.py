@@ -77,7 +77,8 @@ def test_a_generic_robot_type_runs_the_episode_of_the_fast_path(name, tmp_path):
         )
     )
     try:
-        kw = dict(robots=4, duration=1.0, seed=2, weight_init_std=0.1, vmax=1.0, learning="paper")  # generic: (23) only
+        # generic: the critic with (23) only (the twin copies the defaults, critic-sat among them)
+        kw = dict(robots=4, duration=1.0, seed=2, weight_init_std=0.1, vmax=1.0, learning="paper", method="critic")
         a = mj_saferl.run_episode(mj_saferl.resolve(dynamics=name, **kw))
         b = mj_saferl.run_episode(mj_saferl.resolve(dynamics=twin.name, **kw))
     finally:

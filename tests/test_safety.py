@@ -13,11 +13,12 @@ import pytest
 
 import mj_saferl
 from mj_saferl.safety.audit import NonFiniteError, SafetyViolation
-from mj_saferl.config import ConfigError
+from mj_saferl.config import NO_LIMIT, ConfigError
 
-# two integrators head-on, 6 m apart, control held for 50 ms: the learned goal controller is fast
-# enough that the pair jumps through each other between two physics samples
+# two integrators head-on, 6 m apart, control held for 50 ms: the learned goal controller (the critic; without a
+# speed limit, vmax=NO_LIMIT) is fast enough that the pair jumps through each other between two physics samples
 HEAD_ON = dict(
+    method="critic",
     robots=2,
     starts=[[-3.0, 0.0], [3.0, 0.02]],
     goals=[[3.0, 0.0], [-3.0, 0.0]],
@@ -28,7 +29,7 @@ HEAD_ON = dict(
 
 
 def test_swept_audit_catches_pass_through_that_samples_miss():
-    s = mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, stop_on_violation=False)).summary
+    s = mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, vmax=NO_LIMIT, stop_on_violation=False)).summary
     assert s["violations"] >= 1 and not s["collision_free"]
     assert s["first_violation"]["kind"] == "swept" and s["first_violation"]["pair"] == [0, 1]
     assert s["min_distance"] > 0.1  # every sampled centre distance is fine ...
@@ -39,7 +40,7 @@ def test_swept_audit_catches_pass_through_that_samples_miss():
 def test_violation_stops_episode_by_default_and_is_written(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(SafetyViolation, match=r"robots 0 and 1 came .* between samples") as e:
-        mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON), out=out)
+        mj_saferl.run_episode(mj_saferl.resolve(**HEAD_ON, vmax=NO_LIMIT), out=out)
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "safety_violation" and s["collision_free"] is False and s["violations"] == 1
     assert e.value.result.summary["first_violation"]["time"] == pytest.approx(e.value.time)
@@ -85,8 +86,8 @@ def test_speed_limit_is_actuator_ctrlrange(tmp_path):
 
 @pytest.mark.parametrize("dyn", ["integrator", "unicycle"])
 def test_speed_limit_binds_and_is_a_disc(dyn):
-    kw = dict(dynamics=dyn, robots=3, duration=1.0)
-    free = mj_saferl.run_episode(mj_saferl.resolve(**kw)).log
+    kw = dict(dynamics=dyn, robots=3, duration=1.0, method="critic")
+    free = mj_saferl.run_episode(mj_saferl.resolve(**kw, vmax=NO_LIMIT, turn_rate_max=NO_LIMIT)).log
     lim = mj_saferl.run_episode(mj_saferl.resolve(**kw, vmax=0.5)).log
     norm = lambda u: np.linalg.norm(u, axis=2) if dyn == "integrator" else np.abs(u[:, :, 0])  # noqa: E731
     assert np.max(norm(free["controls"])) > 0.5  # the controller asks for more ...
@@ -100,7 +101,7 @@ def test_speed_limit_binds_and_is_a_disc(dyn):
     [
         (dict(vmax=0.0), r"vmax: got 0.0, expected > 0"),
         (dict(vmax=-2.0, guard=True), r"vmax: got -2.0"),
-        (dict(guard=True), r"guard: true needs vmax"),
+        (dict(guard=True, vmax=NO_LIMIT, method="critic"), r"guard: true needs vmax"),
         (dict(turn_rate_max=1.0), r"turn_rate_max: given for dynamics 'integrator'"),
         (
             dict(vmax=5.0, guard=True, control_period=0.05, timestep=0.005),
@@ -133,12 +134,16 @@ def test_non_finite_and_divergence_are_errors(monkeypatch):
     monkeypatch.setitem(methods.METHODS, "poisoned", methods.MethodInfo("test", _Poisoned))
     monkeypatch.setitem(methods.METHODS, "huge", methods.MethodInfo("test", lambda s: _Poisoned(s, huge=True)))
     with pytest.raises(NonFiniteError, match=r"control of robot 1 became non-finite at t = 0.006 s"):
-        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="poisoned"))
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="poisoned", vmax=NO_LIMIT))
     with pytest.raises(NonFiniteError, match=r"MuJoCo reported an unstable simulation"):
-        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="huge"))
+        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, method="huge", vmax=NO_LIMIT))  # (no clip)
     # inside the compiled loop: a learning rate that overflows the weights in the first Euler step
     with pytest.raises(NonFiniteError, match=r"(control|weights) of robot \d+ became non-finite at t = 0 s"):
-        mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.5, alpha=1.7e308, weight_init_std=1.0))
+        mj_saferl.run_episode(
+            mj_saferl.resolve(
+                robots=3, duration=0.5, alpha=1.7e308, weight_init_std=1.0, method="critic", vmax=NO_LIMIT
+            )
+        )
 
 
 def _cli(*args):

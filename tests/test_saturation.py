@@ -243,6 +243,7 @@ def swap_config(n, **kw):
     else:
         starts = [[2.0, 2.0], [-2.0, 2.0], [-2.0, -2.0], [2.0, -2.0]]
         goals = [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]]
+    kw = {"method": "critic", **kw}  # the plain critic unless told (the default is critic-sat)
     return mj_saferl.resolve(robots=n, starts=starts, goals=goals, **SWAP, **kw)
 
 

@@ -10,7 +10,9 @@ from mj_saferl.config import ConfigError, resolve, to_toml
 def test_defaults_and_presets():
     c = resolve()
     assert (c.dynamics, c.robots, c.detection_radius, c.safety_distance) == ("integrator", 10, 1.0, 0.1)
-    u = resolve(dynamics="unicycle")
+    u = resolve(
+        dynamics="unicycle", method="critic"
+    )  # the critic's unicycle defaults (critic-sat: W^(0) = its optimum)
     assert u.F == 0.1 and u.weight_init_std == 0.1
     p = resolve(preset="paper-integrator")
     assert (p.alpha, p.F, p.weight_init_std) == (0.001, 0.0, 0.0)
@@ -133,8 +135,9 @@ def test_example_scenario_file_resolves():
 
 
 def test_optional_number_rejects_a_string():
-    with pytest.raises(ConfigError, match=r"vmax: got 'none', expected a number"):
-        resolve(vmax="none")
+    # (but "none", the explicit no-limit value of TOML and --set: tests/test_defaults.py)
+    with pytest.raises(ConfigError, match=r"vmax: got 'fast', expected a number or \"none\""):
+        resolve(vmax="fast")
 
 
 def test_goals_closer_than_R_warn_once_and_run(capsys):

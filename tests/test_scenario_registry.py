@@ -91,7 +91,8 @@ def _digest(ep):
 @pytest.mark.parametrize("key", sorted(RECORDED))
 def test_seeded_layouts_are_those_recorded(key):
     scen, dyn, seed = key.rsplit("-", 2)
-    cfg = mj_saferl.resolve(scenario=scen, dynamics=dyn, robots=7, seed=int(seed))
+    # the critic's W^(0) (unicycle: N(0, 0.1^2)) as recorded; critic-sat, the default, starts from its own optimum
+    cfg = mj_saferl.resolve(scenario=scen, dynamics=dyn, robots=7, seed=int(seed), method="critic")
     assert _digest(make_episode(cfg, 3 if dyn == "integrator" else 10)) == RECORDED[key]
 
 

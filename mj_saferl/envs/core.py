@@ -28,8 +28,10 @@ SHIELDS = (None, "guard", "critic")
 _F64 = np.dtype(np.float64)
 NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocity (2), valid (1)
 # what an env episode uses unless given: the comparison's speed limit (and unicycle turn-rate limit), so the
-# action box is finite; violations are recorded (cost), not an exception
-ENV_DEFAULTS = {"vmax": COMPARE_DEFAULTS["vmax"], "stop_on_violation": False}
+# action box is finite; violations are recorded (cost), not an exception; the critic for the robots the learners
+# do not drive, without the guard (the built-in robot types' default critic-sat implies it: the env's own
+# shield = "guard" is the env's way to filter the commands)
+ENV_DEFAULTS = {"vmax": COMPARE_DEFAULTS["vmax"], "stop_on_violation": False, "method": "critic"}
 ENV_OPTIONS = ("shield", "neighbours", "cost_margin", "render_mode", "render_size", "config", "file")
 
 

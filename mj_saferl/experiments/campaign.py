@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
 from ..artefacts import write_text
-from ..config import NO_LIMIT, ConfigError
+from ..config import PAPER_CONTROLLER, ConfigError
 from .outdir import pid_alive
 
 RESULTS = "results.csv"
@@ -805,7 +805,7 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
 # the saturation-aware critic (beyond the paper; it implies the guard) at the same limits. Every mode starts from
 # MODE_BASE where the campaign's settings (--set, --preset, --config) give nothing: the paper's critic without limits
 # or guard (the built-in robot types' defaults are the bounded critic-sat); what MODES states beats those settings
-MODE_BASE: dict[str, Any] = {"method": "critic", "vmax": NO_LIMIT, "turn_rate_max": NO_LIMIT, "guard": False}
+MODE_BASE: dict[str, Any] = PAPER_CONTROLLER
 MODES: dict[str, dict] = {
     "paper": {},
     "vmax": {"vmax": 2.0},
