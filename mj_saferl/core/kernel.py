@@ -29,7 +29,7 @@ import numpy as np
 
 from . import guard_step as _gs
 from . import obstacles as _ob
-from .jit import by_variant, njit
+from .jit import by_variant, compiled_only, njit
 
 DENSE_MAX = 64
 
@@ -1085,7 +1085,7 @@ def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
     return cnt
 
 
-@njit
+@compiled_only
 def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
     """Every pair once: each robot against the rest of its cell and the 4 cells ahead of it
     ((x, y+1), (x+1, y-1..y+1)); returns the count."""
@@ -1284,6 +1284,15 @@ def neighbour_list(N):
     )
 
 
+@njit(inline="always")
+def _copy_rows(dst, src):
+    """dst[:] = src for (N, 2) arrays of the same shape, as an element loop: an array-to-array slice assignment
+    makes numba compile its shape-mismatch message (string formatting, ~20 extra compiled functions and a few s
+    of the first compile, docs/performance.md "Kernel compile time")."""
+    for i in range(src.shape[0]):
+        dst[i, 0], dst[i, 1] = src[i, 0], src[i, 1]
+
+
 @njit
 def listed_pairs(p, active, radius, nl, ws):
     """pairs_within(p, active, radius, False, ws) - the same pairs and distances, in the list's order - from
@@ -1308,10 +1317,12 @@ def listed_pairs(p, active, radius, nl, ws):
         ws, cnt = pairs_within(p, active, rb, False, ws)
         if len(li) < cnt:
             li, lj = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64)
-        li[:cnt] = ws[1][:cnt]
-        lj[:cnt] = ws[2][:cnt]
-        pref[:] = p
-        aref[:] = active
+        wi, wj = ws[1], ws[2]
+        for k in range(cnt):  # element loops, not slice copies: see _copy_rows
+            li[k], lj[k] = wi[k], wj[k]
+        _copy_rows(pref, p)
+        for i in range(N):
+            aref[i] = active[i]
         ni[0], ni[1], nf[0] = cnt, 1, rb
         nl = (li, lj, pref, aref, ni, nf)
     idx, pi, pj, pd = ws
@@ -1418,7 +1429,7 @@ def read_and_arrive(P, M, st, C):
     return _read_and_arrive(P, M, st, C, np.empty((len(M.qx), 2)))
 
 
-@njit
+@compiled_only
 def _read_and_arrive(P, M, st, C, cs):
     """read_and_arrive, also writing cs (N, 2) = cos, sin of st.th (the loop's, for the whole physics step)."""
     if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th, cs):
@@ -1468,7 +1479,7 @@ def write_ctrl(ctrl, act, u, cs, drive_unicycle):
             ctrl[act[i, 1]] = u[i, 1]
 
 
-@njit
+@compiled_only
 def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
     the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
@@ -1619,7 +1630,7 @@ def run(k_end, mj_step, P, M, st, C, L):
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(P.substeps):
             write_ctrl(M.ctrl, M.act, u, cs, P.drive_unicycle)  # the held command, at the current heading
-            p_prev[:] = p
+            _copy_rows(p_prev, p)
             mj_step(M.m_addr, M.d_addr)
             fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
