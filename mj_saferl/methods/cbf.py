@@ -133,8 +133,9 @@ class CbfMethod(PointPlanner):
         st.presolve_enable = False  # required for data updates of a kept solver
         st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-7
         self.settings = st
-        self._cache = None
+        self._cache = self._joint_cache = None
         self.qp_calls = self.infeasible_calls = self.infeasible_stops = self.joint_fallbacks = 0
+        self.joint_builds = 0  # joint solvers built (the others: data updates of the kept one)
 
     def _alpha(self, h):
         """The class-K function of the pair rows: gamma h or gamma h^3."""
@@ -191,38 +192,57 @@ class CbfMethod(PointPlanner):
     def _solve_joint(self, points, a, b, pair_rhs, rob, n, obs_rhs, unom):
         """The centralised QP: min sum_k ||x_k - unom_k||^2 over the robots with rows, s.t. -2 d_ab^T (x_a - x_b)
         <= alpha(h_ab) per pair, -n^T x_i <= alpha_o per obstacle row, ||x_k|| <= vmax. Returns u (N, 2) (the
-        others: unom) or None if not solved."""
+        others: unom) or None if not solved.
+
+        The sparsity depends only on the sensed pairs and obstacle rows: while those stay (they change rarely
+        between 10 ms calls) the solver is kept and only its data (A's values, q, b) are updated, which solves
+        the same problem as a new solver (tests/test_cbf_joint_cache.py)."""
         cl = self._clarabel
         self.qp_calls += 1
         rob = np.zeros(0, np.int64) if rob is None else rob
-        robots = np.unique(np.concatenate([a, b, rob]))
-        col = np.full(len(points), -1)
-        col[robots] = np.arange(len(robots))
-        m, K = len(robots), len(a) + len(rob)
+        key = (a.tobytes(), b.tobytes(), rob.tobytes())
         dab = points[a] - points[b]
-        # rows: pairs (4 entries each), obstacles (2 each), then 3 cone rows per robot (s = (vmax, x, y))
-        pr, orow = np.arange(len(a)), len(a) + np.arange(len(rob))
-        ri = np.concatenate([np.repeat(pr, 4), np.repeat(orow, 2), K + 3 * np.arange(m) + 1, K + 3 * np.arange(m) + 2])
-        ci = np.concatenate(
-            [
-                np.column_stack([2 * col[a], 2 * col[a] + 1, 2 * col[b], 2 * col[b] + 1]).ravel(),
-                np.column_stack([2 * col[rob], 2 * col[rob] + 1]).ravel(),
-                2 * np.arange(m),
-                2 * np.arange(m) + 1,
-            ]
-        )
-        val = np.concatenate(
-            [np.column_stack([-2 * dab, 2 * dab]).ravel(), (-n).ravel() if len(rob) else np.zeros(0), -np.ones(2 * m)]
-        )
-        A = self._csc((val, (ri, ci)), shape=(K + 3 * m, 2 * m))
-        rhs = np.concatenate([pair_rhs, obs_rhs if len(rob) else np.zeros(0), np.tile([self.vmax, 0.0, 0.0], m)])
-        P = self._sparse.identity(2 * m, format="csc")
-        cones = ([cl.NonnegativeConeT(K)] if K else []) + [cl.SecondOrderConeT(3)] * m
-        sol = cl.DefaultSolver(P, -unom[robots].ravel(), A, rhs, cones, self.settings).solve()
+        # A's values: pairs (4 entries each), obstacles (2 each), then the cone rows (-1 on x, y of each robot)
+        head = np.concatenate([np.column_stack([-2 * dab, 2 * dab]).ravel(), (-n).ravel() if len(rob) else []])
+        if self._joint_cache is not None and self._joint_cache[0] == key:
+            _, solver, order, robots, cone_b = self._joint_cache
+            val = np.concatenate([head, -np.ones(2 * len(robots))])
+            rhs = np.concatenate([pair_rhs, obs_rhs if len(rob) else [], cone_b])
+            solver.update(q=-unom[robots].ravel(), A=val[order], b=rhs)
+        else:
+            robots = np.unique(np.concatenate([a, b, rob]))
+            col = np.full(len(points), -1)
+            col[robots] = np.arange(len(robots))
+            m, K = len(robots), len(a) + len(rob)
+            # rows: pairs, obstacles, then 3 cone rows per robot (s = (vmax, x, y)); entries in A's value order
+            pr, orow = np.arange(len(a)), len(a) + np.arange(len(rob))
+            cone = K + 3 * np.arange(m)
+            ri = np.concatenate([np.repeat(pr, 4), np.repeat(orow, 2), cone + 1, cone + 2])
+            ci = np.concatenate(
+                [
+                    np.column_stack([2 * col[a], 2 * col[a] + 1, 2 * col[b], 2 * col[b] + 1]).ravel(),
+                    np.column_stack([2 * col[rob], 2 * col[rob] + 1]).ravel(),
+                    2 * np.arange(m),
+                    2 * np.arange(m) + 1,
+                ]
+            )
+            val = np.concatenate([head, -np.ones(2 * m)])
+            order = np.lexsort((ri, ci))  # CSC: column by column, rows ascending (no duplicates)
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(ci, minlength=2 * m))])
+            A = self._csc((val[order], ri[order], indptr), shape=(K + 3 * m, 2 * m))
+            cone_b = np.tile([self.vmax, 0.0, 0.0], m)
+            rhs = np.concatenate([pair_rhs, obs_rhs if len(rob) else [], cone_b])
+            P = self._csc((np.ones(2 * m), np.arange(2 * m), np.arange(2 * m + 1)), shape=(2 * m, 2 * m))
+            cones = ([cl.NonnegativeConeT(K)] if K else []) + [cl.SecondOrderConeT(3)] * m
+            solver = cl.DefaultSolver(P, -unom[robots].ravel(), A, rhs, cones, self.settings)
+            self.joint_builds += 1
+            self._joint_cache = (key, solver, order, robots, cone_b)
+        sol = solver.solve()
         if sol.status not in (cl.SolverStatus.Solved, cl.SolverStatus.AlmostSolved):
+            self._joint_cache = None
             return None
         u = unom.copy()
-        u[robots] = np.asarray(sol.x).reshape(m, 2)
+        u[robots] = np.asarray(sol.x).reshape(len(robots), 2)
         return u
 
     def _solve(self, G, rhs, block, unom):
@@ -260,7 +280,7 @@ class CbfMethod(PointPlanner):
             self._cache = (key, solver, col0, col1, data)
         sol = solver.solve()
         if sol.status not in (cl.SolverStatus.Solved, cl.SolverStatus.AlmostSolved):
-            self._cache = None
+            self._cache = self._joint_cache = None
             return None
         return np.asarray(sol.x).reshape(n, 2)
 
@@ -275,6 +295,7 @@ class CbfMethod(PointPlanner):
             "nominal_speed": self.nominal_speed,
             "pair_range": self.pair_range,
             "joint_fallbacks": self.joint_fallbacks,
+            "joint_solver_builds": self.joint_builds,
             "qp_calls": self.qp_calls,
             "infeasible_calls": self.infeasible_calls,
             "infeasible_stops": self.infeasible_stops,
