@@ -70,6 +70,7 @@ def main(argv=None) -> int:
             ok = [r for r in rs if r["success"]]
             ms, ref_ms = _mean([r["makespan"] for r in ok]), _mean(ref.get(key, []))
             ratio = f"{ms / ref_ms:.2f}" if math.isfinite(ms) and math.isfinite(ref_ms) else "–"
+            mean = f"{ms:.2f}" if math.isfinite(ms) else "–"
             steps = sum(round(r["sim_seconds"] / CONTROL_PERIOD) * r["robots"] for r in rs if r["sim_seconds"])
             mod = [r["guard_modified"] for r in rs if r["guard_modified"] is not None]
             guard = f"{100 * sum(int(x) for x in mod) / steps:.2f} %" if mod and steps else "–"
@@ -87,7 +88,7 @@ def main(argv=None) -> int:
                 f"{sum(1 for r in rs if _n(r['violations']))} / {sum(1 for r in rs if _n(r['obstacle_violations']))} | "
                 f"{sum(_n(r['robot_contacts']) for r in rs)} / {sum(_n(r['obstacle_contacts']) for r in rs)} | "
                 f"{_worst(rs, 'min_swept_distance'):.3f} / {_worst(rs, 'min_obstacle_swept_distance'):.3f} | "
-                f"{ms:.2f} | {ratio} | {sum(1 for r in rs if r['deadlock'])} | {sum(1 for r in rs if r['error'])} | "
+                f"{mean} | {ratio} | {sum(1 for r in rs if r['deadlock'])} | {sum(1 for r in rs if r['error'])} | "
                 f"{guard} | {fails} |"
             )
     print()
