@@ -29,7 +29,7 @@ import numpy as np
 
 from . import guard_step as _gs
 from . import obstacles as _ob
-from .jit import by_variant, njit
+from .jit import by_variant, compiled_only, njit
 
 DENSE_MAX = 64
 
@@ -49,6 +49,8 @@ OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
+STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
+STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
 ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
@@ -733,6 +735,46 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
 
 
 @njit
+def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
+    """critic-sat's anticipation (integrator, no obstacles): each robot on which no repulsion acts (gV_i = 0: no
+    neighbour within R_rep) and whose closest approach to a sensed neighbour j (within R), predicted from the two
+    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i clockwise (the
+    roundabout's sense: both robots of a pair turn right) at unchanged speed, by
+    beta_i = sum_j (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
+    over the time t_ij to the closest approach), at most STEER_MAX. Only robots with gV_i = 0 change, so
+    sum_i dV_ii/dp_i . u_i, the derivative of the total potential (10), is exactly that of the saturated (21)
+    with the roundabout. pi, pj, pd, cnt: the sensed candidate pairs (critic_step's); u is changed in place."""
+    N = u.shape[0]
+    beta = np.zeros(N)
+    for k in range(cnt):
+        i, j = pi[k], pj[k]
+        if pd[k] > R or not (active[i] and active[j]):
+            continue
+        dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        vx, vy = u[j, 0] - u[i, 0], u[j, 1] - u[i, 1]
+        vv = vx * vx + vy * vy
+        if vv == 0.0:
+            continue
+        tc = -(dx * vx + dy * vy) / vv
+        if tc <= 0.0 or tc > STEER_HORIZON:
+            continue
+        mx, my = dx + tc * vx, dy + tc * vy
+        miss = np.sqrt(mx * mx + my * my)
+        if miss >= D:
+            continue
+        for a in (i, j):
+            sp = np.sqrt(u[a, 0] * u[a, 0] + u[a, 1] * u[a, 1])
+            if sp > 0.0:
+                beta[a] += (D - miss) / (2.0 * sp * tc)
+    for i in range(N):
+        if beta[i] == 0.0 or gV[i, 0] != 0.0 or gV[i, 1] != 0.0:
+            continue
+        b = min(beta[i], STEER_MAX)
+        c, sn = np.cos(b), np.sin(b)
+        u[i, 0], u[i, 1] = c * u[i, 0] + sn * u[i, 1], -sn * u[i, 0] + c * u[i, 1]
+
+
+@njit
 def obstacle_sense2(W, p, active, gV, z6, R, kind, geo, safe, origin, h, gx, gy, start, items, lam, k, u):
     """The integrator's roundabout at obstacles: where the sensed obstacles' part G_o of G = dV_ii/dp dominates
     (|G_o| >= |G - G_o|) and the common sense of the gyroscopic term, -k J G, points away from the side of the
@@ -1043,7 +1085,7 @@ def _scan_cell(ps, order, s, t0, t1, r2, pi, pj, pd, cnt):
     return cnt
 
 
-@njit
+@compiled_only
 def _grid_scan(ps, order, start, gx, gy, r2, pi, pj, pd):
     """Every pair once: each robot against the rest of its cell and the 4 cells ahead of it
     ((x, y+1), (x+1, y-1..y+1)); returns the count."""
@@ -1174,6 +1216,8 @@ def _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6
     n_ext = P.extrapolation.shape[0]
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
+    if not obstacles and model == INTEGRATOR and sat and rot:  # anticipation (docs/saturation.md, round 5)
+        steer2(p, active, pi, pj, pd, cnt, P.R, P.R_rep, st.gV, st.u)
     if obstacles and model == INTEGRATOR and sat and rot:  # the roundabout's sense
         obstacle_sense2(
             st.W,
@@ -1240,6 +1284,15 @@ def neighbour_list(N):
     )
 
 
+@njit(inline="always")
+def _copy_rows(dst, src):
+    """dst[:] = src for (N, 2) arrays of the same shape, as an element loop: an array-to-array slice assignment
+    makes numba compile its shape-mismatch message (string formatting, ~20 extra compiled functions and a few s
+    of the first compile, docs/performance.md "Kernel compile time")."""
+    for i in range(src.shape[0]):
+        dst[i, 0], dst[i, 1] = src[i, 0], src[i, 1]
+
+
 @njit
 def listed_pairs(p, active, radius, nl, ws):
     """pairs_within(p, active, radius, False, ws) - the same pairs and distances, in the list's order - from
@@ -1264,10 +1317,12 @@ def listed_pairs(p, active, radius, nl, ws):
         ws, cnt = pairs_within(p, active, rb, False, ws)
         if len(li) < cnt:
             li, lj = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64)
-        li[:cnt] = ws[1][:cnt]
-        lj[:cnt] = ws[2][:cnt]
-        pref[:] = p
-        aref[:] = active
+        wi, wj = ws[1], ws[2]
+        for k in range(cnt):  # element loops, not slice copies: see _copy_rows
+            li[k], lj[k] = wi[k], wj[k]
+        _copy_rows(pref, p)
+        for i in range(N):
+            aref[i] = active[i]
         ni[0], ni[1], nf[0] = cnt, 1, rb
         nl = (li, lj, pref, aref, ni, nf)
     idx, pi, pj, pd = ws
@@ -1374,7 +1429,7 @@ def read_and_arrive(P, M, st, C):
     return _read_and_arrive(P, M, st, C, np.empty((len(M.qx), 2)))
 
 
-@njit
+@compiled_only
 def _read_and_arrive(P, M, st, C, cs):
     """read_and_arrive, also writing cs (N, 2) = cos, sin of st.th (the loop's, for the whole physics step)."""
     if not _read(M.qpos, M.qx, M.qy, M.qth, P.has_heading, st.p, st.th, cs):
@@ -1424,7 +1479,7 @@ def write_ctrl(ctrl, act, u, cs, drive_unicycle):
             ctrl[act[i, 1]] = u[i, 1]
 
 
-@njit
+@compiled_only
 def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
     the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
@@ -1575,7 +1630,7 @@ def run(k_end, mj_step, P, M, st, C, L):
             return VIOLATION if ist[STOPPED] == 1 else FINISHED
         for s in range(P.substeps):
             write_ctrl(M.ctrl, M.act, u, cs, P.drive_unicycle)  # the held command, at the current heading
-            p_prev[:] = p
+            _copy_rows(p_prev, p)
             mj_step(M.m_addr, M.d_addr)
             fst[TIME] = fst[TIME] + P.timestep
             ist[STEPS] += 1
