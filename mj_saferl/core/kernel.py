@@ -26,6 +26,8 @@ import os
 from typing import NamedTuple
 
 import numpy as np
+from numba.core import types as _nbtypes
+from numba.experimental import structref as _structref
 
 from . import guard_step as _gs
 from . import obstacles as _ob
@@ -1528,18 +1530,51 @@ def run(k_end, mj_step, P, M, st, C, L):
     MuJoCo's instability warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair
     within r).
     """
+    return run_kept(k_end, mj_step, P, M, st, C, L, loop_scratch(st))
+
+
+@_structref.register
+class LoopScratchType(_nbtypes.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, _nbtypes.unliteral(t)) for name, t in fields)
+
+
+class LoopScratch(_structref.StructRefProxy):
+    """run's scratch (loop_scratch): cs (N, 2) cos, sin of th; _robots' wd (N, eta), z6 (N, 6); the guard's vel (N, 2);
+    the candidate pairs ws (a workspace(N)) and their count cnt (-1: none yet); the audit's Verlet list nl."""
+
+
+_structref.define_proxy(LoopScratch, LoopScratchType, ["cs", "wd", "z6", "vel", "ws", "cnt", "nl"])
+
+
+@njit
+def loop_scratch(st):
+    """A fresh LoopScratch for the robots of RobotState st (run's per-call set-up)."""
+    N = st.p.shape[0]
+    return LoopScratch(
+        np.zeros((N, 2)), np.empty(st.W.shape), np.empty((N, 6)), np.zeros((N, 2)), workspace(N), -1, neighbour_list(N)
+    )
+
+
+@njit
+def run_kept(k_end, mj_step, P, M, st, C, L, X):
+    """run with its scratch X (a loop_scratch(st)) from the caller. In the external mode (one control step a call) a
+    caller that keeps X across one episode's calls saves the set-up of each call: the arrays, the candidate pairs'
+    scan (the last call's audit's pairs are this call's) and the Verlet list's rebuild. Valid while only run moves
+    the robots between the calls."""
     ist, fst = C.ints, C.floats
     p, th, p_prev, u, W, active, goals = st.p, st.th, st.p_prev, st.u, st.W, st.active, st.goals
     N = len(M.qx)
     dense = N <= DENSE_MAX
     qpos, qx, qy, qth, has_heading = M.qpos, M.qx, M.qy, M.qth, P.has_heading
-    cs = np.zeros((N, 2))  # cos, sin of th: read with it every physics step
-    wd, z6 = np.empty(W.shape), np.empty((N, 6))  # _robots' scratch
-    vel = np.zeros((N, 2))  # the guard's measured planar velocities
+    cs = X.cs  # cos, sin of th: read with it every physics step
+    wd, z6 = X.wd, X.z6  # _robots' scratch
+    vel = X.vel  # the guard's measured planar velocities
     _read(qpos, qx, qy, qth, has_heading, p, th, cs)
-    # candidate pairs at the current positions: here, then from each physics step's audit
-    ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, workspace(N))
-    nl = neighbour_list(N)
+    # candidate pairs at the current positions: here (or the last call's audit's), then from each physics step's audit
+    ws, cnt, nl = X.ws, X.cnt, X.nl
+    if cnt < 0:
+        ws, cnt = pairs_within(p, active, np.inf if dense else P.R, dense, ws)
     while ist[K] < k_end:
         k = ist[K]
         if not _read_and_arrive(P, M, st, C, cs):
@@ -1598,6 +1633,7 @@ def run(k_end, mj_step, P, M, st, C, L):
                 break
         ist[K] += 1
         if P.external:
+            X.ws, X.cnt, X.nl = ws, cnt, nl  # the next call's candidate pairs and Verlet list
             return RUNNING
     return RUNNING
 
