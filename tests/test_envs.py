@@ -212,8 +212,8 @@ def test_gymnasium_registration_only_from_the_envs_package():
 
 
 def test_actions_of_any_dtype_or_layout_step_alike():
-    """float32, Fortran-ordered and list actions give the float64 C-ordered step's results (the float32 /
-    strided ones go through the core's one float64 buffer); a wrong shape is refused, never broadcast."""
+    """float32, Fortran-ordered and list actions give the float64 C-ordered step's results (float32: its own
+    compiled step; strided ones: the core's one float64 buffer); a wrong shape is refused, never broadcast."""
     cfg = env_config(dynamics="integrator", **DENSE)
     rng = np.random.default_rng(7)
     lo = np.array([-cfg.vmax, -cfg.vmax])

@@ -11,6 +11,7 @@ same ground truth as ``mj-saferl run``; :meth:`EnvCore.summary` gives summary.js
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import time
 
 import numpy as np
@@ -25,7 +26,7 @@ from ..experiments.compare import UNICYCLE_TURN_RATE_MAX
 from ..safety.audit import NonFiniteError, check_finite
 
 SHIELDS = (None, "guard", "critic")
-_F64 = np.dtype(np.float64)
+_F64, _F32 = np.dtype(np.float64), np.dtype(np.float32)
 NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocity (2), valid (1)
 # what an env episode uses unless given: the comparison's speed limit (and unicycle turn-rate limit), so the
 # action box is finite; violations are recorded (cost), not an exception
@@ -58,30 +59,36 @@ def env_config(config: Config | None = None, file=None, **fields) -> Config:
     return resolve(dynamics=fields.get("dynamics"), preset=fields.get("preset"), file=file, **{**over, **rest})
 
 
-@njit
-def _neighbours(p, v, active, pi, pj, pd, cnt, R, K, nb_d, nb_j, out, dmin):
+@njit(inline="always")
+def _neighbours(p, v, active, pi, pj, pd, cnt, radius, R, K, nb_d, nb_j, out, dmin):
     """The K nearest active neighbours inside R of every active robot as (dx, dy, dvx, dvy, 1) rows of out
-    (N, K, 5) (relative to the robot, world frame; unused rows 0) and each robot's nearest active
-    neighbour distance over the candidate pairs into dmin (N,) (inf if none)."""
+    (N, K, 5) (relative to the robot, world frame; unused rows 0; equal distances in the order of the neighbours'
+    indices) and each robot's nearest active neighbour distance within ``radius`` into dmin (N,) (inf if none).
+    pi, pj, pd[:cnt]: candidate pairs (i, j, distance), a superset of the active pairs within radius (>= R) in
+    any order, e.g. pairs_within(p, active, radius) or the audit's."""
     N = p.shape[0]
     for i in range(N):
         dmin[i] = np.inf
         for s in range(K):
             nb_d[i, s] = np.inf
             nb_j[i, s] = -1
+    r2 = radius * radius
     for k in range(cnt):
         i, j, d = pi[k], pj[k], pd[k]
         if not (active[i] and active[j]):
+            continue
+        dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
+        if dx * dx + dy * dy > r2:  # pairs_within's test: a candidate beyond radius
             continue
         dmin[i] = min(dmin[i], d)
         dmin[j] = min(dmin[j], d)
         if d > R:
             continue
         for a, b in ((i, j), (j, i)):
-            if K == 0 or d >= nb_d[a, K - 1]:
+            if K == 0 or d > nb_d[a, K - 1] or (d == nb_d[a, K - 1] and b > nb_j[a, K - 1]):
                 continue
             s = K - 1
-            while s > 0 and nb_d[a, s - 1] > d:
+            while s > 0 and (nb_d[a, s - 1] > d or (nb_d[a, s - 1] == d and nb_j[a, s - 1] > b)):
                 nb_d[a, s], nb_j[a, s] = nb_d[a, s - 1], nb_j[a, s - 1]
                 s -= 1
             nb_d[a, s], nb_j[a, s] = d, b
@@ -98,15 +105,13 @@ def _neighbours(p, v, active, pi, pj, pd, cnt, R, K, nb_d, nb_j, out, dmin):
             out[i, s, 4] = 1.0
 
 
-@njit
-def _observe(P, p, th, v, active, goals, goal_th, z, ws, radius, K, nb_d, nb_j, nbr, dmin, obs):
-    """z~ into z (N, n), the neighbour rows and nearest distances (_neighbours), and obs (N, obs_dim) float32
-    = [z~, (cos th, sin th) for the unicycle, K x neighbour row]. Returns the (possibly grown) workspace."""
+@njit(inline="always")
+def _observe(P, p, th, v, active, goals, goal_th, z, pi, pj, pd, cnt, radius, K, nb_d, nb_j, nbr, dmin, obs):
+    """z~ into z (N, n), the neighbour rows and nearest distances (_neighbours on the candidate pairs pi, pj,
+    pd[:cnt]), and obs (N, obs_dim) float32 = [z~, (cos th, sin th) for the unicycle, K x neighbour row]."""
     kernel.error_vectors(P, p, th, goals, goal_th, z)
     n = z.shape[1]
-    R = P.R
-    ws, cnt = kernel.pairs_within(p, active, radius, p.shape[0] <= kernel.DENSE_MAX, ws)
-    _neighbours(p, v, active, ws[1], ws[2], ws[3], cnt, R, K, nb_d, nb_j, nbr, dmin)
+    _neighbours(p, v, active, pi, pj, pd, cnt, radius, P.R, K, nb_d, nb_j, nbr, dmin)
     N = p.shape[0]
     for i in range(N):
         c = 0
@@ -120,10 +125,9 @@ def _observe(P, p, th, v, active, goals, goal_th, z, ws, radius, K, nb_d, nb_j, 
             for f in range(5):
                 obs[i, c] = nbr[i, s, f]
                 c += 1
-    return ws
 
 
-@njit
+@njit(inline="always")
 def _commands(P, u_in, given, all_given, rep, add_rep, done, active, u):
     """run.u from the given commands (+ the critic shield's repulsion), finished robots held at 0, the robots'
     limits; returns False if a given command or the result is not finite."""
@@ -141,7 +145,7 @@ def _commands(P, u_in, given, all_given, rep, add_rep, done, active, u):
     return ok
 
 
-@njit
+@njit(inline="always")
 def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, active, done, reward, cost, newly):
     """reward -(||z~_i||^2 + ||u_i||^2) dt (the paper's running cost, Q = R = I, z~ at the period's start), the
     safety cost (1 when the nearest neighbour is within cost_r) and the robots that finished in this period
@@ -166,6 +170,10 @@ def _outcome(z0, u, dt, dmin, cost_r, p, goals, reach_tol, removes, was_active, 
 
 # -- the env's hot path: one compiled call per env step ------------------------------------------
 #
+# The helpers of that call are inline="always": a call of a compiled function that takes the kernel's groups
+# (P, M, st, C, L: ~50 arrays) costs ~0.5 us at N = 10 however little it does (the arrays' reference counts;
+# kernel._read_and_arrive through a compiled call 0.63 us against 0.11 us for its work, docs/performance.md).
+#
 # Every array and group an env step touches lives in one numba StructRef built at reset: passing it costs one
 # pointer per call, where the same ~50 arrays passed one by one cost ~15 us of unboxing per call at any N
 # (and MuJoCo's ctypes mj_step another ~5 us). The arrays are shared with Python (EnvCore keeps references),
@@ -179,44 +187,86 @@ class _EnvStateType(nbtypes.StructRef):
 
 
 class _EnvState(structref.StructRefProxy):
-    """The env step's arrays and groups (fields: _STATE_FIELDS), for the compiled functions below."""
+    """The env step's arrays and groups (fields: _STATE_FIELDS, _new_state's arguments; what they hold:
+    EnvCore.reset), for the compiled functions below."""
 
 
-_STATE_FIELDS = (
-    "fn",
-    "run_args",
-    "arrive_args",
-    "critic_args",
-    "P",
-    "rs",
-    "C",
-    "qvel",
-    "dadr",
-    "v",
-    "z",
-    "z0",
-    "rep",
-    "done",
-    "was_active",
-    "nb_d",
-    "nb_j",
-    "nbr",
-    "dmin",
-    "ows",
-    "obs",
-    "reward",
-    "cost",
-    "newly",
-    "shield_change",
-    "shield_acc",
-    "radius",
-    "K",
-    "cost_r",
-    "dt",
-    "reach_tol",
-    "removes",
-    "n_new",
-)
+@njit
+def _new_state(
+    fn,
+    P,
+    M,
+    rs,
+    C,
+    L,
+    cws,
+    kx,
+    v,
+    z,
+    z0,
+    rep,
+    done,
+    was_active,
+    nb_d,
+    nb_j,
+    nbr,
+    dmin,
+    ows,
+    obs,
+    reward,
+    cost,
+    newly,
+    shield_change,
+    shield_acc,
+    radius,
+    reuse,
+    K,
+    cost_r,
+    dt,
+    reach_tol,
+    removes,
+    n_new,
+):
+    """An _EnvState, built in compiled code: numba's cache keeps this constructor, where the proxy class's own one
+    (compiled at its first use in every process, never cached) took 60-100 s of the first reset of a process."""
+    return _EnvState(
+        fn,
+        P,
+        M,
+        rs,
+        C,
+        L,
+        cws,
+        kx,
+        v,
+        z,
+        z0,
+        rep,
+        done,
+        was_active,
+        nb_d,
+        nb_j,
+        nbr,
+        dmin,
+        ows,
+        obs,
+        reward,
+        cost,
+        newly,
+        shield_change,
+        shield_acc,
+        radius,
+        reuse,
+        K,
+        cost_r,
+        dt,
+        reach_tol,
+        removes,
+        n_new,
+    )
+
+
+_STATE_FIELDS = tuple(inspect.signature(_new_state.py_func).parameters)
 structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
 
 # codes of _pre / _post / _env_step
@@ -225,19 +275,38 @@ OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED = 0, 1, 2,
 ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
 
 
-@njit
-def _velocities(qvel, dadr, v):
-    """World-frame planar velocities (N, 2) from qvel at the robots' x, y dof addresses dadr (N, 2)."""
+@njit(inline="always")
+def _velocities(qvel, dx, dy, v):
+    """World-frame planar velocities (N, 2) from qvel at the robots' x, y dof addresses dx, dy (N,)."""
     for i in range(v.shape[0]):
-        v[i, 0], v[i, 1] = qvel[dadr[i, 0]], qvel[dadr[i, 1]]
+        v[i, 0], v[i, 1] = qvel[dx[i]], qvel[dy[i]]
 
 
 @njit
 def _observe_state(S):
-    """The observation of the current state into S.obs (and S.z, S.dmin, the neighbour rows)."""
-    st = S.rs
-    _velocities(S.qvel, S.dadr, S.v)
-    S.ows = _observe(
+    """The observation of the current state into S.obs (and S.z, S.dmin, the neighbour rows), on the candidate
+    pairs of a scan of its own (pairs_within, radius S.radius)."""
+    S.ows, cnt = kernel.pairs_within(S.rs.p, S.rs.active, S.radius, S.rs.p.shape[0] <= kernel.DENSE_MAX, S.ows)
+    _observe_pairs(S, S.ows[1], S.ows[2], S.ows[3], cnt)
+
+
+@njit(inline="always")
+def _observe_after_run(S):
+    """_observe_state right after kernel.run_kept's control step: on the candidate pairs of its audit at these
+    positions when they cover S.radius (S.reuse: all pairs, or those within the audit's radius >= max(r, R)), which
+    saves a scan; the same observation either way (_neighbours keeps the pairs within S.radius)."""
+    X = S.kx
+    if S.reuse and X.cnt >= 0:
+        _observe_pairs(S, X.ws[1], X.ws[2], X.ws[3], X.cnt)
+    else:
+        _observe_state(S)
+
+
+@njit(inline="always")
+def _observe_pairs(S, pi, pj, pd, cnt):
+    st, M = S.rs, S.M
+    _velocities(M.qvel, M.dx, M.dy, S.v)
+    _observe(
         S.P,
         st.p,
         st.th,
@@ -246,7 +315,10 @@ def _observe_state(S):
         st.goals,
         st.goal_th,
         S.z,
-        S.ows,
+        pi,
+        pj,
+        pd,
+        cnt,
         S.radius,
         S.K,
         S.nb_d,
@@ -257,7 +329,7 @@ def _observe_state(S):
     )
 
 
-@njit
+@njit(inline="always")
 def _pre(S, u_in, given, all_given, critic, add_rep):
     """Before the physics: z~ at the period's start, Algorithm 1 for every robot when ``critic`` (1: always;
     2: only if a robot not in ``given`` is live: the others' commands), the critic shield's repulsion, then
@@ -272,7 +344,7 @@ def _pre(S, u_in, given, all_given, critic, add_rep):
                 critic = 1
                 break
     if critic == 1:
-        if kernel.critic_step(*S.critic_args) == kernel.UNDEFINED:
+        if kernel.critic_step(S.P, st, S.C, S.cws) == kernel.UNDEFINED:
             return UNDEFINED_PAIR
     if add_rep:
         kernel.repulsive_control(S.P, st, S.rep)
@@ -283,7 +355,7 @@ def _pre(S, u_in, given, all_given, critic, add_rep):
     return OK
 
 
-@njit
+@njit(inline="always")
 def _shield_account(S, masked, all_given, given, du):
     """S.shield_change = ||du_i|| and the totals. masked (the critic shield's repulsion as du): only the given
     (all_given or given[i]), live, unfinished robots' commands carry it; else du is the change applied."""
@@ -301,19 +373,22 @@ def _shield_account(S, masked, all_given, given, du):
     S.shield_acc[ACC_MAX] = max(S.shield_acc[ACC_MAX], worst)
 
 
-@njit
+@njit(inline="always")
 def _post(S):
     """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
     outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
     KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what) or BAD_STATE (non-finite after arrivals)."""
     st, C = S.rs, S.C
-    status = kernel.run(C.ints[kernel.K] + 1, S.fn, *S.run_args)
+    status = kernel.run_kept(C.ints[kernel.K] + 1, S.fn, S.P, S.M, st, C, S.L, S.kx)
     if status == kernel.NONFINITE:
         return KERNEL_NONFINITE
     S.was_active[:] = st.active
-    if not kernel.read_and_arrive(*S.arrive_args):
+    # the arrivals of this period's end (unicycles leave the scene; the kernel's loop does them at the next
+    # period's start) with the positions the run's last physics step read (and checked); robots that stay in the
+    # scene have nothing to do here
+    if S.removes and not kernel._read_and_arrive(S.P, S.M, st, C, S.kx.cs):
         return BAD_STATE
-    _observe_state(S)
+    _observe_after_run(S)
     S.n_new = _outcome(
         S.z0,
         st.u,
@@ -433,16 +508,17 @@ class EnvCore:
         self._all = np.ones(N, dtype=bool)
         st, P = run.st, run.P
         K1 = max(self.K, 1)
+        radius = float(max(cfg.detection_radius, self._cost_r))
+        self._kx = kernel.loop_scratch(st)  # kernel.run_kept's scratch, kept across the episode's control steps
         fields = dict(
             fn=run.mj_step,
-            run_args=(P, run.M, st, run.C, run.L),
-            arrive_args=(P, run.M, st, run.C),
-            critic_args=(P, st, run.C, run.ws),
             P=P,
+            M=run.M,
             rs=st,
             C=run.C,
-            qvel=b.sim.data.qvel,
-            dadr=np.ascontiguousarray(b.sim.dadr[:, :2], dtype=np.int64),
+            L=run.L,
+            cws=run.ws,  # critic_step's workspace
+            kx=self._kx,
             v=np.zeros((N, 2)),
             z=self.z,
             z0=np.zeros((N, self.n)),
@@ -460,7 +536,9 @@ class EnvCore:
             newly=self._newly,
             shield_change=self.shield_change,
             shield_acc=self.shield_acc,
-            radius=float(max(cfg.detection_radius, self._cost_r)),
+            radius=radius,
+            # the audit's candidate pairs hold every pair within max(r, R) (all pairs up to DENSE_MAX robots)
+            reuse=N <= kernel.DENSE_MAX or radius <= max(P.r, P.R),
             K=self.K,
             cost_r=float(self._cost_r),
             dt=float(b.dt),
@@ -468,10 +546,14 @@ class EnvCore:
             removes=self.n == 4,
             n_new=0,
         )
-        self._S = S = _EnvState(*(fields[f] for f in _STATE_FIELDS))
+        self._S = S = _new_state(*(fields[f] for f in _STATE_FIELDS))
         # the compiled calls of the hot path without numba's per-call type dispatch
-        self._f_step = entry_point(_env_step, S, self._obs[:, :2].astype(np.float64), self._all, True, 1, True)
-        self._f_pre = entry_point(_pre, S, self._obs[:, :2].astype(np.float64), self._all, True, 1, True)
+        u64 = np.zeros((N, 2))
+        self._f_step = entry_point(_env_step, S, u64, self._all, True, 1, True)
+        # and for float32 actions (the action Box's dtype: what a policy or a space sample gives), without a copy
+        f32 = entry_point(_env_step, S, u64.astype(_F32), self._all, True, 1, True)
+        self._f_steps = {_F64: self._f_step, _F32: f32}
+        self._f_pre = entry_point(_pre, S, u64, self._all, True, 1, True)
         self._f_post = entry_point(_post_python, S)
         self._f_observe = entry_point(_observe_state, S)
         if not kernel.read_and_arrive(P, run.M, st, run.C):
@@ -521,17 +603,6 @@ class EnvCore:
                 "step: call reset() first" if self.b is None else "step: the episode has ended; call reset()"
             )
         N = self.N
-        # the compiled calls take C-ordered float64 / bool. An (N, 2) array of another dtype or layout (a policy's
-        # float32) is copied into one buffer kept for it: np.ascontiguousarray's conversion allocates and costs
-        # ~2.5 us a step at N = 10, the copy ~1 us (docs/performance.md, environment step)
-        if type(u) is np.ndarray and u.shape == self._ushape:
-            if u.dtype is not _F64 or not u.flags.c_contiguous:
-                self._ubuf[...] = u
-                u = self._ubuf
-        else:
-            u = np.ascontiguousarray(u, dtype=np.float64)
-            if u.shape != self._ushape:
-                raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
         if given is None:
             g, all_given = self._all, True
         else:
@@ -539,9 +610,25 @@ class EnvCore:
             if g.shape != (N,):
                 raise ValueError(f"given: got shape {g.shape}, expected ({N},)")
             all_given = False
-        if fused and self._fusable[all_given]:
+        fused = fused and self._fusable[all_given]
+        # the compiled calls take C-ordered float64 (the one-call step float32 too: _f_steps). An (N, 2) array of
+        # another dtype or layout is copied into one buffer kept for it: np.ascontiguousarray's conversion allocates
+        # and costs ~2.5 us a step at N = 10, the copy ~1 us (docs/performance.md, environment step)
+        f = None
+        if type(u) is np.ndarray and u.shape == self._ushape:
+            if u.flags.c_contiguous and (fused or u.dtype is _F64):
+                f = self._f_steps.get(u.dtype)
+            if f is None:
+                self._ubuf[...] = u
+                u, f = self._ubuf, self._f_step
+        else:
+            u = np.ascontiguousarray(u, dtype=np.float64)
+            if u.shape != self._ushape:
+                raise ValueError(f"actions: got shape {u.shape}, expected ({N}, 2)")
+            f = self._f_step
+        if fused:
             # Algorithm 1 for every robot when the critic shield needs dV_ii/dp_i or robots not given run the critic
-            code, n_new, k = self._f_step(self._S, u, g, all_given, self._critic_mode, self._add_rep)
+            code, n_new, k = f(self._S, u, g, all_given, self._critic_mode, self._add_rep)
         else:
             code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
         if code:
@@ -573,7 +660,7 @@ class EnvCore:
         has_others = not all_given and bool((~g & run.active & ~self.done).any())
         critic = 1 if add_rep or (has_others and b.method is None) else 0
         if has_others and b.method is not None:
-            if critic and kernel.critic_step(*S.critic_args) == kernel.UNDEFINED:
+            if critic and kernel.critic_step(run.P, run.st, run.C, run.ws) == kernel.UNDEFINED:
                 return UNDEFINED_PAIR, 0, run.k
             critic = 0
             run.u[:] = b.method.control(
