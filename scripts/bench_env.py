@@ -228,15 +228,30 @@ compiled step (`EnvCore._f_step`) called in a bare loop, i.e. the env step witho
 
 {table}
 
-This table: {when}. The two runs before it in this round (same command; step_arrays ratio, integrator N = 10 /
-1000, unicycle N = 10 / 1000): 16:43-16:45 2.31 / 1.40 / 2.30 / 1.23, 16:50-16:52 2.77 / 1.36 / 2.15 / 1.43 (load
-5.4-6.1): at this load one run's figure moves by tens of percent, and no run met the N = 10 bar.
+This table: {when}. The other runs of this round (2026-12-21, no idle minute to be had; step_arrays ratio, wall / CPU
+time): the round-4 tree (main 3344877) and this one alternately in separate processes, `--robots 10 --repeats 5`,
+19:53-19:58 UTC, load 6.0-6.3, integrator; unicycle: old 2.72 / 2.66, 2.74 / 2.94; 2.49 / 2.48, 2.06 / 2.11, new
+3.12 / 2.17, 1.91 / 1.83; 1.83 / 1.79, 1.97 / 2.01. The first full run of this tree (19:47-19:49, load 6.4-6.2):
+integrator 1.50 (N = 10) / 0.93 (N = 1000), unicycle 1.40 / 1.50 (CPU 1.42 / 0.92, 1.45 / 1.49). Unicycle N = 1000
+alternately (`--robots 1000 --dynamics unicycle`, 19:50-19:53, load ~6.3): old 1.38, 1.79, new 1.28, 0.86: at this
+load the N = 1000 figure moves by ±40 % between runs of the same tree. Summed up, N = 10, this tree's four runs (the table's
+included): integrator 1.50, 3.12, 1.91, 2.33 (CPU 1.42, 2.17, 1.83, 2.42), unicycle 1.40, 1.83, 1.97, 1.52 (CPU 1.45,
+1.79, 2.01, 1.49); the old tree's two paired runs: integrator 2.72, 2.74 (CPU 2.66, 2.94), unicycle 2.49, 2.06 (CPU
+2.48, 2.11). The array form is about a quarter below the old tree at N = 10 and at or under the bar in 6 of 8 runs
+(CPU: 6 of 8), but not with a margin that survives this load for the integrator; an idle run is still owed.
+
+Before this round (round 4, same command): idle figures of its final tree (lead, 2026-12-21 17:58 UTC, nothing
+else running): step_arrays integrator 2.50 (N = 10) / 1.28 (N = 1000), unicycle 2.26 / 0.90; dicts 4.64 / 3.38 and
+3.89 / 3.21; the compiled call alone 1.79 / 1.22 and 1.64 / 1.32. Under load its runs of 2026-12-21 read (step_arrays
+ratio, integrator N = 10 / 1000, unicycle N = 10 / 1000): 16:43 2.31 / 1.40 / 2.30 / 1.23, 16:50 2.77 / 1.36 / 2.15
+/ 1.43, 16:56 2.21 / 2.30 / 3.92 / 1.12 (load 5.4-6.1): one run's figure moves by tens of percent at such a load.
 
 What is compared: both sides step the same scene once per control period with the same physics, audit of every
 pair (centre and swept distance), contact sensor and log rows; the kernel's loop also runs Algorithm 1 for every
 robot (the env's random actions do not: that is the user's policy), the env also builds the observation (K
 nearest neighbours), the reward, the cost and the API's return values. Random actions also make contacts the
-critic avoids, which makes mj_step dearer on the env's side. Only ratios are comparable, and only roughly: the
+critic avoids, which makes mj_step dearer on the env's side. (Not at this benchmark's N = 10 scene: MuJoCo's ncon
+averaged 0 over 2000 random-action steps of it, 2026-12-21 18:31 UTC.) Only ratios are comparable, and only roughly: the
 2 cores are shared with other jobs, and the kernel's own figure moves with the load as much as the env's. Runs
 of 2026-12-21 (load average 4.5-7), ratios dicts / arrays: 13:52 integrator N = 10 4.16 / 2.32, N = 1000
 4.01 / 1.16, unicycle N = 10 3.97 / 2.16, N = 1000 2.49 / 1.05 (kernel at N = 1000: 1258 µs per control step);
@@ -244,10 +259,10 @@ of 2026-12-21 (load average 4.5-7), ratios dicts / arrays: 13:52 integrator N = 
 1.85 / 0.73, 2.99 / 1.74, 1.81 / 0.85 with the kernel at N = 1000 at 6180 µs, i.e. its dict rows looked closer to
 the bar because the kernel's side was slowed by the load more than the env's Python.
 
-How an env step runs: one compiled call (`envs.core._env_step`: the commands, `kernel.run` for one control step in
-its external mode, arrivals, observation, reward, cost, ends) on a numba StructRef that holds every array and group
-the step touches, so a call unboxes one pointer instead of ~50 arrays; the guard and Python methods take the same
-pieces with Python between them (a test checks both paths give identical results). `step_arrays` adds the
+How an env step runs: one compiled call (`envs.core._env_step`: the commands, `kernel.run_kept` for one control step
+in its external mode, the arrivals, observation, reward, cost, ends) on a numba StructRef that holds every array and
+group the step touches, so a call unboxes one pointer instead of ~50 arrays; the guard and Python methods take the
+same pieces with Python between them (a test checks both paths give identical results). `step_arrays` adds the
 argument checks and four fresh output arrays. The dict form (`env.step`) builds PettingZoo's five dicts from the
 core's buffers (`EnvCore.advance`, no intermediate copies): one fresh obs array whose rows are the agents'
 observations (never a view of a buffer the next step overwrites: PettingZoo's API does not promise that
@@ -256,40 +271,53 @@ each, `dict.fromkeys` for the terminations of a period in which nobody finished 
 one `{{"cost", "shield_change"}}` dict per agent (fresh each step: wrappers such as SB3's monitors write into
 info dicts).
 
+What changed in the step this round (round 5):
+
+- `kernel.run`'s set-up is kept across an episode's calls: `kernel.run_kept(k_end, mj_step, P, M, st, C, L, X)` is
+  the loop with its scratch X from the caller (`kernel.loop_scratch(st)`, a `LoopScratch`: cos/sin of the headings,
+  the critic's and the guard's scratch, the candidate pairs and their count, the audit's Verlet list), and
+  `kernel.run` is `run_kept` with a fresh one (the kernel's own loop: its logs bit-identical, below). The env keeps
+  one X per episode: per call no 14 fresh arrays, no scan of the candidate pairs (the last call's audit's pairs are
+  at the current positions) and no rebuild of the Verlet list.
+- The observation takes the audit's candidate pairs (all pairs up to 64 robots; on the grid those within
+  max(r, R) + reach, used when they cover the observation's radius max(R, r + cost_margin)) instead of a scan of its
+  own; `_neighbours` keeps those within the radius by `pairs_within`'s own test, and orders equal distances by
+  the neighbour's index (what the dense scan's order gave), so the observation is the same
+  (`tests/test_env_step.py`).
+- After the run, `read_and_arrive` only where robots leave the scene (unicycles), on the kept cos/sin buffer; an
+  integrator's positions are those the run's last physics step read and checked.
+- The env's compiled helpers are `inline="always"`: a call of a compiled function that takes the kernel's groups
+  costs ~0.5 µs at N = 10 however little it does (`kernel._read_and_arrive(P, M, st, C, cs)` called in a compiled
+  loop: 633 ns a call, against 108 ns for the `_read` it does on the same arrays; 2026-12-21 19:15 UTC, load ~7).
+- float32 actions (the action Box's dtype: a policy's or a space sample's) go to a float32 specialisation of the
+  compiled step instead of being copied into the float64 buffer.
+- Start-up: the StructRef is built by a cached compiled constructor (`envs.core._new_state`). The proxy class's
+  own constructor is compiled at its first use in every process and never cached: the first `reset()` of every
+  process took 60-100 s at this round's load (cProfile of one: 93.9 s of 101.7 s in `StructRefProxy.__new__`'s
+  compile; 2026-12-21 18:55 UTC, load ~7). Now: import + `parallel_env(...)` 2.3-2.8 s, first `reset()` 3.4-3.8 s
+(19:59 UTC, load ~5.6, two fresh processes, numba's cache warm).
+
+Where the N = 10 step goes (`python scripts/bench_env.py --robots 10 --ladder`: each layer of the step in a loop of
+its own, 9 alternating repeats, CPU time, minima; 2026-12-21 19:58 UTC, load 6.0; round 4's at 16:54, load 6.0-6.1,
+in brackets): the compiled call alone 12.8 µs (15.2) integrator / 15.9 µs (17.8) unicycle, with the four output
+copies 14.9 (17.3) / 17.9 (20.0), `EnvCore.step` 16.4 (19.5) / 19.5 (22.8), `step_arrays` 16.8 (20.2) / 20.4
+(22.6). Through numba entry points (a throwaway script, medians of 5 alternating repeats, integrator N = 10, 19:22
+UTC, load ~7, this tree before the helpers were inlined): the kernel loop's step 9.2 µs, of it mj_step 5.6 µs
+(called in a compiled loop); one external `kernel.run_kept` step with the kept scratch 11.4 µs, the entry point's
+unboxing (a StructRef, an array, four scalars: 0.8 µs) included. What the env step still pays beyond the loop's
+step is mostly calls that take the kernel's groups (above: `run_kept` itself, and inside it `_read_and_arrive`,
+`limit`, the log) and the observation; the compiled call alone is 1.2-1.6x the loop's step in this round's CPU
+columns, the Python around it (checks, four copies, bookkeeping) ~4 µs.
+
 Why the dict rows stay above the targets: that Python work is per agent, and it alone exceeds the bar. Staged
-timings inside the step loop (`time.perf_counter` between the stages, 100 steps at N = 1000 integrators, load
-~4.5): actions dict -> (N, 2) 0.64 ms, the compiled step 1.97 ms, obs dict 1.21 ms, rewards 0.40 ms,
+timings inside the step loop (round 4: `time.perf_counter` between the stages, 100 steps at N = 1000 integrators,
+load ~4.5): actions dict -> (N, 2) 0.64 ms, the compiled step 1.97 ms, obs dict 1.21 ms, rewards 0.40 ms,
 terminations + truncations 0.42 ms, infos 1.2-3.8 ms, i.e. 3-4 µs per agent against a kernel loop of
-~1.3 µs per robot and control step; at N = 10 the same stages take ~45 µs against a kernel step of 16-36 µs.
+~1.3 µs per robot and control step; at N = 10 the same stages took ~45 µs against a kernel step of 16-36 µs.
 A bar of 1.3x at N = 1000 leaves ~0.2 µs per agent for five dict entries, a row view and an info dict, which
-CPython does not reach on this machine. The batched form is the fast path (`step_arrays`: 1.05-1.42 at
-N = 1000, around the bar; 2.05-2.32 at N = 10, most of it the Python around one compiled call: in one run (min
-of 5 alternating repeats) the compiled call alone took 31 µs, `EnvCore.advance` 56 µs, `step_arrays` 72 µs,
-against 26 µs per control step for the kernel's loop).
-
-Where the N = 10 step goes (CPU-time column, and `python scripts/bench_env.py --robots 10 --ladder`: each layer of
-the step in a loop of its own, 9 alternating repeats; 2026-12-21 16:54 UTC, load average 6.0-6.1, minima): the
-compiled call alone 15.2 µs (integrator) / 17.8 µs (unicycle), with the four output copies 17.3 / 20.0,
-`EnvCore.step` 19.5 / 22.8, `step_arrays` 20.2 / 22.6. So the compiled call by itself takes most of the 2x budget
-(1.6-1.9x the loop's step in the CPU column of this round's runs, one outlier at 2.65) and the Python around it, ~5 µs (the copies ~2 µs, the
-argument checks and bookkeeping of `advance` the rest; the call's own unboxing of the one StructRef and return is
-~0.4 µs), adds 0.5-1.0x. Python trimmed this round: a float32 (or strided) action array is copied into one float64
-buffer kept by the core instead of a fresh `np.ascontiguousarray` each step (the old and the new `EnvCore.advance`
-alternately in one process, CPU time, median of 15 paired differences: 1.1 µs a step). The dict form adds its
-per-agent work on top (below).
-
-Left for the kernel (kernel.py, not changed here): in its external mode `kernel.run` allocates a fresh
-`workspace(N)` and rescans the candidate pairs (`pairs_within`) on every call, and the env's observation scans
-them again. Measured through numba entry points: `pairs_within` at N = 1000 ~111 µs (min of 5), ~8 % of the env's
-compiled step; workspace(N) a few µs. Keeping the workspace and the last audit's candidate pairs in a group the
-caller passes in (e.g. a field of `Counters` or a `Workspace` argument) would save one or two of those scans per
-env step. At N = 10 the same per-call set-up (13 scratch arrays: `cs`, `wd`, `z6`, `workspace(N)`,
-`neighbour_list(N)`; reading the state; all 45 pairs scanned) is what makes one external `run` step dearer than a
-step of the loop: `kernel.run` with zero steps to run (set-up only) took 7.6 µs CPU through its entry point
-against 5.0 µs for `read_and_arrive` (unboxing four of the same groups, trivial work), i.e. ~2.5 µs of set-up a
-call (CPU time, medians of 7 x 20,000 calls, load ~5.8), about a quarter of what the env's compiled call costs
-beyond the loop's step. Scratch arrays and the Verlet list kept in a group the caller passes (as the env keeps its own
-`ows`) would remove it; the kernel's owner decides.
+CPython does not reach on this machine; at N = 10 the dict form's ~20-25 µs of Python over `EnvCore.advance`
+(this round's CPU columns: dicts - arrays ~2x the loop's step) is twice the whole bar's room. Not changed this round:
+the dict building is what round 4 left. The batched form (`step_arrays`) is the fast path.
 
 Before the one-call step (five compiled calls through numba's entry points plus the API's Python; measured
 2026-12-16 the same way, load average 7–9): integrator N = 10 6.77 (arrays) / 11.24 (dicts), N = 1000 0.93 / 3.11;
