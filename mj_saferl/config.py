@@ -88,6 +88,9 @@ class Config:
     waypoints: str = "none"  # "roadmap": every method tracks the first vertex of its visibility-graph
     # path among the obstacles (core/roadmap.py) instead of its goal
     waypoint_clearance: float = DEFAULT_CLEARANCE  # m beyond r_o that the roadmap's segments keep
+    waypoint_passing_side: float = 0.0  # 1/m: the roadmap's passing side (core/roadmap.py KEEP_RIGHT); 0: the
+    # shortest path. critic-sat's default is KEEP_RIGHT; ORCA, the CBF and the critic keep the shortest path,
+    # with which they do best (docs/obstacles.md, round 5)
     preset: str | None = None  # name of the preset this config started from (informational)
     method: str = "critic"  # controller: see mj_saferl.methods.METHODS. The built-in robot types default to
     # "critic-sat" (robots.DEFAULT_METHOD: with the guard); the paper's critic, unbounded: preset paper-*
@@ -695,6 +698,11 @@ def validate(cfg: Config) -> None:
         raise ConfigError(f"waypoints: got {cfg.waypoints!r}, expected one of {WAYPOINT_MODES}")
     if not cfg.waypoint_clearance > 0:
         raise ConfigError(f"waypoint_clearance: got {cfg.waypoint_clearance!r}, expected > 0 m")
+    if not (math.isfinite(cfg.waypoint_passing_side) and cfg.waypoint_passing_side >= 0):
+        raise ConfigError(
+            f"waypoint_passing_side: got {cfg.waypoint_passing_side!r}, expected a finite number >= 0 (1/m; 0: the "
+            "shortest path)"
+        )
     from .scenarios import check_clear_of_obstacles, episode_obstacles
 
     obstacles = episode_obstacles(cfg)

@@ -185,3 +185,17 @@ def test_robots_going_opposite_ways_round_a_box_take_opposite_sides_keep_right()
     assert rm.D[0, up] > flat.D[0, up] + 0.02 and rm.D[0, down] < flat.D[0, down] - 0.02
     with pytest.raises(ValueError, match="keep_right: got -1"):
         Roadmap(box, np.array([0.1]), goals, 0.1, keep_right=-1.0)
+
+
+def test_the_passing_side_is_critic_sat_s_and_the_baselines_keep_the_shortest_path():
+    import mj_saferl
+    from mj_saferl.config import ConfigError
+    from mj_saferl.core.roadmap import KEEP_RIGHT
+
+    for dyn in ("integrator", "unicycle"):
+        assert mj_saferl.resolve(method="critic-sat", dynamics=dyn).waypoint_passing_side == KEEP_RIGHT
+        for m in ("orca", "cbf", "critic+guard"):  # with the passing side ORCA lost 10 / 28 unicycle episodes
+            assert mj_saferl.resolve(method=m, dynamics=dyn).waypoint_passing_side == 0.0
+    assert mj_saferl.resolve(method="orca", waypoint_passing_side=0.05).waypoint_passing_side == 0.05
+    with pytest.raises(ConfigError, match=r"waypoint_passing_side: got -1.0, expected a finite number >= 0"):
+        mj_saferl.resolve(waypoint_passing_side=-1)

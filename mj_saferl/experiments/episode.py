@@ -371,7 +371,14 @@ def episode_roadmap(cfg: Config, ep, obstacles, method):
         )
     from ..core.roadmap import Roadmap
 
-    return Roadmap(ep.obstacles, obstacles.safe, ep.goals, cfg.waypoint_clearance, node_distance=obstacles.sense)
+    return Roadmap(
+        ep.obstacles,
+        obstacles.safe,
+        ep.goals,
+        cfg.waypoint_clearance,
+        node_distance=obstacles.sense,
+        keep_right=cfg.waypoint_passing_side,
+    )
 
 
 def steer(b: Built, waypoints: np.ndarray):

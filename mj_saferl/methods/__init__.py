@@ -43,6 +43,8 @@ from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..core.roadmap import KEEP_RIGHT
+
 
 # critic-sat's own settings per dynamics, unless given (measured in docs/comparison.md): integrator Q = 25 I
 # (full speed until ~0.2 m from the goal, as ORCA's preferred velocity), W^(0) its unconstrained optimum
@@ -57,7 +59,7 @@ import numpy as np
 # tuning seeds 100-103). Round 4: the unicycle's W^(0) without the paper's N(0, 0.1^2) noise (as the integrator's):
 # the noise's heading-position cross weights times a position error of 20-80 m outweigh the heading weights, so a
 # robot far from its goal held a heading up to 60 deg off its bearing for 20 s (N = 50 crossing seed 100: makespan
-# 56.2 s -> 40.0 s, ORCA 39.6 s; docs/saturation.md).
+# 56.2 s -> 40.0 s, ORCA 39.6 s; docs/saturation.md). Round 5: the roadmap's passing side (docs/obstacles.md).
 CRITIC_SAT_DEFAULTS = {
     "integrator": {
         "state_weight": 25.0,
@@ -66,6 +68,7 @@ CRITIC_SAT_DEFAULTS = {
         "learning": "paper",
         "alpha": 0.1,
         "repulsion_radius": 0.2,
+        "waypoint_passing_side": KEEP_RIGHT,
     },
     "unicycle": {
         "state_weight": 25.0,
@@ -75,6 +78,7 @@ CRITIC_SAT_DEFAULTS = {
         "alpha": 0.1,
         "repulsion_radius": 0.35,
         "weight_init_std": 0.0,
+        "waypoint_passing_side": KEEP_RIGHT,
     },
 }
 
