@@ -10,10 +10,10 @@ from __future__ import annotations
 import sys
 import time
 
-# the first compile of kernel.run for one configuration variant on an idle core (the default one: ~0.6-0.8x the
-# 41.6 s of round 4, measured against it alternately under load; docs/performance.md "Kernel compile time"): the
+# the first compile of kernel.run for one configuration variant (the defaults, critic-sat with the guard: 32 s of CPU
+# for integrators, 40 s for unicycles, 2026-12-21 round 5, load ~2; docs/performance.md "Kernel compile time"): the
 # figure the notice prints
-COMPILE_ESTIMATE_S = 30
+COMPILE_ESTIMATE_S = 35
 
 
 def _cached(dispatcher, sig) -> bool | None:
