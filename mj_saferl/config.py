@@ -598,12 +598,19 @@ def validate(cfg: Config) -> None:
             )
         if cfg.vmax is None:
             raise ConfigError("guard: true needs vmax (the guard bounds ||u|| <= vmax), got vmax = None")
-        # the robot file's own servo lag m/kv (the episode re-checks on the scene it builds)
+        # the robot file's own servo lag m/kv (the episode re-checks on the scene it builds); loading it is the
+        # first check of robot_file when the guard is on (the default since critic-sat), so its error is a field's
+        from .sim import ModelError
+
+        try:
+            lag = robot.servo_lag(cfg.robot_file)
+        except ModelError as exc:
+            raise ConfigError(f"robot_file: got {cfg.robot_file!r}: {exc}") from None
         reason = check_step_size(
             cfg.safety_distance,
             cfg.detection_radius,
             cfg.control_period,
-            robot.servo_lag(cfg.robot_file),
+            lag,
             cfg.vmax,
             cfg.guard_margin,
             cfg.timestep,

@@ -5,6 +5,7 @@ proof on the compiled scene."""
 import pytest
 
 import mj_saferl
+from mj_saferl.config import ConfigError
 from mj_saferl.sim import ROBOT_MODELS, ModelError, Sim
 
 INTEGRATOR = """<mujoco model="tiny">
@@ -161,7 +162,8 @@ def test_unicycle_file_refused(tmp_path, edit, msg):
 def test_episode_with_skewed_axis_refused_before_simulating(tmp_path):
     """The issue's false collision_free: refused up front, no run directory."""
     f = _integrator(tmp_path, y_axis="1 1 0")
-    with pytest.raises(ModelError, match="joint 'y' moves along world axis"):  # (the guard's check: at resolve)
+    # the guard's check (on by default) loads the file at resolve: the error names the field
+    with pytest.raises(ConfigError, match=r"robot_file: got '.*': .*joint 'y' moves along world axis"):
         mj_saferl.run_episode(mj_saferl.resolve(robots=2, duration=0.5, robot_file=str(f)), out=tmp_path / "run")
     cfg = mj_saferl.resolve(robots=2, duration=0.5, robot_file=str(f), method="critic")  # no guard: at the episode
     with pytest.raises(ModelError, match="joint 'y' moves along world axis"):
