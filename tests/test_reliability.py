@@ -237,7 +237,8 @@ def test_sigkilled_campaign_leaves_no_survivors(tmp_path):
     import time
 
     out = tmp_path / "camp"
-    argv = _campaign_argv(out, seeds=200, duration="5")
+    # long enough to outlive the waits below on an idle machine (200 x 5 s episodes took under 3 s in round 5)
+    argv = _campaign_argv(out, seeds=5000, duration="20")
     argv[argv.index("--workers") + 1] = "2"
     p = subprocess.Popen(
         [sys.executable, "-m", "mj_saferl", *argv],
