@@ -25,14 +25,19 @@ from mj_saferl.experiments.episode import run_episode
 FAR = 0.3  # m: slow / dir count only farther than this from the goal (the final approach excluded)
 
 
-def split(method: str, scenario: str, seed: int, robots: int = 10, **overrides) -> dict:
+def trajectory(method: str, scenario: str, seed: int, robots: int = 10, **overrides):
+    """One integrator episode with compare's settings: (cfg, its result, the log's trajectory, the held times)."""
     cfg = resolve(
         dynamics="integrator", method=method, scenario=scenario, robots=robots, seed=seed, vmax=1.0,
         stop_on_violation=False, duration=60.0, end_when_reached=True, control_period=0.01, **overrides,
     )  # fmt: skip
     res = run_episode(cfg)
     tr = M._traj(res.log)
-    held = M._held(tr)
+    return cfg, res, tr, M._held(tr)
+
+
+def split(method: str, scenario: str, seed: int, robots: int = 10, **overrides) -> dict:
+    cfg, res, tr, held = trajectory(method, scenario, seed, robots, **overrides)
     e2 = tr.e**2
     Jz = np.sum(0.5 * (e2[:-1] + e2[1:]) * held, axis=0)
     Ju = M.control_effort(tr)

@@ -18,9 +18,8 @@ import sys
 
 import numpy as np
 
-from mj_saferl.config import resolve
 from mj_saferl.experiments import metrics as M
-from mj_saferl.experiments.episode import run_episode
+from sat_cost_split import trajectory  # scripts/ (sys.path[0] when run as a script): compare's episode settings
 
 GOAL = 0.5  # m: the final approach
 NEAR = 0.5  # m: a neighbour this close makes a segment an interaction
@@ -31,13 +30,7 @@ def v_id(r):
 
 
 def split(method: str, scenario: str, seed: int, robots: int = 10, **overrides) -> dict:
-    cfg = resolve(
-        dynamics="integrator", method=method, scenario=scenario, robots=robots, seed=seed, vmax=1.0,
-        stop_on_violation=False, duration=60.0, end_when_reached=True, control_period=0.01, **overrides,
-    )  # fmt: skip
-    res = run_episode(cfg)
-    tr = M._traj(res.log)
-    held = M._held(tr)
+    _, res, tr, held = trajectory(method, scenario, seed, robots, **overrides)
     e = tr.e
     u2 = np.sum(np.asarray(tr.u[:-1], float) ** 2, axis=2)
     ex = (u2 + 0.5 * (e[:-1] ** 2 + e[1:] ** 2)) * held - (v_id(e[:-1]) - v_id(e[1:])) * (held > 0)
