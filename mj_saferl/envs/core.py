@@ -271,8 +271,8 @@ def _new_state(
 _STATE_FIELDS = tuple(inspect.signature(_new_state.py_func).parameters)
 structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
 
-# codes of _pre / _post / _env_step
-OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED = 0, 1, 2, 3, 4, 5
+# codes of _pre / _post / _env_step (ALL_LEFT: the kernel stepped nothing, no robot is in the scene)
+OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED, ALL_LEFT = 0, 1, 2, 3, 4, 5, 6
 # shield_acc[...]: control steps shielded, robot-steps the shield changed, largest ||du||
 ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
 
@@ -379,11 +379,15 @@ def _shield_account(S, masked, all_given, given, du):
 def _post(S):
     """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
     outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
-    KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what) or BAD_STATE (non-finite after arrivals)."""
+    KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what), BAD_STATE (non-finite after arrivals) or
+    ALL_LEFT (the kernel's FINISHED: no robot in the scene, nothing stepped; never with every robot's arrival
+    counted in S.done, a guard against a loop that would not advance)."""
     st, C = S.rs, S.C
     status = kernel.run_kept(C.ints[kernel.K] + 1, S.fn, S.P, S.M, st, C, S.L, S.kx)
     if status == kernel.NONFINITE:
         return KERNEL_NONFINITE
+    if status == kernel.FINISHED:  # no robot left in the scene: the kernel logged its last row, stepped nothing
+        return ALL_LEFT
     S.was_active[:] = st.active
     # the arrivals of this period's end (unicycles leave the scene; the kernel's loop does them at the next
     # period's start) with the positions the run's last physics step read (and checked); robots that stay in the
@@ -560,6 +564,11 @@ class EnvCore:
         self._f_observe = entry_point(_observe_state, S)
         if not kernel.read_and_arrive(P, run.M, st, run.C):
             raise NonFiniteError("the start state is not finite")
+        # robots that start inside their goal region have left the scene already (unicycles, Section IV-B): they
+        # are finished from the start (else they would stay unfinished agents forever, and with the others gone
+        # the kernel would step nothing and the episode never end)
+        self.done[:] = ~run.active
+        self.n_done = int(self.done.sum())
         self._ushape = (N, 2)
         self._ubuf = np.zeros((N, 2))  # the actions as float64, when they come in another dtype (advance)
         self._n_ctrl = b.n_ctrl
@@ -568,7 +577,9 @@ class EnvCore:
         # the one-call step: no guard, and every robot given or the others run by the critic in the kernel
         self._fusable = {True: b.guard is None, False: b.guard is None and b.method is None}
         self.n_new = 0
-        self._live = True
+        self._live = self.n_done < N
+        if not self._live:  # every robot started in its goal region: nothing to step
+            self._finish()
         self.startup = time.perf_counter() - t0
         return self.observe()
 
@@ -634,8 +645,9 @@ class EnvCore:
         else:
             code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
         if code:
-            if code == UNDEFINED_PAIR:
-                self.ended = "undefined"  # a sensed pair within r: (10) is undefined there
+            if code == UNDEFINED_PAIR or code == ALL_LEFT:
+                # a sensed pair within r: (10) is undefined there; or nobody is left in the scene
+                self.ended = "undefined" if code == UNDEFINED_PAIR else "all_left"
                 self._live, self.n_new = False, 0
                 self._end_now()
                 self.wall += time.perf_counter() - t0
