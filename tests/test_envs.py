@@ -243,3 +243,101 @@ def test_actions_of_any_dtype_or_layout_step_alike():
     for bad in (np.zeros(2, np.float32), np.zeros((cfg.robots, 3)), np.zeros((1, 2), np.float32)):
         with pytest.raises(ValueError, match=rf"actions: got shape \({bad.shape[0]},.*expected \({cfg.robots}, 2\)"):
             core.step(bad)
+
+
+def _toward_goal(obs, unicycle, speed=1.0):
+    """A (2,) float32 action from an observation: straight at the goal (integrator), or forward along the heading
+    and turning towards the goal (unicycle)."""
+    d = -obs[:2]
+    if not unicycle:
+        return (speed * d / max(np.hypot(*d), 1e-9)).astype(np.float32)
+    h = obs[4:6]
+    return np.array([speed * max(float(h @ d), 0.2), 4.0 * float(h[0] * d[1] - h[1] * d[0])], np.float32)
+
+
+def test_unicycle_starting_in_its_goal_region_is_finished_from_the_start():
+    """A unicycle that starts inside its goal region leaves the scene at once: no agent from the start (it was an
+    agent that could never finish: with the others gone the kernel stepped nothing and wrote log rows past its end).
+    The others' arrivals then end the episode; with every robot there from the start nothing is stepped."""
+    starts, goals = [[0, 0], [3, 0], [-3, 0]], [[0.5, 0], [3, 1.5], [-3, -1.5]]
+    env = envs.parallel_env(dynamics="unicycle", robots=3, starts=starts, goals=goals, duration=20.0)
+    obs, infos = env.reset(seed=0)
+    assert env.agents == ["robot_1", "robot_2"] and list(obs) == list(infos) == env.agents
+    n = 0
+    while env.agents:
+        obs, rew, term, trunc, _ = env.step({a: _toward_goal(obs[a], True) for a in env.agents})
+        n += 1
+    assert all(term.values()) and not any(trunc.values()) and n < env.core._n_ctrl  # ended by the arrivals
+    s = env.summary()
+    assert s["control_steps"] == n and s["reached"] == 3
+    env = envs.parallel_env(dynamics="unicycle", robots=2, starts=[[0, 0], [3, 0]], goals=[[0.5, 0], [3, 0.5]])
+    obs, infos = env.reset(seed=0)
+    assert env.agents == [] and obs == {} and infos == {}
+    with pytest.raises(RuntimeError, match="the episode has ended"):
+        env.step({})
+
+
+def test_dict_step_outputs_are_fresh_and_keyed_by_the_live_agents():
+    """What a step hands out is not touched by the next step, and writing into it (as wrappers do) does not reach
+    the next step's; a robot that reaches its goal is terminated once, then no agent."""
+    env = envs.parallel_env(robots=3, starts=[[0, 0], [1, 0], [3, 0]], goals=[[0.2, 0], [1, 3], [3, 3]])
+    obs, _ = env.reset(seed=0)
+    first = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    kept = [{a: np.array(v) for a, v in first[0].items()}, *(dict(d) for d in first[1:4])]
+    info_kept = {a: dict(v) for a, v in first[4].items()}
+    for a in env.agents:  # a user's (or wrapper's) writes
+        first[0][a][:] = 99.0
+        first[3][a] = True
+        first[4][a]["episode"] = {"r": 1.0}
+    second = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert not any(second[3].values()) and all("episode" not in i for i in second[4].values())
+    assert all(np.array_equal(second[0][a][:2], kept[0][a][:2]) for a in env.agents)  # at rest: the same z~
+    assert all(v == {"cost": 0.0, "shield_change": 0.0} for v in info_kept.values())
+    assert kept[1] == second[1] and kept[2] == second[2] == dict.fromkeys(env.agents, False)
+    ends = []
+    while "robot_0" in env.agents:
+        o, r, term, trunc, infos = env.step({a: _toward_goal(obs[a], False) for a in env.agents})
+        obs = o
+        ends.append(term)
+    assert ends[-1] == {"robot_0": True, "robot_1": False, "robot_2": False}
+    assert env.agents == ["robot_1", "robot_2"]
+    o, r, term, trunc, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert list(o) == list(r) == list(term) == list(trunc) == list(infos) == ["robot_1", "robot_2"]
+
+
+def test_dict_actions_in_any_order_or_dtype_step_alike_and_bad_ones_are_refused():
+    """The usual dict (every live agent, in order, float32 (2,) arrays) and the same actions in reversed order, as
+    float64 or as lists give identical episodes; a (3,) and a (1,) action (6 numbers: a plain concatenate would
+    reshape them into rows), a scalar or a name that is no agent are one-line errors."""
+    out = []
+    for form in ("usual", "reversed", "float64", "list"):
+        env = envs.parallel_env(**DENSE)
+        obs, _ = env.reset(seed=3)
+        rng = np.random.default_rng(3)
+        rows = []
+        for k in range(100):
+            acts = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+            if form == "reversed":
+                acts = dict(reversed(list(acts.items())))
+            elif form == "float64":
+                acts = {a: v.astype(np.float64) for a, v in acts.items()}
+            elif form == "list":
+                acts = {a: v.tolist() for a, v in acts.items()}
+            o, r, term, trunc, infos = env.step(acts)
+            rows.append((np.stack(list(o.values())), list(r.values()), list(infos.values())))
+        out.append(rows)
+    for rows in out[1:]:
+        for (o1, r1, i1), (o2, r2, i2) in zip(out[0], rows):
+            assert np.array_equal(o1, o2) and r1 == r2 and i1 == i2
+    env = envs.parallel_env(robots=3, duration=1.0)
+    env.reset(seed=0)
+    z = np.zeros(2, np.float32)
+    bad = [
+        ({"robot_0": np.zeros(3), "robot_1": np.zeros(1), "robot_2": z}, r"actions: got shapes \{'robot_0': \(3,\)"),
+        ({"robot_0": 0.5, "robot_1": z, "robot_2": z}, r"actions: got shapes \{'robot_0': \(\)\}, expected \(2,\)"),
+        ({"robot_0": z, "robot_7": z}, "actions: got an action for 'robot_7', expected agents robot_0 ... robot_2"),
+    ]
+    for acts, msg in bad:
+        with pytest.raises(ValueError, match=msg):
+            env.step(acts)
+    assert env.step({a: z for a in env.agents})[1].keys() == {"robot_0", "robot_1", "robot_2"}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import repeat
+
 import numpy as np
 
 try:
@@ -10,9 +12,11 @@ try:
 except ImportError as exc:  # pragma: no cover - the message is the point
     raise ImportError(f"mj_saferl.envs needs pettingzoo and gymnasium ({exc}); pip install 'mj-saferl[envs]'") from None
 
-from .core import ACC_STEPS, ENV_OPTIONS, EnvCore, env_config
+from .core import ENV_OPTIONS, EnvCore, env_config
 
 AGENT_PREFIX = "robot_"
+_TWO = {2}  # the length of every action
+_INFO0 = {"cost": 0.0, "shield_change": 0.0}  # an agent's info without cost or shield change (copied, never handed out)
 
 
 def agent_name(i: int) -> str:
@@ -61,6 +65,7 @@ class MultiRobotParallelEnv(ParallelEnv):
         self._rng = None
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / cfg.control_period)))
         self._u = np.zeros((cfg.robots, 2))
+        self._shielded = True  # shield_change can be > 0 (reset: a shield or the Config's guard)
         self._obs_space = spaces.Box(-np.inf, np.inf, shape=(self.core.obs_dim,), dtype=np.float32)
         lo = self.core.action_low.astype(np.float32)
         self._act_space = spaces.Box(lo, -lo, dtype=np.float32)
@@ -77,7 +82,8 @@ class MultiRobotParallelEnv(ParallelEnv):
 
     def reset(self, seed=None, options=None):
         """seed: the episode's Config seed (starts, headings, W^(0)); None continues the seed sequence of the
-        last given seed (or starts at the Config's)."""
+        last given seed (or starts at the Config's). Robots that start inside their goal region (unicycles:
+        they leave the scene at once) are finished from the start: not among ``agents``."""
         if seed is None:
             if self._rng is None:
                 seed = self.core.cfg.seed
@@ -85,65 +91,105 @@ class MultiRobotParallelEnv(ParallelEnv):
                 seed = int(self._rng.integers(2**31))
         self._rng = np.random.default_rng(seed)
         obs = self.core.reset(int(seed))
-        self._set_agents(list(self.possible_agents))
+        self._shielded = self.core.shield is not None or self.core.b.guard is not None
+        done = self.core.done
+        self._set_agents([a for i, a in enumerate(self.possible_agents) if not done[i]])
         return self._dict(obs), {a: {} for a in self.agents}
 
     def step(self, actions):
-        core = self.core
-        u = self._u
+        """PettingZoo's parallel step: ``actions`` {agent: (2,) action} for the live agents (a live agent
+        without one holds still; an agent not live is refused). Returns five fresh dicts keyed by the live
+        agents: observations (each a row of one fresh (N_live, obs_dim) array), rewards, terminations,
+        truncations, infos (a fresh {"cost", "shield_change"} dict per agent)."""
+        self.core.advance(self._command(actions))  # finished robots' rows are held at 0 by the core
+        return self._outputs()
+
+    def _command(self, actions) -> np.ndarray:
+        """The commands (N, 2) of the robots from the actions dict. The usual call (every live agent, in the
+        order of ``agents``, each a (2,) array) takes one concatenate; the actions of every robot in order go to
+        the core as that array (float32 or float64: no copy), a subset into the kept (N, 2) buffer."""
         agents = self.agents
-        if actions:
-            if len(actions) == len(agents) and list(actions) == agents:  # the usual call: every live agent, in order
-                try:
-                    u[self._rows if len(agents) < len(u) else slice(None)] = np.concatenate(
-                        list(actions.values())
-                    ).reshape(len(agents), 2)
-                except ValueError:  # not (2,) arrays: the general path's shape check says what came
-                    u[self._rows] = np.asarray(list(actions.values()), dtype=float).reshape(len(agents), 2)
-            else:
-                u[:] = 0.0  # a live agent without an action holds still
-                index = self._index
-                u[[index[a] for a in actions]] = np.asarray(list(actions.values()), dtype=float).reshape(
-                    len(actions), 2
+        n = len(agents)
+        if not n:  # the episode has ended (the core says so)
+            return self._u
+        if len(actions) == n and list(actions) == agents:
+            vals = list(actions.values())
+            try:
+                # every action has 2 entries (concatenate alone would reshape a (3,) and a (1,) into two rows)
+                if set(map(len, vals)) == _TWO:
+                    a = np.concatenate(vals)
+                    if a.ndim == 1:
+                        if n == self.core.N:
+                            return a.reshape(n, 2)
+                        u = self._u
+                        u[self._rows] = a.reshape(n, 2)
+                        return u
+            except (TypeError, ValueError):  # scalars, ragged or non-numeric values: the general path says what
+                pass
+        # any other dict: a live agent without an action holds still; finished agents' actions are ignored (the
+        # core holds their rows at 0); a name that is no agent is refused, as is an action that is not (2,)
+        index = self._index
+        for a in actions:
+            if a not in index:
+                raise ValueError(
+                    f"actions: got an action for {a!r}, expected agents {AGENT_PREFIX}0 ... "
+                    f"{AGENT_PREFIX}{self.core.N - 1}"
                 )
-        else:
-            u[:] = 0.0
-        core.advance(u)  # finished robots' rows are held at 0 by the core
-        # the API's dicts, built with as little Python per agent as possible (at N = 10 they cost more than the
-        # physics): one fresh obs array whose rows are the agents' observations (no view of a buffer the next
-        # step overwrites), every other value a Python float / bool from one .tolist()
-        ended, trunc = core.ended is not None, core.truncated
+        try:
+            arr = np.asarray(list(actions.values()), dtype=float)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (len(actions), 2):
+            got = {a: np.shape(v) for a, v in actions.items() if np.shape(v) != (2,)}
+            raise ValueError(f"actions: got shapes {got}, expected (2,) for every agent")
+        u = self._u
+        u[:] = 0.0
+        u[[index[a] for a in actions]] = arr
+        return u
+
+    def _outputs(self):
+        """PettingZoo's five dicts of the step just taken, from the core's buffers (per-agent work: one row view,
+        one float, one info dict; the terminations and truncations are copies of kept dicts unless agents finished).
+        """
+        core = self.core
+        agents = self.agents
         if len(agents) == core.N:  # every agent live: rows in order
-            observations = dict(zip(agents, core._obs.copy()))
-            rew, cst = core._reward.tolist(), core._cost.tolist()
-            te, chg = core._newly, core.shield_change
+            obs, rew, cst = core._obs.copy(), core._reward.tolist(), core._cost.tolist()
         else:
             ids = self._rows
-            observations = dict(zip(agents, core._obs[ids]))  # (fancy indexing copies)
-            rew, cst = core._reward[ids].tolist(), core._cost[ids].tolist()
-            te, chg = core._newly[ids], core.shield_change[ids]
+            obs, rew, cst = core._obs[ids], core._reward[ids].tolist(), core._cost[ids].tolist()  # (copies)
+        observations = dict(zip(agents, obs))  # rows of one fresh array: never a view of a buffer we overwrite
         rewards = dict(zip(agents, rew))
-        if ended:
-            terminations = dict.fromkeys(agents, True)
-        elif core.n_new:
-            terminations = dict(zip(agents, te.tolist()))
-        else:  # nobody finished in this period
-            terminations = dict.fromkeys(agents, False)
-        truncations = dict.fromkeys(agents, trunc)
-        if core.shield_acc[ACC_STEPS]:
+        if core.ended is not None:
+            terminations = self._true.copy()
+        else:
+            terminations = self._false.copy()  # (a dict's copy clones its table: ~3 ns an agent)
+            if core.n_new:
+                names = self.possible_agents
+                for i in np.flatnonzero(core._newly).tolist():
+                    terminations[names[i]] = True
+        truncations = (self._true if core.truncated else self._false).copy()
+        if self._shielded:  # a shield (or the Config's guard) may have changed the commands
+            chg = core.shield_change if len(agents) == core.N else core.shield_change[self._rows]
             infos = {a: {"cost": c, "shield_change": h} for a, c, h in zip(agents, cst, chg.tolist())}
-        else:  # no shield has changed a command: shield_change is 0 for every robot
-            infos = {a: {"cost": c, "shield_change": 0.0} for a, c in zip(agents, cst)}
-        if ended or trunc:
+        else:  # shield_change is 0 for every robot: copies of one template, the costs set where they are 1
+            infos = dict(zip(agents, map(dict.copy, repeat(_INFO0, len(agents)))))
+            if 1.0 in cst:
+                for a, c in zip(agents, cst):
+                    if c:
+                        infos[a]["cost"] = c
+        if core.ended is not None or core.truncated:
             self._set_agents([])
         elif core.n_new:
             self._set_agents([a for a in agents if not terminations[a]])
         return observations, rewards, terminations, truncations, infos
 
     def _set_agents(self, agents) -> None:
-        """The live agents and their robot rows (ascending, as possible_agents)."""
+        """The live agents, their robot rows (ascending, as possible_agents) and the kept dicts the step copies."""
         self.agents = agents
         self._rows = np.array([self._index[a] for a in agents], dtype=np.int64)
+        self._false = dict.fromkeys(agents, False)
+        self._true = dict.fromkeys(agents, True)
 
     def step_arrays(self, u: np.ndarray):
         """The batched form of step: u (N, 2) for every robot; returns (obs (N, obs_dim), reward (N,), cost (N,),
