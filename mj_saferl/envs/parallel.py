@@ -15,7 +15,6 @@ except ImportError as exc:  # pragma: no cover - the message is the point
 from .core import ENV_OPTIONS, EnvCore, env_config
 
 AGENT_PREFIX = "robot_"
-_TWO = {2}  # the length of every action
 _INFO0 = {"cost": 0.0, "shield_change": 0.0}  # an agent's info without cost or shield change (copied, never handed out)
 
 
@@ -106,26 +105,25 @@ class MultiRobotParallelEnv(ParallelEnv):
 
     def _command(self, actions) -> np.ndarray:
         """The commands (N, 2) of the robots from the actions dict. The usual call (every live agent, in the
-        order of ``agents``, each a (2,) array) takes one concatenate; the actions of every robot in order go to
-        the core as that array (float32 or float64: no copy), a subset into the kept (N, 2) buffer."""
+        order of ``agents``) takes one np.array over the values, whose shape (n, 2) checks every action at once
+        (ragged or scalar values fail it); with every robot live that array goes to the core as it is (float32 or
+        float64: no copy), else into the kept (N, 2) buffer. (np.array measured ~2 us a step faster than
+        np.concatenate plus a length check at N = 10, the same at N = 1000: docs/performance.md.)"""
         agents = self.agents
         n = len(agents)
         if not n:  # the episode has ended (the core says so)
             return self._u
         if len(actions) == n and list(actions) == agents:
-            vals = list(actions.values())
             try:
-                # every action has 2 entries (concatenate alone would reshape a (3,) and a (1,) into two rows)
-                if set(map(len, vals)) == _TWO:
-                    a = np.concatenate(vals)
-                    if a.ndim == 1:
-                        if n == self.core.N:
-                            return a.reshape(n, 2)
-                        u = self._u
-                        u[self._rows] = a.reshape(n, 2)
-                        return u
-            except (TypeError, ValueError):  # scalars, ragged or non-numeric values: the general path says what
-                pass
+                a = np.array(list(actions.values()))
+            except (TypeError, ValueError):  # ragged values: the general path says what came
+                a = None
+            if a is not None and a.shape == (n, 2):
+                if n == self.core.N:
+                    return a
+                u = self._u
+                u[self._rows] = a
+                return u
         # any other dict: a live agent without an action holds still; finished agents' actions are ignored (the
         # core holds their rows at 0); a name that is no agent is refused, as is an action that is not (2,)
         index = self._index
