@@ -341,3 +341,28 @@ def test_dict_actions_in_any_order_or_dtype_step_alike_and_bad_ones_are_refused(
         with pytest.raises(ValueError, match=msg):
             env.step(acts)
     assert env.step({a: z for a in env.agents})[1].keys() == {"robot_0", "robot_1", "robot_2"}
+
+
+def test_copy_false_hands_out_views_of_the_same_episode():
+    """copy=False: the same values as the default, step by step, in one observations dict kept by the env whose
+    arrays the next step overwrites (a new dict only after agents finished); the API test passes on it too."""
+    kw = dict(robots=3, starts=[[0, 0], [1, 0], [3, 0]], goals=[[0.2, 0], [1, 3], [3, 3]])
+    env, env_v = envs.parallel_env(**kw), envs.parallel_env(**kw, copy=False)
+    obs, obs_v = env.reset(seed=0)[0], env_v.reset(seed=0)[0]
+    held, before = obs_v["robot_1"], obs_v["robot_1"].copy()
+    ids, ended = [id(obs_v)], [False]
+    while env.agents:
+        acts = {a: _toward_goal(obs[a], False, 0.5) for a in env.agents}
+        out, out_v = env.step(dict(acts)), env_v.step(dict(acts))
+        assert list(out[0]) == list(out_v[0]) and out[1:] == out_v[1:]
+        assert all(np.array_equal(out[0][a], out_v[0][a]) for a in out[0])
+        obs = out[0]
+        ids.append(id(out_v[0]))
+        ended.append(any(out[2].values()))
+    assert len(ids) > 20 and not np.array_equal(held, before)  # overwritten by the steps: the contract
+    # the kept dict changes exactly after the steps in which agents finished (robot_0 first, then the others)
+    changes = [k for k in range(1, len(ids) - 1) if ids[k + 1] != ids[k]]
+    assert changes == [k for k in range(1, len(ids) - 1) if ended[k]] and len(changes) >= 1
+    with pytest.raises(ValueError, match="copy: got 'no', expected True or False"):
+        envs.parallel_env(copy="no")
+    parallel_api_test(envs.parallel_env(robots=4, duration=0.5, copy=False), num_cycles=300)

@@ -33,7 +33,8 @@ NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocit
 # do not drive, without the guard (the built-in robot types' default critic-sat implies it: the env's own
 # shield = "guard" is the env's way to filter the commands)
 ENV_DEFAULTS = {"vmax": COMPARE_DEFAULTS["vmax"], "stop_on_violation": False, "method": "critic"}
-ENV_OPTIONS = ("shield", "neighbours", "cost_margin", "render_mode", "render_size", "config", "file")
+ENV_OPTIONS = ("shield", "neighbours", "cost_margin", "render_mode", "render_size", "config", "file", "copy")  # (copy:
+# parallel_env's only)
 
 
 def env_config(config: Config | None = None, file=None, **fields) -> Config:

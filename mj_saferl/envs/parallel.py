@@ -38,6 +38,11 @@ class MultiRobotParallelEnv(ParallelEnv):
     shield: None | "guard" | "critic" (see :class:`~mj_saferl.envs.core.EnvCore`). ``summary()`` gives
     summary.json's fields for the episode so far; ``render()`` (render_mode="rgb_array") draws the episode
     so far with the project's renderer.
+
+    copy: True (default, PettingZoo's semantics): every step's observations are a fresh dict of fresh arrays.
+    False (opt-in, as Gymnasium's vector envs' ``copy=False``): ``reset`` and ``step`` return one observations
+    dict kept by the env (a new one only when the live agents change) whose values are views of the env's
+    observation buffer, overwritten by the next step: copy what you keep. The other four dicts are fresh either way.
     """
 
     metadata = {"name": "mj_saferl_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
@@ -51,12 +56,16 @@ class MultiRobotParallelEnv(ParallelEnv):
         render_size: tuple[int, int] = (640, 480),
         config=None,
         file=None,
+        copy: bool = True,
         **fields,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or 'rgb_array'")
+        if not isinstance(copy, bool):
+            raise ValueError(f"copy: got {copy!r}, expected True or False")
         cfg = env_config(config, file, **fields)
         self.core = EnvCore(cfg, shield, neighbours, cost_margin)
+        self._copy = copy
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.possible_agents = [agent_name(i) for i in range(cfg.robots)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -93,13 +102,14 @@ class MultiRobotParallelEnv(ParallelEnv):
         self._shielded = self.core.shield is not None or self.core.b.guard is not None
         done = self.core.done
         self._set_agents([a for i, a in enumerate(self.possible_agents) if not done[i]])
-        return self._dict(obs), {a: {} for a in self.agents}
+        return self._dict(obs) if self._copy else self._views, {a: {} for a in self.agents}
 
     def step(self, actions):
         """PettingZoo's parallel step: ``actions`` {agent: (2,) action} for the live agents (a live agent
-        without one holds still; an agent not live is refused). Returns five fresh dicts keyed by the live
-        agents: observations (each a row of one fresh (N_live, obs_dim) array), rewards, terminations,
-        truncations, infos (a fresh {"cost", "shield_change"} dict per agent)."""
+        without one holds still; finished agents' actions are ignored, a name that is no agent refused). Returns
+        five fresh dicts keyed by the live agents: observations (each a row of one fresh (N_live, obs_dim) array;
+        with copy=False the env's kept dict of views, see the class), rewards, terminations, truncations, infos
+        (a fresh {"cost", "shield_change"} dict per agent)."""
         self.core.advance(self._command(actions))  # finished robots' rows are held at 0 by the core
         return self._outputs()
 
@@ -152,11 +162,16 @@ class MultiRobotParallelEnv(ParallelEnv):
         core = self.core
         agents = self.agents
         if len(agents) == core.N:  # every agent live: rows in order
-            obs, rew, cst = core._obs.copy(), core._reward.tolist(), core._cost.tolist()
+            rew, cst = core._reward.tolist(), core._cost.tolist()
+            if self._copy:  # rows of one fresh array: never a view of a buffer the next step overwrites
+                observations = dict(zip(agents, core._obs.copy()))
         else:
             ids = self._rows
-            obs, rew, cst = core._obs[ids], core._reward[ids].tolist(), core._cost[ids].tolist()  # (copies)
-        observations = dict(zip(agents, obs))  # rows of one fresh array: never a view of a buffer we overwrite
+            rew, cst = core._reward[ids].tolist(), core._cost[ids].tolist()
+            if self._copy:
+                observations = dict(zip(agents, core._obs[ids]))  # (fancy indexing copies)
+        if not self._copy:
+            observations = self._views  # the kept dict of views of the core's buffer (copy=False)
         rewards = dict(zip(agents, rew))
         if core.ended is not None:
             terminations = self._true.copy()
@@ -188,6 +203,9 @@ class MultiRobotParallelEnv(ParallelEnv):
         self._rows = np.array([self._index[a] for a in agents], dtype=np.int64)
         self._false = dict.fromkeys(agents, False)
         self._true = dict.fromkeys(agents, True)
+        if not self._copy:  # copy=False: the observations dict, row views of the core's buffer (reset makes it)
+            obs = self.core._obs if self.core.b is not None else None
+            self._views = {} if obs is None else {a: obs[self._index[a]] for a in agents}
 
     def step_arrays(self, u: np.ndarray):
         """The batched form of step: u (N, 2) for every robot; returns (obs (N, obs_dim), reward (N,), cost (N,),
@@ -226,7 +244,7 @@ def render_frame(core: EnvCore, width: int, height: int) -> np.ndarray:
 
 def parallel_env(**kwargs) -> MultiRobotParallelEnv:
     """A :class:`MultiRobotParallelEnv`; keyword arguments are its options (``shield``, ``neighbours``,
-    ``cost_margin``, ``render_mode``, ``render_size``, ``config``, ``file``) and Config fields."""
+    ``cost_margin``, ``render_mode``, ``render_size``, ``config``, ``file``, ``copy``) and Config fields."""
     return MultiRobotParallelEnv(**kwargs)
 
 
