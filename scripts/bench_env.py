@@ -3,14 +3,17 @@
     .venv/bin/python scripts/bench_env.py                 # N in {10, 1000}, integrator and unicycle
     .venv/bin/python scripts/bench_env.py --robots 10 --dynamics integrator --repeats 5
     .venv/bin/python scripts/bench_env.py --robots 10 --ladder            # CPU time of the step's layers
+    .venv/bin/python scripts/bench_env.py --stages                        # where the dict step's time goes
 
-For every (dynamics, N): the episode of ``mj-saferl run`` (the critic in the compiled kernel, vmax = 1 m/s,
-control period = physics step = 2 ms) gives the kernel loop's ``wall_seconds / control_steps``; then
-:func:`mj_saferl.envs.parallel_env` on the same config is stepped with uniformly random actions, once through
-PettingZoo's dict API (``env.step({agent: action})``, the actions' dicts built before the clock starts) and
-once through the batched array form (``env.step_arrays(u)``, u (N, 2)). Each is measured ``--repeats`` times
-alternately and the medians printed; the ratio env / kernel is the figure (targets: <= 2 at N = 10,
-<= 1.3 at N = 1000). Prints a markdown table for docs/performance.md.
+For every (dynamics, N): two episodes of ``mj-saferl run`` give the kernel loop's ``wall_seconds / control_steps``:
+the default run (the robot type's default method, critic-sat with the guard) and the paper's critic (method
+"critic", no guard), both at the env's speed limits (vmax 1 m/s; unicycle 4 rad/s) and control period = physics
+step = 2 ms, ``stop_on_violation = false``; then :func:`mj_saferl.envs.parallel_env` on that scene is stepped with
+uniformly random actions, once through PettingZoo's dict API (``env.step({agent: action})``, the actions' dicts
+built before the clock starts) and once through the batched array form (``env.step_arrays(u)``, u (N, 2)). Each
+is measured ``--repeats`` times alternately and the medians printed; the ratio env / kernel is the figure
+(targets: <= 2 at N = 10, <= 1.3 at N = 1000), one table row per kernel loop. Prints a markdown table for
+docs/performance.md.
 """
 
 from __future__ import annotations
@@ -31,11 +34,15 @@ from mj_saferl.experiments.episode import run_episode
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_speed's marker for docs/performance.md
 STEPS = {10: 2000, 100: 500, 1000: 100}
 TARGETS = {10: 2.0, 1000: 1.3}
+# the kernel loops compared: the default run (the robot type's method: critic-sat with the guard) and the paper's
+# critic in the compiled kernel (no guard), the rows of the earlier rounds
+KERNEL_LOOPS = {"default run (critic-sat + guard)": None, "paper critic": "critic"}
 
 
-def kernel_step(dyn: str, n: int, steps: int, cpu: list | None = None) -> float:
-    """The kernel loop's wall seconds per control step (summary ``wall_seconds``); with ``cpu`` a list, its CPU
-    seconds per control step appended to it (time.process_time summed over the loop's kernel.run calls)."""
+def kernel_step(env, steps: int, method: str | None, cpu: list | None = None) -> float:
+    """The kernel loop's wall seconds per control step (summary ``wall_seconds``) of ``mj-saferl run`` on the env's
+    scene with ``method`` (None: the default); with ``cpu`` a list, its CPU seconds per control step appended to it
+    (time.process_time summed over the loop's kernel.run calls)."""
     import mj_saferl.experiments.episode as episode
 
     spent = [0.0]
@@ -50,7 +57,7 @@ def kernel_step(dyn: str, n: int, steps: int, cpu: list | None = None) -> float:
 
     episode._Run.run = timed
     try:
-        s = _kernel_summary(dyn, n, steps)
+        s = _kernel_summary(env.config, steps, method)
     finally:
         episode._Run.run = orig
     if cpu is not None:
@@ -58,15 +65,15 @@ def kernel_step(dyn: str, n: int, steps: int, cpu: list | None = None) -> float:
     return s["wall_seconds"] / s["control_steps"]
 
 
-def _kernel_summary(dyn: str, n: int, steps: int) -> dict:
+def _kernel_summary(env_cfg, steps: int, method: str | None) -> dict:
     cfg = mj_saferl.resolve(
-        dynamics=dyn,
-        robots=n,
+        dynamics=env_cfg.dynamics,
+        robots=env_cfg.robots,
         duration=steps * 0.002,
-        vmax=1.0,
-        method="critic",  # the critic in the compiled kernel (the default is critic-sat with the guard)
+        vmax=env_cfg.vmax,
         stop_on_violation=False,
-        **({"turn_rate_max": 4.0} if dyn == "unicycle" else {}),
+        **({"turn_rate_max": env_cfg.turn_rate_max} if env_cfg.turn_rate_max is not None else {}),
+        **({"method": method} if method is not None else {}),
     )
     return run_episode(cfg, progress=False).summary
 
@@ -148,6 +155,92 @@ def ladder(dyn: str, n: int, steps: int, repeats: int) -> None:
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
+def stages(dyn: str, n: int, steps: int, repeats: int) -> list[tuple[str, float]]:
+    """Where the dict step's CPU time goes, per step (medians of ``repeats`` alternating loops over the same
+    float32 actions' dicts). In the step: the whole ``env.step`` loop, and its three parts called in sequence as
+    step does with ``time.process_time_ns`` around each (a clock reading's own cost, measured, taken off each):
+    actions dict -> (N, 2) (``_command``), ``EnvCore.advance`` (the compiled step and its Python), the five dicts
+    (``_outputs``). Alone (each in a loop of its own on the last step's buffers, warm caches: the per-agent floor
+    of CPython and NumPy, not what the step pays after the compiled call has been through the caches): the
+    expressions ``_command`` / ``_outputs`` evaluate, one by one."""
+    from itertools import repeat
+
+    from mj_saferl.envs.parallel import _INFO0
+
+    env = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002)
+    core = env.core
+    lo = core.action_low
+    U = np.random.default_rng(0).uniform(lo, -lo, size=(steps, n, 2)).astype(np.float32)
+    acts = [{a: U[k, i] for i, a in enumerate(env.possible_agents)} for k in range(steps)]
+    agents = list(env.possible_agents)
+    pc = time.process_time_ns  # CPU time: wall time counts the other jobs' turns on the cores
+    parts = np.zeros(3)
+
+    def in_step(k):
+        a = acts[k]
+        t0 = pc()
+        u = env._command(a)
+        t1 = pc()
+        core.advance(u)
+        t2 = pc()
+        env._outputs()
+        t3 = pc()
+        parts[0] += t1 - t0
+        parts[1] += t2 - t1
+        parts[2] += t3 - t2
+
+    alone = {
+        "actions: list(actions) == agents": lambda k: list(acts[k]) == agents,
+        "actions: np.array over the values": lambda k: np.array(list(acts[k].values())),
+        "obs dict: fresh array, row views": lambda k: dict(zip(agents, core._obs.copy())),
+        "rewards dict": lambda k: dict(zip(agents, core._reward.tolist())),
+        "terminations + truncations (kept dicts' copies)": lambda k: (env._false.copy(), env._false.copy()),
+        "infos: a template's copies": lambda k: dict(zip(agents, map(dict.copy, repeat(_INFO0, n)))),
+        "infos: dict literals (shielded)": lambda k: {
+            a: {"cost": c, "shield_change": h}
+            for a, c, h in zip(agents, core._cost.tolist(), core.shield_change.tolist())
+        },
+    }
+    times: dict = {"env.step": [], "in the step": [], **{k: [] for k in alone}}
+    split: list = []
+    for r in range(repeats + 1):  # the first round warms up
+        env.reset(seed=0)
+        c = time.process_time()
+        for k in range(steps):
+            env.step(acts[k])
+        if r:
+            times["env.step"].append((time.process_time() - c) / steps)
+        env.reset(seed=0)
+        parts[:] = 0.0
+        c = time.process_time()
+        for k in range(steps):
+            in_step(k)
+        if r:
+            times["in the step"].append((time.process_time() - c) / steps)
+            split.append(parts / steps * 1e-9)
+        for name, f in alone.items():
+            c = time.process_time()
+            for k in range(steps):
+                f(k)
+            if r:
+                times[name].append((time.process_time() - c) / steps)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    # what one reading of the clock adds to an interval between two (a system call here): taken off every part
+    c0 = pc()
+    for _ in range(steps):
+        pc()
+    tick = (pc() - c0) / (steps + 1) * 1e-9
+    sp = np.median(np.array(split), axis=0) - tick
+    rows = [("env.step", med["env.step"]), ("in the step: actions dict -> (N, 2) (_command)", sp[0])]
+    rows += [("in the step: EnvCore.advance", sp[1]), ("in the step: the five dicts (_outputs)", sp[2])]
+    rows += [(f"alone: {k}", med[k]) for k in alone]
+    for name, v in rows:
+        print(f"{dyn} N={n} {name}: {v * 1e6:.2f} us ({v / n * 1e9:.0f} ns an agent)")
+    print(f"(a clock reading: {tick * 1e6:.2f} us, taken off each part in the step)")
+    print(f"load average {os.getloadavg()[0]:.1f}", flush=True)
+    return rows
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robots", type=int, nargs="+", default=[10, 1000])
@@ -155,11 +248,17 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
     ap.add_argument("--ladder", action="store_true", help="only: CPU time of the env step's layers (Python's share)")
+    ap.add_argument("--stages", action="store_true", help="only: CPU time of the dict step's parts, in and outside it")
     args = ap.parse_args(argv)
     if args.ladder:
         for dyn in args.dynamics:
             for n in args.robots:
                 ladder(dyn, n, STEPS.get(n, 200), max(args.repeats, 9))
+        return
+    if args.stages:
+        for dyn in args.dynamics:
+            for n in args.robots:
+                stages(dyn, n, STEPS.get(n, 200), max(args.repeats, 5))
         return
     start, load0 = time.strftime("%Y-%m-%d %H:%M", time.gmtime()), os.getloadavg()[0]
     rows = []
@@ -167,36 +266,47 @@ def main(argv=None) -> None:
         for n in args.robots:
             steps = STEPS.get(n, 200)
             env = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002)
-            kernel_step(dyn, n, 10)  # compile / warm up
+            env_v = envs.parallel_env(dynamics=dyn, robots=n, duration=steps * 0.002, copy=False)
+            for method in KERNEL_LOOPS.values():  # compile / warm up
+                kernel_step(env, 10, method)
             env_step(env, 10, True, 0)
             env_step(env, 10, False, 0)
-            k, d, b = [], [], []
-            kc: list = []
+            env_step(env_v, 10, False, 0)
+            k: dict = {name: [] for name in KERNEL_LOOPS}
+            kc: dict = {name: [] for name in KERNEL_LOOPS}
+            d, v, b = [], [], []
             dc: list = []
+            vc: list = []
             bc: list = []
             rc: list = []
             for r in range(args.repeats):
-                k.append(kernel_step(dyn, n, steps, kc))
+                for name, method in KERNEL_LOOPS.items():
+                    k[name].append(kernel_step(env, steps, method, kc[name]))
                 d.append(env_step(env, steps, False, r, dc))
+                v.append(env_step(env_v, steps, False, r, vc))
                 b.append(env_step(env, steps, True, r, bc))
                 env_compiled(env, steps, r, rc)
-            k, d, b = statistics.median(k), statistics.median(d), statistics.median(b)
-            kcm = statistics.median(kc)
-            cpu = (statistics.median(dc) / kcm, statistics.median(bc) / kcm, statistics.median(rc) / kcm)
-            tgt = TARGETS.get(n)
-            rows.append((dyn, n, k, d, b, tgt, cpu))
-            print(
-                f"{dyn} N={n}: kernel {k * 1e6:.1f} us/step, env dict {d * 1e6:.1f} us ({1 / d:.0f} steps/s, "
-                f"{d / k:.2f}x), env arrays {b * 1e6:.1f} us ({1 / b:.0f} steps/s, {b / k:.2f}x); CPU time: kernel "
-                f"{kcm * 1e6:.1f} us, ratios dicts {cpu[0]:.2f} / arrays {cpu[1]:.2f} / the compiled call alone {cpu[2]:.2f}",
-                flush=True,
-            )
+            dm, vm, bm = statistics.median(d), statistics.median(v), statistics.median(b)
+            dcm, vcm, bcm, rcm = (statistics.median(x) for x in (dc, vc, bc, rc))
+            for name in KERNEL_LOOPS:
+                km, kcm = statistics.median(k[name]), statistics.median(kc[name])
+                cpu = (dcm / kcm, vcm / kcm, bcm / kcm, rcm / kcm)
+                rows.append((dyn, n, name, km, dm, vm, bm, TARGETS.get(n), cpu))
+                print(
+                    f"{dyn} N={n} against the {name}: kernel {km * 1e6:.1f} us/step, env dict {dm * 1e6:.1f} us "
+                    f"({1 / dm:.0f} steps/s, {dm / km:.2f}x), copy=False {vm * 1e6:.1f} us ({vm / km:.2f}x), env "
+                    f"arrays {bm * 1e6:.1f} us ({1 / bm:.0f} steps/s, {bm / km:.2f}x); CPU time: kernel "
+                    f"{kcm * 1e6:.1f} us, ratios dicts {cpu[0]:.2f} / copy=False {cpu[1]:.2f} / arrays {cpu[2]:.2f} "
+                    f"/ the compiled call alone {cpu[3]:.2f}",
+                    flush=True,
+                )
     lines = [
-        "| dynamics | N | kernel loop / control step | env.step (dicts) | steps/s | ratio | env.step_arrays "
-        "| steps/s | ratio | target | CPU-time ratios: dicts / arrays / compiled call alone |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| dynamics | N | kernel loop | kernel loop / control step | env.step (dicts) | steps/s | ratio "
+        "| dicts, copy=False | ratio | env.step_arrays | steps/s | ratio | target (the default dicts; arrays) "
+        "| CPU-time ratios: dicts / copy=False / arrays / compiled call alone |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for dyn, n, k, d, b, tgt, cpu in rows:
+    for dyn, n, name, k, d, v, b, tgt, cpu in rows:
         t = (
             ""
             if tgt is None
@@ -204,8 +314,9 @@ def main(argv=None) -> None:
             f"{'met' if b / k <= tgt else 'not met'}"
         )
         lines.append(
-            f"| {dyn} | {n} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
-            f"| {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} | {cpu[0]:.2f} / {cpu[1]:.2f} / {cpu[2]:.2f} |"
+            f"| {dyn} | {n} | {name} | {k * 1e6:.1f} µs | {d * 1e6:.1f} µs | {1 / d:.0f} | {d / k:.2f} "
+            f"| {v * 1e6:.1f} µs | {v / k:.2f} | {b * 1e6:.1f} µs | {1 / b:.0f} | {b / k:.2f} | {t} "
+            f"| {cpu[0]:.2f} / {cpu[1]:.2f} / {cpu[2]:.2f} / {cpu[3]:.2f} |"
         )
     table = "\n".join(lines)
     print("\n" + table)
@@ -218,18 +329,121 @@ def main(argv=None) -> None:
 DOC = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 ENV_SECTION = """## Environment step (mj_saferl.envs)
 
-Command: `python scripts/bench_env.py --repeats {repeats} --doc`. Per control period (2 ms, one physics step):
-the kernel's own loop (`mj-saferl run`, the critic in the compiled kernel, vmax = 1 m/s: `wall_seconds /
-control_steps`) against `parallel_env(...)` on the same Config stepped with uniformly random actions, through
-PettingZoo's dict API and through `env.step_arrays(u)` (u (N, 2) in, arrays out); medians of {repeats} alternating
-repeats. The last column is the same comparison in CPU time (`time.process_time` around the env's step loop and
-summed over the kernel loop's `kernel.run` calls): less moved by the other jobs' scheduling than wall time, though
-not free of them (the two cores' caches and hyperthreads are shared); "compiled call alone" is the env's one
-compiled step (`EnvCore._f_step`) called in a bare loop, i.e. the env step without any of its Python.
+Command: `python scripts/bench_env.py --repeats {repeats} --doc`. Per control period (2 ms, one physics step): two
+kernel loops of `mj-saferl run` on the env's scene (`wall_seconds / control_steps`, vmax = 1 m/s, unicycle 4 rad/s,
+`stop_on_violation = false`): the **default run** (the robot type's default method, critic-sat with the guard in
+the compiled kernel: what `mj-saferl run` does since round 5) and the **paper critic** (method "critic", no guard:
+the kernel loop of the earlier rounds' tables, kept for continuity), against `parallel_env(...)` on the same Config
+stepped with uniformly random actions through PettingZoo's dict API (`env.step`, the default `copy=True`; the bar is
+measured on it), the same with the opt-in `copy=False`, and `env.step_arrays(u)` (u (N, 2) in, arrays out); medians
+of {repeats} alternating repeats, one row per kernel loop (the env's columns are the same in both rows). The last
+column is the same comparison in CPU time (`time.process_time` around the env's step loop and summed over the kernel
+loop's `kernel.run` calls): less moved by the other jobs' scheduling than wall time, though not free of them (the two
+cores' caches and hyperthreads are shared); "compiled call alone" is the env's one compiled step (`EnvCore._f_step`)
+called in a bare loop, i.e. the env step without any of its Python.
 
 {table}
 
-This table: {when}. The other runs of this round (2026-12-21, no idle minute to be had; step_arrays ratio, wall / CPU
+This table: {when}.
+
+**Against the bar** (round 6's run of this command, 2026-12-21 22:14-22:15 UTC, load 5.4-6.0, the table as this round
+wrote it; ratios integrator N = 10 / N = 1000, unicycle N = 10 / N = 1000, wall, CPU in brackets): the dict form
+against the default run's loop 2.32 / 2.25, 2.54 / 1.78 (CPU 2.37 / 2.34, 2.51 / 1.79), against the paper critic's
+3.19 / 3.26, 3.04 / 2.51: **not met** (bars 2 and 1.3); `copy=False` 2.13 / 2.05, 2.33 / 1.34 against the default
+run (CPU 2.12 / 2.06, 2.26 / 1.49); `step_arrays` 1.37 / 0.83, 1.56 / 0.71 against the default run and 1.89 / 1.21,
+1.87 / 1.00 against the paper critic: **met** in all eight rows. Why the dict form stays above: the floor, below.
+
+**Round 6 (this round): the dict step.** What changed (`mj_saferl/envs/parallel.py`):
+
+- Terminations and truncations are copies of dicts kept per set of live agents (`dict.copy` clones the hash table:
+  0.16 µs for both at N = 10, 0.2 µs at N = 1000, against ~1.1 µs / ~70 µs for two `dict.fromkeys`); where agents
+  finished in the period, only theirs are set (`np.flatnonzero` of the newly finished rows).
+- Infos: one fresh `{{"cost", "shield_change"}}` dict per agent and step, still (SB3's and SuperSuit's wrappers write
+  into info dicts, and a user who keeps them must not see the next step's), but made as copies of one template
+  (`map(dict.copy, repeat(...))`) with the costs set where they are 1, unless a shield or the Config's guard can
+  change the commands (then dict literals with both values).
+- Actions: the usual dict (every live agent, in order) through one `np.array` over its values, whose shape (n, 2)
+  checks every action at once, and that array goes to the core as it is (float32 or float64: no copy into the
+  float64 buffer). The round-5 path (`np.concatenate` and a reshape) took a (3,) and a (1,) action as two rows of
+  (2,); now that is a one-line error, as is an action for a name that is no agent (a KeyError before).
+  `np.array` against `np.concatenate` plus a length check inside the step (throwaway A/B, the two `_command`s
+  alternately in one process, 9 repeats, CPU medians, integrator, 2026-12-21 21:59 UTC, load 6.0): 0.935x the
+  step's time at N = 10, 1.008x at N = 1000.
+- `parallel_env(copy=False)`, opt-in (as Gymnasium's vector envs' `copy=False`): one observations dict kept by the
+  env (a new one when agents finish) whose values are views of the core's buffer, overwritten by the next step.
+  Throwaway A/B (a copy=True and a copy=False env alternately in one process, 9 repeats, CPU medians, integrator,
+  22:04 UTC, load 5.5-6.0): 24.7 against 26.9 µs a step at N = 10 (0.92x), 1134 against 1402 µs at N = 1000 (0.81x).
+  Tested: the same values as the default step by step, and PettingZoo's parallel_api_test passes on it.
+- A bug found on the way: a unicycle that starts inside its goal region leaves the scene at reset, but stayed an
+  agent that could never finish; once the others had left, the kernel stepped nothing (its FINISHED), the env never
+  reached its truncation and every call wrote a log row past the buffer's end (a segfault, or "double free or
+  corruption", seen with `robots=8, start_box=0.6, goal_circle_radius=1.5, seed=4`). Such robots are finished from
+  the start now (not among `agents` after reset), and the kernel's FINISHED ends the env's episode
+  (`summary()["env_ended"] = "all_left"`); `tests/test_envs.py`.
+
+Same episodes: 21 episodes of the dict API (integrator and unicycle; shield None, "critic", "guard"; actions in
+order, in reversed order every 5th step, one agent missing every 7th, float64 every other step; 8 robots, 10 ms
+periods, a mix of random and goal-seeking actions, so agents finish at different steps) recorded on main (6a5ad87)
+and on this tree: every observation, reward, termination, truncation and info (values, types, key order) and the
+summary (without its seconds) identical (a throwaway script, 2026-12-21 21:45-21:59 UTC). Three more (seed 4, a
+unicycle starting in its goal region) ran into the bug above on main.
+
+Main before this round's changes (6a5ad87, round 5's bench, its kernel loop the paper critic; 2026-12-21 21:33-21:38
+UTC, load average 0.1 at the start, 3.7 at the end): dicts integrator 3.85 (N = 10) / 3.12 (N = 1000), unicycle 3.87
+/ 2.56; step_arrays 1.78 / 1.07, 1.78 / 1.06 (CPU: dicts 4.00 / 3.15, 3.65 / 2.56). Main's dict step against this
+tree's (a throwaway A/B: main's `MultiRobotParallelEnv.step` source executed on the same
+env as this tree's step, alternately, 9 repeats of 2000 / 100 steps, CPU medians; 2026-12-21 22:13 UTC, load 5.9):
+integrator N = 10 30.5 -> 25.8 µs (0.84x), N = 1000 1190 -> 1119 µs (0.94x); unicycle 35.2 -> 30.6 µs (0.87x),
+1571 -> 1550 µs (0.99x).
+
+Where the dict step's time goes, and the floor (`python scripts/bench_env.py --stages`: CPU time per step, medians
+of 5 alternating repeats; in the step: `_command`, `EnvCore.advance` and `_outputs` called in sequence with a CPU
+clock reading around each (~1.2 µs a reading here, a system call; taken off each part, but the readings still
+disturb the caches at N = 10); alone: each expression of `_command` / `_outputs` in a loop of its own on the last
+step's buffers, warm caches. 2026-12-21 22:11-22:12 UTC, load 6.0-6.1; integrator, unicycle in brackets):
+
+| N = 10 | µs a step | N = 1000 | µs a step |
+|---|---|---|---|
+| env.step | 26.5 (32.3) | env.step | 1334 (1450) |
+| in the step: actions -> (N, 2) | 5.3 (5.5) | in the step: actions -> (N, 2) | 248 (225) |
+| in the step: EnvCore.advance | 16.8 (19.8) | in the step: EnvCore.advance | 497 (674) |
+| in the step: the five dicts | 9.6 (9.6) | in the step: the five dicts | 625 (549) |
+| alone: list(actions) == agents | 0.26 (0.34) | alone: list(actions) == agents | 11 (9) |
+| alone: np.array over the actions | 2.70 (2.95) | alone: np.array over the actions | 213 (193) |
+| alone: obs dict (fresh array, row views) | 2.05 (2.11) | alone: obs dict | 189 (163) |
+| alone: rewards dict | 1.10 (1.07) | alone: rewards dict | 77 (69) |
+| alone: terminations + truncations | 0.16 (0.14) | alone: terminations + truncations | 0.2 (0.2) |
+| alone: infos, template copies | 1.84 (1.66) | alone: infos, template copies | 154 (137) |
+| alone: infos, dict literals (shielded) | 2.40 (2.39) | alone: infos, dict literals | 246 (225) |
+
+The floor at N = 1000: the dicts' Python alone, warm, is ~0.64 µs an agent (actions 0.22, the row view 0.19, the
+reward 0.08, the info dict 0.15: one NumPy array object and two dicts' worth of entries per agent), 644 µs a step
+for the integrator. The bar of 1.3x the default run's loop (in the bench run just before these, `--repeats 5`,
+finished 22:11 UTC: 514 µs CPU a control step at N = 1000, load 6) leaves 668 µs for the whole step, of which the compiled step alone takes
+0.76x the loop's (~390 µs): ~0.28 µs an agent for the dicts, under half of what CPython and NumPy take to make them
+even with warm caches; (compiled + warm Python) / loop is ~2.0, and the step measures 2.4. Against the paper critic's
+loop (369 µs CPU in that run; no guard) the same floor is ~2.8 (the step: 3.40). At N = 10 the warm Python is ~8.1 µs (actions 3.0,
+obs 2.1, rewards 1.1, ends 0.2, infos 1.8) plus ~1.3 µs of `EnvCore.advance`'s own Python (advance against its
+compiled call, each in a loop of its own: 12.35 against 11.05 µs, throwaway, 21:50 UTC, load 5.5): with the compiled call alone
+(1.01x the default run's loop of 10.5 µs CPU) that is ~1.9x, at the bar; the step measures ~2.5x, because in
+sequence the parts run with the caches the compiled step left (in the step 5.3 µs of actions and 9.6 µs of dicts
+against 3.0 and 5.2 µs alone). Against the paper critic's loop (7.9 µs CPU at N = 10) the compiled call alone is
+1.35x, leaving 5 µs for ≥ 8 µs of Python. What goes below this floor is not PettingZoo's per-agent dicts: `step_arrays` (met at both sizes
+against both loops in this round's two full runs, 22:05-22:11 and the table's) or, part of the way, `copy=False`
+(its saving is the obs dict's row views).
+
+### Earlier rounds
+
+(Written in their rounds: "this tree" / "this round" is the round's own.)
+
+**The merged tree of round 5** (lead, `python scripts/bench_env.py --repeats 5`, 2026-12-21 20:44–20:46 UTC, load
+average 1.1–2.2, i.e. one niced comparison beside it at most; the kernel's loop is the paper's critic, as above):
+step_arrays integrator **1.79** (N = 10) / **1.06** (N = 1000), unicycle **1.88** / **1.10** (CPU 1.81 / 1.07,
+1.89 / 1.10): **both bars met for the array form**; the dict form 5.18 / 3.26 and 3.52 / 2.56 (CPU 5.23 / 3.27,
+3.54 / 2.57): **not met**. The kernel's loop at this load: 8.7 / 372.7 µs (integrator), 9.5 / 533.2 µs (unicycle)
+per control step.
+
+Round 5's table (2026-12-21 20:00 - 20:01 UTC, load average 5.4 - 5.9; its integrator rows: dicts 5.12 / 3.45, arrays 2.33 / 0.90; unicycle 3.15 / 3.13, 1.52 / 1.00, against the paper critic) and its other runs (2026-12-21, no idle minute to be had; step_arrays ratio, wall / CPU
 time): the round-4 tree (main 3344877) and this one alternately in separate processes, `--robots 10 --repeats 5`,
 19:53-19:58 UTC, load 6.0-6.3, integrator; unicycle: old 2.72 / 2.66, 2.74 / 2.94; 2.49 / 2.48, 2.06 / 2.11, new
 3.12 / 2.17, 1.91 / 1.83; 1.83 / 1.79, 1.97 / 2.01. The first full run of this tree (19:47-19:49, load 6.4-6.2):
@@ -272,7 +486,7 @@ each, `dict.fromkeys` for the terminations of a period in which nobody finished 
 one `{{"cost", "shield_change"}}` dict per agent (fresh each step: wrappers such as SB3's monitors write into
 info dicts).
 
-What changed in the step this round (round 5):
+What changed in the step in round 5:
 
 - `kernel.run`'s set-up is kept across an episode's calls: `kernel.run_kept(k_end, mj_step, P, M, st, C, L, X)` is
   the loop with its scratch X from the caller (`kernel.loop_scratch(st)`, a `LoopScratch`: cos/sin of the headings,
@@ -310,7 +524,7 @@ step is mostly calls that take the kernel's groups (above: `run_kept` itself, an
 `limit`, the log) and the observation; the compiled call alone is 1.2-1.6x the loop's step in this round's CPU
 columns, the Python around it (checks, four copies, bookkeeping) ~4 µs.
 
-Why the dict rows stay above the targets: that Python work is per agent, and it alone exceeds the bar. Staged
+Round 5's account of the dict rows (the dict building it describes is what round 6 changed, above): that Python work is per agent, and it alone exceeds the bar. Staged
 timings inside the step loop (round 4: `time.perf_counter` between the stages, 100 steps at N = 1000 integrators,
 load ~4.5): actions dict -> (N, 2) 0.64 ms, the compiled step 1.97 ms, obs dict 1.21 ms, rewards 0.40 ms,
 terminations + truncations 0.42 ms, infos 1.2-3.8 ms, i.e. 3-4 µs per agent against a kernel loop of
