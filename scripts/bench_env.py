@@ -379,7 +379,8 @@ run (CPU 2.12 / 2.06, 2.26 / 1.49); `step_arrays` 1.37 / 0.83, 1.56 / 0.71 again
   reached its truncation and every call wrote a log row past the buffer's end (a segfault, or "double free or
   corruption", seen with `robots=8, start_box=0.6, goal_circle_radius=1.5, seed=4`). Such robots are finished from
   the start now (not among `agents` after reset), and the kernel's FINISHED ends the env's episode
-  (`summary()["env_ended"] = "all_left"`); `tests/test_envs.py`.
+  (`summary()["env_ended"]`: "all_left"; "all_reached" when it is Config end_when_reached with every robot at its
+  goal); `tests/test_envs.py`.
 
 Same episodes: 21 episodes of the dict API (integrator and unicycle; shield None, "critic", "guard"; actions in
 order, in reversed order every 5th step, one agent missing every 7th, float64 every other step; 8 robots, 10 ms

@@ -366,3 +366,14 @@ def test_copy_false_hands_out_views_of_the_same_episode():
     with pytest.raises(ValueError, match="copy: got 'no', expected True or False"):
         envs.parallel_env(copy="no")
     parallel_api_test(envs.parallel_env(robots=4, duration=0.5, copy=False), num_cycles=300)
+
+
+def test_kernel_end_ends_the_env_episode():
+    """The kernel's own end (it steps nothing) ends the env's episode instead of a loop that would not advance:
+    here Config end_when_reached with every integrator within reach_tolerance of its goal from the start."""
+    env = envs.parallel_env(robots=2, starts=[[0, 0], [2, 0]], goals=[[0.01, 0], [2.01, 0]], end_when_reached=True)
+    env.reset(seed=0)
+    assert env.agents == ["robot_0", "robot_1"]
+    obs, rew, term, trunc, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert term == {"robot_0": True, "robot_1": True} and rew == {"robot_0": 0.0, "robot_1": 0.0}
+    assert env.agents == [] and env.summary()["env_ended"] == "all_reached"

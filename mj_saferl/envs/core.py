@@ -272,8 +272,9 @@ def _new_state(
 _STATE_FIELDS = tuple(inspect.signature(_new_state.py_func).parameters)
 structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
 
-# codes of _pre / _post / _env_step (ALL_LEFT: the kernel stepped nothing, no robot is in the scene)
-OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED, ALL_LEFT = 0, 1, 2, 3, 4, 5, 6
+# codes of _pre / _post / _env_step (KERNEL_END: the kernel's FINISHED, it stepped nothing: no robot is in the
+# scene, or with Config end_when_reached every robot is at its goal)
+OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED, KERNEL_END = 0, 1, 2, 3, 4, 5, 6
 # shield_acc[...]: control steps shielded, robot-steps the shield changed, largest ||du||
 ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
 
@@ -381,14 +382,15 @@ def _post(S):
     """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
     outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
     KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what), BAD_STATE (non-finite after arrivals) or
-    ALL_LEFT (the kernel's FINISHED: no robot in the scene, nothing stepped; never with every robot's arrival
-    counted in S.done, a guard against a loop that would not advance)."""
+    KERNEL_END (the kernel's FINISHED, nothing stepped: no robot in the scene, or end_when_reached and every robot
+    at its goal; with every arrival counted in S.done the env has ended before, so this guards against a loop
+    that would not advance)."""
     st, C = S.rs, S.C
     status = kernel.run_kept(C.ints[kernel.K] + 1, S.fn, S.P, S.M, st, C, S.L, S.kx)
     if status == kernel.NONFINITE:
         return KERNEL_NONFINITE
-    if status == kernel.FINISHED:  # no robot left in the scene: the kernel logged its last row, stepped nothing
-        return ALL_LEFT
+    if status == kernel.FINISHED:  # the kernel's end (logged its last row, stepped nothing)
+        return KERNEL_END
     S.was_active[:] = st.active
     # the arrivals of this period's end (unicycles leave the scene; the kernel's loop does them at the next
     # period's start) with the positions the run's last physics step read (and checked); robots that stay in the
@@ -646,9 +648,13 @@ class EnvCore:
         else:
             code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
         if code:
-            if code == UNDEFINED_PAIR or code == ALL_LEFT:
-                # a sensed pair within r: (10) is undefined there; or nobody is left in the scene
-                self.ended = "undefined" if code == UNDEFINED_PAIR else "all_left"
+            if code == UNDEFINED_PAIR or code == KERNEL_END:
+                # a sensed pair within r: (10) is undefined there; or the kernel's end: nobody left in the scene
+                # (unicycles), or end_when_reached with every robot at its goal
+                if code == UNDEFINED_PAIR:
+                    self.ended = "undefined"
+                else:
+                    self.ended = "all_reached" if self.b.run.active.any() else "all_left"
                 self._live, self.n_new = False, 0
                 self._end_now()
                 self.wall += time.perf_counter() - t0
