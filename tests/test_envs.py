@@ -341,6 +341,8 @@ def test_dict_actions_in_any_order_or_dtype_step_alike_and_bad_ones_are_refused(
         with pytest.raises(ValueError, match=msg):
             env.step(acts)
     assert env.step({a: z for a in env.agents})[1].keys() == {"robot_0", "robot_1", "robot_2"}
+    held = np.stack(list(env.step({})[0].values()))  # no actions: every robot holds still
+    assert np.array_equal(held, np.stack(list(env.step({"robot_1": z})[0].values())))
 
 
 def test_copy_false_hands_out_views_of_the_same_episode():

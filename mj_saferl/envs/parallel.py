@@ -136,6 +136,10 @@ class MultiRobotParallelEnv(ParallelEnv):
                 return u
         # any other dict: a live agent without an action holds still; finished agents' actions are ignored (the
         # core holds their rows at 0); a name that is no agent is refused, as is an action that is not (2,)
+        u = self._u
+        u[:] = 0.0
+        if not actions:  # nobody's action: every robot holds still
+            return u
         index = self._index
         for a in actions:
             if a not in index:
@@ -150,8 +154,6 @@ class MultiRobotParallelEnv(ParallelEnv):
         if arr is None or arr.shape != (len(actions), 2):
             got = {a: np.shape(v) for a, v in actions.items() if np.shape(v) != (2,)}
             raise ValueError(f"actions: got shapes {got}, expected (2,) for every agent")
-        u = self._u
-        u[:] = 0.0
         u[[index[a] for a in actions]] = arr
         return u
 
