@@ -351,7 +351,12 @@ wrote it; ratios integrator N = 10 / N = 1000, unicycle N = 10 / N = 1000, wall,
 against the default run's loop 2.32 / 2.25, 2.54 / 1.78 (CPU 2.37 / 2.34, 2.51 / 1.79), against the paper critic's
 3.19 / 3.26, 3.04 / 2.51: **not met** (bars 2 and 1.3); `copy=False` 2.13 / 2.05, 2.33 / 1.34 against the default
 run (CPU 2.12 / 2.06, 2.26 / 1.49); `step_arrays` 1.37 / 0.83, 1.56 / 0.71 against the default run and 1.89 / 1.21,
-1.87 / 1.00 against the paper critic: **met** in all eight rows. Why the dict form stays above: the floor, below.
+1.87 / 1.00 against the paper critic: **met** in all eight rows. A second run of the same command on the final tree
+of this round (a93d9ea, 22:44 UTC, load 3.3-4.0, not written here): dicts against the default run 2.50 / 2.63, **1.71**
+/ 1.80 (CPU 2.38 / 2.29, 1.67 / 1.80), i.e. the unicycle's N = 10 bar met in that run and not in the table's; against
+the paper critic 3.43 / 3.05, 2.37 / 2.62; `copy=False` 2.13 / 1.91, 1.48 / 1.42 (default run); `step_arrays` 1.32 /
+0.96, 0.98 / 0.76 (default run), 1.81 / 1.11, 1.36 / 1.10 (paper critic): met in all eight rows again. Why the dict
+form stays above the bar (but for that one run): the floor, below.
 
 **Round 6 (this round): the dict step.** What changed (`mj_saferl/envs/parallel.py`):
 
@@ -386,7 +391,8 @@ Same episodes: 21 episodes of the dict API (integrator and unicycle; shield None
 order, in reversed order every 5th step, one agent missing every 7th, float64 every other step; 8 robots, 10 ms
 periods, a mix of random and goal-seeking actions, so agents finish at different steps) recorded on main (6a5ad87)
 and on this tree: every observation, reward, termination, truncation and info (values, types, key order) and the
-summary (without its seconds) identical (a throwaway script, 2026-12-21 21:45-21:59 UTC). Three more (seed 4, a
+summary (without its seconds) identical (a throwaway script, 2026-12-21 21:45-21:59 UTC; again on the final tree,
+22:44 UTC). Three more (seed 4, a
 unicycle starting in its goal region) ran into the bug above on main.
 
 Main before this round's changes (6a5ad87, round 5's bench, its kernel loop the paper critic; 2026-12-21 21:33-21:38
