@@ -380,40 +380,45 @@ def cmd_campaign(args) -> int:
     for t in tasks[:: max(1, args.seeds)]:  # validate every cell before anything runs
         resolve(**t.config)
     be = _backend(args)
-    workers = _print_estimate(tasks, args, "campaign")
-    res = run_campaign(tasks, args.out, workers=workers, progress=not args.no_progress, **be)
+    from .experiments.campaign import run_task
+
+    workers, first = _print_estimate(tasks, args, "campaign", runner=run_task)
+    res = run_campaign(tasks, args.out, workers=workers, progress=not args.no_progress, done_rows=first, **be)
     print(f"{len(res.ran)} episodes run, {len(res.skipped)} already done; results in {args.out}/results.csv")
     for cell, s in res.summaries.items():
         print(f"  {cell}: " + ", ".join(f"{k}={_round(v)}" for k, v in s.items() if not isinstance(v, dict)))
     return _errors_exit(res.rows, args.out)
 
 
-def _print_estimate(tasks, args, what: str) -> int | None:
+def _print_estimate(tasks, args, what: str, runner=None) -> tuple[int | None, dict]:
     """The duration estimate printed before a campaign or comparison starts (skipped with --no-estimate), of the
     episodes still to run in --out (a resumed directory's finished ones are not counted).
     Returns the worker count to run with: --workers, or (local backend, --workers not given) the automatic
     choice of :func:`~mj_saferl.experiments.estimate.plan_workers` (the cores the machine's load leaves free),
-    said in one line when it is not every core; None: the backend's default (every core)."""
+    said in one line when it is not every core; None: the backend's default (every core). And the rows of the
+    tasks the estimate ran in full with ``runner`` (:func:`~mj_saferl.experiments.estimate.calibrate`), for
+    run_campaign's ``done_rows``."""
     if getattr(args, "no_estimate", False) or not tasks:
-        return args.workers
+        return args.workers, {}
     import os
 
     from .experiments.campaign import pending_tasks
-    from .experiments.estimate import describe, estimate_seconds, plan_workers
+    from .experiments.estimate import calibrate, describe, plan_workers
 
     todo = pending_tasks(tasks, args.out, getattr(args, "retry_errors", False))
     if not todo:
         print(f"{what}: all {len(tasks)} episodes are already done in {args.out}", flush=True)
-        return args.workers
-    serial, cells = estimate_seconds(todo, 1)
+        return args.workers, {}
+    est = calibrate(todo, runner)
     workers = args.workers
     if workers is None and args.backend == "local":
-        workers, note = plan_workers(serial, what)
+        workers, note = plan_workers(est.remaining, what)  # (the rows the estimate ran are done)
         if note:
             print(note, flush=True)
     shown = workers or os.cpu_count() or 1
-    print(describe(len(todo), serial / shown, cells, shown, what, done=len(tasks) - len(todo)), flush=True)
-    return workers
+    seconds = est.seconds - est.remaining + est.remaining / shown
+    print(describe(len(todo), seconds, est.cells, shown, what, done=len(tasks) - len(todo), full=est.full), flush=True)
+    return workers, est.rows
 
 
 def cell_name(dynamics: str, robots: int, scenario: str, mode: str) -> str:
@@ -493,7 +498,7 @@ def cmd_compare(args) -> int:
     tasks = validate(
         flag("methods"), flag("scenarios"), flag("robots", int), flag("dynamics"), seeds, _parse_set(args.set), args.out
     )
-    workers = _print_estimate(tasks, args, "compare")
+    workers, _ = _print_estimate(tasks, args, "compare")
     res, report = run_compare(
         flag("methods"),
         flag("scenarios"),

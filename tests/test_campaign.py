@@ -322,18 +322,18 @@ def test_resumed_campaign_estimates_only_the_episodes_left(tmp_path, capsys, mon
 
     calibrated = []
 
-    def fake(tasks, w=1):
+    def fake(tasks, runner=None):
         calibrated.append([t.id for t in tasks])
-        return 0.5 * len(tasks), 1
+        return estimate.Estimate(0.5 * len(tasks), 0.5 * len(tasks), 1)
 
-    monkeypatch.setattr(estimate, "estimate_seconds", fake)
+    monkeypatch.setattr(estimate, "calibrate", fake)
     out = tmp_path / "c"
     argv = ["campaign", "--robots", "2", "--duration", "0.2", "--no-progress", "--workers", "1", "--out", str(out)]
     assert cli.main([*argv, "--seeds", "2"]) == 0
-    assert capsys.readouterr().out.startswith("campaign: 2 episodes on 1 worker, estimated at most 1 s")
+    assert capsys.readouterr().out.startswith("campaign: 2 episodes on 1 worker, estimated 1.0 s")
     assert cli.main([*argv, "--seeds", "3"]) == 0
     line = capsys.readouterr().out.splitlines()[0]
-    assert line.startswith("campaign: 1 episodes (2 more already done) on 1 worker, estimated at most 0 s"), line
+    assert line.startswith("campaign: 1 episodes (2 more already done) on 1 worker, estimated 0.5 s"), line
     assert calibrated[-1] == ["integrator-N2-paper/s2"]
     assert cli.main([*argv, "--seeds", "3"]) == 0
     assert capsys.readouterr().out.startswith("campaign: all 3 episodes are already done in ")
@@ -372,21 +372,23 @@ def test_campaign_without_workers_says_when_it_runs_in_process(tmp_path, capsys,
     argv = ["campaign", "--robots", "2", "--seeds", "1", "--duration", "0.2", "--no-progress"]
     for work, load, workers in [(0.5, 0.1, 1), (60.0, 0.1, 2), (60.0, 4.5, 1)]:
         monkeypatch.setattr("os.getloadavg", lambda load=load: (load, load, load))
-        monkeypatch.setattr(estimate, "estimate_seconds", lambda tasks, w=1, work=work: (work / w, 1))
+        monkeypatch.setattr(
+            estimate, "calibrate", lambda tasks, runner=None, work=work: estimate.Estimate(work, work, 1)
+        )
         assert cli.main([*argv, "--out", str(tmp_path / f"c{work}-{load}")]) == 0
         out = capsys.readouterr().out.splitlines()
         assert seen[-1] == workers
         if work < 1:
             assert out[0].startswith("campaign: running the episodes in this process: their estimated 0.5 s")
-            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated at most")
+            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated 0.5 s")
         elif workers == 1:  # enough work for two processes, but the machine's other jobs hold its cores
             assert out[0] == (
                 "campaign: running the episodes in this process: the load average 4.5 leaves 1 of this "
                 "machine's 2 cores free (--workers N to use N)"
             )
-            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated at most 60 s")
+            assert out[1].startswith("campaign: 1 episodes on 1 worker, estimated 60 s")
         else:
-            assert out[0].startswith("campaign: 1 episodes on 2 workers, estimated at most 30 s")
+            assert out[0].startswith("campaign: 1 episodes on 2 workers, estimated 30 s")
     assert cli.main([*argv, "--workers", "2", "--no-estimate", "--out", str(tmp_path / "c3")]) == 0
     assert seen[-1] == 2
 
@@ -499,7 +501,7 @@ def test_estimate_calibrates_guarded_and_unguarded_cells_apart(monkeypatch):
 
     seen = []
 
-    def fake(cfg, progress=False):
+    def fake(cfg, progress=False, reuse=False):
         seen.append((cfg.guard, cfg.vmax))
         wall = 0.4 if cfg.guard else 0.1  # per 0.5 s simulated
         return types.SimpleNamespace(summary={"wall_seconds": wall, "sim_seconds": 0.5, "startup_seconds": 0.0})

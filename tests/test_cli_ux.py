@@ -142,7 +142,7 @@ def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypa
     assert cells == 1 and one > 0
     # the arithmetic on a fixed calibration (0.2 s of wall per 0.5 s simulated, 0.1 s startup): no timing compared
     fake = types.SimpleNamespace(summary={"wall_seconds": 0.2, "sim_seconds": 0.5, "startup_seconds": 0.1})
-    monkeypatch.setattr(episode, "run_episode", lambda cfg, progress=False: fake)
+    monkeypatch.setattr(episode, "run_episode", lambda cfg, progress=False, reuse=False: fake)
     four, cells = estimate_seconds(tasks)
     assert cells == 1 and four == pytest.approx(4 * (0.1 + 0.4 * 1.0))
     assert estimate_seconds(tasks, workers=2)[0] == pytest.approx(four / 2)
@@ -167,4 +167,4 @@ def test_campaign_and_compare_print_an_estimate_first(tmp_path, capsys, monkeypa
         == 0
     )
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("campaign: 1 episodes on 1 worker, estimated at most") and "episodes run" in out[1]
+    assert out[0].startswith("campaign: 1 episodes on 1 worker, estimated ") and "episodes run" in out[1]

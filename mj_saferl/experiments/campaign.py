@@ -157,11 +157,16 @@ class _Guarded:
             row = self.fn(task)
         except Exception as exc:  # noqa: BLE001
             row = {"error": _error_text(exc), "wall_seconds": time.perf_counter() - t0}
-        out = {k: "" for k in self.columns}
-        out.update(id=task.id, cell=task.cell)
-        out.update({k: v for k, v in row.items() if k in self.columns})
-        out["id"], out["cell"] = task.id, task.cell
-        return out
+        return _table_row(task, row, self.columns)
+
+
+def _table_row(task: Task, row: dict, columns: dict) -> dict:
+    """A runner's row as results.csv holds it: every column (missing ones empty), nothing else, the task's id."""
+    out = {k: "" for k in columns}
+    out.update(id=task.id, cell=task.cell)
+    out.update({k: v for k, v in row.items() if k in columns})
+    out["id"], out["cell"] = task.id, task.cell
+    return out
 
 
 # -- backends ---------------------------------------------------------------------------------
@@ -726,6 +731,7 @@ def run_campaign(
     address: str | None = None,
     label: str = "campaign",
     owner_files: tuple = (RESULTS,),
+    done_rows: dict | None = None,
 ) -> CampaignResult:
     """Run the tasks not yet in ``out_dir/results.csv``; append a row as each finishes; summarise.
 
@@ -739,7 +745,9 @@ def run_campaign(
     A KeyboardInterrupt stops the campaign, keeping the rows written so far (rerun to resume).
     One process at a time writes ``out_dir`` (:func:`lock_dir`); a second is refused with
     :class:`DirectoryLocked`. A non-empty ``out_dir`` must hold one of ``owner_files`` (a campaign's
-    results.csv): the campaign never writes its files over someone else's.
+    results.csv): the campaign never writes its files over someone else's. done_rows: task id -> the row ``runner``
+    gave for it in this process already (the duration estimate's calibration, :func:`estimate.calibrate`): written
+    as the first results of the tasks still to run, which are not run again.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -751,10 +759,12 @@ def run_campaign(
                 f"--out: {out_dir} is not empty and has no {' or '.join(owner_files)}, expected a new "
                 "directory or one this command wrote (to resume)"
             )
-        return _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label)
+        return _run_campaign(
+            tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label, done_rows or {}
+        )
 
 
-def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label):
+def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_errors, columns, address, label, given):
     tasks = [Task.from_any(t) for t in tasks]
     seen: set[str] = set()
     for t in tasks:
@@ -767,6 +777,8 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     todo = _todo(tasks, {i: r["error"] for i, r in done.items()}, retry_errors)
     todo_ids = {t.id for t in todo}
     skipped = [t.id for t in tasks if t.id not in todo_ids]
+    first = [_table_row(t, given[t.id], columns) for t in todo if t.id in given]  # run already (the estimate's)
+    todo = [t for t in todo if t.id not in given]
     ran: list[str] = []
     bar = None
     if progress and todo:
@@ -778,8 +790,8 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     previous = _sigterm_as_interrupt()
     errors = 0
     try:
-        if todo:
-            for row in be.map(_Guarded(runner or run_task, columns), todo):
+        if todo or first:
+            for row in _chain(first, be.map(_Guarded(runner or run_task, columns), todo) if todo else ()):
                 writer.writerow([_fmt(row[c]) for c in columns])
                 ran.append(row["id"])
                 errors += bool(row["error"])
@@ -799,6 +811,11 @@ def _run_campaign(tasks, out_dir, workers, progress, runner, backend, retry_erro
     summaries = write_summaries(out_dir, all_rows)
     want = {t.id for t in tasks}
     return CampaignResult([r for r in all_rows if r["id"] in want], ran, skipped, summaries, out_dir)
+
+
+def _chain(first: list, rest) -> Iterator:
+    yield from first
+    yield from rest
 
 
 # what "mode" means in campaigns and comparisons: the paper's controller alone, with a speed limit, guarded, and

@@ -1,9 +1,14 @@
 """How long a campaign or comparison will take, said before it starts.
 
-Each distinct (method, dynamics, N, scenario, control period) of the tasks is calibrated by one short episode
-(CALIBRATION_SECONDS simulated) on this machine; a task's estimate is its cell's wall time per simulated
-second times the task's duration, plus the cell's startup. It is an upper bound for episodes that end early
-(``end_when_reached``, unicycles that all arrive) and assumes the calibration's rate holds for the whole episode.
+Each distinct (method, dynamics, N, scenario, control period, guard, limits) of the tasks is a cell, calibrated on
+this machine by one short episode (CALIBRATION_SECONDS simulated; the first one of a process also loads MuJoCo, numba
+and the compiled kernel, which the campaign's episodes in this process then need not load again, so it runs twice).
+A cell whose episodes that short run puts at or under FULL_EPISODE_SECONDS of wall time each, when a ``runner`` is
+given (``mj-saferl campaign``), is calibrated by running its first task in full: its row is kept (the campaign does
+not run it again) and its time is the estimate of each of the cell's other tasks. The other cells are extrapolated:
+the short run's wall time per simulated second times the task's duration, plus its time outside the loop. That
+can be off by the scenario's course (the paper scenario's robots meet mid-episode: 2.3x the first 0.5 s's rate,
+docs/performance.md) and overstates episodes that end early (``end_when_reached``, unicycles that all arrive).
 """
 
 from __future__ import annotations
@@ -12,8 +17,13 @@ import dataclasses
 import math
 import os
 import time
+from typing import Callable
 
-CALIBRATION_SECONDS = 0.5  # simulated seconds of each calibration episode
+CALIBRATION_SECONDS = 0.5  # simulated seconds of each short calibration episode
+# wall seconds per episode (by the short calibration) up to which a cell's first task runs in full as its calibration
+# (the time is not lost: the campaign keeps the row); above it, the cell's estimate is extrapolated from the short run
+FULL_EPISODE_SECONDS = 2.0
+REPEAT_STARTUP_SECONDS = 0.05  # a short run whose startup took longer loaded something once (MuJoCo, the kernel)
 # wall seconds before worker processes run their first episode: the fork server's start (a fresh interpreter that
 # imports the package, MuJoCo and numba and loads the compiled kernel once; docs/performance.md, measured 2-5 s
 # on the 2 shared cores of this project's machine). The process that ran the estimate has paid it already.
@@ -35,32 +45,99 @@ def _key(cfg) -> tuple:
     )
 
 
-def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
-    """(estimated wall seconds of ``tasks`` on ``workers`` parallel workers, number of cells calibrated)."""
-    from ..config import resolve
-    from .campaign import Task
+@dataclasses.dataclass
+class Estimate:
+    """seconds: estimated one-core wall seconds of all the tasks (those of ``rows`` at what they took);
+    remaining: of the tasks not in ``rows``; cells: cells calibrated; full: of them, by a whole first episode;
+    rows: task id -> row of the tasks run in full here (through the runner), for the campaign to keep."""
+
+    seconds: float
+    remaining: float
+    cells: int
+    full: int = 0
+    rows: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class _Cell:
+    overhead: float  # wall seconds of an episode outside its loop (warm: set-up, summary)
+    per_s: float  # loop wall seconds per simulated second
+    duration: float = 0.0  # simulated seconds of the task run in full (0: none)
+    task_seconds: float = 0.0  # what that task took
+
+    def seconds(self, duration: float) -> float:
+        if self.duration > 0:  # scaled to the task's own duration (the cell's tasks usually share it)
+            return self.overhead + max(0.0, self.task_seconds - self.overhead) * duration / self.duration
+        return self.overhead + self.per_s * duration
+
+
+def _short_run(cfg, warm_only: bool = True) -> tuple[float, float, bool]:
+    """(wall seconds outside the loop, loop seconds per simulated second, whether this process had loaded what an
+    episode needs before) of a short episode of cfg; with ``warm_only`` a run that loaded something (MuJoCo, the
+    kernel) is repeated, else its time outside the loop leaves the loading out (its startup) but for the build."""
     from .episode import run_episode
 
-    rates: dict[tuple, tuple[float, float]] = {}
-    total = 0.0
+    short = dataclasses.replace(cfg, duration=max(CALIBRATION_SECONDS, cfg.control_period), stop_on_violation=False)
+    for again in (True, False):  # (a second run is warm however long its startup took)
+        t0 = time.perf_counter()
+        s = run_episode(short, progress=False, reuse=True).summary  # reuse: as the campaign's episodes here do
+        outside = max(s["startup_seconds"], time.perf_counter() - t0 - s["wall_seconds"])  # (set-up, summary)
+        per_s = s["wall_seconds"] / max(s["sim_seconds"], 1e-9)
+        if not again or s["startup_seconds"] <= REPEAT_STARTUP_SECONDS:
+            break
+        if not warm_only:
+            return outside - s["startup_seconds"], per_s, False
+    return outside, per_s, True
+
+
+def calibrate(tasks, runner: Callable | None = None) -> Estimate:
+    """The estimate of ``tasks`` on one core (see the module's docstring). runner: ``fn(Task) -> row`` (the
+    campaign's, e.g. :func:`~mj_saferl.experiments.campaign.run_task`): with it, a cheap cell's first task runs in
+    full and its row is returned in ``Estimate.rows``; without it every cell is extrapolated from its short run."""
+    from ..config import resolve
+    from .campaign import Task
+
+    cells: dict[tuple, _Cell] = {}
+    rows: dict[str, dict] = {}
+    total = remaining = 0.0
     for t in tasks:
-        cfg = resolve(**Task.from_any(t).config)
+        task = Task.from_any(t)
+        cfg = resolve(**task.config)
         k = _key(cfg)
-        if k not in rates:
-            short = dataclasses.replace(
-                cfg, duration=max(CALIBRATION_SECONDS, cfg.control_period), stop_on_violation=False
-            )
+        if k not in cells:
             t0 = time.perf_counter()
             try:
-                s = run_episode(short, progress=False).summary
-                if s["startup_seconds"] > 1.0:  # this process loaded (or compiled) the kernel: once, not per episode
-                    s = run_episode(short, progress=False).summary
-                rates[k] = (s["wall_seconds"] / max(s["sim_seconds"], 1e-9), s["startup_seconds"])
+                outside, per_s, warm = _short_run(cfg, warm_only=runner is None)
+                cells[k] = _Cell(outside, per_s)
+                full = runner is not None and cells[k].seconds(cfg.duration) <= FULL_EPISODE_SECONDS
+                if not warm and not full:  # its time outside the loop, measured warm (the cell's other tasks are)
+                    cells[k] = _Cell(*_short_run(cfg)[:2])
             except Exception:  # noqa: BLE001 - the campaign itself will report it; estimate from wall time
-                rates[k] = ((time.perf_counter() - t0) / short.duration, 0.0)
-        per_s, start = rates[k]
-        total += start + per_s * cfg.duration
-    return total / max(1, int(workers)), len(rates)
+                cells[k] = _Cell(0.0, (time.perf_counter() - t0) / max(CALIBRATION_SECONDS, cfg.control_period))
+                full = False
+            if full:
+                t0 = time.perf_counter()
+                try:
+                    row = runner(task)  # type: ignore[misc]
+                except Exception:  # noqa: BLE001 - not kept: the campaign runs the task and records what it raises
+                    row = None
+                took = time.perf_counter() - t0
+                cells[k].duration, cells[k].task_seconds = cfg.duration, took
+                if isinstance(row, dict):
+                    rows[task.id] = row
+                    total += took
+                    continue
+        s = cells[k].seconds(cfg.duration)
+        total += s
+        remaining += s
+    return Estimate(total, remaining, len(cells), sum(c.duration > 0 for c in cells.values()), rows)
+
+
+def estimate_seconds(tasks, workers: int = 1) -> tuple[float, int]:
+    """(estimated wall seconds of ``tasks`` on ``workers`` parallel workers, number of cells calibrated); every
+    cell extrapolated from its short run (:func:`calibrate` without a runner)."""
+    e = calibrate(tasks)
+    return e.seconds / max(1, int(workers)), e.cells
 
 
 def free_cores(cores: int | None = None, load: float | None = None) -> tuple[int, int, float]:
@@ -120,17 +197,28 @@ def in_process_note(serial_seconds: float, cores: int, what: str, startup: float
     )
 
 
-def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str, done: int = 0) -> str:
-    """The estimate's line. n_tasks: the episodes still to run (``done``: those the directory holds already)."""
-    if seconds < 90:
+def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str, done: int = 0, full: int = 0) -> str:
+    """The estimate's line. n_tasks: the episodes still to run (``done``: those the directory holds already);
+    seconds: their estimated wall time on ``workers``; full: of the ``cells``, those calibrated by their first
+    episode (run, and kept, by the estimate)."""
+    if seconds < 10:
+        d = f"{seconds:.1f} s"
+    elif seconds < 90:
         d = f"{seconds:.0f} s"
     elif seconds < 5400:
         d = f"{seconds / 60:.1f} min"
     else:
         d = f"{seconds / 3600:.1f} h"
+    short = cells - full
+    how = []
+    if full:
+        how.append(f"the first episode of {'each of ' if full > 1 else ''}{full} cell{'s' if full != 1 else ''}, kept")
+    if short:
+        how.append(
+            f"{CALIBRATION_SECONDS:g} s of {'each of ' if short > 1 else ''}{short}{' more' if full else ''} "
+            f"cell{'s' if short != 1 else ''}; episodes that end when every robot arrives take less"
+        )
     return (
         f"{what}: {n_tasks} episodes{f' ({done} more already done)' if done else ''} on {workers} "
-        f"worker{'s' if workers != 1 else ''}, estimated at most {d} "
-        f"(calibrated on {CALIBRATION_SECONDS:g} s of each of {cells} cell{'s' if cells != 1 else ''}; "
-        "episodes that end when every robot arrives take less)"
+        f"worker{'s' if workers != 1 else ''}, estimated {d} (calibrated on {' and on '.join(how)})"
     )
