@@ -145,6 +145,17 @@ def stages() -> None:
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
+def _byte_compile() -> None:
+    """Write the package's .pyc files first, as installing it does (pip byte-compiles): with
+    PYTHONDONTWRITEBYTECODE set (this project's sessions) every fresh process would compile mj_saferl's modules
+    from source again, ~0.1-0.2 s of a first episode that no installed copy pays."""
+    import compileall
+
+    import mj_saferl
+
+    compileall.compile_dir(str(Path(mj_saferl.__file__).parent), quiet=1)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20, help="episodes (default 20: the default campaign's)")
@@ -154,6 +165,8 @@ def main(argv=None) -> None:
     ap.add_argument("--doc", action="store_true", help="write the table into docs/performance.md")
     ap.add_argument("--stages", action="store_true", help="only: what a fresh process pays before its first episode")
     a = ap.parse_args(argv)
+    if not a.one:
+        _byte_compile()
     if a.stages:
         stages()
         return
