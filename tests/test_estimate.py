@@ -16,7 +16,7 @@ TASKS = [
     {"id": f"{c}/s{s}", "cell": c, "robots": n, "seed": s, **TINY} for c, n in (("a", 3), ("b", 4)) for s in (0, 1)
 ]
 # the factor within which the default campaign's estimate comes to its real run (docs/performance.md, "Campaign
-# throughput": 0.96-1.03 measured at load ~4.5, the extrapolation from 0.5 s alone 0.54-1.46)
+# throughput")
 DEFAULT_CAMPAIGN_FACTOR = 1.5
 
 
@@ -67,7 +67,8 @@ def test_describe_says_how_each_cell_was_calibrated():
     line = estimate.describe(30, 125.0, 3, 2, "compare", done=2, full=2)
     assert line == (
         "compare: 30 episodes (2 more already done) on 2 workers, estimated 2.1 min (calibrated on the first episode "
-        "of each of 2 cells, kept and on 0.5 s of 1 more cell; episodes that end when every robot arrives take less)"
+        "of each of 2 cells, kept and on a short episode of 1 more cell; episodes that end when every robot arrives "
+        "take less)"
     )
 
 

@@ -1,14 +1,15 @@
 """How long a campaign or comparison will take, said before it starts.
 
 Each distinct (method, dynamics, N, scenario, control period, guard, limits) of the tasks is a cell, calibrated on
-this machine by one short episode (CALIBRATION_SECONDS simulated; the first one of a process also loads MuJoCo, numba
-and the compiled kernel, which the campaign's episodes in this process then need not load again, so it runs twice).
-A cell whose episodes that short run puts at or under FULL_EPISODE_SECONDS of wall time each, when a ``runner`` is
-given (``mj-saferl campaign``), is calibrated by running its first task in full: its row is kept (the campaign does
-not run it again) and its time is the estimate of each of the cell's other tasks. The other cells are extrapolated:
-the short run's wall time per simulated second times the task's duration, plus its time outside the loop. That
-can be off by the scenario's course (the paper scenario's robots meet mid-episode: 2.3x the first 0.5 s's rate,
-docs/performance.md) and overstates episodes that end early (``end_when_reached``, unicycles that all arrive).
+this machine by a short episode (CALIBRATION_SECONDS simulated; the first one of a process also loads MuJoCo, numba
+and the compiled kernel, which the campaign's episodes in this process then need not load again). A cell whose
+episodes that short run puts at or under FULL_EPISODE_SECONDS of wall time each, when a ``runner`` is given
+(``mj-saferl campaign``), is calibrated by running its first task in full: its row is kept (the campaign does not
+run it again) and its time is the estimate of each of the cell's other tasks. The other cells are extrapolated:
+the short run's loop time per simulated second times the task's duration, plus its time outside the loop, where
+the short run is repeated 4x longer (up to the task's duration) while its loop takes under MIN_LOOP_SECONDS (a loop
+of a few ms is mostly scheduling noise on a loaded machine). Extrapolation overstates episodes that end early
+(``end_when_reached``, unicycles that all arrive).
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ CALIBRATION_SECONDS = 0.5  # simulated seconds of each short calibration episode
 # (the time is not lost: the campaign keeps the row); above it, the cell's estimate is extrapolated from the short run
 FULL_EPISODE_SECONDS = 2.0
 REPEAT_STARTUP_SECONDS = 0.05  # a short run whose startup took longer loaded something once (MuJoCo, the kernel)
+# a loop of a few ms is at the mercy of the scheduler (the default cell's 0.5 s, 2-6 ms, measured 0.0045 and 0.0129
+# s per simulated second in turn at load ~5): shorter short runs are repeated 4x longer, at most MAX_SHORT_RUNS runs
+MIN_LOOP_SECONDS = 0.05
+MAX_SHORT_RUNS = 5
 # wall seconds before worker processes run their first episode: the fork server's start (a fresh interpreter that
 # imports the package, MuJoCo and numba and loads the compiled kernel once; docs/performance.md, measured 2-5 s
 # on the 2 shared cores of this project's machine). The process that ran the estimate has paid it already.
@@ -74,19 +79,27 @@ class _Cell:
 def _short_run(cfg, warm_only: bool = True) -> tuple[float, float, bool]:
     """(wall seconds outside the loop, loop seconds per simulated second, whether this process had loaded what an
     episode needs before) of a short episode of cfg; with ``warm_only`` a run that loaded something (MuJoCo, the
-    kernel) is repeated, else its time outside the loop leaves the loading out (its startup) but for the build."""
+    kernel) is repeated, and a run whose loop took under MIN_LOOP_SECONDS is repeated 4x longer (up to the task's
+    duration); else its time outside the loop leaves the loading out (its startup) but for the build."""
     from .episode import run_episode
 
-    short = dataclasses.replace(cfg, duration=max(CALIBRATION_SECONDS, cfg.control_period), stop_on_violation=False)
-    for again in (True, False):  # (a second run is warm however long its startup took)
+    duration = max(CALIBRATION_SECONDS, cfg.control_period)
+    warm = False
+    for _ in range(MAX_SHORT_RUNS):
+        short = dataclasses.replace(cfg, duration=duration, stop_on_violation=False)
         t0 = time.perf_counter()
         s = run_episode(short, progress=False, reuse=True).summary  # reuse: as the campaign's episodes here do
         outside = max(s["startup_seconds"], time.perf_counter() - t0 - s["wall_seconds"])  # (set-up, summary)
         per_s = s["wall_seconds"] / max(s["sim_seconds"], 1e-9)
-        if not again or s["startup_seconds"] <= REPEAT_STARTUP_SECONDS:
+        if not warm and s["startup_seconds"] > REPEAT_STARTUP_SECONDS:  # it loaded (or compiled) something, once
+            warm = True
+            if not warm_only:
+                return outside - s["startup_seconds"], per_s, False
+            continue
+        warm = True
+        if not warm_only or s["wall_seconds"] >= MIN_LOOP_SECONDS or duration >= cfg.duration:
             break
-        if not warm_only:
-            return outside - s["startup_seconds"], per_s, False
+        duration = min(cfg.duration, 4 * duration)
     return outside, per_s, True
 
 
@@ -215,7 +228,7 @@ def describe(n_tasks: int, seconds: float, cells: int, workers: int, what: str, 
         how.append(f"the first episode of {'each of ' if full > 1 else ''}{full} cell{'s' if full != 1 else ''}, kept")
     if short:
         how.append(
-            f"{CALIBRATION_SECONDS:g} s of {'each of ' if short > 1 else ''}{short}{' more' if full else ''} "
+            f"a short episode of {'each of ' if short > 1 else ''}{short}{' more' if full else ''} "
             f"cell{'s' if short != 1 else ''}; episodes that end when every robot arrives take less"
         )
     return (
