@@ -433,10 +433,14 @@ def _round(v):
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    from .experiments.estimate import FULL_EPISODE_SECONDS  # (stdlib imports only)
+
     p.add_argument(
         "--no-estimate",
         action="store_true",
-        help="skip the duration estimate (one short calibration episode per cell) printed first",
+        help="skip the duration estimate printed first (a short calibration episode per cell; campaign: then the "
+        f"first episode of each cell whose episodes take at most {FULL_EPISODE_SECONDS:g} s, run in full and kept "
+        "as its result)",
     )
     p.add_argument(
         "--workers",
