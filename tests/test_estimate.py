@@ -93,3 +93,27 @@ def test_the_default_campaigns_estimate_is_within_its_stated_factor_of_the_run(t
     real = time.perf_counter() - t0
     assert len(est.rows) == 1 and est.cells == 1
     assert 1 / DEFAULT_CAMPAIGN_FACTOR <= est.seconds / real <= DEFAULT_CAMPAIGN_FACTOR, (est.seconds, real)
+
+
+def test_the_process_loading_is_not_counted_once_per_task(monkeypatch):
+    """The first episode of a process loads MuJoCo and the kernel (0.45 s idle); the estimate of round 5 added that
+    startup to every task (20 x 0.45 s: 11.1 s for a campaign of 2.5 s of loops, sent to 2 workers)."""
+    import types
+
+    import mj_saferl.experiments.episode as episode
+
+    calls = []
+
+    def fake(cfg, progress=False, reuse=False):
+        calls.append(cfg.duration)
+        startup = 0.45 if len(calls) == 1 else 0.002
+        wall = 0.01 * cfg.duration  # 10 ms of loop per simulated second
+        return types.SimpleNamespace(
+            summary={"wall_seconds": wall, "sim_seconds": cfg.duration, "startup_seconds": startup}
+        )
+
+    monkeypatch.setattr(episode, "run_episode", fake)
+    tasks = [{"id": f"s{s}", "cell": "c", "robots": 10, "duration": 20.0, "seed": s} for s in range(20)]
+    est = estimate.calibrate(tasks)
+    assert calls == [0.5, 0.5, 2.0, 8.0]  # the loading run again, then 4x longer while the loop is under 50 ms
+    assert est.seconds == pytest.approx(20 * (0.002 + 0.01 * 20.0))
