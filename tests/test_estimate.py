@@ -117,3 +117,37 @@ def test_the_process_loading_is_not_counted_once_per_task(monkeypatch):
     est = estimate.calibrate(tasks)
     assert calls == [0.5, 0.5, 2.0, 8.0]  # the loading run again, then 4x longer while the loop is under 50 ms
     assert est.seconds == pytest.approx(20 * (0.002 + 0.01 * 20.0))
+
+
+def _noisy_first_run(monkeypatch, calls):
+    """run_episode faked: a process's first run loads (0.45 s) and reads 5x the loop rate; later ones 10 ms per
+    simulated second."""
+    import types
+
+    import mj_saferl.experiments.episode as episode
+
+    def fake(cfg, progress=False, reuse=False):
+        calls.append(cfg.duration)
+        first = len(calls) == 1
+        wall = (0.05 if first else 0.01) * cfg.duration
+        summary = {"wall_seconds": wall, "sim_seconds": cfg.duration, "startup_seconds": 0.45 if first else 0.002}
+        return types.SimpleNamespace(summary=summary)
+
+    monkeypatch.setattr(episode, "run_episode", fake)
+    return [{"id": f"s{s}", "cell": "c", "robots": 10, "duration": 100.0, "seed": s} for s in range(20)]
+
+
+def test_a_noisy_first_run_is_measured_again_before_a_cell_is_extrapolated(monkeypatch):
+    calls, ran = [], []
+    tasks = _noisy_first_run(monkeypatch, calls)
+    # 0.05 s per simulated second: 5 s an episode, over FULL_EPISODE_SECONDS; warm and 4x longer: 1 s, under it
+    est = estimate.calibrate(tasks, lambda task: ran.append(task.id) or {"id": task.id, "error": ""})
+    assert calls == [0.5, 0.5, 2.0, 8.0] and ran == ["s0"] and est.full == 1 and list(est.rows) == ["s0"]
+
+
+def test_an_errored_first_episode_is_kept_but_does_not_calibrate_its_cell(monkeypatch):
+    calls = []
+    tasks = _noisy_first_run(monkeypatch, calls)
+    est = estimate.calibrate(tasks, lambda task: {"id": task.id, "error": "SafetyViolation: ..."})
+    assert list(est.rows) == ["s0"] and est.full == 0  # kept (the campaign records it), its time not used
+    assert est.remaining == pytest.approx(19 * (0.002 + 0.01 * 100.0))

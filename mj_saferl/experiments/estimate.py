@@ -5,11 +5,11 @@ this machine by a short episode (CALIBRATION_SECONDS simulated; the first one of
 and the compiled kernel, which the campaign's episodes in this process then need not load again). A cell whose
 episodes that short run puts at or under FULL_EPISODE_SECONDS of wall time each, when a ``runner`` is given
 (``mj-saferl campaign``), is calibrated by running its first task in full: its row is kept (the campaign does not
-run it again) and its time is the estimate of each of the cell's other tasks. The other cells are extrapolated:
-the short run's loop time per simulated second times the task's duration, plus its time outside the loop, where
-the short run is repeated 4x longer (up to the task's duration) while its loop takes under MIN_LOOP_SECONDS (a loop
-of a few ms is mostly scheduling noise on a loaded machine). Extrapolation overstates episodes that end early
-(``end_when_reached``, unicycles that all arrive).
+run it again) and its time, unless its row has an error (which may have ended it early), is the estimate of each of
+the cell's other tasks. The other cells are extrapolated: the short run's loop time per simulated second times the
+task's duration, plus its time outside the loop, where the short run is repeated 4x longer (up to the task's
+duration) while its loop takes under MIN_LOOP_SECONDS (a loop of a few ms is mostly scheduling noise on a loaded
+machine). Extrapolation overstates episodes that end early (``end_when_reached``, unicycles that all arrive).
 """
 
 from __future__ import annotations
@@ -120,11 +120,11 @@ def calibrate(tasks, runner: Callable | None = None) -> Estimate:
         if k not in cells:
             t0 = time.perf_counter()
             try:
-                outside, per_s, warm = _short_run(cfg, warm_only=runner is None)
-                cells[k] = _Cell(outside, per_s)
+                cells[k] = _Cell(*_short_run(cfg, warm_only=runner is None)[:2])
                 full = runner is not None and cells[k].seconds(cfg.duration) <= FULL_EPISODE_SECONDS
-                if not warm and not full:  # its time outside the loop, measured warm (the cell's other tasks are)
+                if runner is not None and not full:  # warm, and longer while its loop is short, before giving up
                     cells[k] = _Cell(*_short_run(cfg)[:2])
+                    full = cells[k].seconds(cfg.duration) <= FULL_EPISODE_SECONDS
             except Exception:  # noqa: BLE001 - the campaign itself will report it; estimate from wall time
                 cells[k] = _Cell(0.0, (time.perf_counter() - t0) / max(CALIBRATION_SECONDS, cfg.control_period))
                 full = False
@@ -135,7 +135,8 @@ def calibrate(tasks, runner: Callable | None = None) -> Estimate:
                 except Exception:  # noqa: BLE001 - not kept: the campaign runs the task and records what it raises
                     row = None
                 took = time.perf_counter() - t0
-                cells[k].duration, cells[k].task_seconds = cfg.duration, took
+                if not (isinstance(row, dict) and row.get("error")):  # (an error may have ended it early)
+                    cells[k].duration, cells[k].task_seconds = cfg.duration, took
                 if isinstance(row, dict):
                     rows[task.id] = row
                     total += took
