@@ -56,7 +56,7 @@ def test_a_costly_cell_or_a_failing_runner_is_extrapolated_and_keeps_nothing(mon
         raise RuntimeError("no")
 
     est = estimate.calibrate(TASKS, broken)
-    assert est.rows == {} and est.full == 2 and est.seconds == pytest.approx(est.remaining)
+    assert est.rows == {} and est.full == 0 and est.seconds == pytest.approx(est.remaining) and est.seconds > 0
 
 
 def test_describe_says_how_each_cell_was_calibrated():

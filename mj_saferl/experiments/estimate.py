@@ -135,7 +135,7 @@ def calibrate(tasks, runner: Callable | None = None) -> Estimate:
                 except Exception:  # noqa: BLE001 - not kept: the campaign runs the task and records what it raises
                     row = None
                 took = time.perf_counter() - t0
-                if not (isinstance(row, dict) and row.get("error")):  # (an error may have ended it early)
+                if isinstance(row, dict) and not row.get("error"):  # (an error may have ended it early)
                     cells[k].duration, cells[k].task_seconds = cfg.duration, took
                 if isinstance(row, dict):
                     rows[task.id] = row
