@@ -612,3 +612,111 @@ def test_anticipation_keeps_speeds_and_the_total_potential_derivative(rng):
         np.testing.assert_allclose(np.linalg.norm(out, axis=1), np.linalg.norm(u, axis=1), rtol=1e-12)
         assert np.einsum("ij,ij->", G, out) == np.einsum("ij,ij->", G, u)
     assert turned > 10
+
+
+def unslid(p, goals, k=1.0, lam=1.0):
+    """critic-sat's commands of a team without obstacles before and after unslide2 (W = the optimum's 5 ||z~||^2,
+    R_rep = 0.2 m): (G, u_s the saturated (21), u with the roundabout, out after unslide2)."""
+    N = len(p)
+    W = np.tile([5.0, 0.0, 5.0], (N, 1))
+    _, G = potential_and_gradient(p, 0.2, 0.1)
+    z = p - goals
+    us = np.array([K._control2_sat(W, i, *z[i], *G[i], lam, 0.0) for i in range(N)])
+    u = np.array([K._control2_sat(W, i, *z[i], *G[i], lam, k) for i in range(N)])
+    z6 = np.zeros((N, 6))
+    z6[:, :2] = z
+    out = u.copy()
+    K.unslide2(p, np.ones(N, bool), *all_pairs(p), 0.2, G, W, z6, lam, out)
+    return G, us, u, out
+
+
+def heading(p, d, dist):
+    d = np.asarray(d, float)
+    return np.asarray(p, float) + dist * d / np.linalg.norm(d)
+
+
+def test_slide_behind_a_neighbour_that_drives_away_drops_the_roundabout():
+    """N = 50 paper seed 100, t = 13.2 s (docs/saturation.md, round 6): robot 20 (goal west-north-west) 0.17 m
+    south-east of robot 15 (goal north, away from 20: no roundabout of its own). 20's roundabout carries it round
+    in front of 15 and cancels the tangential u_s,20 - u_15 that would take it behind; unslide2 drops it
+    (u_20 = u_s,20) and leaves 15 alone; dV_ii/dp_i . u_i unchanged."""
+    p = np.array([[-0.68, 2.45], [-0.80, 2.57]])
+    goals = np.array([heading(p[0], (-0.88, 0.48), 10.08), heading(p[1], (-0.29, 0.96), 9.25)])
+    G, us, u, out = unslid(p, goals)
+    n = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+    Jn = np.array([-n[1], n[0]])
+    assert np.linalg.norm(u[0] - us[0]) > 0.1 and (u[0] - us[0]) @ Jn < 0  # 20's roundabout: against +J n
+    assert np.array_equal(u[1], us[1])  # 15: no roundabout (its goal points away from 20)
+    assert (us[0] - u[1]) @ Jn >= K.SLIDE_PASS  # without it, 20 goes round 15 the other way
+    np.testing.assert_array_equal(out, [us[0], u[1]])
+    np.testing.assert_allclose(np.einsum("ij,ij->i", G, out), np.einsum("ij,ij->i", G, u), rtol=1e-12)
+
+
+def test_convoy_rear_robot_falls_back_on_the_perpendicular_to_G():
+    """N = 50 paper seed 102, t = 5.6 s: robots 49 (goal east) and 5 (goal east-north-east, 0.16 m south-west of
+    49) ran side by side at (0.97, 0.25) for 7 s, the saturated (21) of both the same (the repulsion turns each
+    by half the angle between their goals). unslide2: the one behind (5: 49 ahead of it and driving away) slows
+    along the perpendicular to its G, to (1 - ROT_YIELD) of u_s along itself, inside the disc; 49 unchanged,
+    dV_ii/dp_i . u_i unchanged."""
+    p = np.array([[-4.28, -1.13], [-4.31, -1.29]])
+    goals = np.array([heading(p[0], (1.0, -0.05), 16.14), heading(p[1], (0.87, 0.49), 16.25)])
+    G, us, u, out = unslid(p, goals)
+    assert np.linalg.norm(u[1] - u[0]) < K.SLIDE_PASS  # a convoy
+    n = (p[0] - p[1]) / np.linalg.norm(p[0] - p[1])
+    assert n @ u[0] > 0.0 and n @ us[1] > 0.0  # 49 ahead of 5 and driving away from it
+    np.testing.assert_array_equal(out[0], u[0])
+    np.testing.assert_allclose(out[1] @ us[1], (1.0 - K.ROT_YIELD) * us[1] @ us[1], rtol=1e-12)
+    assert np.linalg.norm(out[1]) <= 1.0 + 1e-12 and np.linalg.norm(out[1]) < 0.9
+    np.testing.assert_allclose(G[1] @ out[1], G[1] @ u[1], rtol=1e-12)
+
+
+def test_unslide_keeps_the_disc_and_the_total_potential_derivative(rng):
+    """On random teams (R_rep = 0.2 m, many pairs within it): unslide2 changes only robots on which (10) acts,
+    keeps every ||u_i|| <= lam, and leaves sum_i dV_ii/dp_i . u_i unchanged to round-off."""
+    changed = 0
+    for trial in range(30):
+        N = int(rng.integers(2, 10))
+        p = []
+        while len(p) < N:  # packed so that most pairs are within R_rep, every one farther than r
+            q = rng.uniform(-0.15, 0.15, 2) * np.sqrt(N)
+            if all(np.linalg.norm(q - o) > 0.11 for o in p):
+                p.append(q)
+        p = np.array(p)
+        goals = p + rng.normal(size=(N, 2)) * 4
+        lam = float(rng.choice([1.0, 0.5]))
+        G, us, u, out = unslid(p, goals, lam=lam)
+        moved = np.any(out != u, axis=1)
+        changed += moved.sum()
+        assert not np.any(moved & np.all(G == 0, axis=1))
+        assert np.all(np.linalg.norm(out, axis=1) <= lam * (1 + 1e-12))
+        scale = np.einsum("ij,ij->i", np.abs(G), np.abs(out)).sum()
+        assert abs(np.einsum("ij,ij->", G, out) - np.einsum("ij,ij->", G, u)) <= 1e-12 * scale
+    assert changed > 5
+
+
+def test_anticipation_widens_a_merging_pairs_miss_on_its_own_side():
+    """steer2: two robots on converging courses (commands 30 deg apart) predicted to miss by 0.15 m
+    (> STEER_SIDE x D, D = 0.2 m) each turn away from where the other will be, so the predicted miss of the
+    turned commands is larger (both clockwise, the head-on rule, would narrow it); speeds unchanged."""
+    p = np.array([[0.0, 0.0], [0.12, -0.9]])  # 0.91 m apart: sensed within R = 1 m
+    u = np.array([[1.0, 0.0], [np.cos(np.pi / 6), np.sin(np.pi / 6)]])
+
+    def miss(v):
+        dx, dv = p[1] - p[0], v[1] - v[0]
+        tc = -(dx @ dv) / (dv @ dv)
+        return tc, np.linalg.norm(dx + tc * dv)
+
+    tc, m0 = miss(u)
+    assert 0.0 < tc <= K.STEER_HORIZON and K.STEER_SIDE * 0.2 < m0 < 0.2
+    out = u.copy()
+    K.steer2(p, np.ones(2, bool), *all_pairs(p), 1.0, 0.2, np.zeros((2, 2)), out)
+    assert miss(out)[1] > m0
+    cross = u[:, 0] * out[:, 1] - u[:, 1] * out[:, 0]  # > 0: turned counter-clockwise
+    assert np.all(cross > 0.0)  # here both to the left: the side the pair already misses on, not clockwise
+    cw = u.copy()  # the head-on rule (both clockwise by the same angles) would have narrowed the miss
+    b = np.arcsin(cross)
+    for a in range(2):
+        c, s_ = np.cos(b[a]), np.sin(b[a])
+        cw[a] = [c * u[a, 0] + s_ * u[a, 1], -s_ * u[a, 0] + c * u[a, 1]]
+    assert miss(cw)[1] < m0
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-12)

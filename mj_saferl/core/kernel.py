@@ -53,7 +53,9 @@ EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see ext
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
 STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
 STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
+STEER_SIDE = 0.5  # steer2: a merging pair predicted to miss by more than this x D widens its miss on its own side
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
+SLIDE_PASS = 0.2  # unslide2: a pair passes against the roundabout once u_s,i - u_j runs this x vmax the other way
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
 ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
 ROT_YIELD_V = 0.5  # _control4_sat: a unicycle turning against the roundabout's sense slows by up to this share of v
@@ -739,6 +741,64 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
 
 
 @njit
+def unslide2(p, active, pi, pj, pd, cnt, D, gV, W, z6, lam, u):
+    """critic-sat's end of the slide (integrator, no obstacles; before steer2): a robot i on which (10) acts
+    (gV_i != 0) drops its roundabout, u_i = u_s,i (the saturated (21), _sat_radial), when with it dropped it
+    would already go round every neighbour j within D = R_rep against the roundabout's sense: the relative
+    velocity u_s,i - u_j (u_j the neighbour's command of this step) runs at least SLIDE_PASS x lam along
+    +J n_ij (n_ij the unit vector from i to j; the roundabout, -k J dV_ii/dp, runs along -J n_ij). Measured
+    reason (docs/saturation.md, round 6): a robot whose goal crosses behind a neighbour that drives away at full
+    speed (the neighbour's goal away from it, so rotation_gate gives the neighbour no roundabout) was carried
+    round in front of it by its own roundabout, which exactly cancelled the tangential u_s,i - u_j: the two ran
+    side by side at 0.16-0.18 m for 3-6 s (N = 50 paper seed 100, robots 20 / 15 and 41 / 36), the one off its
+    course by ~30 deg. The roundabout is perpendicular to dV_ii/dp_i, so dV_ii/dp_i . u_i and the derivative of
+    the total potential (10) are those of the saturated (21) with or without it. The decisions read the commands
+    as they came (u before any change); W, z6 (N, 6): the updated W^ and z~ of _robots' line 4, so u_s,i is the
+    very u_s of _control2_sat. u (N, 2) is changed in place."""
+    N = u.shape[0]
+    us = np.zeros((N, 2))
+    state = np.zeros(N, np.int8)  # 0: no neighbour within D seen, 1: every one passed the other way, -1: else
+    rear = np.zeros(N, np.int8)  # 1: in convoy behind a neighbour within D (u_s,i - u_j below SLIDE_PASS lam)
+    for i in range(N):
+        if active[i] and (gV[i, 0] != 0.0 or gV[i, 1] != 0.0):
+            a0, a1 = _grad2(W, i, z6[i, 0], z6[i, 1])
+            us[i, 0], us[i, 1] = _sat_radial(a0 + gV[i, 0], a1 + gV[i, 1], lam)
+    for k in range(cnt):
+        i, j = pi[k], pj[k]
+        if pd[k] >= D or not (active[i] and active[j]):
+            continue
+        nx, ny = (p[j, 0] - p[i, 0]) / pd[k], (p[j, 1] - p[i, 1]) / pd[k]
+        for a, b, s in ((i, j, 1.0), (j, i, -1.0)):
+            if state[a] < 0 or (gV[a, 0] == 0.0 and gV[a, 1] == 0.0):
+                continue
+            # (u_s,a - u_b) . (+J n_ab), +J n = (-n_y, n_x), n_ab = s n
+            w = s * (-(us[a, 0] - u[b, 0]) * ny + (us[a, 1] - u[b, 1]) * nx)
+            state[a] = 1 if w >= SLIDE_PASS * lam else -1
+            rx, ry = us[a, 0] - u[b, 0], us[a, 1] - u[b, 1]
+            if (
+                rx * rx + ry * ry < (SLIDE_PASS * lam) ** 2
+                and s * (nx * u[b, 0] + ny * u[b, 1]) > 0.0
+                and s * (nx * us[a, 0] + ny * us[a, 1]) > 0.0
+            ):
+                rear[a] = 1
+    for i in range(N):
+        if state[i] > 0:
+            u[i, 0], u[i, 1] = us[i, 0], us[i, 1]
+        elif rear[i] > 0:  # fall back: the unit perpendicular to G pointing against u_s, at most ROT_YIELD, in the disc
+            gx, gy = gV[i, 0], gV[i, 1]
+            ng = np.sqrt(gx * gx + gy * gy)
+            tx, ty = -gy / ng, gx / ng  # J G^
+            c = -(us[i, 0] * tx + us[i, 1] * ty)
+            if c < 0.0:
+                tx, ty, c = -tx, -ty, -c
+            if c == 0.0:
+                continue
+            ss = us[i, 0] * us[i, 0] + us[i, 1] * us[i, 1]
+            t = min(ROT_YIELD * ss / c, c + np.sqrt(max(c * c + lam * lam - ss, 0.0)))
+            u[i, 0], u[i, 1] = us[i, 0] + t * tx, us[i, 1] + t * ty
+
+
+@njit
 def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
     """critic-sat's anticipation (integrator, no obstacles): each robot on which no repulsion acts (gV_i = 0: no
     neighbour within R_rep) and whose closest approach to a sensed neighbour j (within R), predicted from the two
@@ -766,14 +826,19 @@ def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
         miss = np.sqrt(mx * mx + my * my)
         if miss >= D:
             continue
-        for a in (i, j):
+        merging = miss > STEER_SIDE * D and u[i, 0] * u[j, 0] + u[i, 1] * u[j, 1] > 0.0
+        for a, sg in ((i, -1.0), (j, 1.0)):
             sp = np.sqrt(u[a, 0] * u[a, 0] + u[a, 1] * u[a, 1])
-            if sp > 0.0:
-                beta[a] += (D - miss) / (2.0 * sp * tc)
+            if sp == 0.0:
+                continue
+            share = 1.0  # clockwise (the roundabout's sense), the whole turn
+            if merging:  # the share of a clockwise turn that moves a away from the other, along sg m^ (signed)
+                share = (u[a, 1] * sg * mx - u[a, 0] * sg * my) / (sp * miss)
+            beta[a] += share * (D - miss) / (2.0 * sp * tc)
     for i in range(N):
         if beta[i] == 0.0 or gV[i, 0] != 0.0 or gV[i, 1] != 0.0:
             continue
-        b = min(beta[i], STEER_MAX)
+        b = min(STEER_MAX, max(-STEER_MAX, beta[i]))
         c, sn = np.cos(b), np.sin(b)
         u[i, 0], u[i, 1] = c * u[i, 0] + sn * u[i, 1], -sn * u[i, 0] + c * u[i, 1]
 
@@ -1229,6 +1294,7 @@ def _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
     if not obstacles and model == INTEGRATOR and sat and rot:  # anticipation (docs/saturation.md, round 5)
+        unslide2(p, active, pi, pj, pd, cnt, P.R_rep, st.gV, st.W, z6, P.vmax, st.u)
         steer2(p, active, pi, pj, pd, cnt, P.R, P.R_rep, st.gV, st.u)
     if obstacles and model == INTEGRATOR and sat and rot:  # the roundabout's sense
         obstacle_sense2(
