@@ -694,10 +694,12 @@ def test_unslide_keeps_the_disc_and_the_total_potential_derivative(rng):
     assert changed > 5
 
 
-def test_anticipation_widens_a_merging_pairs_miss_on_its_own_side():
-    """steer2: two robots on converging courses (commands 30 deg apart) predicted to miss by 0.15 m
+def test_anticipation_widens_a_pairs_miss_on_its_own_side():
+    """steer2: two robots on converging courses (commands 30 deg apart) predicted to miss by 0.11 m
     (> STEER_SIDE x D, D = 0.2 m) each turn away from where the other will be, so the predicted miss of the
-    turned commands is larger (both clockwise, the head-on rule, would narrow it); speeds unchanged."""
+    turned commands is larger (both clockwise, the dead-centre rule, would narrow it); speeds unchanged. A head-on
+    pair offset by 0.1 m turns left (counter-clockwise) when each has the other on its right (N = 50 paper seed
+    104, robots 39 and 17: both turning right crossed them over into (10)'s range), right when on its left."""
     p = np.array([[0.0, 0.0], [0.12, -0.9]])  # 0.91 m apart: sensed within R = 1 m
     u = np.array([[1.0, 0.0], [np.cos(np.pi / 6), np.sin(np.pi / 6)]])
 
@@ -720,3 +722,10 @@ def test_anticipation_widens_a_merging_pairs_miss_on_its_own_side():
         cw[a] = [c * u[a, 0] + s_ * u[a, 1], -s_ * u[a, 0] + c * u[a, 1]]
     assert miss(cw)[1] < m0
     np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-12)
+    for off, sense in ((-0.1, 1.0), (0.1, -1.0)):  # the other on the right: left (ccw, +); on the left: right
+        q = np.array([[-0.4, 0.0], [0.4, off]])
+        v = np.array([[1.0, 0.0], [-1.0, 0.0]])
+        out = v.copy()
+        K.steer2(q, np.ones(2, bool), *all_pairs(q), 1.0, 0.2, np.zeros((2, 2)), out)
+        assert np.all(sense * (v[:, 0] * out[:, 1] - v[:, 1] * out[:, 0]) > 0.0)
+        np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-12)

@@ -53,7 +53,7 @@ EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see ext
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
 STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
 STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
-STEER_SIDE = 0.5  # steer2: a merging pair predicted to miss by more than this x D widens its miss on its own side
+STEER_SIDE = 0.35  # steer2: a pair predicted to miss by more than this x D turns to widen the miss on its own side
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
 SLIDE_PASS = 0.2  # unslide2: a pair passes against the roundabout once u_s,i - u_j runs this x vmax the other way
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
@@ -802,10 +802,14 @@ def unslide2(p, active, pi, pj, pd, cnt, D, gV, W, z6, lam, u):
 def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
     """critic-sat's anticipation (integrator, no obstacles): each robot on which no repulsion acts (gV_i = 0: no
     neighbour within R_rep) and whose closest approach to a sensed neighbour j (within R), predicted from the two
-    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i clockwise (the
-    roundabout's sense: both robots of a pair turn right) at unchanged speed, by
-    beta_i = sum_j (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
-    over the time t_ij to the closest approach), at most STEER_MAX. Only robots with gV_i = 0 change, so
+    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i at unchanged speed, by
+    beta_i = sum_j s_ij (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
+    over the time t_ij to the closest approach; positive = clockwise), at most STEER_MAX either way. On a course
+    near dead centre (miss_ij <= STEER_SIDE D) s_ij = 1: clockwise, the roundabout's sense (both robots of a
+    pair turn right, which makes a swap a roundabout); a pair that already misses on one side keeps it,
+    s_ij = the share of a clockwise turn of u_i along the direction away from j's closest-approach point
+    (in [-1, 1]; round 6: clockwise for every pair made robots that pass right-side-to-right-side cross over in
+    front of each other into (10)'s range, docs/saturation.md). Only robots with gV_i = 0 change, so
     sum_i dV_ii/dp_i . u_i, the derivative of the total potential (10), is exactly that of the saturated (21)
     with the roundabout. pi, pj, pd, cnt: the sensed candidate pairs (critic_step's); u is changed in place."""
     N = u.shape[0]
@@ -826,13 +830,13 @@ def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
         miss = np.sqrt(mx * mx + my * my)
         if miss >= D:
             continue
-        merging = miss > STEER_SIDE * D and u[i, 0] * u[j, 0] + u[i, 1] * u[j, 1] > 0.0
+        side = miss > STEER_SIDE * D  # the pair misses on a side: widen it there
         for a, sg in ((i, -1.0), (j, 1.0)):
             sp = np.sqrt(u[a, 0] * u[a, 0] + u[a, 1] * u[a, 1])
             if sp == 0.0:
                 continue
             share = 1.0  # clockwise (the roundabout's sense), the whole turn
-            if merging:  # the share of a clockwise turn that moves a away from the other, along sg m^ (signed)
+            if side:  # the share of a clockwise turn that moves a away from the other, along sg m^ (signed)
                 share = (u[a, 1] * sg * mx - u[a, 0] * sg * my) / (sp * miss)
             beta[a] += share * (D - miss) / (2.0 * sp * tc)
     for i in range(N):
