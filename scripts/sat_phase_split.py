@@ -6,7 +6,8 @@
 Per robot, J = int (||z~||^2 + ||u||^2) dt (metrics.cost_J) is split against the cost-to-go of a lone robot that
 drives straight at 1 m/s, V_id(r) = r^3 / 3 + r: on each logged segment the excess is J_seg - (V_id(r_k) -
 V_id(r_k+1)), which sums exactly to J - V_id(r_0) (+ V_id(r_end)). Segments are "goal" (r < 0.5 m), "near" (else,
-a neighbour within 0.5 m) or "free". In "near": slow = int (r^2 + 1)(1 - |v|) dt (time lost to speed, v from the
+a neighbour within 0.5 m) or "free"; "close" is the part of "near" with a neighbour within CLOSE = 0.2 m (critic-sat's
+range of (10), round 6), t_close its seconds. In "near": slow = int (r^2 + 1)(1 - |v|) dt (time lost to speed, v from the
 positions), dir = int (r^2 + 1)(|v| - progress) dt (to not heading at the goal), sav = int (1 - ||u||^2) dt (the
 effort saved). Means over robots and seeds. Settings as compare's (1 m/s, 10 ms, 60 s ending on arrival).
 """
@@ -23,6 +24,7 @@ from sat_cost_split import trajectory  # scripts/ (sys.path[0] when run as a scr
 
 GOAL = 0.5  # m: the final approach
 NEAR = 0.5  # m: a neighbour this close makes a segment an interaction
+CLOSE = 0.2  # m: ... and this close, inside critic-sat's range of (10) for integrators
 
 
 def v_id(r):
@@ -39,6 +41,7 @@ def split(method: str, scenario: str, seed: int, robots: int = 10, **overrides) 
     d[:, np.arange(d.shape[1]), np.arange(d.shape[1])] = np.inf
     goal = e[:-1] < GOAL
     near = ~goal & (d.min(axis=2) < NEAR)
+    close = ~goal & (d.min(axis=2) < CLOSE)
     free = ~goal & ~near
     dt = np.diff(tr.t)[:, None]
     v = np.linalg.norm(np.diff(tr.p, axis=0), axis=2) / dt
@@ -51,6 +54,8 @@ def split(method: str, scenario: str, seed: int, robots: int = 10, **overrides) 
         "goal": (ex * goal).sum(0).mean(),
         "near": (ex * near).sum(0).mean(),
         "free": (ex * free).sum(0).mean(),
+        "close": (ex * close).sum(0).mean(),
+        "t_close": (held * close).sum(0).mean(),
         "t_near": (held * near).sum(0).mean(),
         "slow": (w * (1 - v)).sum(0).mean(),
         "dir": (w * (v - progress)).sum(0).mean(),
