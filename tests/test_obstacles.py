@@ -253,3 +253,52 @@ def test_obstacle_turn_turns_a_heading_that_runs_into_the_barrier_toward_the_goa
     assert far[0, 1] == 0.5 and off[0, 1] == 0.5
     unb = _turn(p[:1], th[:1], [east], [[0.7, 0.0]], k=1.0, lam_w=np.inf)  # no turn limit: k fade |G_o|
     assert unb[0, 1] > 4.0
+
+
+def test_unicycle_roundabout_among_obstacles_keeps_the_side_the_heading_passes_on():
+    """kernel.rotation_side_held (critic-sat unicycles in scenes with obstacles): rotation_side's sense faded over
+    a sine of ROT_FADE_HELD instead of ROT_FADE, and where it fades the rest of the share goes to the side the
+    heading already passes the neighbours on; elsewhere it is rotation_side. The case of warehouse seed 91 (a
+    head-on pair, each heading along its goal, the goal left of the other robot by a sine of ROT_FADE):
+    rotation_side gives ~0 (the pair stood 0.3 m apart, u ~ 0, to the cap), the held side a full left turn."""
+    from mj_saferl.core import kernel as K
+
+    eps, eps_h = K.ROT_FADE_HELD, K.ROT_FADE
+    G = np.array([10.0, 0.0])  # the neighbour along +x
+
+    def unit(a):
+        return np.array([np.cos(a), np.sin(a)])
+
+    zero, seed91 = np.arcsin(eps), np.arcsin(K.ROT_FADE)  # the goal this far left of G: the fades' zeros
+    for beta in (-0.6, -0.2, 0.0, 0.3, 1.0):  # any heading
+        h = unit(beta)
+        for alpha in (0.0, -0.4, np.arcsin(2.0 * K.ROT_FADE)):  # the goal behind G, right of it, far left
+            d = unit(alpha)
+            assert K.rotation_side_held(*d, *G, *h) == pytest.approx(K.rotation_side(*d, *G), abs=1e-15)
+        d = unit(zero)
+        held = K.rotation_side_held(*d, *G, *h)
+        side = np.clip(-np.sin(beta) / eps_h, -1.0, 1.0)  # G right of h (beta > 0): turn left (< 0)
+        assert held == pytest.approx(np.cos(zero) * side, abs=1e-12)
+        assert K.rotation_side(*d, *G) > 0.8  # rotation_side still turns right here
+        # a pair that is the other's half-turn image computes the same share
+        assert K.rotation_side_held(*-d, *-G, *-h) == pytest.approx(held, abs=1e-15)
+        d = unit(seed91)
+        assert abs(K.rotation_side(*d, *G)) < 1e-12
+        assert K.rotation_side_held(*d, *G, *h) == pytest.approx(-np.cos(seed91))  # the goal's side, whole
+    half = unit(np.arcsin(0.5 * eps))  # half-way into the fade: m = 1/2, the heading's side takes the other half
+    assert K.rotation_side_held(*half, *G, *unit(0.0)) == pytest.approx(0.5 * np.cos(np.arcsin(0.5 * eps)))
+    assert K.rotation_side_held(*half, *G, *unit(-0.5)) == pytest.approx(np.cos(np.arcsin(0.5 * eps)))
+    assert K.rotation_side_held(*half, *G, *unit(0.5)) == pytest.approx(0.0, abs=1e-12)
+    assert K.rotation_side_held(*unit(0.0), *np.zeros(2), *unit(0.0)) == 0.0  # no neighbour: no turn
+
+    # in (21): the seed-91 geometry, the heading along the goal; only the turn rate changes
+    W = np.zeros((1, 10))
+    a, b = np.triu_indices(4)
+    W[0] = 5.0 * (a == b)  # sqrt(q) ||z~||^2, q = 25
+    goal, h = 4.0 * unit(seed91), unit(seed91)
+    z = (-goal[0], -goal[1], 0.0, 0.0, h[0], h[1])  # at the origin, heading at the goal
+    v0, w0 = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 0.0)
+    v_free, w_free = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0)  # no obstacles: rotation_side, ~0
+    v_obs, w_obs = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0, True, False)  # among obstacles: held
+    assert abs(w_free - w0) < 1e-9 and w_obs - w0 > 3.0 and w_obs <= 4.0  # a left turn off the neighbour
+    assert v_obs == v_free == v0 > 0.0  # v (hence dV/dt = v h . G) is (21)'s

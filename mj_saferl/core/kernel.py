@@ -51,6 +51,7 @@ OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
+ROT_FADE_HELD = 0.05  # rotation_side_held: the same among obstacles (sine), the fade's rest to the heading's side
 STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
 STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
@@ -828,13 +829,37 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
 
 
 @njit(inline="always")
-def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, yields=True):
+def rotation_side_held(d0, d1, gvx, gvy, C, S, eps=ROT_FADE_HELD, eps_h=ROT_FADE):
+    """rotation_side among obstacles: its sense m = clip(1 + tau / eps, -1, 1) faded over a sine of eps =
+    ROT_FADE_HELD instead of ROT_FADE, and where it fades (|m| < 1) the rest of the share, 1 - |m|, goes to the side
+    the heading h = (C, S) already passes the neighbours on, clip(h x G^ / eps_h, -1, 1): +1 (turn right) with G
+    left of h, -1 (turn left) with G right of it. With rotation_side the fade's zero, m = 0, is a standoff: two
+    robots head-on, each heading along its goal, which lies left of the other robot by a sine of ROT_FADE (the
+    keep-left arrangement), turn toward their goals, the turn of (21), against a share ~0 of the roundabout, with
+    v = 0 (warehouse seed 91: robots 2 and 5 0.3 m apart in the aisle, u ~ 0 from t ~ 3.3 s to the cap), and
+    anywhere the share is below ~1/2 the roundabout's turn (at most k lam_w |share|) can be held by (21)'s (at most
+    lam_w). Held, the zero lies where the goal is ~0.6 eps left of the neighbours with the heading along it, and
+    there the share grows as the heading turns off them: the heading keeps the side it has. Same value for both
+    robots of a pair that is the other's half-turn image, as rotation_side."""
+    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
+    if nd == 0.0 or ng == 0.0:
+        return 1.0 if ng > 0.0 else 0.0
+    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
+    if cphi <= 0.0:
+        return 0.0
+    m = min(1.0, max(-1.0, 1.0 + (d0 * gvy - d1 * gvx) / (nd * ng) / eps))  # rotation_side's sense, sharper
+    side = min(1.0, max(-1.0, (C * gvy - S * gvx) / (ng * eps_h)))  # h x G^: > 0 with G left of h
+    return cphi * (m + (1.0 - abs(m)) * side)
+
+
+@njit(inline="always")
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, free=True):
     """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k side sat(h . dV_ii/dp)
     (h = (C, S); turn right when the repulsion's gradient points ahead, left when the goal lies left of the
-    neighbours: side = rotation_side), added to omega and clipped to lam_w. omega does not enter
-    dV/dt = v h . dV_ii/dp, so it costs the barrier nothing at the instant it acts. Gated, v also gets the drive
-    (side > 0, ROT_DRIVE) and, if yields (False in scenes with obstacles: _control_for), the yield (side < 0 with
-    the neighbours abeam, ROT_YIELD_V); both are bounded in docs/saturation.md."""
+    neighbours: side = rotation_side; free False, in scenes with obstacles (_control_for): rotation_side_held),
+    added to omega and clipped to lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier
+    nothing at the instant it acts. Gated, v also gets the drive (side > 0, ROT_DRIVE) and, if free, the yield
+    (side < 0 with the neighbours abeam, ROT_YIELD_V); both are bounded in docs/saturation.md."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     g0 += gvx
     g1 += gvy
@@ -842,7 +867,12 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
     w = _sat1(C * g3 - S * g2, lam_w)
     if k != 0.0:
         gd0, gd1 = g0 - gvx, g1 - gvy  # the critic's own position gradient
-        q = rotation_side(-gd0, -gd1, gvx, gvy) if gate else 1.0
+        if not gate:
+            q = 1.0
+        elif free:
+            q = rotation_side(-gd0, -gd1, gvx, gvy)
+        else:  # among obstacles (docs/obstacles.md, round 6)
+            q = rotation_side_held(-gd0, -gd1, gvx, gvy, C, S)
         hG = C * gvx + S * gvy
         w += q * k * _sat1(2.0 * hG, lam_w)
         if lam_w != np.inf:
@@ -856,7 +886,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
             tang = (C * gvy - S * gvx) / ng
             if tang > 0.0:
                 v = min(lam_v, v + q * ROT_DRIVE * lam_v * tang)
-        if yields and gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
+        if free and gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
             # the yield: two robots side by side, each with its goal beyond the other (mirror images), are held
             # abeam by their turns (the one of q > 0 keeps the other on its left, the reversed one, q < 0, on its
             # right) and slide along together; the reversed one slows, the other gets ahead and turns off in front
