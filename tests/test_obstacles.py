@@ -302,3 +302,29 @@ def test_unicycle_roundabout_among_obstacles_keeps_the_side_the_heading_passes_o
     v_obs, w_obs = K._control4_sat(W, 0, *z, *G, 1.0, 4.0, 2.0, True, False)  # among obstacles: held
     assert abs(w_free - w0) < 1e-9 and w_obs - w0 > 3.0 and w_obs <= 4.0  # a left turn off the neighbour
     assert v_obs == v_free == v0 > 0.0  # v (hence dV/dt = v h . G) is (21)'s
+
+
+def test_the_head_on_pair_of_warehouse_seed_91_passes():
+    """Robots 2 and 5 of warehouse seed 91 (N = 10) from their state at t = 2.5 s, alone: crossing the gap between
+    two shelves on the same diagonal in opposite directions, they met head-on in the keep-left arrangement. With
+    rotation_side (main at 6a5ad87, the rule applied by hand in Python) the two stood 0.29 m apart with 0 of 2 home
+    at 20 s; with rotation_side_held both are home in under 10 s."""
+    import mj_saferl
+
+    cfg = mj_saferl.resolve(
+        dynamics="unicycle",
+        scenario="warehouse",
+        robots=2,
+        method="critic-sat",
+        vmax=1.0,
+        duration=20.0,
+        control_period=0.01,
+        end_when_reached=True,
+        starts=[[2.522, -0.44], [1.07, -1.485]],
+        headings=[3.71, 0.27],
+        goals=[[-2.9, -3.89], [5.1, 1.48]],
+    )
+    assert (cfg.waypoints, cfg.obstacle_detection_radius) == ("roadmap", 0.3)  # the scenario's own defaults
+    s = mj_saferl.run_episode(cfg).summary
+    assert s["collision_free"] and s["violations"] == 0 and s["obstacle_contacts"] == 0
+    assert s["reached"] == 2 and s["sim_seconds"] < 10.0
