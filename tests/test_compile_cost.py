@@ -109,7 +109,7 @@ def test_the_default_cold_compile_builds_no_error_message_strings(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(root), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     out = subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True)
     names = out.stdout.split()
-    assert "mj_saferl.core.kernel.run" in names
+    assert "mj_saferl.core.kernel.run_kept" in names
     strings = [n for n in names if "unicode" in n or "shape_context" in n or "repr" in n]
     assert strings == [], strings
-    assert len(names) <= 50, f"{len(names)} compiled functions (42 in round 5): {names}"
+    assert len(names) <= 50, f"{len(names)} compiled functions (51 in round 6 before its cuts): {names}"

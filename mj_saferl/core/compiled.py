@@ -32,27 +32,28 @@ def _cached(dispatcher, sig) -> bool | None:
 
 
 def ensure_compiled(calls, stream=None) -> float:
-    """calls: (numba dispatcher, args) pairs. Compile (or load from the cache) each one's specialisation for
-    these arguments now; print a notice before a real compile. Returns the seconds it took."""
+    """calls: (numba dispatcher, args) pairs, args a tuple or a function of no arguments returning one (called
+    after the pairs before it are compiled: arguments that are results of compiled functions). Compile (or load
+    from the cache) each one's specialisation for these arguments now, in order; print a notice before the first
+    real compile. Returns the seconds it took."""
     stream = sys.stderr if stream is None else stream
-    todo = []
-    for fn, args in calls:
-        sig = tuple(fn.typeof_pyval(a) for a in args)
-        if sig not in fn.overloads:
-            todo.append((fn, sig))
-    if not todo:
-        return 0.0
     t0 = time.perf_counter()
-    cold = [fn for fn, sig in todo if _cached(fn, sig) is False]
-    if cold:
-        print(
-            f"mj-saferl: compiling the kernel for this configuration (once per install, ~{COMPILE_ESTIMATE_S} s) ...",
-            file=stream,
-            flush=True,
-        )
-    for fn, sig in todo:
+    cold = done = False
+    for fn, args in calls:
+        sig = tuple(fn.typeof_pyval(a) for a in (args() if callable(args) else args))
+        if sig in fn.overloads:
+            continue
+        if not cold and _cached(fn, sig) is False:
+            cold = True
+            print(
+                f"mj-saferl: compiling the kernel for this configuration (once per install, ~{COMPILE_ESTIMATE_S} s)"
+                " ...",
+                file=stream,
+                flush=True,
+            )
         fn.compile(sig)
+        done = True
     dt = time.perf_counter() - t0
     if cold:
         print(f"mj-saferl: kernel compiled in {dt:.1f} s (cached for the next runs)", file=stream, flush=True)
-    return dt
+    return dt if done else 0.0

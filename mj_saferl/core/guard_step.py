@@ -14,13 +14,14 @@ smallest slack (:func:`max_min_slack`, over the disc's inscribed polygon).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import numpy as np
 
 from . import obstacles as _ob
-from .jit import njit
+from .jit import compiled_only, njit
 
 # GuardParams.stats[...]: control steps filtered, steps with a changed robot, changed robot-steps, robot-steps a
 # constraint changed (not only the speed bound), robot-steps whose rows and disc did not intersect
@@ -196,100 +197,123 @@ def solve_interval(v0, alpha, c, vmax):
     return bv, False
 
 
-@njit
-def filter_step(G, p, v, cs, active, u, pi, pj, pd, cnt, O):
-    """Filter the commands u (N, 2) in place: the guard's step for one control period.
+def _filter_for(unicycle: bool | None, obstacles: bool | None):
+    """filter_step's implementation with G.unicycle and "O holds obstacles" as compile-time constants (None: read
+    at run time): numba compiles only the branches they leave (the integrator's disc QP solve_disc and its fallback
+    max_min_slack, or the unicycle's solve_interval; obstacles.sensed only with obstacles), the same arithmetic."""
 
-    p (N, 2) positions, v (N, 2) planar velocities (measured), cs (N, 2) cos, sin of the headings (unicycle),
-    active (N,), candidate pairs pi, pj, pd[:cnt] (those within G.R are used), O: obstacles.Packed. Each robot
-    takes half of every pair's bound n.(u_i - u_j) >= L_ij (kept apart by both) and the whole of an obstacle's.
-    Updates G.stats / G.max_change; returns (modified, constrained, clipped, infeasible, pairs, obstacles,
-    max_change) of this step."""
-    N = p.shape[0]
-    vm, D, T, b, tau, gam = G.vmax, G.D, G.T, G.b, G.tau, G.gamma
-    u0 = u.copy()
-    planar = np.empty((N, 2))
-    for i in range(N):  # the bounds first: speed (and turn rate), the nominal's projection on the disc
-        if not active[i]:
-            continue
-        if G.unicycle:
-            u[i, 0] = min(max(u[i, 0], -vm), vm)
-            u[i, 1] = min(max(u[i, 1], -G.wmax), G.wmax)
-            planar[i, 0], planar[i, 1] = u[i, 0] * cs[i, 0], u[i, 0] * cs[i, 1]
-        else:
-            sp = math.hypot(u[i, 0], u[i, 1])
-            if sp > vm:
-                u[i, 0] *= vm / sp
-                u[i, 1] *= vm / sp
-            planar[i, 0], planar[i, 1] = u[i, 0], u[i, 1]
-    # rows (robot, normal, need): half of every pair within R for each of its robots, obstacles whole
-    npairs = 0
-    for k in range(cnt):
-        if pd[k] <= G.R and active[pi[k]] and active[pj[k]]:
-            npairs += 1
-    rob, obs, ox, on = _ob.sensed(p, active, G.R, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items)
-    nrows = 2 * npairs + len(rob)
-    start = np.zeros(N + 1, np.int64)
-    for k in range(cnt):
-        if pd[k] <= G.R and active[pi[k]] and active[pj[k]]:
-            start[pi[k] + 1] += 1
-            start[pj[k] + 1] += 1
-    for q in range(len(rob)):
-        start[rob[q] + 1] += 1
-    for i in range(N):
-        start[i + 1] += start[i]
-    fill = start[:N].copy()
-    nrm, need = np.empty((nrows, 2)), np.empty(nrows)
-    for side in range(2):  # robot i's rows of its pairs as i (in pair order), then as j, then its obstacles
-        for k in range(cnt):
-            i, j, x = pi[k], pj[k], pd[k]
-            if not (x <= G.R and active[i] and active[j]):
+    def filter_step(G, p, v, cs, active, u, pi, pj, pd, cnt, O):
+        """Filter the commands u (N, 2) in place: the guard's step for one control period.
+
+        p (N, 2) positions, v (N, 2) planar velocities (measured), cs (N, 2) cos, sin of the headings (unicycle),
+        active (N,), candidate pairs pi, pj, pd[:cnt] (those within G.R are used), O: obstacles.Packed. Each robot
+        takes half of every pair's bound n.(u_i - u_j) >= L_ij (kept apart by both) and the whole of an obstacle's.
+        Updates G.stats / G.max_change; returns (modified, constrained, clipped, infeasible, pairs, obstacles,
+        max_change) of this step."""
+        N = p.shape[0]
+        uni = G.unicycle if unicycle is None else unicycle
+        vm, D, T, b, tau, gam = G.vmax, G.D, G.T, G.b, G.tau, G.gamma
+        u0 = u.copy()
+        planar = np.empty((N, 2))
+        for i in range(N):  # the bounds first: speed (and turn rate), the nominal's projection on the disc
+            if not active[i]:
                 continue
-            xs = max(x, 1e-12)
-            nx, ny = (p[i, 0] - p[j, 0]) / xs, (p[i, 1] - p[j, 1]) / xs
-            w = nx * (v[i, 0] - v[j, 0]) + ny * (v[i, 1] - v[j, 1])
-            half = 0.5 * bound(x, w, D, T, b, tau, gam, PAIR_CAP * vm)
-            r = i if side == 0 else j
-            sgn = 1.0 if side == 0 else -1.0
-            q = fill[r]
-            nrm[q, 0], nrm[q, 1], need[q] = sgn * nx, sgn * ny, half
-            fill[r] += 1
-    for q in range(len(rob)):
-        i = rob[q]
-        w = on[q, 0] * v[i, 0] + on[q, 1] * v[i, 1]
-        row = fill[i]
-        nrm[row, 0], nrm[row, 1] = on[q, 0], on[q, 1]
-        need[row] = bound(ox[q], w, O.safe[obs[q]] + G.margin, T, b, tau, gam, vm)
-        fill[i] += 1
-    tol = 1e-12 * max(1.0, vm)
-    constrained = infeasible = modified = 0
-    change_max = 0.0
-    for i in range(N):
-        s0, s1 = start[i], start[i + 1]
-        violated = False
-        for q in range(s0, s1):
-            if nrm[q, 0] * planar[i, 0] + nrm[q, 1] * planar[i, 1] - need[q] < -tol:
-                violated = True
-                break
-        if violated:
-            A, c = nrm[s0:s1], need[s0:s1]
-            if G.unicycle:
-                alpha = A[:, 0] * cs[i, 0] + A[:, 1] * cs[i, 1]
-                vf, ok = solve_interval(u[i, 0], alpha, c, vm)
-                u[i, 0] = vf
+            if uni:
+                u[i, 0] = min(max(u[i, 0], -vm), vm)
+                u[i, 1] = min(max(u[i, 1], -G.wmax), G.wmax)
+                planar[i, 0], planar[i, 1] = u[i, 0] * cs[i, 0], u[i, 0] * cs[i, 1]
             else:
-                u[i, 0], u[i, 1], ok = solve_disc(u0[i, 0], u0[i, 1], A, c, vm)
-            infeasible += not ok
-        ch = math.hypot(u[i, 0] - u0[i, 0], u[i, 1] - u0[i, 1])
-        if ch > 0:
-            modified += 1
-            constrained += violated
-        change_max = max(change_max, ch)
-    st = G.stats
-    st[CALLS] += 1
-    st[MODIFIED_STEPS] += modified > 0
-    st[MODIFIED] += modified
-    st[CONSTRAINED] += constrained
-    st[INFEASIBLE] += infeasible
-    G.max_change[0] = max(G.max_change[0], change_max)
-    return modified, constrained, modified - constrained, infeasible, npairs, len(rob), change_max
+                sp = math.hypot(u[i, 0], u[i, 1])
+                if sp > vm:
+                    u[i, 0] *= vm / sp
+                    u[i, 1] *= vm / sp
+                planar[i, 0], planar[i, 1] = u[i, 0], u[i, 1]
+        # rows (robot, normal, need): half of every pair within R for each of its robots, obstacles whole
+        npairs = 0
+        for k in range(cnt):
+            if pd[k] <= G.R and active[pi[k]] and active[pj[k]]:
+                npairs += 1
+        if obstacles is None or obstacles:
+            rob, obs, ox, on = _ob.sensed(
+                p, active, G.R, O.kind, O.geo, O.safe, O.origin, O.h, O.gx, O.gy, O.start, O.items
+            )
+        else:  # none in O (the caller's compile-time knowledge): sensed would return these
+            rob, obs, ox, on = np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty((0, 2))
+        nrows = 2 * npairs + len(rob)
+        start = np.zeros(N + 1, np.int64)
+        for k in range(cnt):
+            if pd[k] <= G.R and active[pi[k]] and active[pj[k]]:
+                start[pi[k] + 1] += 1
+                start[pj[k] + 1] += 1
+        for q in range(len(rob)):
+            start[rob[q] + 1] += 1
+        for i in range(N):
+            start[i + 1] += start[i]
+        fill = start[:N].copy()
+        nrm, need = np.empty((nrows, 2)), np.empty(nrows)
+        for side in range(2):  # robot i's rows of its pairs as i (in pair order), then as j, then its obstacles
+            for k in range(cnt):
+                i, j, x = pi[k], pj[k], pd[k]
+                if not (x <= G.R and active[i] and active[j]):
+                    continue
+                xs = max(x, 1e-12)
+                nx, ny = (p[i, 0] - p[j, 0]) / xs, (p[i, 1] - p[j, 1]) / xs
+                w = nx * (v[i, 0] - v[j, 0]) + ny * (v[i, 1] - v[j, 1])
+                half = 0.5 * bound(x, w, D, T, b, tau, gam, PAIR_CAP * vm)
+                r = i if side == 0 else j
+                sgn = 1.0 if side == 0 else -1.0
+                q = fill[r]
+                nrm[q, 0], nrm[q, 1], need[q] = sgn * nx, sgn * ny, half
+                fill[r] += 1
+        for q in range(len(rob)):
+            i = rob[q]
+            w = on[q, 0] * v[i, 0] + on[q, 1] * v[i, 1]
+            row = fill[i]
+            nrm[row, 0], nrm[row, 1] = on[q, 0], on[q, 1]
+            need[row] = bound(ox[q], w, O.safe[obs[q]] + G.margin, T, b, tau, gam, vm)
+            fill[i] += 1
+        tol = 1e-12 * max(1.0, vm)
+        constrained = infeasible = modified = 0
+        change_max = 0.0
+        for i in range(N):
+            s0, s1 = start[i], start[i + 1]
+            violated = False
+            for q in range(s0, s1):
+                if nrm[q, 0] * planar[i, 0] + nrm[q, 1] * planar[i, 1] - need[q] < -tol:
+                    violated = True
+                    break
+            if violated:
+                A, c = nrm[s0:s1], need[s0:s1]
+                if uni:
+                    alpha = A[:, 0] * cs[i, 0] + A[:, 1] * cs[i, 1]
+                    vf, ok = solve_interval(u[i, 0], alpha, c, vm)
+                    u[i, 0] = vf
+                else:
+                    u[i, 0], u[i, 1], ok = solve_disc(u0[i, 0], u0[i, 1], A, c, vm)
+                infeasible += not ok
+            ch = math.hypot(u[i, 0] - u0[i, 0], u[i, 1] - u0[i, 1])
+            if ch > 0:
+                modified += 1
+                constrained += violated
+            change_max = max(change_max, ch)
+        st = G.stats
+        st[CALLS] += 1
+        st[MODIFIED_STEPS] += modified > 0
+        st[MODIFIED] += modified
+        st[CONSTRAINED] += constrained
+        st[INFEASIBLE] += infeasible
+        G.max_change[0] = max(G.max_change[0], change_max)
+        return modified, constrained, modified - constrained, infeasible, npairs, len(rob), change_max
+
+    return filter_step
+
+
+filter_step = njit(_filter_for(None, None))
+
+
+@functools.lru_cache(maxsize=None)
+def filter_step_for(unicycle: bool | None, obstacles: bool | None):
+    """filter_step for compiled callers that know G.unicycle and whether O holds obstacles when they are compiled
+    (kernel._guard_step, per Params variant; None: not known), compiled in them (jit.compiled_only); e.g. the
+    default integrator episode does not compile the unicycle's or the obstacles' part (docs/performance.md)."""
+    return compiled_only(_filter_for(unicycle, obstacles))

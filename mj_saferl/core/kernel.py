@@ -867,9 +867,10 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
 
 def _control_for(model, plain, obstacles=False):
     """``control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)`` of one model and form (compile-time
-    constants: the other forms are not compiled)."""
+    constants: the other forms are not compiled). Compiled once per variant and called (jit.compiled_only), not
+    inlined: _robots calls it twice, and an inline="always" body is copied, typed and lowered at every call site."""
 
-    @njit(inline="always")
+    @compiled_only
     def control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
         """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
         else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
@@ -1326,7 +1327,9 @@ def listed_pairs(p, active, radius, nl, ws):
             ok = aref[i]
     if not (ok and radius + 2.0 * np.sqrt(d2) <= nf[0]):
         rb = (1.0 + VERLET_SKIN) * radius
-        ws, cnt = pairs_within(p, active, rb, False, ws)
+        # dense = N < 0, i.e. False, but typed bool: the literal False would make numba compile a second
+        # pairs_within for Literal[bool](False) (~1.5 s of the first compile, docs/performance.md)
+        ws, cnt = pairs_within(p, active, rb, N < 0, ws)
         if len(li) < cnt:
             li, lj = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64)
         wi, wj = ws[1], ws[2]
@@ -1563,13 +1566,17 @@ def _audit_obstacles(P, p0, p1, active, ist, fst):
 
 def _guard_step_variant(variant):
     """_guard_step's implementation for a Params variant: nothing compiled without the guard."""
-    if not variant[4]:
+    model, _, _, obstacles, guard = variant
+    if not guard:
         return lambda P, M, p, vel, cs, active, u, pi, pj, pd, cnt: None
+    # the guard's model (P.guard.unicycle: the unicycle's, or a generic type's drive, not known here) and obstacles
+    # as constants: filter_step's other branches are not compiled
+    filter_step = _gs.filter_step_for({INTEGRATOR: False, UNICYCLE: True}.get(model), bool(obstacles))
 
     def impl(P, M, p, vel, cs, active, u, pi, pj, pd, cnt):
         for i in range(p.shape[0]):
             vel[i, 0], vel[i, 1] = M.qvel[M.dx[i]], M.qvel[M.dy[i]]
-        _gs.filter_step(P.guard, p, vel, cs, active, u, pi, pj, pd, cnt, P.obstacles)
+        filter_step(P.guard, p, vel, cs, active, u, pi, pj, pd, cnt, P.obstacles)
 
     return impl
 
@@ -1582,7 +1589,6 @@ def _guard_step(P, M, p, vel, cs, active, u, pi, pj, pd, cnt):
     raise TypeError("kernel._guard_step runs in compiled code only (inside kernel.run)")
 
 
-@njit
 def run(k_end, mj_step, P, M, st, C, L):
     """Control steps C.ints[K] .. k_end - 1 of the episode (all of them with k_end > P.n_ctrl).
 
@@ -1594,8 +1600,22 @@ def run(k_end, mj_step, P, M, st, C, L):
     FINISHED, VIOLATION (stop_on_violation), NONFINITE (ints[BAD_WHAT], ints[BAD_ROBOT]; BAD_MUJOCO: one of
     MuJoCo's instability warning counters ``M.warnings[M.bad_warnings]`` went up) or UNDEFINED (a sensed pair
     within r).
+
+    A Python function over the compiled run_kept and loop_scratch (not compiled itself: a compiled caller of run_kept
+    would have numba link, optimise and emit the whole loop a second time in its first compile, ~10 % of it;
+    docs/performance.md "Kernel compile time"). compile_calls(...) lists the compiled functions it calls.
     """
     return run_kept(k_end, mj_step, P, M, st, C, L, loop_scratch(st))
+
+
+def compile_calls(k_end, mj_step, P, M, st, C, L) -> list:
+    """(dispatcher, arguments) of the compiled functions run(k_end, mj_step, P, M, st, C, L) calls, in the order
+    compiled.ensure_compiled compiles them (the arguments a function of no arguments where they need the
+    previous ones compiled: run_kept's scratch is loop_scratch's result)."""
+    return [
+        (loop_scratch, (st,)),
+        (run_kept, lambda: (k_end, mj_step, P, M, st, C, L, loop_scratch(st))),
+    ]
 
 
 @_structref.register

@@ -207,7 +207,7 @@ class _Run:
         if key in _ENSURED:  # the argument types depend on these only: typing them again costs ~50 ms
             return 0.0
         _ENSURED.add(key)
-        calls = [(kernel.run, (self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L))]
+        calls = kernel.compile_calls(self.k, self.mj_step, self.P, self.M, self.st, self.C, self.L)
         if self.P.external:
             calls += [
                 (kernel.critic_step, (self.P, self.st, self.C, self.ws)),
