@@ -1,9 +1,16 @@
 """How the compiled kernel is compiled: ``@njit``, ``@njit(inline="always")``, ``@by_variant``, ``@compiled_only``.
 
-``cache=True``: numba's cache next to the sources (or in NUMBA_CACHE_DIR) so that only the first import after a
-change compiles; "a change" is any change of the function's file or of a module of core/ (``_PackageCache``: numba's
-own check looks at the function's file only). ``error_model="numpy"``: a float division by zero gives inf/nan, which
-the loop's finite checks report as NONFINITE, instead of raising ZeroDivisionError. Besides that, the raise paths it
+``cache=True``: numba's cache, so that only the first run after a change compiles; "a change" is any change of the
+function's file or of a module of core/ (``_PackageCache``: numba's own check looks at the function's file only). The
+cache lives in the user's cache directory (``cache_root()``: ``$XDG_CACHE_HOME/mj_saferl`` or ``~/.cache/mj_saferl`` on
+Linux), in a folder named after a hash of those sources, so that it survives a reinstall of the same sources
+(numba's default, ``__pycache__`` next to the source, goes with the installed files); NUMBA_CACHE_DIR, if set, wins
+(numba's own rule). Clear it with ``rm -rf ~/.cache/mj_saferl`` (one folder per source version: older versions'
+folders are never read again). Saving an entry holds a file lock, so that processes compiling different
+specialisations at once cannot give one of them the other's code (numba names data files by entry count).
+
+``error_model="numpy"``: a float division by zero gives inf/nan, which the loop's finite checks report as NONFINITE,
+instead of raising ZeroDivisionError. Besides that, the raise paths it
 removes were what kept numba's reference-count pruning from removing about eight NRT_incref/NRT_decref calls per
 robot per control step in the per-robot loops (measured with perf on the unicycle N = 1000 loop: 3.7 % of the loop's
 samples before, under 1 % after; docs/performance.md). ``no_cfunc_wrapper=True``: numba would also build a C-callable
@@ -22,18 +29,34 @@ the caller's constants can prune it, and the copy is what costs (docs/performanc
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import inspect
+import os
 from pathlib import Path
 from typing import Any, Callable
 
 import numba as nb
-from numba.core.caching import FunctionCache, IndexDataCacheFile
+from numba.core.caching import (
+    CompileResultCacheImpl,
+    FunctionCache,
+    IndexDataCacheFile,
+    UserProvidedCacheLocator,
+    _CacheLocator,
+    _SourceFileBackedLocatorMixin,
+)
 from numba.core.errors import NumbaTypeError
 from numba.extending import overload
+from numba.misc.appdirs import AppDirs
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: saves without the lock, as numba itself does
+    fcntl = None  # type: ignore[assignment]
 
 _CORE = Path(__file__).resolve().parent  # every compiled function may inline code of any module here
+_PACKAGE = _CORE.parent
 
 
 @functools.lru_cache(maxsize=None)
@@ -48,8 +71,36 @@ def _source_stamp(own_file: str) -> bytes:
     return h.digest()
 
 
+def cache_root() -> Path:
+    """Where numba's cache of this package lives unless NUMBA_CACHE_DIR is set: the user's cache directory for
+    mj_saferl (Linux: $XDG_CACHE_HOME/mj_saferl, else ~/.cache/mj_saferl), one folder per source version in it."""
+    return Path(AppDirs(appname="mj_saferl", appauthor=False).user_cache_dir)
+
+
+class _SourceKeyedLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
+    """cache_root() / (hash of the sources, _source_stamp) / the file's folder in the package: the same sources
+    installed anywhere find the same folder. numba falls back to its own locators when it is not writable."""
+
+    def __init__(self, py_func, py_file):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        folder = Path(py_file).resolve().parent
+        sub = folder.relative_to(_PACKAGE) if folder.is_relative_to(_PACKAGE) else Path(folder.name)
+        self._cache_path = str(cache_root() / _source_stamp(py_file).hex()[:16] / sub)
+
+    def get_cache_path(self):
+        return self._cache_path
+
+
+class _PackageCacheImpl(CompileResultCacheImpl):
+    _locator_classes = [UserProvidedCacheLocator, _SourceKeyedLocator, *CompileResultCacheImpl._locator_classes[1:]]
+
+
 class _PackageCache(FunctionCache):
-    """numba's on-disk function cache, invalidated by any change of the sources it may depend on."""
+    """numba's on-disk function cache, in the user's cache directory, invalidated by any change of the sources it
+    may depend on; saves under a file lock."""
+
+    _impl_class = _PackageCacheImpl
 
     def __init__(self, py_func):
         super().__init__(py_func)
@@ -58,6 +109,25 @@ class _PackageCache(FunctionCache):
             filename_base=self._impl.filename_base,
             source_stamp=(self._cache_file._source_stamp, _source_stamp(inspect.getfile(py_func))),
         )
+
+    def _save_overload(self, sig, data):
+        # numba reads the index, picks the first free data file name and writes both: two processes saving at once
+        # could pick the same name for different signatures. The lock makes read-pick-write one step.
+        with self._locked():
+            super()._save_overload(sig, data)
+
+    @contextlib.contextmanager
+    def _locked(self):
+        if fcntl is None:
+            yield
+            return
+        self._impl.locator.ensure_cache_path()
+        fd = os.open(os.path.join(self._cache_path, self._impl.filename_base + ".lock"), os.O_RDWR | os.O_CREAT)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # (releases the lock)
 
 
 def _njit(fn=None, **options):
