@@ -9,7 +9,7 @@ Runs ``mj_saferl.run_episode`` of 10 robots for 1 s and prints the process's wal
 compiles (a function compiled inside another's compile counts in the outer one) with their wall and CPU time,
 the functions with the most CPU of their own (a compile minus the compiles it triggered; ``inline="always"``
 helpers count in their caller), the number of specialisations per function, and numba's own timers of
-``kernel.run`` (``llvm_lock``: the LLVM part). ``--stages`` also times numba's stages (its typing, lowering, LLVM
+``kernel.run_kept`` (``llvm_lock``: the LLVM part). ``--stages`` also times numba's stages (its typing, lowering, LLVM
 function and module passes, machine code emission, ...: the CPU each took minus the stages nested in it) and the LLVM
 work per compiled library (a library holds a function and a copy of everything it calls that is not inlined at the
 IR level, so a callee's code is optimised and emitted again in every caller). Numbers in docs/performance.md
@@ -26,7 +26,7 @@ T_START, C_START = time.perf_counter(), time.process_time()
 
 from numba.core import event  # noqa: E402  (after the clock starts: its import is part of the cost)
 
-RECORDS: list = []  # (qualname, module, wall s, cpu s, compiles still open when it ended, own cpu s)
+RECORDS: list = []  # (qualname, module, wall s, cpu s, compiles still open when it ended, own cpu s, argument types)
 
 
 class _Listener(event.Listener):
@@ -51,7 +51,7 @@ class _Listener(event.Listener):
                 self.stack[-1][1] += cpu
             f = ev.data["dispatcher"].py_func
             RECORDS.append(
-                (f.__qualname__, f.__module__, time.perf_counter() - t0, cpu, len(self.open), cpu - children)
+                (f.__qualname__, f.__module__, time.perf_counter() - t0, cpu, len(self.open), cpu - children, key[1])
             )
 
 
@@ -117,6 +117,9 @@ def main() -> None:
     ap.add_argument("--dynamics", default="integrator")
     ap.add_argument("--method", default="critic")
     ap.add_argument("--stages", action="store_true", help="also time numba's stages and the LLVM work per library")
+    ap.add_argument(
+        "--events", action="store_true", help="also list every compile: own CPU s, function, argument types"
+    )
     a = ap.parse_args()
     if a.stages:
         _time_stages()
@@ -134,18 +137,23 @@ def main() -> None:
     for name, mod, w, c, *_ in sorted(top, key=lambda r: -r[3])[:15]:
         print(f"  {mod}.{name}: wall {w:.1f} s cpu {c:.1f} s")
     own: dict = defaultdict(float)
-    for name, mod, *_, c_own in RECORDS:
+    for name, mod, *_, c_own, _args in RECORDS:
         own[f"{mod}.{name}"] += c_own
     print(
         "own cpu s:",
         ", ".join(f"{k.rsplit('.', 1)[-1]} {v:.1f}" for k, v in sorted(own.items(), key=lambda kv: -kv[1])[:14]),
     )
     print("specialisations per function:", Counter(f"{m}.{n}" for n, m, *_ in RECORDS).most_common(8))
-    for sig in kernel.run.signatures:
-        timers = (kernel.run.get_metadata(sig) or {}).get("timers", {})  # None when loaded from the cache
-        print("kernel.run timers (s):", {k: round(v, 1) for k, v in timers.items()})
+    loop = getattr(kernel, "run_kept", kernel.run)  # (kernel.run was the compiled entry before round 6)
+    for sig in loop.signatures:
+        timers = (loop.get_metadata(sig) or {}).get("timers", {})  # None when loaded from the cache
+        print(f"kernel.{loop.__name__} timers (s):", {k: round(v, 1) for k, v in timers.items()})
     if a.stages:
         _print_stages()
+    if a.events:
+        print("compiles (own CPU s, function, argument types), in the order they ended:")
+        for name, mod, _w, _c, _open, c_own, args in RECORDS:
+            print(f"  {c_own:5.2f}  {mod}.{name}  {args[:300]}")
 
 
 if __name__ == "__main__":
