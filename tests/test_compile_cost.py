@@ -92,22 +92,27 @@ names = []
 class L(event.Listener):
     def on_start(self, ev):
         f = ev.data["dispatcher"].py_func
-        names.append(f.__module__ + "." + f.__qualname__)
+        names.append(f"{f.__module__}.{f.__qualname__}")  # (numba's structref constructor: module None)
     def on_end(self, ev):
         pass
 event.register("numba:compile", L())
 import mj_saferl
-mj_saferl.run_episode(mj_saferl.resolve(robots=3, duration=0.1), progress=False)
+import sys
+cfg = mj_saferl.resolve(robots=3, duration=0.1, dynamics=sys.argv[1])
+assert cfg.method == "critic-sat" and cfg.guard, (cfg.method, cfg.guard)  # the default configuration
+mj_saferl.run_episode(cfg, progress=False)
 print("\\n".join(names))
 """
 
 
 @pytest.mark.slow
-def test_the_default_cold_compile_builds_no_error_message_strings(tmp_path):
-    """A cold compile (empty cache) of the default episode: no numba string formatting among what it compiles."""
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+def test_the_default_cold_compile_builds_no_error_message_strings(tmp_path, dynamics):
+    """A cold compile (empty cache) of the default episode (critic-sat with the guard): no numba string formatting
+    among what it compiles, and at most 50 compiled functions."""
     root = Path(mj_saferl.__file__).parent.parent
     env = {**os.environ, "PYTHONPATH": str(root), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    out = subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", COLD, dynamics], env=env, capture_output=True, text=True, check=True)
     names = out.stdout.split()
     assert "mj_saferl.core.kernel.run_kept" in names
     strings = [n for n in names if "unicode" in n or "shape_context" in n or "repr" in n]

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import obstacles as _ob
-from .jit import compiled_only, njit
+from .jit import compiled_only, njit, zeroed
 
 # GuardParams.stats[...]: control steps filtered, steps with a changed robot, changed robot-steps, robot-steps a
 # constraint changed (not only the speed bound), robot-steps whose rows and disc did not intersect
@@ -240,7 +240,7 @@ def _filter_for(unicycle: bool | None, obstacles: bool | None):
         else:  # none in O (the caller's compile-time knowledge): sensed would return these
             rob, obs, ox, on = np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty((0, 2))
         nrows = 2 * npairs + len(rob)
-        start = np.zeros(N + 1, np.int64)
+        start = zeroed(np.empty(N + 1, np.int64))
         for k in range(cnt):
             if pd[k] <= G.R and active[pi[k]] and active[pj[k]]:
                 start[pi[k] + 1] += 1

@@ -184,6 +184,15 @@ def compiled_only(fn: Callable) -> Callable:
     return stub
 
 
+@_njit(inline="always")
+def zeroed(a):
+    """a, every element set to 0: ``zeroed(np.empty(shape, dtype))`` in compiled code instead of ``np.zeros(shape,
+    dtype)``, which numba compiles as two more functions (its np.zeros and the zero fill) per shape type and dtype
+    in the first compile (six of the default episode's functions, docs/performance.md "Kernel compile time")."""
+    a[:] = 0
+    return a
+
+
 def entry_point(dispatcher, *args):
     """The compiled function of a numba dispatcher for these arguments' types, to call without numba's
     per-call type dispatch (measured ~20 µs for ``kernel.critic_step``'s four structs, more than its

@@ -31,7 +31,7 @@ from numba.experimental import structref as _structref
 
 from . import guard_step as _gs
 from . import obstacles as _ob
-from .jit import by_variant, compiled_only, njit
+from .jit import by_variant, compiled_only, njit, zeroed
 
 DENSE_MAX = 64
 
@@ -1059,7 +1059,7 @@ def pairs_within(p, active, radius, dense, ws):
         h *= 1.5
         gx, gy = int((x1 - x0) / h) + 1, int((y1 - y0) / h) + 1
     cell = np.empty(na, np.int64)
-    start = np.zeros(gx * gy + 1, np.int64)
+    start = zeroed(np.empty(gx * gy + 1, np.int64))
     for a in range(na):
         i = idx[a]
         c = int((p[i, 0] - x0) / h) * gy + int((p[i, 1] - y0) / h)
@@ -1290,10 +1290,10 @@ def neighbour_list(N):
     return (
         np.empty(cap, np.int64),
         np.empty(cap, np.int64),
-        np.zeros((N, 2)),
-        np.zeros(N, np.bool_),
-        np.zeros(2, np.int64),
-        np.zeros(1),
+        zeroed(np.empty((N, 2))),
+        zeroed(np.empty(N, np.bool_)),
+        zeroed(np.empty(2, np.int64)),
+        zeroed(np.empty(1)),
     )
 
 
@@ -1637,7 +1637,13 @@ def loop_scratch(st):
     """A fresh LoopScratch for the robots of RobotState st (run's per-call set-up)."""
     N = st.p.shape[0]
     return LoopScratch(
-        np.zeros((N, 2)), np.empty(st.W.shape), np.empty((N, 6)), np.zeros((N, 2)), workspace(N), -1, neighbour_list(N)
+        zeroed(np.empty((N, 2))),
+        np.empty(st.W.shape),
+        np.empty((N, 6)),
+        zeroed(np.empty((N, 2))),
+        workspace(N),
+        -1,
+        neighbour_list(N),
     )
 
 
