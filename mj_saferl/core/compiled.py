@@ -10,10 +10,10 @@ from __future__ import annotations
 import sys
 import time
 
-# the first compile of kernel.run for one configuration variant (the defaults, critic-sat with the guard: 32 s of CPU
-# for integrators, 40 s for unicycles, 2026-12-21 round 5, load ~2; docs/performance.md "Kernel compile time"): the
-# figure the notice prints
-COMPILE_ESTIMATE_S = 35
+# the first compile of kernel.run_kept for one configuration variant (the defaults, critic-sat with the guard: 31 s of
+# CPU for integrators, 27 s for unicycles, 2026-12-21 round 6 at load 5-7; ~28 and ~30 s expected at load 2-3 from
+# round 5's figures there; docs/performance.md "Kernel compile time"): the figure the notice prints
+COMPILE_ESTIMATE_S = 30
 
 
 def _cached(dispatcher, sig) -> bool | None:
@@ -46,7 +46,7 @@ def ensure_compiled(calls, stream=None) -> float:
         if not cold and _cached(fn, sig) is False:
             cold = True
             print(
-                f"mj-saferl: compiling the kernel for this configuration (once per install, ~{COMPILE_ESTIMATE_S} s)"
+                f"mj-saferl: compiling the kernel for this configuration (once per version, ~{COMPILE_ESTIMATE_S} s)"
                 " ...",
                 file=stream,
                 flush=True,

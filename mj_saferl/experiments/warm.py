@@ -10,7 +10,7 @@ is the one module of the package with effects at import, and that is its purpose
   its "alive" pipe, comes only when the workers have gone too: they hold that pipe's write end);
 - runs one tiny episode of each kernel path (the compiled loop; the external mode of Python methods, the
   guard and the env), which imports what an episode imports and loads the compiled kernel from numba's cache
-  (or compiles it, once per install) - the 2-10 s a spawned worker pays before its first episode.
+  (or compiles it, once per version) - the 2-10 s a spawned worker pays before its first episode.
 
 ``SERVER_PID``, ``CAMPAIGN_PID`` and ``ARMED`` are read by the workers (forked copies of this process).
 Failures are kept in ``WARM_ERROR``: warming is an optimisation, a worker that starts cold is still right.
