@@ -867,10 +867,12 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
 
 def _control_for(model, plain, obstacles=False):
     """``control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot)`` of one model and form (compile-time
-    constants: the other forms are not compiled). Compiled once per variant and called (jit.compiled_only), not
-    inlined: _robots calls it twice, and an inline="always" body is copied, typed and lowered at every call site."""
+    constants: the other forms are not compiled). The unicycle's is compiled once per variant and called
+    (jit.compiled_only), not inlined: _robots calls it twice, and an inline="always" body (_control4_sat with _grad4
+    and the roundabout) is copied, typed and lowered at every call site. The integrator's is small and inlined: called,
+    it made the critic-sat loop at N = 1000 ~6 % slower (docs/performance.md "Kernel compile time")."""
 
-    @compiled_only
+    @(compiled_only if model == UNICYCLE else njit(inline="always"))
     def control(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, krot):
         """(21) of one robot at z~ = (x, y, c, s), heading (C, S), dV_ii/dp = (gvx, gvy); plain: the paper's form,
         else the saturated one with the roundabout gain krot (0 and gvx = gvy = 0: the goal controller (20))."""
