@@ -51,9 +51,12 @@ OBS_MIN_DIST, OBS_MIN_SWEPT, OBS_FIRST_T, OBS_FIRST_D = range(6, 10)
 BAD_STATE, BAD_CONTROL, BAD_WEIGHTS, BAD_MUJOCO = 0, 1, 2, 3
 EXTRAP_W = 6  # columns of an extrapolation state: (x, y, C, S, cb, sb), see extrapolation_set
 ROT_FADE = 0.3  # rotation_side: the unicycle's turn changes sense once the goal lies this far (sine) left of them
+ROT_FADE_HELD = 0.05  # rotation_side_held: the same among obstacles (sine), the fade's rest to the heading's side
 STEER_HORIZON = 2.0  # s: steer2 predicts closest approaches this far ahead (ORCA's default time horizon)
 STEER_MAX = 0.5  # rad: steer2's largest turn of a command in one control step
+STEER_SIDE = 0.35  # steer2: a pair predicted to miss by more than this x D turns to widen the miss on its own side
 ROT_YIELD = 0.5  # _control2_sat: the roundabout may take at most this share of the saturated control along itself
+SLIDE_PASS = 0.2  # unslide2: a pair passes against the roundabout once u_s,i - u_j runs this x vmax the other way
 ROT_DRIVE = 0.5  # _control4_sat: the unicycle roundabout's forward speed along the neighbours' right tangent, x vmax
 ROT_DRIVE_SLACK = 0.1  # _control4_sat: that drive acts while h . G^ <= this (forward motion no more than ~6 deg into G)
 ROT_YIELD_V = 0.5  # _control4_sat: a unicycle turning against the roundabout's sense slows by up to this share of v
@@ -739,13 +742,75 @@ def _control2_sat(W, i, x, y, gvx, gvy, lam, k, gate=True):
 
 
 @njit
+def unslide2(p, active, pi, pj, pd, cnt, D, gV, W, z6, lam, u):
+    """critic-sat's end of the slide (integrator, no obstacles; before steer2): a robot i on which (10) acts
+    (gV_i != 0) drops its roundabout, u_i = u_s,i (the saturated (21), _sat_radial), when with it dropped it
+    would already go round every neighbour j within D = R_rep against the roundabout's sense: the relative
+    velocity u_s,i - u_j (u_j the neighbour's command of this step) runs at least SLIDE_PASS x lam along
+    +J n_ij (n_ij the unit vector from i to j; the roundabout, -k J dV_ii/dp, runs along -J n_ij). Measured
+    reason (docs/saturation.md, round 6): a robot whose goal crosses behind a neighbour that drives away at full
+    speed (the neighbour's goal away from it, so rotation_gate gives the neighbour no roundabout) was carried
+    round in front of it by its own roundabout, which exactly cancelled the tangential u_s,i - u_j: the two ran
+    side by side at 0.16-0.18 m for 3-6 s (N = 50 paper seed 100, robots 20 / 15 and 41 / 36), the one off its
+    course by ~30 deg. The roundabout is perpendicular to dV_ii/dp_i, so dV_ii/dp_i . u_i and the derivative of
+    the total potential (10) are those of the saturated (21) with or without it. The decisions read the commands
+    as they came (u before any change); W, z6 (N, 6): the updated W^ and z~ of _robots' line 4, so u_s,i is the
+    very u_s of _control2_sat. u (N, 2) is changed in place."""
+    N = u.shape[0]
+    us = np.zeros((N, 2))
+    state = np.zeros(N, np.int8)  # 0: no neighbour within D seen, 1: every one passed the other way, -1: else
+    rear = np.zeros(N, np.int8)  # 1: in convoy behind a neighbour within D (u_s,i - u_j below SLIDE_PASS lam)
+    for i in range(N):
+        if active[i] and (gV[i, 0] != 0.0 or gV[i, 1] != 0.0):
+            a0, a1 = _grad2(W, i, z6[i, 0], z6[i, 1])
+            us[i, 0], us[i, 1] = _sat_radial(a0 + gV[i, 0], a1 + gV[i, 1], lam)
+    for k in range(cnt):
+        i, j = pi[k], pj[k]
+        if pd[k] >= D or not (active[i] and active[j]):
+            continue
+        nx, ny = (p[j, 0] - p[i, 0]) / pd[k], (p[j, 1] - p[i, 1]) / pd[k]
+        for a, b, s in ((i, j, 1.0), (j, i, -1.0)):
+            if state[a] < 0 or (gV[a, 0] == 0.0 and gV[a, 1] == 0.0):
+                continue
+            # (u_s,a - u_b) . (+J n_ab), +J n = (-n_y, n_x), n_ab = s n
+            w = s * (-(us[a, 0] - u[b, 0]) * ny + (us[a, 1] - u[b, 1]) * nx)
+            state[a] = 1 if w >= SLIDE_PASS * lam else -1
+            rx, ry = us[a, 0] - u[b, 0], us[a, 1] - u[b, 1]
+            if (
+                rx * rx + ry * ry < (SLIDE_PASS * lam) ** 2
+                and s * (nx * u[b, 0] + ny * u[b, 1]) > 0.0
+                and s * (nx * us[a, 0] + ny * us[a, 1]) > 0.0
+            ):
+                rear[a] = 1
+    for i in range(N):
+        if state[i] > 0:
+            u[i, 0], u[i, 1] = us[i, 0], us[i, 1]
+        elif rear[i] > 0:  # fall back: the unit perpendicular to G pointing against u_s, at most ROT_YIELD, in the disc
+            gx, gy = gV[i, 0], gV[i, 1]
+            ng = np.sqrt(gx * gx + gy * gy)
+            tx, ty = -gy / ng, gx / ng  # J G^
+            c = -(us[i, 0] * tx + us[i, 1] * ty)
+            if c < 0.0:
+                tx, ty, c = -tx, -ty, -c
+            if c == 0.0:
+                continue
+            ss = us[i, 0] * us[i, 0] + us[i, 1] * us[i, 1]
+            t = min(ROT_YIELD * ss / c, c + np.sqrt(max(c * c + lam * lam - ss, 0.0)))
+            u[i, 0], u[i, 1] = us[i, 0] + t * tx, us[i, 1] + t * ty
+
+
+@njit
 def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
     """critic-sat's anticipation (integrator, no obstacles): each robot on which no repulsion acts (gV_i = 0: no
     neighbour within R_rep) and whose closest approach to a sensed neighbour j (within R), predicted from the two
-    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i clockwise (the
-    roundabout's sense: both robots of a pair turn right) at unchanged speed, by
-    beta_i = sum_j (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
-    over the time t_ij to the closest approach), at most STEER_MAX. Only robots with gV_i = 0 change, so
+    commands u (N, 2) of this step held for at most STEER_HORIZON s, is below D turns u_i at unchanged speed, by
+    beta_i = sum_j s_ij (D - miss_ij) / (2 ||u_i|| t_ij) (each of the two takes half of the missing lateral offset
+    over the time t_ij to the closest approach; positive = clockwise), at most STEER_MAX either way. On a course
+    near dead centre (miss_ij <= STEER_SIDE D) s_ij = 1: clockwise, the roundabout's sense (both robots of a
+    pair turn right, which makes a swap a roundabout); a pair that already misses on one side keeps it,
+    s_ij = the share of a clockwise turn of u_i along the direction away from j's closest-approach point
+    (in [-1, 1]; round 6: clockwise for every pair made robots that pass right-side-to-right-side cross over in
+    front of each other into (10)'s range, docs/saturation.md). Only robots with gV_i = 0 change, so
     sum_i dV_ii/dp_i . u_i, the derivative of the total potential (10), is exactly that of the saturated (21)
     with the roundabout. pi, pj, pd, cnt: the sensed candidate pairs (critic_step's); u is changed in place."""
     N = u.shape[0]
@@ -766,14 +831,19 @@ def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
         miss = np.sqrt(mx * mx + my * my)
         if miss >= D:
             continue
-        for a in (i, j):
+        side = miss > STEER_SIDE * D  # the pair misses on a side: widen it there
+        for a, sg in ((i, -1.0), (j, 1.0)):
             sp = np.sqrt(u[a, 0] * u[a, 0] + u[a, 1] * u[a, 1])
-            if sp > 0.0:
-                beta[a] += (D - miss) / (2.0 * sp * tc)
+            if sp == 0.0:
+                continue
+            share = 1.0  # clockwise (the roundabout's sense), the whole turn
+            if side:  # the share of a clockwise turn that moves a away from the other, along sg m^ (signed)
+                share = (u[a, 1] * sg * mx - u[a, 0] * sg * my) / (sp * miss)
+            beta[a] += share * (D - miss) / (2.0 * sp * tc)
     for i in range(N):
         if beta[i] == 0.0 or gV[i, 0] != 0.0 or gV[i, 1] != 0.0:
             continue
-        b = min(beta[i], STEER_MAX)
+        b = min(STEER_MAX, max(-STEER_MAX, beta[i]))
         c, sn = np.cos(b), np.sin(b)
         u[i, 0], u[i, 1] = c * u[i, 0] + sn * u[i, 1], -sn * u[i, 0] + c * u[i, 1]
 
@@ -828,13 +898,37 @@ def rotation_side(d0, d1, gvx, gvy, eps=ROT_FADE):
 
 
 @njit(inline="always")
-def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, yields=True):
+def rotation_side_held(d0, d1, gvx, gvy, C, S, eps=ROT_FADE_HELD, eps_h=ROT_FADE):
+    """rotation_side among obstacles: its sense m = clip(1 + tau / eps, -1, 1) faded over a sine of eps =
+    ROT_FADE_HELD instead of ROT_FADE, and where it fades (|m| < 1) the rest of the share, 1 - |m|, goes to the side
+    the heading h = (C, S) already passes the neighbours on, clip(h x G^ / eps_h, -1, 1): +1 (turn right) with G
+    left of h, -1 (turn left) with G right of it. With rotation_side the fade's zero, m = 0, is a standoff: two
+    robots head-on, each heading along its goal, which lies left of the other robot by a sine of ROT_FADE (the
+    keep-left arrangement), turn toward their goals, the turn of (21), against a share ~0 of the roundabout, with
+    v = 0 (warehouse seed 91: robots 2 and 5 0.3 m apart in the aisle, u ~ 0 from t ~ 3.3 s to the cap), and
+    anywhere the share is below ~1/2 the roundabout's turn (at most k lam_w |share|) can be held by (21)'s (at most
+    lam_w). Held, the zero lies where the goal is ~0.6 eps left of the neighbours with the heading along it, and
+    there the share grows as the heading turns off them: the heading keeps the side it has. Same value for both
+    robots of a pair that is the other's half-turn image, as rotation_side."""
+    nd, ng = np.sqrt(d0 * d0 + d1 * d1), np.sqrt(gvx * gvx + gvy * gvy)
+    if nd == 0.0 or ng == 0.0:
+        return 1.0 if ng > 0.0 else 0.0
+    cphi = (d0 * gvx + d1 * gvy) / (nd * ng)
+    if cphi <= 0.0:
+        return 0.0
+    m = min(1.0, max(-1.0, 1.0 + (d0 * gvy - d1 * gvx) / (nd * ng) / eps))  # rotation_side's sense, sharper
+    side = min(1.0, max(-1.0, (C * gvy - S * gvx) / (ng * eps_h)))  # h x G^: > 0 with G left of h
+    return cphi * (m + (1.0 - abs(m)) * side)
+
+
+@njit(inline="always")
+def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, free=True):
     """The saturated (21) per channel; the roundabout in the turn rate: omega_rot = k side sat(h . dV_ii/dp)
     (h = (C, S); turn right when the repulsion's gradient points ahead, left when the goal lies left of the
-    neighbours: side = rotation_side), added to omega and clipped to lam_w. omega does not enter
-    dV/dt = v h . dV_ii/dp, so it costs the barrier nothing at the instant it acts. Gated, v also gets the drive
-    (side > 0, ROT_DRIVE) and, if yields (False in scenes with obstacles: _control_for), the yield (side < 0 with
-    the neighbours abeam, ROT_YIELD_V); both are bounded in docs/saturation.md."""
+    neighbours: side = rotation_side; free False, in scenes with obstacles (_control_for): rotation_side_held),
+    added to omega and clipped to lam_w. omega does not enter dV/dt = v h . dV_ii/dp, so it costs the barrier
+    nothing at the instant it acts. Gated, v also gets the drive (side > 0, ROT_DRIVE) and, if free, the yield
+    (side < 0 with the neighbours abeam, ROT_YIELD_V); both are bounded in docs/saturation.md."""
     g0, g1, g2, g3 = _grad4(W, i, x, y, c, s)
     g0 += gvx
     g1 += gvy
@@ -842,7 +936,12 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
     w = _sat1(C * g3 - S * g2, lam_w)
     if k != 0.0:
         gd0, gd1 = g0 - gvx, g1 - gvy  # the critic's own position gradient
-        q = rotation_side(-gd0, -gd1, gvx, gvy) if gate else 1.0
+        if not gate:
+            q = 1.0
+        elif free:
+            q = rotation_side(-gd0, -gd1, gvx, gvy)
+        else:  # among obstacles (docs/obstacles.md, round 6)
+            q = rotation_side_held(-gd0, -gd1, gvx, gvy, C, S)
         hG = C * gvx + S * gvy
         w += q * k * _sat1(2.0 * hG, lam_w)
         if lam_w != np.inf:
@@ -856,7 +955,7 @@ def _control4_sat(W, i, x, y, c, s, C, S, gvx, gvy, lam_v, lam_w, k, gate=True, 
             tang = (C * gvy - S * gvx) / ng
             if tang > 0.0:
                 v = min(lam_v, v + q * ROT_DRIVE * lam_v * tang)
-        if yields and gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
+        if free and gate and q < 0.0 and v > 0.0 and lam_v != np.inf and abs(hG) <= ROT_ABEAM * ng:
             # the yield: two robots side by side, each with its goal beyond the other (mirror images), are held
             # abeam by their turns (the one of q > 0 keeps the other on its left, the reversed one, q < 0, on its
             # right) and slide along together; the reversed one slows, the other gets ahead and turns off in front
@@ -1232,6 +1331,7 @@ def _critic_of(model, sat, rot, obstacles, P, st, C, pi, pj, pd, cnt, cs, wd, z6
     k0 = (C.ints[K] * P.extrap_q) % n_ext if n_ext > 0 else 0  # this control step's extrapolation states, in turn
     _robots(P, st, k0, wd, z6, cs)
     if not obstacles and model == INTEGRATOR and sat and rot:  # anticipation (docs/saturation.md, round 5)
+        unslide2(p, active, pi, pj, pd, cnt, P.R_rep, st.gV, st.W, z6, P.vmax, st.u)
         steer2(p, active, pi, pj, pd, cnt, P.R, P.R_rep, st.gV, st.u)
     if obstacles and model == INTEGRATOR and sat and rot:  # the roundabout's sense
         obstacle_sense2(

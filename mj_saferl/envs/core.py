@@ -33,7 +33,8 @@ NEIGHBOUR_FEATURES = 5  # per neighbour: relative position (2), relative velocit
 # do not drive, without the guard (the built-in robot types' default critic-sat implies it: the env's own
 # shield = "guard" is the env's way to filter the commands)
 ENV_DEFAULTS = {"vmax": COMPARE_DEFAULTS["vmax"], "stop_on_violation": False, "method": "critic"}
-ENV_OPTIONS = ("shield", "neighbours", "cost_margin", "render_mode", "render_size", "config", "file")
+ENV_OPTIONS = ("shield", "neighbours", "cost_margin", "render_mode", "render_size", "config", "file", "copy")  # (copy:
+# parallel_env's only)
 
 
 def env_config(config: Config | None = None, file=None, **fields) -> Config:
@@ -271,8 +272,9 @@ def _new_state(
 _STATE_FIELDS = tuple(inspect.signature(_new_state.py_func).parameters)
 structref.define_proxy(_EnvState, _EnvStateType, list(_STATE_FIELDS))
 
-# codes of _pre / _post / _env_step
-OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED = 0, 1, 2, 3, 4, 5
+# codes of _pre / _post / _env_step (KERNEL_END: the kernel's FINISHED, it stepped nothing: no robot is in the
+# scene, or with Config end_when_reached every robot is at its goal)
+OK, UNDEFINED_PAIR, BAD_COMMAND, KERNEL_NONFINITE, BAD_STATE, STOPPED, KERNEL_END = 0, 1, 2, 3, 4, 5, 6
 # shield_acc[...]: control steps shielded, robot-steps the shield changed, largest ||du||
 ACC_STEPS, ACC_MODIFIED, ACC_MAX = 0, 1, 2
 
@@ -379,11 +381,16 @@ def _shield_account(S, masked, all_given, given, du):
 def _post(S):
     """One control period of the kernel (physics, audit, log, contacts), arrivals, the observation and the
     outcome (reward, cost, newly finished) into S's buffers. Returns OK, STOPPED (a stop on violation),
-    KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what) or BAD_STATE (non-finite after arrivals)."""
+    KERNEL_NONFINITE (the kernel's NONFINITE: C's BAD_* say what), BAD_STATE (non-finite after arrivals) or
+    KERNEL_END (the kernel's FINISHED, nothing stepped: no robot in the scene, or end_when_reached and every robot
+    at its goal; with every arrival counted in S.done the env has ended before, so this guards against a loop
+    that would not advance)."""
     st, C = S.rs, S.C
     status = kernel.run_kept(C.ints[kernel.K] + 1, S.fn, S.P, S.M, st, C, S.L, S.kx)
     if status == kernel.NONFINITE:
         return KERNEL_NONFINITE
+    if status == kernel.FINISHED:  # the kernel's end (logged its last row, stepped nothing)
+        return KERNEL_END
     S.was_active[:] = st.active
     # the arrivals of this period's end (unicycles leave the scene; the kernel's loop does them at the next
     # period's start) with the positions the run's last physics step read (and checked); robots that stay in the
@@ -560,6 +567,11 @@ class EnvCore:
         self._f_observe = entry_point(_observe_state, S)
         if not kernel.read_and_arrive(P, run.M, st, run.C):
             raise NonFiniteError("the start state is not finite")
+        # robots that start inside their goal region have left the scene already (unicycles, Section IV-B): they
+        # are finished from the start (else they would stay unfinished agents forever, and with the others gone
+        # the kernel would step nothing and the episode never end)
+        self.done[:] = ~run.active
+        self.n_done = int(self.done.sum())
         self._ushape = (N, 2)
         self._ubuf = np.zeros((N, 2))  # the actions as float64, when they come in another dtype (advance)
         self._n_ctrl = b.n_ctrl
@@ -568,7 +580,9 @@ class EnvCore:
         # the one-call step: no guard, and every robot given or the others run by the critic in the kernel
         self._fusable = {True: b.guard is None, False: b.guard is None and b.method is None}
         self.n_new = 0
-        self._live = True
+        self._live = self.n_done < N
+        if not self._live:  # every robot started in its goal region: nothing to step
+            self._finish()
         self.startup = time.perf_counter() - t0
         return self.observe()
 
@@ -634,8 +648,13 @@ class EnvCore:
         else:
             code, n_new, k = self._step_python(u, g, all_given, self._add_rep)
         if code:
-            if code == UNDEFINED_PAIR:
-                self.ended = "undefined"  # a sensed pair within r: (10) is undefined there
+            if code == UNDEFINED_PAIR or code == KERNEL_END:
+                # a sensed pair within r: (10) is undefined there; or the kernel's end: nobody left in the scene
+                # (unicycles), or end_when_reached with every robot at its goal
+                if code == UNDEFINED_PAIR:
+                    self.ended = "undefined"
+                else:
+                    self.ended = "all_reached" if self.b.run.active.any() else "all_left"
                 self._live, self.n_new = False, 0
                 self._end_now()
                 self.wall += time.perf_counter() - t0
