@@ -65,3 +65,19 @@ def test_observation_on_the_audit_pairs_equals_its_own_scan(dynamics, robots, co
         if not core._live:
             break
     assert seen > 0  # neighbours inside R: the rows had content
+
+
+@pytest.mark.parametrize("dynamics", ["integrator", "unicycle"])
+def test_calls_after_the_end_do_not_write_past_the_log(dynamics):
+    """run_kept in external mode logs a row on each call at the end (FINISHED, without advancing): a caller that
+    keeps calling filled the decimated log and then wrote past it (compiled code checks no bounds: heap
+    corruption). The log now takes no more rows once full."""
+    cfg = env_config(dynamics=dynamics, robots=4, **{**DENSE, "start_box": 0.6, "duration": 0.1})
+    run = build_episode(cfg, external=True).run
+    X = kernel.loop_scratch(run.st)
+    statuses = []
+    for _ in range(len(run.L.time) + 50):
+        run.u[:] = 0.0
+        statuses.append(kernel.run_kept(run.k + 1, run.mj_step, run.P, run.M, run.st, run.C, run.L, X))
+    assert statuses[-1] == kernel.FINISHED and statuses.count(kernel.FINISHED) > len(run.L.time)
+    assert int(run.ist[kernel.NLOG]) == len(run.L.time)

@@ -757,9 +757,9 @@ def unslide2(p, active, pi, pj, pd, cnt, D, gV, W, z6, lam, u):
     as they came (u before any change); W, z6 (N, 6): the updated W^ and z~ of _robots' line 4, so u_s,i is the
     very u_s of _control2_sat. u (N, 2) is changed in place."""
     N = u.shape[0]
-    us = np.zeros((N, 2))
-    state = np.zeros(N, np.int8)  # 0: no neighbour within D seen, 1: every one passed the other way, -1: else
-    rear = np.zeros(N, np.int8)  # 1: in convoy behind a neighbour within D (u_s,i - u_j below SLIDE_PASS lam)
+    us = zeroed(np.empty((N, 2)))
+    state = zeroed(np.empty(N, np.int8))  # 0: no neighbour within D seen, 1: every one passed the other way, -1: else
+    rear = zeroed(np.empty(N, np.int8))  # 1: in convoy behind a neighbour within D (u_s,i - u_j below SLIDE_PASS lam)
     for i in range(N):
         if active[i] and (gV[i, 0] != 0.0 or gV[i, 1] != 0.0):
             a0, a1 = _grad2(W, i, z6[i, 0], z6[i, 1])
@@ -814,7 +814,7 @@ def steer2(p, active, pi, pj, pd, cnt, R, D, gV, u):
     sum_i dV_ii/dp_i . u_i, the derivative of the total potential (10), is exactly that of the saturated (21)
     with the roundabout. pi, pj, pd, cnt: the sensed candidate pairs (critic_step's); u is changed in place."""
     N = u.shape[0]
-    beta = np.zeros(N)
+    beta = zeroed(np.empty(N))
     for k in range(cnt):
         i, j = pi[k], pj[k]
         if pd[k] > R or not (active[i] and active[j]):
@@ -1599,10 +1599,14 @@ def write_ctrl(ctrl, act, u, cs, drive_unicycle):
 @compiled_only
 def _log(P, L, C, st, t, pi, pj, pd, cnt, cs):
     """One row of the decimated log L: state, weights, commands, ||z~_i||, the closest active pair among
-    the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none)."""
+    the candidate pairs (every pair up to DENSE_MAX robots, else those within R + reach; inf if none). A full
+    log takes no more rows (compiled code does not check bounds: a caller that keeps calling run_kept after
+    FINISHED, which logs on each call, wrote past the buffer)."""
     ist = C.ints
     p, th, W, u, active, goals, goal_th = st.p, st.th, st.W, st.u, st.active, st.goals, st.goal_th
     s = ist[NLOG]
+    if s >= L.time.shape[0]:
+        return
     N = p.shape[0]
     has_h, hfix = P.has_heading, P.heading_fixed
     L.time[s] = t
